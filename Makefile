@@ -1,0 +1,30 @@
+# p2dx-fusion: `make test` and `make demo` work on a fresh clone (they create .venv first).
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+
+.PHONY: test demo install bench fuzz lint clean
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[test,bench]'
+	touch $(STAMP)
+
+install: $(STAMP)
+
+test: $(STAMP)
+	$(PY) -m pytest tests
+
+demo: $(STAMP)
+	$(VENV)/bin/p2dx demo
+
+bench: $(STAMP)
+	$(VENV)/bin/p2dx bench
+
+fuzz: $(STAMP)
+	$(PY) -m benchmarks.fuzz_decoders --frames 1000000
+
+clean:
+	rm -rf $(VENV) build *.egg-info .pytest_cache .hypothesis

@@ -1,0 +1,268 @@
+"""The real-time cycle: each SIP -> percept -> fuzzy -> controllers -> supervisor -> DIF -> VEL/RVEL.
+
+The loop is driven by SIP arrival and takes its clock as a parameter; it hands records to
+listeners (telemetry, recorder, metrics, tests) and never imports Zenoh.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Protocol
+
+import numpy as np
+
+from p2dx_bridge.driver import Driver
+from p2dx_bridge.errors import LinkLost, TransportError
+from p2dx_bridge.robot_state import RobotState
+
+from fusion_runtime.config import Config
+from fusion_runtime.core import FusionCore
+from fusion_runtime.records import CommandSample, CycleRecord, HealthSample, StateSample
+from fusion_runtime.telemetry_schema import GoalRequest, StopRequest
+
+__all__ = ["LoopListener", "ControlLoop", "RunResult", "GoalRequest", "StopRequest", "percentile"]
+
+
+class LoopListener(Protocol):
+    """What the loop calls; every method must return quickly."""
+
+    def on_state(self, sample: StateSample) -> None: ...
+    def on_cycle(self, record: CycleRecord) -> None: ...
+    def on_command(self, sample: CommandSample) -> None: ...
+    def on_health(self, sample: HealthSample) -> None: ...
+    def on_connected(self) -> None: ...
+    def on_disconnected(self) -> None: ...
+
+
+@dataclass(slots=True)
+class RunResult:
+    """How a mission ended."""
+
+    outcome: str  # "goal" | "link_lost" | "stopped" | "timeout" | "interrupted"
+    cycles: int
+    final_error_mm: float
+    message: str = ""
+    compute_us: list[float] = field(default_factory=list)
+    late_cycles: int = 0
+    stale_cycles: int = 0
+    reconnects: int = 0
+
+
+def percentile(values: Sequence[float], q: float) -> float:
+    """The q-th percentile (0..100) of ``values``; nan when empty."""
+    if not values:
+        return math.nan
+    return float(np.percentile(np.asarray(values, dtype=float), q))
+
+
+def to_world(st: RobotState, origin: tuple[float, float, float]) -> tuple[float, float, float]:
+    """Odometry pose -> world frame, given the world pose of the odometry origin (mm, mm, rad)."""
+    x0, y0, th0 = origin
+    c, s = math.cos(th0), math.sin(th0)
+    th = math.atan2(math.sin(st.heading_rad + th0), math.cos(st.heading_rad + th0))
+    return x0 + c * st.x_mm - s * st.y_mm, y0 + s * st.x_mm + c * st.y_mm, th
+
+
+def state_sample(st: RobotState, t: float, origin: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> StateSample:
+    """The driver's decoded state as a listener record (pose in the world frame)."""
+    x, y, th = to_world(st, origin)
+    return StateSample(
+        t=t,
+        x_mm=x,
+        y_mm=y,
+        th_rad=th,
+        v_mm_s=st.v_mm_s,
+        w_deg_s=st.w_deg_s,
+        left_mm_s=st.left_mm_s,
+        right_mm_s=st.right_mm_s,
+        battery_v=st.battery_v,
+        stall_left=bool(st.stall_left),
+        stall_right=bool(st.stall_right),
+        motors_enabled=bool(st.motors_enabled),
+        sonar_mm=tuple(float(r) for r in st.ranges_mm),
+    )
+
+
+class ControlLoop:
+    """Runs the fusion core against a connected driver until goal, stop, loss or timeout.
+
+    ``time_source``: "wall" stamps records with the clock; "sip" with SIP count × SIP cycle,
+    which equals simulated time when the emulator runs in lockstep (no sleeping anywhere).
+    """
+
+    def __init__(
+        self,
+        driver: Driver,
+        core: FusionCore,
+        cfg: Config,
+        listeners: Sequence[LoopListener] = (),
+        clock: Callable[[], float] = time.monotonic,
+        time_source: str = "wall",
+        inputs: Callable[[], list[GoalRequest | StopRequest]] | None = None,
+        sip_cycle_s: float = 0.1,
+        reconnect: Callable[[], bool] | None = None,
+        progress: Callable[[CycleRecord, float], None] | None = None,
+        origin: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    ) -> None:
+        self.origin = origin
+        self.driver = driver
+        self.core = core
+        self.cfg = cfg
+        self.listeners = list(listeners)
+        self.clock = clock
+        self.time_source = time_source
+        self.inputs = inputs
+        self.sip_cycle_s = sip_cycle_s
+        self.reconnect = reconnect
+        self.progress = progress
+        self._stop_requested: str | None = None
+        self._compute = deque[float](maxlen=2000)
+        self.late = 0
+        self.cycles = 0
+        self.rejected_inputs = 0
+        self.telemetry_dropped: Callable[[], int] = lambda: 0
+
+    def request_stop(self, reason: str = "requested") -> None:
+        """Ask the loop to stop at the next cycle (thread-safe enough: one assignment)."""
+        self._stop_requested = reason
+
+    def _emit(self, method: str, arg: object) -> None:
+        for listener in self.listeners:
+            fn = getattr(listener, method, None)
+            if fn is not None:
+                fn(arg) if arg is not None else fn()
+
+    def _health(self, t: float, link: str, sip_times: deque[float]) -> HealthSample:
+        span = sip_times[-1] - sip_times[0] if len(sip_times) > 1 else 0.0
+        rate = (len(sip_times) - 1) / span if span > 0 else 0.0
+        comp = list(self._compute)
+        dec = self.driver.decoder
+        return HealthSample(
+            t=t,
+            link=link,
+            sip_rate_hz=rate,
+            checksum_errors=dec.bad_checksum,
+            resyncs=dec.resyncs,
+            skipped_bytes=dec.skipped_bytes,
+            cycle_p50_us=percentile(comp, 50) * 1e6 if comp else 0.0,
+            cycle_p99_us=percentile(comp, 99) * 1e6 if comp else 0.0,
+            late_cycles=self.late,
+            cycles=self.cycles,
+            telemetry_dropped=self.telemetry_dropped(),
+            rejected_inputs=self.rejected_inputs,
+        )
+
+    def _apply_inputs(self, goal: list[float]) -> None:
+        if self.inputs is None:
+            return
+        for req in self.inputs():
+            if isinstance(req, GoalRequest):
+                goal[0], goal[1] = req.x_mm, req.y_mm
+                self.core.set_goal((req.x_mm, req.y_mm))
+            elif isinstance(req, StopRequest):
+                self._stop_requested = req.reason or "stop input"
+
+    def run(self, goal_xy_mm: tuple[float, float]) -> RunResult:
+        """Navigate to ``goal_xy_mm`` (world frame = odometry frame at connect)."""
+        cfg = self.cfg.loop
+        goal = [float(goal_xy_mm[0]), float(goal_xy_mm[1])]
+        self.core.set_goal((goal[0], goal[1]))
+        st = self.driver.state
+        if st is None:
+            raise TransportError(f"{self.driver.url}: driver is not connected")
+        self._emit("on_connected", None)
+        t_start = self.clock()
+        sip_times: deque[float] = deque(maxlen=20)
+        next_health = 0.0
+        n_sips = 0
+        stale = 0
+        holding = False
+        reconnects = 0
+        result: RunResult | None = None
+        while result is None:
+            try:
+                sip = self.driver.wait_sip(cfg.stale_after_s)
+            except (LinkLost, TransportError) as exc:
+                self._emit("on_disconnected", None)
+                t = self._now(t_start, n_sips)
+                self._emit("on_health", replace(self._health(t, "lost", sip_times)))
+                if cfg.on_link_loss == "resume" and self.reconnect is not None and self.reconnect():
+                    reconnects += 1
+                    st = self.driver.state
+                    if st is None:
+                        raise
+                    self.core.reset()
+                    self.core.set_goal((goal[0], goal[1]))
+                    self._emit("on_connected", None)
+                    continue
+                x, y, _ = to_world(st, self.origin)
+                err = math.hypot(goal[0] - x, goal[1] - y)
+                result = RunResult("link_lost", self.cycles, err, str(exc))
+                break
+            if sip is None:
+                # SIP stream late: hold still rather than act on stale state, and say so.
+                if not holding:
+                    self.driver.drive(0, 0)
+                    holding = True
+                    stale += 1
+                continue
+            holding = False
+            t_sip = self.clock()
+            n_sips += 1
+            t = self._now(t_start, n_sips)
+            sip_times.append(t_sip)
+            self._emit("on_state", state_sample(st, t, self.origin))
+            self._apply_inputs(goal)
+            x, y, th = to_world(st, self.origin)
+            err = math.hypot(goal[0] - x, goal[1] - y)
+            if self._stop_requested is not None:
+                self.driver.drive(0, 0)
+                result = RunResult("stopped", self.cycles, err, self._stop_requested)
+                break
+            if err <= cfg.goal_tolerance_mm:
+                self.driver.drive(0, 0)
+                result = RunResult("goal", self.cycles, err, "goal reached")
+                break
+            if t > cfg.max_duration_s:
+                self.driver.drive(0, 0)
+                result = RunResult("timeout", self.cycles, err, f"goal not reached in {cfg.max_duration_s:g} s")
+                break
+            ranges = st.fresh_ranges(t_sip, cfg.stale_after_s)
+            record = self.core.step(t, x, y, th, st.v_mm_s, st.w_deg_s, ranges, (goal[0], goal[1]))
+            vel, rvel = record.fused_v_mm_s, record.fused_w_deg_s
+            notes: tuple[str, ...] = ()
+            if cfg.hold_on_stale and bool(np.all(np.isnan(ranges))) and n_sips > 5:
+                # No fresh sonar at all (stalled stream): do not act on stale data.
+                vel, rvel = 0.0, 0.0
+                stale += 1
+                notes = ("stale sonar: holding",)
+            vel_i, rvel_i = int(round(vel)), int(round(rvel))
+            self.driver.drive(vel_i, rvel_i)
+            compute = self.clock() - t_sip
+            self._compute.append(compute)
+            late = compute > cfg.cycle_deadline_s
+            self.late += int(late)
+            self.cycles += 1
+            record = replace(record, compute_s=compute, late=late, notes=record.notes + notes)
+            self._emit("on_cycle", record)
+            self._emit("on_command", CommandSample(t=t, cycle=record.cycle, vel_mm_s=vel_i, rvel_deg_s=rvel_i))
+            if self.progress is not None:
+                self.progress(record, err)
+            if t >= next_health:
+                next_health = t + self.cfg.telemetry.health_period_s
+                self._emit("on_health", self._health(t, "connected", sip_times))
+        result.compute_us = [c * 1e6 for c in self._compute]
+        result.late_cycles = self.late
+        result.stale_cycles = stale
+        result.reconnects = reconnects
+        self._emit("on_disconnected", None)
+        return result
+
+    def _now(self, t_start: float, n_sips: int) -> float:
+        if self.time_source == "sip":
+            return n_sips * self.sip_cycle_s
+        return self.clock() - t_start

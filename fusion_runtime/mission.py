@@ -1,0 +1,170 @@
+"""One navigation mission end to end: connect, run the loop with its listeners (run folder,
+metrics, telemetry, recording), stop the robot, and gather the results."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from p2dx_bridge.driver import Driver, DriverSettings
+from p2dx_bridge.errors import ConnectError, TransportError
+
+from fusion_runtime.config import Config, config_to_dict
+from fusion_runtime.core import FusionCore
+from fusion_runtime.loop import ControlLoop, LoopListener, RunResult
+from fusion_runtime.records import CycleRecord
+from fusion_runtime.run_folder import MetricsListener, RunFolderWriter
+
+__all__ = ["MissionOptions", "MissionOutcome", "run_mission", "driver_settings"]
+
+
+@dataclass(slots=True)
+class MissionOptions:
+    """Where to connect, where to go and what to keep."""
+
+    port: str
+    goal_mm: tuple[float, float]
+    cfg: Config
+    out_dir: Path | None = None
+    record: Path | None = None
+    time_source: str = "wall"
+    origin: tuple[float, float, float] = (0.0, 0.0, 0.0)  # world pose of the odometry origin
+    run_info: dict[str, Any] = field(default_factory=dict)
+    progress: Callable[[CycleRecord, float], None] | None = None
+    extra_listeners: list[LoopListener] = field(default_factory=list)
+
+
+@dataclass(slots=True)
+class MissionOutcome:
+    """What the mission produced."""
+
+    result: RunResult
+    metrics: dict[str, Any]
+    telemetry_dropped: int = 0
+    rejected_inputs: int = 0
+
+
+def driver_settings(cfg: Config) -> DriverSettings:
+    """Driver behaviour from the `link` and `robot` sections."""
+    link = cfg.link
+    return DriverSettings(
+        baud=link.baud,
+        sync_timeout_s=link.sync_timeout_s,
+        sync_retries=link.sync_retries,
+        config_window_s=link.config_window_s,
+        sip_timeout_s=link.sip_timeout_s,
+        pulse_interval_s=link.pulse_interval_s,
+        enable_motors=link.enable_motors,
+        sonar=link.sonar,
+        subtype=cfg.robot.subtype,
+        params_overrides=dict(cfg.robot.params),
+    )
+
+
+def _telemetry(cfg: Config, metrics: MetricsListener, record: Path | None) -> tuple[Any, list[Any]]:
+    """(inputs-capable telemetry or None, listeners) as configured; zenoh imported only here."""
+    listeners: list[Any] = []
+    sinks: list[Any] = []
+    if record is not None:
+        from fusion_runtime.recorder import McapRecorder
+
+        sinks.append(McapRecorder(record))
+    if cfg.telemetry.enabled:
+        from fusion_runtime.telemetry import ZenohTelemetry
+        from fusion_runtime.zenoh_session import TelemetrySettings
+
+        t = cfg.telemetry
+        settings = TelemetrySettings(
+            robot=cfg.robot.name, mode=t.mode, listen=list(t.listen), connect=list(t.connect),
+            multicast_scouting=t.multicast_scouting, zenoh_config=t.zenoh_config,
+            accept_commands=t.accept_commands, queue_size=t.queue_size,
+            max_payload_bytes=t.max_payload_bytes, health_period_s=t.health_period_s,
+        )
+        tel = ZenohTelemetry(settings, lambda: config_to_dict(cfg), metrics.snapshot, sinks)
+        listeners.append(tel)
+        return tel, listeners
+    if sinks:
+        from fusion_runtime.telemetry import TelemetryFanout
+
+        fan = TelemetryFanout(cfg.robot.name, sinks, queue_size=cfg.telemetry.queue_size,
+                              health_period_s=cfg.telemetry.health_period_s)
+        listeners.append(fan)
+        return fan, listeners
+    return None, listeners
+
+
+def run_mission(opts: MissionOptions) -> MissionOutcome:
+    """Connect, navigate to the goal, always stop the robot; raises on connect failures."""
+    cfg = opts.cfg
+    driver = Driver(opts.port, driver_settings(cfg))
+    metrics = MetricsListener(cfg.metrics.smoothness_period_s)
+    writer: RunFolderWriter | None = None
+    tel: Any = None
+    try:
+        info = driver.connect()
+        poses = [(p.x_mm, p.y_mm, p.th_deg) for p in info.params.sonar_poses]
+        core = FusionCore(cfg, poses)
+        tel, tel_listeners = _telemetry(cfg, metrics, opts.record)
+        listeners: list[Any] = [metrics, *tel_listeners, *opts.extra_listeners]
+        if opts.out_dir is not None:
+            run_info = {"robot": {"name": info.name, "class": info.robot_class, "subclass": info.subclass},
+                        "sonar_poses": poses, "goal": list(opts.goal_mm), "config": config_to_dict(cfg),
+                        **opts.run_info}
+            writer = RunFolderWriter(opts.out_dir, run_info)
+            listeners.insert(0, writer)
+        sip_cycle = (info.config.sip_cycle / 1000.0) if info.config and info.config.sip_cycle else 0.1
+
+        def reconnect() -> bool:
+            return _reconnect(driver, cfg)
+
+        loop = ControlLoop(
+            driver, core, cfg, listeners, time_source=opts.time_source,
+            inputs=getattr(tel, "poll_inputs", None), sip_cycle_s=sip_cycle,
+            reconnect=reconnect, progress=opts.progress, origin=opts.origin,
+        )
+        if tel is not None:
+            loop.telemetry_dropped = lambda: int(getattr(tel, "dropped", 0))
+        result = loop.run(opts.goal_mm)
+    finally:
+        driver.close()
+        if tel is not None:
+            tel.close()
+        if writer is not None:
+            writer.close()
+    snap = metrics.snapshot()
+    snap["goal_reached"] = result.outcome == "goal"
+    snap["final_error_m"] = result.final_error_mm / 1000.0
+    snap["outcome"] = result.outcome
+    rejected = int(getattr(tel, "rejected_total", 0) or 0) if tel is not None else 0
+    return MissionOutcome(result, snap, int(getattr(tel, "dropped", 0) or 0), rejected)
+
+
+def _reconnect(driver: Driver, cfg: Config) -> bool:
+    """Re-open and re-handshake with bounded exponential backoff; True once connected."""
+    delay = cfg.loop.reconnect_backoff_min_s
+    deadline = time.monotonic() + max(10.0, cfg.link.sip_timeout_s * 20)
+    driver.close()
+    while time.monotonic() < deadline:
+        time.sleep(delay)
+        try:
+            driver.open()
+            driver.connect()
+            return True
+        except (ConnectError, TransportError):
+            driver.close()
+            delay = min(cfg.loop.reconnect_backoff_max_s, delay * 2)
+    return False
+
+
+def finite_or_none(v: float) -> float | None:
+    return v if math.isfinite(v) else None
+
+
+def merge(a: Mapping[str, Any], b: Mapping[str, Any]) -> dict[str, Any]:
+    out = dict(a)
+    out.update(b)
+    return out

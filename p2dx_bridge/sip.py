@@ -1,0 +1,248 @@
+"""The standard Server Information Packet (SIP, ids 0x32/0x33): dataclass, encoder, decoder
+(ARCOS.md 4.1). All fields are raw protocol units; conversions live in ``params``.
+"""
+
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+from enum import Enum
+
+from .errors import ProtocolError
+from .framing import Frame, encode_frame
+
+__all__ = [
+    "FLAG_MOTORS",
+    "FLAG_SONAR_MASK",
+    "SIP_MOVING",
+    "SIP_STOPPED",
+    "STALL_LEFT",
+    "STALL_RIGHT",
+    "Sip",
+    "SipTail",
+    "SonarReading",
+    "decode_sip",
+    "decode_sip_payload",
+    "encode_sip",
+]
+
+SIP_STOPPED = 0x32
+SIP_MOVING = 0x33
+SIP_TYPE_MIN = 0x30
+SIP_TYPE_MAX = 0x3F
+MAX_SONAR_READINGS = 127
+
+FLAG_MOTORS = 0x0001
+FLAG_SONAR_MASK = 0x001E
+FLAG_ESTOP = 0x0020
+STALL_LEFT = 0x0001
+STALL_RIGHT = 0x0100
+
+# XPOS YPOS THPOS LVEL RVEL BATTERY STALL CONTROL FLAGS COMPASS COUNT
+_FIXED = struct.Struct("<HHhhhBHhHBB")
+_READING = struct.Struct("<BH")
+# GRIP ANPORT ANALOG DIGIN DIGOUT
+_P2OS_TAIL = struct.Struct("<BBBBB")
+# ... BATTERYX10 CHARGESTATE ROTVEL FAULTFLAGS LATVEL TEMPERATURE SOC
+_ARCOS_TAIL = struct.Struct("<BBBBBHBhHhbb")
+_READINGS = tuple(struct.Struct("<" + "BH" * n) for n in range(MAX_SONAR_READINGS + 1))
+
+
+class SipTail(Enum):
+    """Which optional block closes the SIP."""
+
+    P2OS = "p2os"  # ends at DIGOUT
+    ARCOS = "arcos"  # through STATE OF CHARGE (AMRISim style, count 38 + 3N)
+
+
+@dataclass(frozen=True, slots=True)
+class SonarReading:
+    """One sonar echo: 0-based disc ``number`` and range in raw sonar units."""
+
+    number: int
+    raw_range: int
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.number <= 0xFF:
+            raise ProtocolError(f"sonar number {self.number} is not a byte")
+        if not 0 <= self.raw_range <= 0xFFFF:
+            raise ProtocolError(f"sonar range {self.raw_range} is not a uint16")
+
+
+_U8 = (0, 0xFF)
+_S8 = (-0x80, 0x7F)
+_U16 = (0, 0xFFFF)
+_S16 = (-0x8000, 0x7FFF)
+
+# field -> (lo, hi) allowed raw range; validation is driven by this table.
+_RANGES: tuple[tuple[str, tuple[int, int]], ...] = (
+    ("packet_type", (SIP_TYPE_MIN, SIP_TYPE_MAX)),
+    ("xpos", _U16),
+    ("ypos", _U16),
+    ("thpos", _S16),
+    ("lvel", _S16),
+    ("rvel", _S16),
+    ("battery", _U8),
+    ("stall", _U16),
+    ("control", _S16),
+    ("flags", _U16),
+    ("compass", _U8),
+    ("grip_state", _U8),
+    ("anport", _U8),
+    ("analog", _U8),
+    ("digin", _U8),
+    ("digout", _U8),
+    ("battery_x10", _U16),
+    ("charge_state", _U8),
+    ("rotvel", _S16),
+    ("fault_flags", _U16),
+    ("latvel", _S16),
+    ("temperature", _S8),
+    ("soc", _S8),
+)
+# ARCOS-only fields and the value they must keep in a P2OS-tailed SIP.
+_ARCOS_DEFAULTS: tuple[tuple[str, int], ...] = (
+    ("battery_x10", 0),
+    ("charge_state", 0),
+    ("rotvel", 0),
+    ("fault_flags", 0),
+    ("latvel", 0),
+    ("temperature", -127),
+    ("soc", 0),
+)
+
+
+@dataclass(frozen=True, slots=True)
+class Sip:
+    """A SIP in raw units: positions in DistConv units (xpos/ypos as sent, 0..65535),
+    thpos in 2*pi/4096 rad, wheel speeds in VelConv units, battery in 0.1 V, rotvel in
+    0.1 deg/s, temperature in deg C. Validated on construction (ProtocolError).
+    """
+
+    packet_type: int
+    xpos: int
+    ypos: int
+    thpos: int
+    lvel: int
+    rvel: int
+    battery: int
+    stall: int
+    control: int
+    flags: int
+    compass: int
+    sonar: tuple[SonarReading, ...]
+    grip_state: int
+    anport: int
+    analog: int
+    digin: int
+    digout: int
+    tail: SipTail = SipTail.ARCOS
+    battery_x10: int = 0
+    charge_state: int = 0
+    rotvel: int = 0
+    fault_flags: int = 0
+    latvel: int = 0
+    temperature: int = -127
+    soc: int = 0
+
+    def __post_init__(self) -> None:
+        for name, (lo, hi) in _RANGES:
+            value = getattr(self, name)
+            if not lo <= value <= hi:
+                raise ProtocolError(f"SIP field {name} = {value} is outside {lo}..{hi}")
+        if len(self.sonar) > MAX_SONAR_READINGS:
+            raise ProtocolError(
+                f"SIP carries {len(self.sonar)} sonar readings, more than {MAX_SONAR_READINGS}"
+            )
+        if self.tail is SipTail.P2OS:
+            for name, default in _ARCOS_DEFAULTS:
+                if getattr(self, name) != default:
+                    raise ProtocolError(
+                        f"SIP field {name} = {getattr(self, name)} cannot be sent with a P2OS"
+                        f" tail (must stay {default})"
+                    )
+
+    @property
+    def motors_enabled(self) -> bool:
+        """FLAGS bit 0."""
+        return bool(self.flags & FLAG_MOTORS)
+
+    @property
+    def sonar_enabled(self) -> bool:
+        """Any of FLAGS bits 1-4 (sonar arrays)."""
+        return bool(self.flags & FLAG_SONAR_MASK)
+
+
+def _sip_payload(sip: Sip) -> bytes:
+    parts = [
+        _FIXED.pack(
+            sip.xpos, sip.ypos, sip.thpos, sip.lvel, sip.rvel, sip.battery, sip.stall,
+            sip.control, sip.flags, sip.compass, len(sip.sonar),
+        )
+    ]
+    parts.extend(_READING.pack(r.number, r.raw_range) for r in sip.sonar)
+    if sip.tail is SipTail.ARCOS:
+        parts.append(
+            _ARCOS_TAIL.pack(
+                sip.grip_state, sip.anport, sip.analog, sip.digin, sip.digout,
+                sip.battery_x10, sip.charge_state, sip.rotvel, sip.fault_flags, sip.latvel,
+                sip.temperature, sip.soc,
+            )
+        )
+    else:
+        parts.append(
+            _P2OS_TAIL.pack(sip.grip_state, sip.anport, sip.analog, sip.digin, sip.digout)
+        )
+    return b"".join(parts)
+
+
+def encode_sip(sip: Sip) -> bytes:
+    """Whole wire frame of ``sip`` (raises ProtocolError if it exceeds 200 bytes of count)."""
+    return encode_frame(sip.packet_type, _sip_payload(sip))
+
+
+def decode_sip_payload(packet_type: int, payload: bytes) -> Sip:
+    """Parse a SIP body (the bytes after the id).
+
+    Tail detection: >= 16 bytes after the sonar list -> ARCOS tail (extra bytes such as
+    uC TIME / FLAGS3 are ignored); >= 5 -> P2OS tail; fewer -> ProtocolError. Also raises
+    ProtocolError for a type outside 0x30..0x3F, a truncated fixed part or sonar list, or a
+    sonar count above 127.
+    """
+    if not SIP_TYPE_MIN <= packet_type <= SIP_TYPE_MAX:
+        raise ProtocolError(f"packet type 0x{packet_type:02X} is not a SIP (0x30..0x3F)")
+    size = len(payload)
+    if size < _FIXED.size:
+        raise ProtocolError(f"SIP fixed part truncated: {size} of {_FIXED.size} bytes")
+    (xpos, ypos, thpos, lvel, rvel, battery, stall, control, flags, compass,
+     count) = _FIXED.unpack_from(payload)
+    if count > MAX_SONAR_READINGS:
+        raise ProtocolError(f"SIP sonar count {count} exceeds {MAX_SONAR_READINGS}")
+    at = _FIXED.size + 3 * count
+    if size < at:
+        raise ProtocolError(
+            f"SIP sonar list truncated: {count} readings need {at} bytes, have {size}"
+        )
+    flat = _READINGS[count].unpack_from(payload, _FIXED.size)
+    sonar = tuple(SonarReading(flat[i], flat[i + 1]) for i in range(0, 2 * count, 2))
+    rest = size - at
+    if rest >= _ARCOS_TAIL.size:
+        (grip, anport, analog, digin, digout, bx10, charge, rotvel, fault, latvel, temp,
+         soc) = _ARCOS_TAIL.unpack_from(payload, at)
+        return Sip(
+            packet_type, xpos, ypos, thpos, lvel, rvel, battery, stall, control, flags,
+            compass, sonar, grip, anport, analog, digin, digout, SipTail.ARCOS, bx10, charge,
+            rotvel, fault, latvel, temp, soc,
+        )
+    if rest >= _P2OS_TAIL.size:
+        grip, anport, analog, digin, digout = _P2OS_TAIL.unpack_from(payload, at)
+        return Sip(
+            packet_type, xpos, ypos, thpos, lvel, rvel, battery, stall, control, flags,
+            compass, sonar, grip, anport, analog, digin, digout, SipTail.P2OS,
+        )
+    raise ProtocolError(f"SIP tail truncated: {rest} bytes after the sonar list, need 5 or 16")
+
+
+def decode_sip(frame: Frame) -> Sip:
+    """Parse a SIP frame; see ``decode_sip_payload`` for the rules and ProtocolError cases."""
+    return decode_sip_payload(frame.packet_id, frame.payload)

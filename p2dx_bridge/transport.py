@@ -1,0 +1,138 @@
+"""Byte links to a robot: serial ports, ptys, ``socket://`` and ``spy://`` URLs via pyserial.
+
+Transports only move bytes; framing lives in :mod:`p2dx_bridge.framing`.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import socket
+from dataclasses import dataclass
+
+import serial
+
+from p2dx_bridge.errors import TransportError
+
+__all__ = ["Link", "open_link", "LINK_BAUDS"]
+
+LINK_BAUDS = (9600, 19200, 38400, 57600, 115200)
+
+
+@dataclass(frozen=True, slots=True)
+class _Described:
+    url: str
+    kind: str  # "serial" | "socket" | "spy" | "other"
+
+
+def _describe(url: str) -> _Described:
+    if url.startswith("socket://"):
+        return _Described(url, "socket")
+    if url.startswith("spy://"):
+        return _Described(url, "spy")
+    if "://" in url:
+        return _Described(url, "other")
+    return _Described(url, "serial")
+
+
+class Link:
+    """A raw 8N1 byte link opened from one string (device path or pyserial URL).
+
+    ``read(timeout_s)`` returns whatever arrived (possibly ``b""``); ``write`` sends all bytes.
+    Errors from the OS are wrapped as :class:`TransportError` naming the link.
+    """
+
+    def __init__(self, url: str, baud: int = 9600) -> None:
+        self.url = url
+        self.kind = _describe(url).kind
+        self.baud = baud
+        try:
+            self._port = serial.serial_for_url(
+                url,
+                baudrate=baud,
+                bytesize=serial.EIGHTBITS,
+                parity=serial.PARITY_NONE,
+                stopbits=serial.STOPBITS_ONE,
+                xonxoff=False,
+                rtscts=False,
+                dsrdtr=False,
+                timeout=0.05,
+                write_timeout=2.0,
+                exclusive=True if self.kind == "serial" else None,
+            )
+        except (serial.SerialException, OSError, ValueError) as exc:
+            raise TransportError(_open_message(url, exc)) from exc
+
+    @property
+    def is_serial(self) -> bool:
+        """True for real serial devices and ptys (where baud switching means something)."""
+        return self.kind == "serial"
+
+    def read(self, timeout_s: float = 0.05) -> bytes:
+        """Return the bytes available within ``timeout_s`` seconds (``b""`` if none)."""
+        try:
+            self._port.timeout = timeout_s
+            first = self._port.read(1)
+            if not first:
+                return b""
+            waiting = self._port.in_waiting
+            return first + (self._port.read(waiting) if waiting else b"")
+        except (serial.SerialException, OSError, TypeError, AttributeError) as exc:
+            # pyserial raises TypeError/AttributeError from a socket closed under it.
+            raise TransportError(f"{self.url}: read failed: {exc}") from exc
+
+    def write(self, data: bytes) -> None:
+        """Write all of ``data``; a closed or broken link raises :class:`TransportError`."""
+        try:
+            self._port.write(data)
+        except (serial.SerialException, OSError, TypeError, AttributeError) as exc:
+            raise TransportError(f"{self.url}: write failed: {exc}") from exc
+
+    def set_baud(self, baud: int) -> None:
+        """Change the local baud rate (serial links only)."""
+        if baud not in LINK_BAUDS:
+            raise TransportError(f"{self.url}: unsupported baud {baud}")
+        if self.is_serial:
+            self._port.baudrate = baud
+        self.baud = baud
+
+    def flush_input(self) -> None:
+        """Discard bytes already received and not yet read."""
+        try:
+            self._port.reset_input_buffer()
+        except (serial.SerialException, OSError, AttributeError):
+            pass
+
+    def close(self) -> None:
+        """Close the link; never raises."""
+        try:
+            self._port.close()
+        except (serial.SerialException, OSError, AttributeError):
+            pass
+
+    def __enter__(self) -> Link:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _open_message(url: str, exc: BaseException) -> str:
+    """One clear line for a port that cannot be opened."""
+    code = getattr(exc, "errno", None)
+    text = str(exc)
+    if code == errno.ENOENT or "No such file" in text or "could not open port" in text and not os.path.exists(url):
+        if _describe(url).kind == "serial":
+            return f"{url}: no such serial port"
+    if code == errno.EACCES or "Permission denied" in text:
+        return f"{url}: permission denied (is your user in the dialout group?)"
+    if code == errno.EBUSY or "busy" in text.lower() or "exclusively lock" in text:
+        return f"{url}: port busy (another program has it open)"
+    if isinstance(exc, (ConnectionRefusedError, socket.timeout)) or "refused" in text.lower():
+        return f"{url}: connection refused (is the simulator listening?)"
+    return f"{url}: cannot open: {text}"
+
+
+def open_link(url: str, baud: int = 9600) -> Link:
+    """Open ``url`` (``/dev/ttyUSB0``, a pty path, ``socket://127.0.0.1:8101``, ``spy://...``)."""
+    return Link(url, baud)

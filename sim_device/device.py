@@ -1,0 +1,451 @@
+"""The ARCOS server state machine of an emulated Pioneer (ARCOS.md §2.2, §9).
+
+Theory of operation: the device is sans-I/O. ``receive(data)`` feeds client bytes through the
+shared :class:`~p2dx_bridge.framing.FrameDecoder`; each valid frame is dispatched through one
+table keyed by (state, packet id) during the handshake, and by command number once open. Replies
+(sync echoes, SYNC2 strings, CONFIG) are queued; ``sip(now)`` builds the server information
+packet of the current cycle. The front end (:mod:`sim_device.serve`) owns the clock and the link.
+
+States: WAIT --SYNC0--> GOT0 --SYNC1--> GOT1 --SYNC2--> READY --OPEN--> OPEN --CLOSE--> WAIT.
+Any sync number out of sequence returns to WAIT (GOT0 if it was a SYNC0), as ARCOS does.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from p2dx_bridge.commands import ClientCommand, Command, MalformedCommand, decode_command, split_two_bytes, signed_byte
+from p2dx_bridge.config_packet import ConfigPacket, encode_config
+from p2dx_bridge.framing import Frame, FrameDecoder, encode_frame
+from p2dx_bridge.params import RobotParams
+from p2dx_bridge.sip import FLAG_MOTORS, SIP_MOVING, SIP_STOPPED, Sip, SipTail, SonarReading, encode_sip
+from p2dx_bridge.sync import Sync2Reply
+
+from sim_device.robot import DiffDriveRobot
+from sim_device.sonar import SonarArray
+
+__all__ = ["DeviceState", "DeviceSettings", "ArcosDevice", "RESET_NOTICE"]
+
+RESET_NOTICE = encode_frame(0xFF)
+_SONAR_ARRAY_FLAGS = 0x0006  # two arrays on a DX: FLAGS bits 1 and 2
+_MAX_SONAR_PER_SIP = 32
+
+
+class DeviceState(enum.Enum):
+    """Where the server is in its connection lifecycle."""
+
+    WAIT = "wait"
+    GOT0 = "got-sync0"
+    GOT1 = "got-sync1"
+    READY = "connected"  # SYNC2 answered, waiting for OPEN
+    OPEN = "open"
+
+
+@dataclass(frozen=True, slots=True)
+class DeviceSettings:
+    """What the emulated controller reports about itself (CONFIG, SYNC2)."""
+
+    name: str = "p2dx-sim"
+    robot_class: str = "Pioneer"
+    subclass: str = "p2dx"
+    serial_number: str = "SIM"
+    sip_cycle_ms: int = 100
+    watchdog_ms: int = 2000
+    battery_dv: int = 130  # 0.1 V units
+    firmware: str = "p2dx-fusion"
+    tail: SipTail = SipTail.ARCOS
+
+
+@dataclass(slots=True)
+class DeviceCounters:
+    """Everything the device noticed about its input, for tests and fault reports."""
+
+    commands: int = 0
+    malformed: int = 0
+    ignored: int = 0
+    sips: int = 0
+    watchdog_trips: int = 0
+    sessions: int = 0
+    by_command: dict[int, int] = field(default_factory=dict)
+
+
+_Handler = Callable[["ArcosDevice", ClientCommand], None]
+
+
+class ArcosDevice:
+    """One emulated P2DX controller: handshake, command dispatch, watchdog, SIP building."""
+
+    def __init__(
+        self,
+        params: RobotParams,
+        robot: DiffDriveRobot,
+        sonar: SonarArray,
+        settings: DeviceSettings | None = None,
+    ) -> None:
+        self.params = params
+        self.robot = robot
+        self.sonar = sonar
+        self.settings = settings or DeviceSettings()
+        self.decoder = FrameDecoder()
+        self.state = DeviceState.WAIT
+        self.counters = DeviceCounters()
+        self._out = bytearray()
+        self._last_packet_t = 0.0
+        self._watchdog_tripped = False
+        # Last motion setpoints, re-applied when the watchdog revives (ARCOS.md §2.5).
+        self._last_translation: ClientCommand | None = None
+        self._last_rotation: ClientCommand | None = None
+        self._digout = 0xFF
+        self.cycle_commands: list[int] = []  # command numbers seen since the last SIP
+
+    # ------------------------------------------------------------------ input
+    def receive(self, data: bytes, now: float) -> None:
+        """Feed raw client bytes received at time ``now`` (s, device clock)."""
+        for event in self.decoder.feed(data):
+            if isinstance(event, Frame):
+                self._on_frame(event, now)
+
+    def take_output(self) -> bytes:
+        """Bytes queued for the client (sync replies, CONFIG) since the last call."""
+        out = bytes(self._out)
+        self._out.clear()
+        return out
+
+    @property
+    def is_open(self) -> bool:
+        return self.state is DeviceState.OPEN
+
+    def _on_frame(self, frame: Frame, now: float) -> None:
+        self._last_packet_t = now
+        if self.state is not DeviceState.OPEN:
+            self._handshake(frame.packet_id)
+            if self.state is not DeviceState.READY or frame.packet_id != Command.OPEN:
+                return
+        cmd = decode_command(frame)
+        if isinstance(cmd, MalformedCommand):
+            self.counters.malformed += 1
+            return
+        if self.state is DeviceState.READY:
+            if cmd.command == Command.OPEN:
+                self._open()
+            return
+        self.counters.commands += 1
+        self.counters.by_command[cmd.command] = self.counters.by_command.get(cmd.command, 0) + 1
+        self.cycle_commands.append(cmd.command)
+        if self._watchdog_tripped:
+            self._revive()
+        handler = _COMMANDS.get(cmd.command)
+        if handler is None:
+            self.counters.ignored += 1
+            return
+        handler(self, cmd)
+
+    # -------------------------------------------------------------- handshake
+    def _handshake(self, packet_id: int) -> None:
+        nxt = _HANDSHAKE.get((self.state, packet_id))
+        if nxt is None:
+            # Out-of-sequence sync restarts at SYNC0; non-sync packets are ignored.
+            if packet_id in (0, 1, 2) and self.state is not DeviceState.READY:
+                self.state = DeviceState.WAIT
+            return
+        if nxt is DeviceState.GOT0 or nxt is DeviceState.GOT1:
+            self._out += encode_frame(packet_id)
+        elif nxt is DeviceState.READY and packet_id == 2:
+            s = self.settings
+            self._out += Sync2Reply(s.name, s.robot_class, s.subclass).encode()
+        self.state = nxt
+
+    def _open(self) -> None:
+        self.state = DeviceState.OPEN
+        self.counters.sessions += 1
+        self.robot.reset_odometry()
+        self.robot.motors_enabled = False
+        self.robot.stop()
+        self.sonar.enabled = True
+        self.sonar.take_new()
+        self._watchdog_tripped = False
+        self._last_translation = None
+        self._last_rotation = None
+
+    def close(self) -> None:
+        """CLOSE: stop motion and sonar, back to the wait state (ARCOS.md §2.2 step 5)."""
+        self.robot.motors_enabled = False
+        self.robot.stop()
+        self.sonar.enabled = False
+        self.robot.restore_default_limits()
+        self.state = DeviceState.WAIT
+
+    def reset(self) -> bytes:
+        """Emulate a controller reset: the 0xFF notice, then the wait state."""
+        self.close()
+        self.decoder = FrameDecoder()
+        return RESET_NOTICE
+
+    # --------------------------------------------------------------- watchdog
+    def check_watchdog(self, now: float) -> None:
+        """Stop the wheels (keeping session and setpoints) after WATCHDOG ms of silence."""
+        if self.state is not DeviceState.OPEN or self._watchdog_tripped:
+            return
+        if self.settings.watchdog_ms > 0 and now - self._last_packet_t > self.settings.watchdog_ms / 1000:
+            self._watchdog_tripped = True
+            self.counters.watchdog_trips += 1
+            self.robot.stop()
+
+    @property
+    def watchdog_tripped(self) -> bool:
+        return self._watchdog_tripped
+
+    def _revive(self) -> None:
+        self._watchdog_tripped = False
+        for cmd in (self._last_translation, self._last_rotation):
+            if cmd is not None:
+                handler = _COMMANDS[cmd.command]
+                handler(self, cmd)
+
+    # -------------------------------------------------------------- SIP output
+    def sip(self) -> bytes:
+        """The SIP of this cycle, with the sonar readings taken since the previous one."""
+        p = self.params
+        x, y, th = self.robot.odometry_pose
+        left, right = self.robot.wheel_speeds
+        readings = self.sonar.take_new()[:_MAX_SONAR_PER_SIP] if self.sonar.enabled else []
+        max_raw = min(0xFFFF, int(round(p.sonar_max_range_mm / p.range_conv)))
+        sonar = tuple(
+            SonarReading(disc, min(max_raw, int(round(rng / p.range_conv)))) for disc, rng in readings
+        )
+        flags = (FLAG_MOTORS if self.robot.motors_enabled else 0) | (
+            _SONAR_ARRAY_FLAGS if self.sonar.enabled else 0
+        )
+        stall = (0x0001 if self.robot.stall_left else 0) | (0x0100 if self.robot.stall_right else 0)
+        moving = abs(left) > 0.5 or abs(right) > 0.5
+        thpos = int(round(th / (2 * math.pi / 4096))) % 4096
+        arcos = self.settings.tail is SipTail.ARCOS
+        w_deg = math.degrees((right - left) / 2 * p.diff_conv)
+        sip = Sip(
+            packet_type=SIP_MOVING if moving else SIP_STOPPED,
+            xpos=int(round(x / p.dist_conv)) & 0xFFFF,
+            ypos=int(round(y / p.dist_conv)) & 0xFFFF,
+            thpos=thpos if thpos < 2048 else thpos - 4096,
+            lvel=_clamp16(round(left / p.vel_conv)),
+            rvel=_clamp16(round(right / p.vel_conv)),
+            battery=self.settings.battery_dv,
+            stall=stall,
+            control=0,
+            flags=flags,
+            compass=0,
+            sonar=sonar,
+            grip_state=0,
+            anport=0,
+            analog=0,
+            digin=0xFF,
+            digout=self._digout,
+            tail=self.settings.tail,
+            battery_x10=self.settings.battery_dv if arcos else 0,
+            rotvel=_clamp16(round(w_deg * 10)) if arcos else 0,
+            temperature=-127 if arcos else -127,
+        )
+        self.counters.sips += 1
+        self.cycle_commands.clear()
+        return encode_sip(sip)
+
+    def config_packet(self) -> bytes:
+        """The CONFIG (0x20) reply describing this controller."""
+        s, r = self.settings, self.robot
+        cfg = ConfigPacket(
+            robot_type=s.robot_class,
+            subtype=s.subclass,
+            serial_number=s.serial_number,
+            name=s.name,
+            sip_cycle=s.sip_cycle_ms,
+            watchdog=s.watchdog_ms,
+            rot_vel_top=int(self.params.max_rvel_deg_s),
+            trans_vel_top=int(self.params.max_vel_mm_s),
+            rot_acc_top=int(self.params.rot_accel_deg_s2) * 3,
+            trans_acc_top=int(self.params.trans_accel_mm_s2) * 2,
+            pwm_max=400,
+            front_sonar=1,
+            rear_sonar=1,
+            rot_vel_max=int(r.max_rvel_deg_s),
+            trans_vel_max=int(r.max_vel_mm_s),
+            rot_accel=int(r.rot_accel_deg_s2),
+            rot_decel=int(r.rot_decel_deg_s2),
+            trans_accel=int(r.trans_accel_mm_s2),
+            trans_decel=int(r.trans_decel_mm_s2),
+            sonar_cycle=int(round(self.sonar.firing_period_s * 1000)),
+            autobaud=0,  # a pty cannot really switch baud: keep ARIA from sending HOSTBAUD
+            firmware_version=s.firmware,
+        )
+        return encode_config(cfg)
+
+    # ----------------------------------------------------------- command table
+    def _translation(self, cmd: ClientCommand) -> None:
+        self._last_translation = cmd
+
+    def _rotation(self, cmd: ClientCommand) -> None:
+        self._last_rotation = cmd
+
+
+def _clamp16(v: float) -> int:
+    return max(-32768, min(32767, int(v)))
+
+
+def _value(cmd: ClientCommand, default: int = 0) -> int:
+    return default if cmd.value is None else cmd.value
+
+
+def _motion_allowed(dev: ArcosDevice) -> bool:
+    return dev.robot.motors_enabled and not dev._watchdog_tripped
+
+
+def _vel(dev: ArcosDevice, cmd: ClientCommand) -> None:
+    dev._translation(cmd)
+    if _motion_allowed(dev):
+        dev.robot.set_velocity(float(_value(cmd)))
+
+
+def _move(dev: ArcosDevice, cmd: ClientCommand) -> None:
+    dev._translation(cmd)
+    if _motion_allowed(dev):
+        dev.robot.move(float(_value(cmd)))
+
+
+def _rvel(dev: ArcosDevice, cmd: ClientCommand) -> None:
+    dev._rotation(cmd)
+    if _motion_allowed(dev):
+        dev.robot.set_rot_velocity(float(_value(cmd)))
+
+
+def _head(dev: ArcosDevice, cmd: ClientCommand) -> None:
+    dev._rotation(cmd)
+    if _motion_allowed(dev):
+        dev.robot.set_heading(float(_value(cmd) % 360))
+
+
+def _dhead(dev: ArcosDevice, cmd: ClientCommand) -> None:
+    dev._rotation(cmd)
+    if _motion_allowed(dev):
+        dev.robot.set_delta_heading(float(_value(cmd)))
+
+
+def _vel2(dev: ArcosDevice, cmd: ClientCommand) -> None:
+    dev._translation(cmd)
+    dev._last_rotation = None
+    if _motion_allowed(dev):
+        high, low = split_two_bytes(_value(cmd))
+        div = dev.params.vel2_divisor
+        dev.robot.set_wheels(float(signed_byte(high) * div), float(signed_byte(low) * div))
+
+
+def _stop(dev: ArcosDevice, cmd: ClientCommand) -> None:
+    dev._last_translation = ClientCommand(Command.VEL, 0)
+    dev._last_rotation = ClientCommand(Command.RVEL, 0)
+    dev.robot.stop()
+
+
+def _e_stop(dev: ArcosDevice, cmd: ClientCommand) -> None:
+    dev._last_translation = ClientCommand(Command.VEL, 0)
+    dev._last_rotation = ClientCommand(Command.RVEL, 0)
+    dev.robot.e_stop()
+
+
+def _enable(dev: ArcosDevice, cmd: ClientCommand) -> None:
+    on = _value(cmd) != 0
+    dev.robot.motors_enabled = on
+    if not on:
+        dev.robot.stop()
+
+
+def _seta(dev: ArcosDevice, cmd: ClientCommand) -> None:
+    v = _value(cmd)
+    if v > 0:
+        dev.robot.trans_accel_mm_s2 = float(v)
+    elif v < 0:
+        dev.robot.trans_decel_mm_s2 = float(-v)
+
+
+def _setra(dev: ArcosDevice, cmd: ClientCommand) -> None:
+    v = _value(cmd)
+    if v > 0:
+        dev.robot.rot_accel_deg_s2 = float(v)
+    elif v < 0:
+        dev.robot.rot_decel_deg_s2 = float(-v)
+
+
+def _setv(dev: ArcosDevice, cmd: ClientCommand) -> None:
+    if _value(cmd) > 0:
+        dev.robot.max_vel_mm_s = float(min(_value(cmd), dev.params.max_vel_mm_s))
+
+
+def _setrv(dev: ArcosDevice, cmd: ClientCommand) -> None:
+    if _value(cmd) > 0:
+        dev.robot.max_rvel_deg_s = float(min(_value(cmd), dev.params.max_rvel_deg_s))
+
+
+def _seto(dev: ArcosDevice, cmd: ClientCommand) -> None:
+    dev.robot.reset_odometry()
+
+
+def _close(dev: ArcosDevice, cmd: ClientCommand) -> None:
+    dev.close()
+
+
+def _config(dev: ArcosDevice, cmd: ClientCommand) -> None:
+    dev._out += dev.config_packet()
+
+
+def _sonar(dev: ArcosDevice, cmd: ClientCommand) -> None:
+    dev.sonar.enabled = _value(cmd, 1) != 0
+
+
+def _polling(dev: ArcosDevice, cmd: ClientCommand) -> None:
+    dev.sonar.set_sequence(cmd.text or b"")
+
+
+def _digout(dev: ArcosDevice, cmd: ClientCommand) -> None:
+    mask, bits = split_two_bytes(_value(cmd))
+    dev._digout = (dev._digout & ~mask & 0xFF) | (bits & mask)
+
+
+def _pulse(dev: ArcosDevice, cmd: ClientCommand) -> None:
+    """PULSE only feeds the watchdog, which every valid packet already did."""
+
+
+_COMMANDS: dict[int, _Handler] = {
+    Command.PULSE: _pulse,
+    Command.OPEN: _pulse,  # already open: nothing to start
+    Command.CLOSE: _close,
+    Command.POLLING: _polling,
+    Command.ENABLE: _enable,
+    Command.SETA: _seta,
+    Command.SETV: _setv,
+    Command.SETO: _seto,
+    Command.MOVE: _move,
+    Command.ROTATE: _rvel,
+    Command.SETRV: _setrv,
+    Command.VEL: _vel,
+    Command.HEAD: _head,
+    Command.DHEAD: _dhead,
+    Command.CONFIG: _config,
+    Command.RVEL: _rvel,
+    Command.SETRA: _setra,
+    Command.SONAR: _sonar,
+    Command.STOP: _stop,
+    Command.DIGOUT: _digout,
+    Command.VEL2: _vel2,
+    Command.E_STOP: _e_stop,
+    Command.QSTOP: _e_stop,
+}
+
+_HANDSHAKE: dict[tuple[DeviceState, int], DeviceState] = {
+    (DeviceState.WAIT, 0): DeviceState.GOT0,
+    (DeviceState.GOT0, 0): DeviceState.GOT0,
+    (DeviceState.GOT0, 1): DeviceState.GOT1,
+    (DeviceState.GOT1, 0): DeviceState.GOT0,
+    (DeviceState.GOT1, 2): DeviceState.READY,
+    (DeviceState.READY, 0): DeviceState.GOT0,
+    (DeviceState.READY, 1): DeviceState.READY,  # OPEN, handled after the table
+    (DeviceState.READY, 2): DeviceState.WAIT,  # CLOSE before OPEN
+}

@@ -1,0 +1,150 @@
+"""One emulated robot in simulated time: world, body, sonar and the ARCOS device together.
+
+Nothing here touches a file descriptor; :mod:`sim_device.serve` moves the bytes and owns the
+wall clock. Times are simulated seconds.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO
+
+import numpy as np
+
+from p2dx_bridge.params import RobotParams, params_for
+from sim_device.device import ArcosDevice, DeviceSettings
+from sim_device.faults import FaultInjector, FaultSettings
+from sim_device.robot import DiffDriveRobot
+from sim_device.sonar import SonarArray
+from sim_device.world import World
+from sim_device.worlds import load_world
+
+__all__ = ["EmulatorSettings", "Emulator"]
+
+# Commands that end a client's cycle: in lockstep the emulator advances once one has arrived.
+LOCKSTEP_TERMINATORS = frozenset({21, 32, 9, 12, 13, 0})  # RVEL VEL2 ROTATE HEAD DHEAD PULSE
+
+
+@dataclass(frozen=True, slots=True)
+class EmulatorSettings:
+    """Everything that defines a reproducible emulated run."""
+
+    world: str = "office"
+    pose: tuple[float, float, float] | None = None  # mm, mm, deg; None = the world's start
+    model: str = "p2dx"
+    seed: int = 0
+    physics_dt_s: float = 0.01
+    sip_period_s: float = 0.1
+    sonar_noise_mm: float = 0.0
+    sonar_specular_prob: float = 0.0
+    odometry_error: float = 0.0  # relative random wheel error (std), 0 = exact odometry
+    angular_dynamics: bool = True
+    faults: FaultSettings = field(default_factory=FaultSettings)
+    name: str = "p2dx-sim"
+
+
+class Emulator:
+    """World + robot + sonar + ARCOS device, advanced in fixed physics steps."""
+
+    def __init__(self, settings: EmulatorSettings, truth: IO[str] | None = None) -> None:
+        self.settings = settings
+        self.params: RobotParams = params_for(settings.model)
+        self.world: World = load_world(settings.world)
+        rng = np.random.default_rng(settings.seed)
+        if settings.pose is not None:
+            x, y, th_deg = settings.pose
+            start = (x, y, math.radians(th_deg))
+        else:
+            start = self.world.start
+        self.robot = DiffDriveRobot(
+            pose=start,
+            radius_mm=self.params.radius_mm,
+            max_vel_mm_s=self.params.max_vel_mm_s,
+            max_rvel_deg_s=self.params.max_rvel_deg_s,
+            angular_dynamics=settings.angular_dynamics,
+            odometry_noise=settings.odometry_error,
+            rng=np.random.default_rng(settings.seed + 1),
+        )
+        poses = [(p.x_mm, p.y_mm, p.th_deg) for p in self.params.sonar_poses]
+        self.sonar = SonarArray(
+            poses,
+            min_range_mm=self.params.sonar_min_range_mm,
+            max_range_mm=self.params.sonar_max_range_mm,
+            noise_std_mm=settings.sonar_noise_mm,
+            specular_miss_prob=settings.sonar_specular_prob,
+            rng=rng,
+        )
+        self.device = ArcosDevice(
+            self.params,
+            self.robot,
+            self.sonar,
+            DeviceSettings(name=settings.name, subclass=self.params.subtype),
+        )
+        self.faults = FaultInjector(settings.faults, settings.seed)
+        self.t = 0.0
+        self.session_t = 0.0
+        self._next_sip = 0.0
+        self._truth = truth
+        self._collisions_seen = 0
+
+    def step(self) -> None:
+        """Advance physics and sonar by one physics step."""
+        dt = self.settings.physics_dt_s
+        self.robot.advance(dt, self.world)
+        self.t += dt
+        if self.device.is_open:
+            self.session_t += dt
+            self.sonar.advance(self.t, self.robot.true_pose, self.world)
+        self.device.check_watchdog(self.t)
+
+    def sip_due(self) -> bool:
+        """True when the SIP cycle elapsed (call after :meth:`step`)."""
+        if self.t + 1e-9 < self._next_sip:
+            return False
+        self._next_sip += self.settings.sip_period_s
+        return True
+
+    def sip_bytes(self) -> bytes | None:
+        """The SIP to send now (possibly faulted), or None while closed/dropped/stalled."""
+        if not self.device.is_open:
+            return None
+        sip = self.device.sip()
+        self.write_truth()
+        if self.faults.stalled(self.session_t) or self.faults.drop_sip():
+            return None
+        return sip
+
+    def on_open(self) -> None:
+        """Called when a session opens: session clock restarts, SIPs phase from now."""
+        self.session_t = 0.0
+        self._next_sip = self.t + self.settings.sip_period_s
+
+    def write_truth(self) -> None:
+        """One JSON line of ground truth per SIP cycle, if a truth file was given."""
+        if self._truth is None:
+            return
+        x, y, th = self.robot.true_pose
+        rec = {
+            "t": round(self.t, 6),
+            "x_mm": x,
+            "y_mm": y,
+            "th_rad": th,
+            "collisions": self.robot.collisions,
+            "in_contact": self.robot.in_contact,
+            "stall": bool(self.robot.stall_left or self.robot.stall_right),
+        }
+        self._truth.write(json.dumps(rec) + "\n")
+
+    def close_truth(self) -> None:
+        if self._truth is not None:
+            self._truth.flush()
+
+
+def open_truth(path: str | None) -> IO[str] | None:
+    """Open the ground-truth JSON-lines file, or None."""
+    if not path:
+        return None
+    return Path(path).open("w", encoding="utf-8")

@@ -1,0 +1,97 @@
+"""Seeded fault injection for the emulator's link: corrupted bytes, dropped SIPs, stalls,
+link closes and controller resets (all times in simulated seconds)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["FaultSettings", "FaultInjector", "FaultCounters"]
+
+
+@dataclass(frozen=True, slots=True)
+class FaultSettings:
+    """What to break and when; everything off by default."""
+
+    corrupt_rate: float = 0.0  # fraction of bytes flipped, both directions
+    drop_rate: float = 0.0  # fraction of SIPs not sent
+    stall_ms: float = 0.0  # SIP stream pause length
+    stall_every_s: float = 0.0  # period of SIP stream pauses (0 = once at stall_every... off)
+    close_after_s: float = 0.0  # close the link this long after a session opened (0 = never)
+    reopen_after_s: float = 0.0  # accept again this long after closing (0 = immediately)
+    reset_after_s: float = 0.0  # send the 0xFF reset notice this long after OPEN (0 = never)
+
+    def __post_init__(self) -> None:
+        for name in ("corrupt_rate", "drop_rate"):
+            value = getattr(self, name)
+            if not 0.0 <= value <= 1.0:
+                raise ValueError(f"{name} must be within 0..1, got {value}")
+        for name in ("stall_ms", "stall_every_s", "close_after_s", "reopen_after_s", "reset_after_s"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must not be negative")
+
+
+@dataclass(slots=True)
+class FaultCounters:
+    """What was actually injected, for comparison with what the client counted."""
+
+    corrupted_bytes_out: int = 0
+    corrupted_bytes_in: int = 0
+    corrupted_sips: int = 0
+    dropped_sips: int = 0
+    stalled_sips: int = 0
+    closes: int = 0
+    resets: int = 0
+    extra: dict[str, int] = field(default_factory=dict)
+
+
+class FaultInjector:
+    """Applies :class:`FaultSettings` with its own seeded generator."""
+
+    def __init__(self, settings: FaultSettings, seed: int) -> None:
+        self.settings = settings
+        self.rng = np.random.default_rng(seed + 7919)
+        self.counters = FaultCounters()
+
+    @property
+    def active(self) -> bool:
+        s = self.settings
+        return bool(s.corrupt_rate or s.drop_rate or s.stall_ms or s.close_after_s or s.reset_after_s)
+
+    def corrupt(self, data: bytes, outgoing: bool) -> bytes:
+        """Flip each byte with probability ``corrupt_rate`` (XOR with a non-zero mask)."""
+        rate = self.settings.corrupt_rate
+        if rate <= 0.0 or not data:
+            return data
+        hits = self.rng.random(len(data)) < rate
+        n = int(hits.sum())
+        if n == 0:
+            return data
+        buf = np.frombuffer(data, dtype=np.uint8).copy()
+        buf[hits] ^= self.rng.integers(1, 256, size=n, dtype=np.uint8)
+        if outgoing:
+            self.counters.corrupted_bytes_out += n
+            self.counters.corrupted_sips += 1
+        else:
+            self.counters.corrupted_bytes_in += n
+        return buf.tobytes()
+
+    def drop_sip(self) -> bool:
+        """Whether to suppress this SIP."""
+        if self.settings.drop_rate > 0.0 and self.rng.random() < self.settings.drop_rate:
+            self.counters.dropped_sips += 1
+            return True
+        return False
+
+    def stalled(self, session_t: float) -> bool:
+        """Whether the SIP stream is paused at ``session_t`` s after OPEN."""
+        s = self.settings
+        if s.stall_ms <= 0 or s.stall_every_s <= 0:
+            return False
+        phase = session_t % s.stall_every_s
+        start = s.stall_every_s - s.stall_ms / 1000.0
+        if session_t >= s.stall_every_s - s.stall_ms / 1000.0 and phase >= start:
+            self.counters.stalled_sips += 1
+            return True
+        return False

@@ -1,0 +1,365 @@
+"""Front ends of the emulator: a pseudo-terminal (like a serial port) and a MobileSim-style TCP
+listener, driven in real time, N times faster, or in lockstep with the client.
+
+One :class:`Server` owns one :class:`~sim_device.emulator.Emulator`; bytes from whichever link is
+talking go to the device and its replies go back on that link.
+"""
+
+from __future__ import annotations
+
+import errno
+import logging
+import os
+import selectors
+import socket
+import threading
+import time
+import tty
+from dataclasses import dataclass
+from pathlib import Path
+
+from sim_device.emulator import LOCKSTEP_TERMINATORS, Emulator
+
+__all__ = ["ServeOptions", "Server", "PtyEndpoint", "TcpEndpoint", "parse_hostport"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, slots=True)
+class ServeOptions:
+    """How the emulator meets its clients and its clock."""
+
+    link: str | None = None  # symlink kept pointing at the pty slave
+    pty: bool = True
+    tcp: tuple[str, int] | None = None
+    lockstep: bool = False
+    lockstep_timeout_s: float = 0.1  # wall time to wait for the client's cycle before advancing
+    speed: float = 1.0
+    max_sim_s: float | None = None  # stop after this much simulated time
+
+
+def parse_hostport(text: str) -> tuple[str, int]:
+    """``"127.0.0.1:8101"`` -> ``("127.0.0.1", 8101)``; ValueError with the text otherwise."""
+    host, sep, port = text.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 <= int(port) <= 65535:
+        raise ValueError(f"expected HOST:PORT, got {text!r}")
+    return host, int(port)
+
+
+class PtyEndpoint:
+    """The master side of a pty; the slave path is what clients open as a serial port."""
+
+    def __init__(self, link: str | None) -> None:
+        self.link = link
+        self.master = -1
+        self.slave = -1
+        self.path = ""
+        self.open()
+
+    def open(self) -> None:
+        self.master, self.slave = os.openpty()
+        tty.setraw(self.slave)
+        os.set_blocking(self.master, False)
+        self.path = os.ttyname(self.slave)
+        if self.link:
+            tmp = f"{self.link}.tmp{os.getpid()}"
+            try:
+                os.unlink(tmp)
+            except FileNotFoundError:
+                pass
+            os.symlink(self.path, tmp)
+            os.replace(tmp, self.link)
+
+    @property
+    def is_open(self) -> bool:
+        return self.master >= 0
+
+    def fileno(self) -> int:
+        return self.master
+
+    def read(self) -> bytes:
+        try:
+            return os.read(self.master, 4096)
+        except BlockingIOError:
+            return b""
+        except OSError as exc:  # EIO: no slave open right now
+            if exc.errno == errno.EIO:
+                return b""
+            raise
+
+    def write(self, data: bytes) -> None:
+        try:
+            os.write(self.master, data)
+        except (BlockingIOError, OSError):
+            pass  # nobody reading: a serial line drops bytes too
+
+    def close(self) -> None:
+        for fd in (self.master, self.slave):
+            if fd >= 0:
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+        self.master = self.slave = -1
+        if self.link:
+            try:
+                os.unlink(self.link)
+            except FileNotFoundError:
+                pass
+
+
+class TcpEndpoint:
+    """A listening socket that serves one client at a time, as MobileSim does."""
+
+    def __init__(self, host: str, port: int) -> None:
+        self.host = host
+        self.port = port
+        self.listener: socket.socket | None = None
+        self.client: socket.socket | None = None
+        self.listen()
+
+    def listen(self) -> None:
+        s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind((self.host, self.port))
+        except OSError:
+            s.close()
+            raise
+        s.listen(4)
+        s.setblocking(False)
+        self.port = s.getsockname()[1]
+        self.listener = s
+
+    def accept(self) -> bool:
+        if self.listener is None:
+            return False
+        try:
+            conn, _ = self.listener.accept()
+        except BlockingIOError:
+            return False
+        if self.client is not None:
+            conn.close()  # busy: one client at a time
+            return False
+        conn.setblocking(False)
+        conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self.client = conn
+        return True
+
+    def read(self) -> bytes | None:
+        """Bytes from the client; None when it hung up."""
+        if self.client is None:
+            return b""
+        try:
+            data = self.client.recv(4096)
+        except BlockingIOError:
+            return b""
+        except OSError:
+            data = b""
+        if not data:
+            self.drop_client()
+            return None
+        return data
+
+    def write(self, data: bytes) -> None:
+        if self.client is None:
+            return
+        try:
+            self.client.sendall(data)
+        except (BlockingIOError, OSError):
+            self.drop_client()
+
+    def drop_client(self, reset: bool = False) -> None:
+        if self.client is not None:
+            if reset:
+                self.client.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, b"\x01\x00\x00\x00\x00\x00\x00\x00")
+            self.client.close()
+            self.client = None
+
+    def close(self) -> None:
+        self.drop_client()
+        if self.listener is not None:
+            self.listener.close()
+            self.listener = None
+
+
+class Server:
+    """Runs an emulator against its links until stopped."""
+
+    def __init__(self, emulator: Emulator, options: ServeOptions) -> None:
+        self.emu = emulator
+        self.opts = options
+        self.pty = PtyEndpoint(options.link) if options.pty else None
+        self.tcp = TcpEndpoint(*options.tcp) if options.tcp else None
+        self._active: object | None = None  # the endpoint that last sent us bytes
+        self._stop = threading.Event()
+        self._closed_at: float | None = None  # simulated time the link was closed by a fault
+        self._fault_done_close = False
+        self._fault_done_reset = False
+        self._was_open = False
+        self.sel = selectors.DefaultSelector()
+        self._register()
+
+    # ------------------------------------------------------------ endpoints
+    def _register(self) -> None:
+        self.sel = selectors.DefaultSelector()
+        if self.pty is not None and self.pty.is_open:
+            self.sel.register(self.pty.fileno(), selectors.EVENT_READ, "pty")
+        if self.tcp is not None:
+            if self.tcp.listener is not None:
+                self.sel.register(self.tcp.listener, selectors.EVENT_READ, "listen")
+            if self.tcp.client is not None:
+                self.sel.register(self.tcp.client, selectors.EVENT_READ, "tcp")
+
+    @property
+    def pty_path(self) -> str | None:
+        return self.pty.path if self.pty is not None else None
+
+    @property
+    def tcp_port(self) -> int | None:
+        return self.tcp.port if self.tcp is not None else None
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def close(self) -> None:
+        self.sel.close()
+        if self.pty is not None:
+            self.pty.close()
+        if self.tcp is not None:
+            self.tcp.close()
+        self.emu.close_truth()
+
+    # ----------------------------------------------------------------- I/O
+    def _send(self, data: bytes) -> None:
+        if not data:
+            return
+        data = self.emu.faults.corrupt(data, outgoing=True)
+        if self._active is self.tcp and self.tcp is not None:
+            self.tcp.write(data)
+        elif self.pty is not None and self.pty.is_open:
+            self.pty.write(data)
+
+    def _poll(self, timeout: float) -> None:
+        """Wait up to ``timeout`` s for input and feed everything that arrived."""
+        for key, _ in self.sel.select(max(0.0, timeout)):
+            tag = key.data
+            if tag == "listen" and self.tcp is not None:
+                if self.tcp.accept():
+                    self._register()
+                continue
+            if tag == "pty" and self.pty is not None:
+                data = self.pty.read()
+                src: object = self.pty
+            elif tag == "tcp" and self.tcp is not None:
+                got = self.tcp.read()
+                if got is None:  # client hung up: the session ends with it
+                    if self._active is self.tcp:
+                        self.emu.device.close()
+                    self._register()
+                    continue
+                data, src = got, self.tcp
+            else:
+                continue
+            if data:
+                self._active = src
+                self._feed(data)
+
+    def _feed(self, data: bytes) -> None:
+        was_open = self.emu.device.is_open
+        self.emu.device.receive(self.emu.faults.corrupt(data, outgoing=False), self.emu.t)
+        if self.emu.device.is_open and not was_open:
+            self.emu.on_open()
+        self._send(self.emu.device.take_output())
+
+    def _emit_sip(self) -> None:
+        sip = self.emu.sip_bytes()
+        if sip is not None:
+            self._send(sip)
+
+    # -------------------------------------------------------------- faults
+    def _apply_faults(self) -> None:
+        f = self.emu.faults.settings
+        dev = self.emu.device
+        if dev.is_open and not self._was_open:
+            self._fault_done_close = self._fault_done_reset = False
+        self._was_open = dev.is_open
+        st = self.emu.session_t
+        if f.reset_after_s > 0 and dev.is_open and not self._fault_done_reset and st >= f.reset_after_s:
+            self._fault_done_reset = True
+            self.emu.faults.counters.resets += 1
+            self._send(dev.reset())
+        if f.close_after_s > 0 and dev.is_open and not self._fault_done_close and st >= f.close_after_s:
+            self._fault_done_close = True
+            self.emu.faults.counters.closes += 1
+            dev.close()
+            self._closed_at = self.emu.t
+            if self.pty is not None:
+                self.pty.close()
+            if self.tcp is not None:
+                self.tcp.close()
+            self._register()
+        if self._closed_at is not None and self.emu.t - self._closed_at >= f.reopen_after_s:
+            self._closed_at = None
+            if self.pty is not None:
+                self.pty.open()
+            if self.tcp is not None:
+                self.tcp.listen()
+            self._register()
+
+    # ---------------------------------------------------------------- run
+    def run(self) -> None:
+        """Serve until :meth:`stop` (or ``max_sim_s``)."""
+        if self.opts.lockstep:
+            self._run_lockstep()
+        else:
+            self._run_realtime()
+
+    def _done(self) -> bool:
+        limit = self.opts.max_sim_s
+        return self._stop.is_set() or (limit is not None and self.emu.t >= limit)
+
+    def _physics_step(self) -> None:
+        self.emu.step()
+        if self.emu.sip_due():
+            self._emit_sip()
+        self._apply_faults()
+
+    def _run_realtime(self) -> None:
+        dt_wall = self.emu.settings.physics_dt_s / max(self.opts.speed, 1e-6)
+        next_t = time.monotonic()
+        while not self._done():
+            self._poll(next_t - time.monotonic())
+            now = time.monotonic()
+            steps = 0
+            while now >= next_t and steps < 50:
+                self._physics_step()
+                next_t += dt_wall
+                steps += 1
+            if steps == 50:  # far behind (suspended?): do not try to catch up forever
+                next_t = now + dt_wall
+
+    def _run_lockstep(self) -> None:
+        per_sip = max(1, round(self.emu.settings.sip_period_s / self.emu.settings.physics_dt_s))
+        while not self._done():
+            dev = self.emu.device
+            if not dev.is_open:
+                self._poll(0.02)
+                self._apply_faults()
+                continue
+            # Wait for the client's command for the previous SIP (or time out).
+            deadline = time.monotonic() + self.opts.lockstep_timeout_s
+            while not self._done() and dev.is_open:
+                if any(c in LOCKSTEP_TERMINATORS for c in dev.cycle_commands):
+                    break
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    break
+                self._poll(left)
+            self._poll(0.0)
+            if not dev.is_open:
+                continue
+            for _ in range(per_sip):
+                self._physics_step()
+                if not dev.is_open:
+                    break

@@ -1,0 +1,169 @@
+"""Sonar ring physics: cone ray casting against a World, the ARCOS firing schedule (one disc
+per array every firing period, POLLING order, SONAR on/off) and the per-SIP "new readings
+only" buffer. Ranges in mm, angles in degrees at the interface, time in s."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from sim_device.world import World
+
+__all__ = ["SonarArray", "Reading"]
+
+Reading = tuple[int, float]
+"""(disc number 0-based, range mm); no echo = max_range_mm."""
+
+_ARRAY_SIZE = 8
+_TIME_EPS = 1e-9
+
+
+class SonarArray:
+    """A set of sonar discs on a robot, fired array by array.
+
+    poses: (x mm forward, y mm left, heading deg CCW) per disc, disc k = poses[k].
+    Each cone is sampled by ``rays`` rays over [-half_angle_deg, +half_angle_deg]; the
+    range is the nearest hit. A ray whose incidence angle (to the surface normal) exceeds
+    specular_angle_deg is lost with probability specular_miss_prob. Readings below
+    min_range_mm are clamped up to it; no echo gives max_range_mm (the device encodes it
+    as the largest raw range). Noise: gaussian, noise_std_mm, from rng.
+    Timing: array i fires its next disc at t0 + i * stagger_s + k * firing_period_s,
+    k = 0, 1, ... (stagger 0 = all arrays simultaneously, as ARCOS does). ``sequence`` is
+    one firing order (0-based discs) per array; default: discs in blocks of 8 (front
+    0..7, rear 8..15 for a P2DX).
+    """
+
+    def __init__(self, poses: Sequence[tuple[float, float, float]], *,
+                 half_angle_deg: float = 15.0, rays: int = 5, min_range_mm: float = 100.0,
+                 max_range_mm: float = 5000.0, noise_std_mm: float = 0.0,
+                 specular_miss_prob: float = 0.0, specular_angle_deg: float = 60.0,
+                 firing_period_s: float = 0.04, stagger_s: float = 0.0,
+                 sequence: list[list[int]] | None = None,
+                 rng: np.random.Generator | None = None, t0_s: float = 0.0) -> None:
+        if not poses:
+            raise ValueError("SonarArray needs at least one disc pose")
+        if rays < 1 or firing_period_s <= 0 or max_range_mm <= min_range_mm:
+            raise ValueError("need rays >= 1, firing_period_s > 0, max_range > min_range")
+        self._pose = np.array(poses, dtype=np.float64).reshape(-1, 3)
+        self.n_discs = len(self._pose)
+        self._offsets = np.radians(np.linspace(-half_angle_deg, half_angle_deg, rays)
+                                   if rays > 1 else np.zeros(1))
+        self.min_range_mm = float(min_range_mm)
+        self.max_range_mm = float(max_range_mm)
+        self.noise_std_mm = float(noise_std_mm)
+        self.specular_miss_prob = float(specular_miss_prob)
+        self._cos_specular = math.cos(math.radians(specular_angle_deg))
+        self.firing_period_s = float(firing_period_s)
+        self.stagger_s = float(stagger_s)
+        self._rng = rng if rng is not None else np.random.default_rng(0)
+        self.enabled = True
+        default = [list(range(i, min(i + _ARRAY_SIZE, self.n_discs)))
+                   for i in range(0, self.n_discs, _ARRAY_SIZE)]
+        self._n_arrays = len(default)
+        self._sequence: list[list[int]] = default
+        self.set_sequence_lists(sequence if sequence is not None else default)
+        self._pending: dict[int, float] = {}
+        self.reset(t0_s)
+
+    # ----------------------------------------------------------------- configuration
+    def reset(self, t0_s: float) -> None:
+        """Restart the firing schedule at t0_s (e.g. at OPEN) and drop pending readings."""
+        self._t0 = float(t0_s)
+        self._k = [0] * self._n_arrays
+        self._pos = [0] * self._n_arrays
+        self._pending = {}
+
+    def set_sequence_lists(self, sequence: list[list[int]]) -> None:
+        """Firing order per array, 0-based disc numbers; an empty list silences an array."""
+        if len(sequence) > self._n_arrays:
+            raise ValueError(f"{len(sequence)} sequences for {self._n_arrays} arrays")
+        for seq in sequence:
+            for d in seq:
+                if not 0 <= d < self.n_discs:
+                    raise ValueError(f"disc {d} out of range 0..{self.n_discs - 1}")
+        padded = [list(s) for s in sequence] + [[] for _ in range(self._n_arrays - len(sequence))]
+        self._sequence = padded
+        self._pos = [0] * self._n_arrays
+
+    def set_sequence(self, discs_1based: bytes) -> None:
+        """POLLING: the firing order as 1-based disc numbers; each array fires its own discs
+        (disc // 8) in the order given; empty = all sonar silent. Unknown numbers are
+        ignored."""
+        per_array: list[list[int]] = [[] for _ in range(self._n_arrays)]
+        for b in discs_1based:
+            d = b - 1
+            if 0 <= d < self.n_discs:
+                per_array[d // _ARRAY_SIZE].append(d)
+        self.set_sequence_lists(per_array)
+
+    @property
+    def sequence(self) -> list[list[int]]:
+        """Current firing order per array (0-based discs)."""
+        return [list(s) for s in self._sequence]
+
+    # ------------------------------------------------------------------ measuring
+    def measure(self, discs: Sequence[int], pose: tuple[float, float, float],
+                world: World) -> list[float]:
+        """Ranges (mm) of the given discs with the robot at pose (x mm, y mm, th rad)."""
+        idx = np.asarray(discs, dtype=np.intp)
+        if idx.size == 0:
+            return []
+        x, y, th = pose
+        c, s = math.cos(th), math.sin(th)
+        sp = self._pose[idx]
+        ox = x + c * sp[:, 0] - s * sp[:, 1]
+        oy = y + s * sp[:, 0] + c * sp[:, 1]
+        heading = th + np.radians(sp[:, 2])
+        nr = self._offsets.size
+        origins = np.repeat(np.stack([ox, oy], axis=1), nr, axis=0)
+        dirs = (heading[:, None] + self._offsets[None, :]).reshape(-1)
+        dist, cos_inc = world.raycast_hits(origins, dirs, self.max_range_mm)
+        if self.specular_miss_prob > 0.0:
+            grazing = (cos_inc < self._cos_specular) & np.isfinite(dist)
+            lost = grazing & (self._rng.random(dist.size) < self.specular_miss_prob)
+            dist = np.where(lost, np.inf, dist)
+        ranges = dist.reshape(idx.size, nr).min(axis=1)
+        echo = np.isfinite(ranges)
+        if self.noise_std_mm > 0.0:
+            ranges = ranges + self._rng.normal(0.0, self.noise_std_mm, ranges.size)
+        ranges = np.clip(ranges, self.min_range_mm, self.max_range_mm)
+        return [float(r) if e else self.max_range_mm for r, e in zip(ranges, echo)]
+
+    def advance(self, t_s: float, pose: tuple[float, float, float],
+                world: World) -> list[Reading]:
+        """Fire every disc whose firing time is <= t_s (all measured at ``pose``) and return
+        the new readings in firing order; they are also kept for ``take_new``. While
+        disabled the schedule runs on silently. A long gap fires at most one round of each
+        array's sequence (older firings would be overwritten anyway)."""
+        fired: list[tuple[float, int, int]] = []  # (time, array, disc)
+        for a in range(self._n_arrays):
+            base = self._t0 + a * self.stagger_s
+            due = math.floor((t_s - base) / self.firing_period_s + _TIME_EPS) + 1
+            if due <= self._k[a]:
+                continue
+            seq = self._sequence[a]
+            n_new = due - self._k[a]
+            if self.enabled and seq:
+                skip = max(0, n_new - len(seq))
+                for k in range(self._k[a] + skip, due):
+                    pos = (self._pos[a] + (k - self._k[a])) % len(seq)
+                    fired.append((base + k * self.firing_period_s, a, seq[pos]))
+                self._pos[a] = (self._pos[a] + n_new) % len(seq)
+            self._k[a] = due
+        if not fired:
+            return []
+        fired.sort()
+        discs = [d for _, _, d in fired]
+        readings = list(zip(discs, self.measure(discs, pose, world)))
+        for disc, rng_mm in readings:
+            self._pending.pop(disc, None)
+            self._pending[disc] = rng_mm
+        return readings
+
+    def take_new(self) -> list[Reading]:
+        """Readings since the previous take, the latest per disc, oldest first."""
+        out = list(self._pending.items())
+        self._pending = {}
+        return out

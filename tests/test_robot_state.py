@@ -1,0 +1,106 @@
+"""Host-side RobotState: odometry integration with wraps, velocities, battery, sonar."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from p2dx_bridge import RobotState, Sip, SipTail, SonarReading, params_for
+
+P = params_for("p2dx")
+
+
+def _sip(**changes: object) -> Sip:
+    base = Sip(0x32, 0, 0, 0, 0, 0, 130, 0, 0, 0, 0, (), 0, 0, 0, 0, 0)
+    return dataclasses.replace(base, **changes)  # type: ignore[arg-type]
+
+
+def test_first_sip_is_origin() -> None:
+    s = RobotState(P)
+    s.update(_sip(xpos=5000, ypos=300, thpos=700), 1.0)
+    assert (s.x_mm, s.y_mm, s.th_unwrapped_rad) == (0.0, 0.0, 0.0)
+    assert (s.sips, s.last_sip_t) == (1, 1.0)
+
+
+def test_position_wrap_is_continuous() -> None:
+    # ARCOS 10.15: raw XPOS 0x7F00 -> 0x0010 is +0x110 units, not a 27.5 m jump.
+    s = RobotState(P)
+    s.update(_sip(xpos=0x7F00), 0.0)
+    s.update(_sip(xpos=0x0010), 0.1)
+    assert s.x_mm == pytest.approx(0x110 * 0.84)
+    s.update(_sip(xpos=0x7F00), 0.2)  # and back again
+    assert s.x_mm == pytest.approx(0.0, abs=1e-9)
+    # 16-bit two's complement values give the same deltas as 15-bit ones.
+    s.update(_sip(xpos=0xFF00 + 0x10), 0.3)
+    assert s.x_mm == pytest.approx(0x10 * 0.84)
+
+
+def test_heading_wrap_is_continuous() -> None:
+    s = RobotState(P)
+    s.update(_sip(thpos=4090), 0.0)
+    s.update(_sip(thpos=5), 0.1)
+    assert s.th_unwrapped_rad == pytest.approx(11 * 2 * math.pi / 4096)
+    s2 = RobotState(P)
+    s2.update(_sip(thpos=0), 0.0)
+    for k in range(1, 9):  # eight quarter turns, signed +-2048 style values
+        th = (k * 1024) % 4096
+        s2.update(_sip(thpos=th - 4096 if th >= 2048 else th), 0.1 * k)
+    assert s2.th_unwrapped_rad == pytest.approx(4 * math.pi)
+    assert s2.heading_rad == pytest.approx(0.0, abs=1e-12)
+
+
+def test_heading_normalisation() -> None:
+    s = RobotState(P)
+    s.update(_sip(thpos=0), 0.0)
+    s.update(_sip(thpos=2048), 0.1)  # exactly half a turn
+    assert s.th_unwrapped_rad == pytest.approx(-math.pi)  # ambiguous half turn: -2048
+    assert s.heading_rad == math.pi  # (-pi, pi]
+    s.update(_sip(thpos=3072), 0.2)
+    assert s.th_unwrapped_rad == pytest.approx(-0.5 * math.pi)
+    assert s.th_rad == pytest.approx(-0.5 * math.pi)
+
+
+def test_motion_in_heading_frame_at_connect() -> None:
+    s = RobotState(P)
+    s.update(_sip(thpos=1024), 0.0)  # robot faces raw +y at connect
+    s.update(_sip(ypos=100), 0.1)
+    assert s.x_mm == pytest.approx(84.0)
+    assert s.y_mm == pytest.approx(0.0, abs=1e-9)
+
+
+def test_velocities_battery_flags() -> None:
+    s = RobotState(P)
+    s.update(_sip(lvel=100, rvel=300, rotvel=-125, battery=120, battery_x10=131,
+                  stall=0x0101, flags=0x0003), 0.0)
+    assert (s.left_mm_s, s.right_mm_s, s.v_mm_s) == (100.0, 300.0, 200.0)
+    assert s.w_deg_s == -12.5
+    assert s.battery_v == pytest.approx(13.1)
+    assert s.stall_left and s.stall_right and s.motors_enabled and s.sonar_enabled
+    s.update(_sip(lvel=100, rvel=300, tail=SipTail.P2OS, battery=120, stall=0x0100), 0.1)
+    assert s.w_deg_s == pytest.approx(math.degrees(100 * 0.0056))
+    assert s.battery_v == pytest.approx(12.0)
+    assert (s.stall_left, s.stall_right, s.motors_enabled, s.sonar_enabled) == (
+        False, True, False, False,
+    )
+
+
+def test_sonar_ranges() -> None:
+    s = RobotState(P)
+    assert s.ranges_mm.shape == (16,) and np.isnan(s.range_t).all()
+    s.update(_sip(sonar=(SonarReading(3, 5597), SonarReading(12, 18657),
+                         SonarReading(16, 100), SonarReading(40, 1))), 1.0)
+    assert s.ranges_mm[3] == pytest.approx(1500.0, abs=0.1)
+    assert s.ranges_mm[12] == math.inf
+    assert np.isnan(s.ranges_mm[0])
+    assert s.range_t[3] == 1.0 and s.range_t[12] == 1.0
+    assert s.bad_sonar_numbers == 2
+    assert s.last_sonar_numbers == (3, 12)
+    s.update(_sip(sonar=(SonarReading(5, 1000),)), 1.5)
+    fresh = s.fresh_ranges(now=1.6, max_age_s=0.3)
+    assert fresh[5] == pytest.approx(268.0)
+    assert np.isnan(fresh[3]) and np.isnan(fresh[0])
+    assert s.ranges_mm[3] == pytest.approx(1500.0, abs=0.1)  # fresh_ranges copies
+    assert s.fresh_ranges(now=1.6, max_age_s=1.0)[12] == math.inf

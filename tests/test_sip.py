@@ -1,0 +1,133 @@
+"""SIP encoding/decoding: layouts with 0 and N sonar readings, tails, validation."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from p2dx_bridge import (
+    Frame,
+    ProtocolError,
+    Sip,
+    SipTail,
+    SonarReading,
+    decode_sip,
+    decode_sip_payload,
+    encode_sip,
+)
+
+SIP_MOVING_HEX = (
+    "FA FB 2C 33 A6 04 AD 7D 00 04 C8 00 C8 00 82 00 00 00 00 1F 00 00 02 03 DD 15 0C 4D"
+    " 3A 00 00 00 FF FF 82 00 00 00 00 00 00 00 00 81 00 C2 0B"
+)
+
+
+def _sip(**changes: object) -> Sip:
+    base = Sip(0x32, 0, 0, 0, 0, 0, 130, 0, 0, 0x1F, 0, (), 7, 1, 2, 0xFF, 0xFF)
+    return dataclasses.replace(base, **changes)  # type: ignore[arg-type]
+
+
+def test_reference_sip_fields() -> None:
+    wire = bytes.fromhex(SIP_MOVING_HEX)
+    sip = decode_sip(Frame(wire[3], wire[4:-2]))
+    assert (sip.xpos, sip.ypos, sip.thpos) == (1190, 0x7DAD, 1024)
+    assert (sip.lvel, sip.rvel, sip.battery, sip.flags) == (200, 200, 130, 0x1F)
+    assert sip.sonar == (SonarReading(3, 5597), SonarReading(12, 14925))
+    assert (sip.digin, sip.digout, sip.battery_x10, sip.temperature) == (0xFF, 0xFF, 130, -127)
+    assert sip.tail is SipTail.ARCOS
+    assert sip.motors_enabled and sip.sonar_enabled
+
+
+@pytest.mark.parametrize(("tail", "count"), [(SipTail.ARCOS, 38), (SipTail.P2OS, 27)])
+def test_zero_sonar_layout(tail: SipTail, count: int) -> None:
+    wire = encode_sip(_sip(tail=tail))
+    assert wire[2] == count
+    assert len(wire) == count + 3
+    assert wire[22] == 0  # SONAR COUNT
+    assert wire[23] == 7  # GRIP_STATE right after the count
+    assert wire[24] == 1  # ANPORT
+    assert decode_sip(Frame(wire[3], wire[4:-2])) == _sip(tail=tail)
+
+
+@pytest.mark.parametrize("n", [1, 5, 16, 32])
+def test_n_sonar_layout(n: int) -> None:
+    readings = tuple(SonarReading(i % 16, 1000 + i) for i in range(n))
+    wire = encode_sip(_sip(sonar=readings))
+    assert wire[2] == 38 + 3 * n
+    assert wire[22] == n
+    assert wire[23:26] == bytes((0, 0xE8, 0x03))
+    assert wire[23 + 3 * n] == 7
+    assert decode_sip(Frame(wire[3], wire[4:-2])).sonar == readings
+
+
+def test_extra_tail_bytes_ignored() -> None:
+    payload = encode_sip(_sip())[4:-2]
+    extended = payload + bytes(8)  # uC TIME + FLAGS3
+    assert decode_sip_payload(0x32, extended) == _sip()
+
+
+def test_p2os_with_partial_arcos_tail_is_p2os() -> None:
+    payload = encode_sip(_sip())[4:-2]
+    p2os_len = 19 + 5
+    sip = decode_sip_payload(0x33, payload[: p2os_len + 10])
+    assert sip.tail is SipTail.P2OS
+    assert sip.battery_x10 == 0 and sip.temperature == -127
+
+
+@pytest.mark.parametrize(
+    ("payload_len", "match"),
+    [(0, "fixed part"), (18, "fixed part"), (19 + 3, "tail truncated")],
+)
+def test_truncated(payload_len: int, match: str) -> None:
+    payload = encode_sip(_sip())[4:-2]
+    with pytest.raises(ProtocolError, match=match):
+        decode_sip_payload(0x32, payload[:payload_len])
+
+
+def test_sonar_list_truncated_and_count_too_large() -> None:
+    payload = bytearray(encode_sip(_sip())[4:-2])
+    payload[18] = 10
+    with pytest.raises(ProtocolError, match="sonar list truncated"):
+        decode_sip_payload(0x32, bytes(payload))
+    payload[18] = 128
+    with pytest.raises(ProtocolError, match="128"):
+        decode_sip_payload(0x32, bytes(payload) + bytes(400))
+
+
+def test_not_a_sip_type() -> None:
+    with pytest.raises(ProtocolError, match="0x20"):
+        decode_sip_payload(0x20, encode_sip(_sip())[4:-2])
+    assert decode_sip_payload(0x30, encode_sip(_sip())[4:-2]).packet_type == 0x30
+
+
+@pytest.mark.parametrize(
+    ("changes", "match"),
+    [
+        ({"xpos": 65536}, "xpos"),
+        ({"thpos": 40000}, "thpos"),
+        ({"lvel": -32769}, "lvel"),
+        ({"battery": 256}, "battery"),
+        ({"packet_type": 0x20}, "packet_type"),
+        ({"temperature": -129}, "temperature"),
+        ({"sonar": (SonarReading(0, 1),) * 128}, "128"),
+        ({"tail": SipTail.P2OS, "rotvel": 5}, "rotvel"),
+        ({"tail": SipTail.P2OS, "temperature": 20}, "P2OS"),
+    ],
+)
+def test_validation(changes: dict[str, object], match: str) -> None:
+    with pytest.raises(ProtocolError, match=match):
+        _sip(**changes)
+
+
+def test_sonar_reading_validation() -> None:
+    with pytest.raises(ProtocolError, match="65536"):
+        SonarReading(0, 65536)
+    with pytest.raises(ProtocolError, match="256"):
+        SonarReading(256, 0)
+
+
+def test_oversized_sip_rejected_by_encoder() -> None:
+    sip = _sip(sonar=tuple(SonarReading(i % 16, i) for i in range(55)))
+    with pytest.raises(ProtocolError, match="200"):
+        encode_sip(sip)

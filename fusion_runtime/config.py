@@ -265,7 +265,7 @@ class ControllersConfig(_Section):
 
 
 class DifConfig(_Section):
-    """Decentralized information filter: prediction memory and process noise (normalized R units)."""
+    """DIF: prediction memory and process noise per channel (normalized R units)."""
 
     memory: bool = True
     q_v: float = Field(1.0, gt=0)

@@ -142,7 +142,9 @@ class FusionCore:
             r_w = fuzzy_r[k] * self._scale_w[k] if active else _INF
             fuse_in.append((c.v_mm_s, c.w_deg_s, r_v, r_w))
             outs.append(
-                ControllerOutput(name, c.v_mm_s, c.w_deg_s, c.energy, c.in_context, r_v, r_w, active)
+                ControllerOutput(
+                    name, c.v_mm_s, c.w_deg_s, c.energy, c.in_context, r_v, r_w, active
+                )
             )
         v, w = self._fuser.fuse(fuse_in)
         cc = self.cfg.controllers

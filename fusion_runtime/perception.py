@@ -189,8 +189,8 @@ def perceive(
     corridor = None
     if wl is not None and wr is not None:
         width = wl.distance_mm + wr.distance_mm
-        if (width <= cfg.corridor_max_width_mm
-                and abs(wl.angle_rad - wr.angle_rad) <= math.radians(cfg.corridor_max_angle_diff_deg)):
+        max_diff = math.radians(cfg.corridor_max_angle_diff_deg)
+        if width <= cfg.corridor_max_width_mm and abs(wl.angle_rad - wr.angle_rad) <= max_diff:
             corridor = CorridorEstimate(
                 width, 0.5 * (wl.distance_mm - wr.distance_mm), 0.5 * (wl.angle_rad + wr.angle_rad)
             )

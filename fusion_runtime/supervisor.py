@@ -7,8 +7,9 @@ Theory of operation, once per cycle with each controller's energy V_i and in-con
 * abrupt_i: absolute mode dV_i > abrupt_delta; relative mode dV_i > abrupt_ratio*V_prev and
   dV_i > growth_eps. Any abrupt growth starts a new navigation phase: phase += 1, sticky
   eliminations and all growth counters are cleared.
-* gradual_i: the low-passed dV_i (EMA with lowpass_alpha) exceeds growth_eps, without being
-  abrupt, for gradual_cycles consecutive cycles (noise that changes sign resets the count).
+* gradual_i: for gradual_cycles consecutive cycles dV_i > 0, not abrupt, and the low-passed dV_i
+  (EMA with lowpass_alpha) exceeds growth_eps: a trend, not a blip; noise that changes sign
+  resets the count, and tiny sustained drifts stay under growth_eps.
 * The total energy is the sum over the active set (in context, not eliminated); its change is
   summed over the controllers active in both cycles, filtered the same way. When the TOTAL grows
   gradually, each controller that grows gradually is eliminated until the next phase.
@@ -52,7 +53,7 @@ class _Growth:
 
     def feed(self, dv: float, alpha: float, eps: float, abrupt: bool) -> int:
         self.ema += alpha * (dv - self.ema)
-        self.count = self.count + 1 if (self.ema > eps and not abrupt) else 0
+        self.count = self.count + 1 if (self.ema > eps and dv > 0.0 and not abrupt) else 0
         return self.count
 
 
@@ -60,7 +61,8 @@ class Supervisor:
     """Stateful supervisor over a fixed list of controller names."""
 
     __slots__ = (
-        "_cfg", "_names", "_protected", "_prev", "_growth", "_total", "_sticky", "_started", "phase",
+        "_cfg", "_names", "_protected", "_prev", "_growth", "_total", "_sticky", "_started",
+        "phase",
     )
 
     def __init__(self, cfg: SupervisorConfig, names: Sequence[str]) -> None:

@@ -30,7 +30,9 @@ class SonarArray:
     min_range_mm are clamped up to it; no echo gives max_range_mm (the device encodes it
     as the largest raw range). Noise: gaussian, noise_std_mm, from rng.
     Timing: array i fires its next disc at t0 + i * stagger_s + k * firing_period_s,
-    k = 0, 1, ... (stagger 0 = all arrays simultaneously, as ARCOS does). ``sequence`` is
+    k = 0, 1, ...; advance(t) takes the firings strictly before t, so consecutive 100 ms
+    windows hold 3+3 then 2+2 readings with stagger 0 (all arrays simultaneously, as ARCOS
+    does) and exactly 3+2 / 2+3 with stagger_s = firing_period_s / 2. ``sequence`` is
     one firing order (0-based discs) per array; default: discs in blocks of 8 (front
     0..7, rear 8..15 for a P2DX).
     """
@@ -133,14 +135,14 @@ class SonarArray:
 
     def advance(self, t_s: float, pose: tuple[float, float, float],
                 world: World) -> list[Reading]:
-        """Fire every disc whose firing time is <= t_s (all measured at ``pose``) and return
+        """Fire every disc whose firing time is < t_s (all measured at ``pose``) and return
         the new readings in firing order; they are also kept for ``take_new``. While
         disabled the schedule runs on silently. A long gap fires at most one round of each
         array's sequence (older firings would be overwritten anyway)."""
         fired: list[tuple[float, int, int]] = []  # (time, array, disc)
         for a in range(self._n_arrays):
             base = self._t0 + a * self.stagger_s
-            due = math.floor((t_s - base) / self.firing_period_s + _TIME_EPS) + 1
+            due = max(0, math.ceil((t_s - base) / self.firing_period_s - _TIME_EPS))
             if due <= self._k[a]:
                 continue
             seq = self._sequence[a]

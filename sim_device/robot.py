@@ -1,0 +1,366 @@
+"""Differential-drive robot dynamics for the emulator: accel-limited velocity profiles,
+VEL/RVEL/VEL2/HEAD/DHEAD/MOVE setpoints, the angular response w/w_r = k/(s^2+as+b) (paper
+eq. 1), footprint collisions with stall, and odometry kept apart from the true pose.
+Units inside: mm, mm/s, mm/s^2, rad, rad/s; the setters take deg and deg/s where ARCOS does."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import expm
+
+from sim_device.world import World
+
+__all__ = ["RobotGeometry", "MotionLimits", "AngularDynamics", "OdometryError",
+           "DiffDriveRobot"]
+
+Pose = tuple[float, float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class RobotGeometry:
+    """Body and wheels (mm). footprint "box": [-rear_mm, front_mm] x [-width_mm/2, +width_mm/2]
+    about the wheel axle centre; "circle": radius_mm."""
+
+    track_mm: float = 330.0
+    footprint: str = "box"
+    radius_mm: float = 250.0
+    front_mm: float = 210.0
+    rear_mm: float = 301.0
+    width_mm: float = 425.0
+
+
+@dataclass(frozen=True, slots=True)
+class MotionLimits:
+    """Initial limits: mm/s, mm/s^2, deg/s, deg/s^2 (changed later by SETV/SETA/...)."""
+
+    max_vel: float = 1500.0
+    max_rvel: float = 150.0
+    trans_accel: float = 300.0
+    trans_decel: float = 300.0
+    rot_accel: float = 100.0
+    rot_decel: float = 100.0
+
+
+@dataclass(frozen=True, slots=True)
+class AngularDynamics:
+    """w/w_r = k/(s^2 + a s + b) with a in 1/s, b and k in 1/s^2 (k = b: unit DC gain);
+    enabled False -> w follows the accel-limited w_r directly."""
+
+    enabled: bool = True
+    k: float = 100.0
+    a: float = 14.0
+    b: float = 100.0
+
+
+@dataclass(frozen=True, slots=True)
+class OdometryError:
+    """Systematic: measured/true wheel travel per wheel, measured/true track. Random:
+    noise_std = std of the relative error of each wheel's travel per step."""
+
+    left_scale: float = 1.0
+    right_scale: float = 1.0
+    track_scale: float = 1.0
+    noise_std: float = 0.0
+
+
+def _wrap(angle: float) -> float:
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _integrate(pose: Pose, dl: float, dr: float, track: float) -> Pose:
+    """Pose after the wheels travel dl, dr mm (midpoint heading)."""
+    x, y, th = pose
+    ds = 0.5 * (dl + dr)
+    dth = (dr - dl) / track
+    mid = th + 0.5 * dth
+    return (x + ds * math.cos(mid), y + ds * math.sin(mid), _wrap(th + dth))
+
+
+def _ramp(current: float, target: float, accel: float, decel: float, dt: float) -> float:
+    """One rate-limited step: accel while speeding up in the same direction, else decel."""
+    speeding_up = current * target >= 0.0 and abs(target) > abs(current)
+    step = (accel if speeding_up else decel) * dt
+    if abs(target - current) <= step:
+        return target
+    return current + math.copysign(step, target - current)
+
+
+class DiffDriveRobot:
+    """True pose + separate odometry; step(dt_s <= max_step_s) or advance(duration_s)."""
+
+    def __init__(self, geometry: RobotGeometry | None = None,
+                 limits: MotionLimits | None = None,
+                 dynamics: AngularDynamics | None = None,
+                 odometry_error: OdometryError | None = None,
+                 pose: Pose = (0.0, 0.0, 0.0), rng: np.random.Generator | None = None,
+                 max_step_s: float = 0.01, stop_tolerance_deg: float = 0.1,
+                 move_tolerance_mm: float = 0.5, head_gain_1_s: float = 3.0,
+                 move_gain_1_s: float = 3.0) -> None:
+        self.geometry = geometry or RobotGeometry()
+        if self.geometry.footprint not in ("box", "circle"):
+            raise ValueError(f"footprint must be 'box' or 'circle', got {self.geometry.footprint!r}")
+        self.dynamics = dynamics or AngularDynamics()
+        self.odometry_error = odometry_error or OdometryError()
+        self._rng = rng if rng is not None else np.random.default_rng(0)
+        self.max_step_s = max_step_s
+        self._head_tol = math.radians(stop_tolerance_deg)
+        self._move_tol = move_tolerance_mm
+        # Linear zones near the target keep HEAD/MOVE from limit-cycling through the lag
+        # of eq. (1): the sqrt braking profile alone has infinite gain at zero error.
+        self._head_gain = head_gain_1_s
+        self._move_gain = move_gain_1_s
+        lim = limits or MotionLimits()
+        self.max_vel, self.move_vel = lim.max_vel, lim.max_vel
+        self.max_rvel = math.radians(lim.max_rvel)
+        self.head_rvel = self.max_rvel
+        self.trans_accel, self.trans_decel = lim.trans_accel, lim.trans_decel
+        self.rot_accel = math.radians(lim.rot_accel)
+        self.rot_decel = math.radians(lim.rot_decel)
+        self._pose: Pose = tuple(float(v) for v in pose)  # type: ignore[assignment]
+        self._odom: Pose = (0.0, 0.0, 0.0)
+        self._phi_cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self.motors_enabled = False
+        self.hold = False
+        self.collisions = 0
+        self.in_contact = False
+        self.stall_left = self.stall_right = False
+        self.wheel_left_mm_s = self.wheel_right_mm_s = 0.0
+        self._clear_motion()
+        self.reset_odometry()
+
+    # ------------------------------------------------------------------ state views
+    @property
+    def true_pose(self) -> Pose:
+        """(x mm, y mm, heading rad) in the world frame."""
+        return self._pose
+
+    @property
+    def odometry_pose(self) -> Pose:
+        """(x mm, y mm, heading rad) in the odometry frame (reset by reset_odometry)."""
+        return self._odom
+
+    @property
+    def velocity(self) -> tuple[float, float]:
+        """Commanded profile: (v mm/s, w rad/s) after limits and angular dynamics."""
+        return self._v, self._w_out
+
+    @property
+    def wheel_speeds(self) -> tuple[float, float]:
+        """Measured (encoder) wheel speeds (left, right) mm/s over the last step."""
+        return self.wheel_left_mm_s, self.wheel_right_mm_s
+
+    @property
+    def is_moving(self) -> bool:
+        return abs(self.wheel_left_mm_s) > 1e-6 or abs(self.wheel_right_mm_s) > 1e-6
+
+    def set_true_pose(self, pose: Pose) -> None:
+        """Place the robot (world frame) without touching odometry."""
+        self._pose = (float(pose[0]), float(pose[1]), _wrap(float(pose[2])))
+
+    def reset_odometry(self) -> None:
+        """SETO / OPEN: odometry pose back to (0, 0, 0)."""
+        self._odom = (0.0, 0.0, 0.0)
+
+    # ------------------------------------------------------------------ setpoints
+    def _clear_motion(self) -> None:
+        self._trans_mode, self._rot_mode = "vel", "vel"
+        self._v_set = self._w_set = 0.0
+        self._move_left = 0.0
+        self._head_target = 0.0
+        self._v = self._w_r = 0.0
+        self._w_state = np.zeros(2)
+        self._w_out = 0.0
+
+    def set_motors_enabled(self, enabled: bool) -> None:
+        """ENABLE 1/0. Disabling drops the setpoints: the wheels ramp down to rest."""
+        self.motors_enabled = bool(enabled)
+        if not enabled:
+            self._trans_mode, self._rot_mode = "vel", "vel"
+            self._v_set = self._w_set = 0.0
+
+    def _accept(self) -> bool:
+        return self.motors_enabled
+
+    def set_velocity(self, v_mm_s: float) -> bool:
+        """VEL (mm/s); ignored (False) while motors are disabled."""
+        if not self._accept():
+            return False
+        self._leave_wheel_mode()
+        self._trans_mode, self._v_set = "vel", float(v_mm_s)
+        return True
+
+    def set_rot_velocity(self, w_deg_s: float) -> bool:
+        """RVEL (deg/s CCW)."""
+        if not self._accept():
+            return False
+        self._leave_wheel_mode()
+        self._rot_mode, self._w_set = "vel", math.radians(w_deg_s)
+        return True
+
+    def set_wheels(self, left_mm_s: float, right_mm_s: float) -> bool:
+        """VEL2 (mm/s per wheel): overrides translation and rotation setpoints."""
+        if not self._accept():
+            return False
+        self._trans_mode, self._rot_mode = "vel", "wheels"
+        self._v_set = 0.5 * (left_mm_s + right_mm_s)
+        self._w_set = (right_mm_s - left_mm_s) / self.geometry.track_mm
+        return True
+
+    def _leave_wheel_mode(self) -> None:
+        if self._rot_mode == "wheels":
+            self._rot_mode = "vel"
+
+    def set_heading(self, abs_deg: float) -> bool:
+        """HEAD: turn to an absolute odometry heading (deg, any value, taken mod 360)."""
+        if not self._accept():
+            return False
+        self._rot_mode, self._head_target = "head", _wrap(math.radians(abs_deg))
+        return True
+
+    def set_delta_heading(self, deg: float) -> bool:
+        """DHEAD: turn by deg relative to the current odometry heading."""
+        if not self._accept():
+            return False
+        self._rot_mode, self._head_target = "head", _wrap(self._odom[2] + math.radians(deg))
+        return True
+
+    def move(self, distance_mm: float) -> bool:
+        """MOVE: drive distance_mm (signed) at up to the move speed, then stop."""
+        if not self._accept():
+            return False
+        self._trans_mode, self._move_left = "move", float(distance_mm)
+        return True
+
+    def stop(self) -> None:
+        """STOP: decelerate to rest with the decel limits."""
+        self._trans_mode, self._rot_mode = "vel", "vel"
+        self._v_set = self._w_set = 0.0
+
+    def e_stop(self) -> None:
+        """E_STOP: stop at once (maximum deceleration), setpoints zeroed."""
+        self._clear_motion()
+
+    # ------------------------------------------------------------------ limits
+    def set_max_vel(self, mm_s: float) -> None:
+        """SETV: maximum and MOVE translational speed (mm/s)."""
+        self.max_vel = self.move_vel = abs(float(mm_s))
+
+    def set_max_rvel(self, deg_s: float) -> None:
+        """SETRV: maximum and HEAD rotational speed (deg/s)."""
+        self.max_rvel = self.head_rvel = math.radians(abs(float(deg_s)))
+
+    def set_trans_accel(self, mm_s2: float) -> None:
+        """SETA: positive sets the acceleration, negative the deceleration (mm/s^2)."""
+        if mm_s2 > 0:
+            self.trans_accel = float(mm_s2)
+        elif mm_s2 < 0:
+            self.trans_decel = -float(mm_s2)
+
+    def set_rot_accel(self, deg_s2: float) -> None:
+        """SETRA: positive sets the rotational acceleration, negative the deceleration."""
+        if deg_s2 > 0:
+            self.rot_accel = math.radians(deg_s2)
+        elif deg_s2 < 0:
+            self.rot_decel = math.radians(-deg_s2)
+
+    # ------------------------------------------------------------------ simulation
+    def _targets(self) -> tuple[float, float]:
+        if not self.motors_enabled or self.hold:
+            return 0.0, 0.0
+        if self._trans_mode == "move":
+            rem = self._move_left
+            v_t = 0.0 if abs(rem) < self._move_tol else math.copysign(
+                min(self.move_vel, math.sqrt(2.0 * self.trans_decel * abs(rem)),
+                    self._move_gain * abs(rem)), rem)
+        else:
+            v_t = max(-self.max_vel, min(self.max_vel, self._v_set))
+        if self._rot_mode == "head":
+            err = _wrap(self._head_target - self._odom[2])
+            w_t = 0.0 if abs(err) < self._head_tol else math.copysign(
+                min(self.head_rvel, math.sqrt(2.0 * self.rot_decel * abs(err)),
+                    self._head_gain * abs(err)), err)
+        else:
+            w_t = max(-self.max_rvel, min(self.max_rvel, self._w_set))
+        return v_t, w_t
+
+    def _phi(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """Exact zero-order-hold discretisation of eq. (1) for step dt (cached)."""
+        key = round(dt, 12)
+        hit = self._phi_cache.get(key)
+        if hit is None:
+            d = self.dynamics
+            m = np.array([[0.0, 1.0, 0.0], [-d.b, -d.a, d.k], [0.0, 0.0, 0.0]]) * dt
+            e = expm(m)
+            hit = (e[:2, :2].copy(), e[:2, 2].copy())
+            self._phi_cache[key] = hit
+        return hit
+
+    def _collides(self, world: World, pose: Pose) -> bool:
+        g = self.geometry
+        if g.footprint == "circle":
+            return world.collides_circle(pose[0], pose[1], g.radius_mm)
+        return world.collides_box(pose[0], pose[1], pose[2], g.front_mm, g.rear_mm,
+                                  0.5 * g.width_mm)
+
+    def _realise(self, world: World, ds: float, dth: float) -> tuple[float, float, bool]:
+        """Largest collision-free part of the motion: (ds, dth, blocked)."""
+        half = 0.5 * dth * self.geometry.track_mm
+        if not self._collides(world, _integrate(self._pose, ds - half, ds + half,
+                                                 self.geometry.track_mm)):
+            return ds, dth, False
+        track = self.geometry.track_mm
+        if dth != 0.0 and self._collides(world, _integrate(self._pose, -half, half, track)):
+            dth, half = 0.0, 0.0
+        lo, hi = 0.0, 1.0
+        for _ in range(10):
+            mid = 0.5 * (lo + hi)
+            f = mid * ds
+            if self._collides(world, _integrate(self._pose, f - half, f + half, track)):
+                hi = mid
+            else:
+                lo = mid
+        return lo * ds, dth, True
+
+    def step(self, dt_s: float, world: World) -> None:
+        """Advance dt_s (0 < dt_s <= max_step_s) seconds against world."""
+        if not 0.0 < dt_s <= self.max_step_s + 1e-12:
+            raise ValueError(f"step dt_s must be in (0, {self.max_step_s}], got {dt_s}")
+        v_t, w_t = self._targets()
+        self._v = _ramp(self._v, v_t, self.trans_accel, self.trans_decel, dt_s)
+        self._w_r = _ramp(self._w_r, w_t, self.rot_accel, self.rot_decel, dt_s)
+        if self.dynamics.enabled:
+            phi, gam = self._phi(dt_s)
+            self._w_state = phi @ self._w_state + gam * self._w_r
+            self._w_out = float(self._w_state[0])
+        else:
+            self._w_out = self._w_r
+        ds, dth, blocked = self._realise(world, self._v * dt_s, self._w_out * dt_s)
+        track = self.geometry.track_mm
+        dl, dr = ds - 0.5 * dth * track, ds + 0.5 * dth * track
+        self._pose = _integrate(self._pose, dl, dr, track)
+        pushing = blocked and (abs(self._v) > 1e-9 or abs(self._w_out) > 1e-9)
+        self.stall_left = self.stall_right = pushing
+        if pushing and not self.in_contact:
+            self.collisions += 1
+        self.in_contact = pushing
+        oe = self.odometry_error
+        ml, mr = dl * oe.left_scale, dr * oe.right_scale
+        if oe.noise_std > 0.0:
+            nl, nr = self._rng.normal(0.0, oe.noise_std, 2)
+            ml, mr = ml * (1.0 + nl), mr * (1.0 + nr)
+        self._odom = _integrate(self._odom, ml, mr, track * oe.track_scale)
+        if self._trans_mode == "move":
+            self._move_left -= 0.5 * (ml + mr)
+        self.wheel_left_mm_s, self.wheel_right_mm_s = ml / dt_s, mr / dt_s
+
+    def advance(self, duration_s: float, world: World) -> None:
+        """Advance duration_s seconds in equal sub-steps of at most max_step_s."""
+        if duration_s <= 0.0:
+            return
+        n = max(1, math.ceil(duration_s / self.max_step_s - 1e-9))
+        dt = duration_s / n
+        for _ in range(n):
+            self.step(dt, world)

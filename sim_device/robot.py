@@ -6,7 +6,7 @@ Units inside: mm, mm/s, mm/s^2, rad, rad/s; the setters take deg and deg/s where
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.linalg import expm
@@ -22,9 +22,10 @@ Pose = tuple[float, float, float]
 @dataclass(frozen=True, slots=True)
 class RobotGeometry:
     """Body and wheels (mm). footprint "box": [-rear_mm, front_mm] x [-width_mm/2, +width_mm/2]
-    about the wheel axle centre; "circle": radius_mm."""
+    about the wheel axle centre; "circle": radius_mm. track_mm defaults to 2 / DiffConvFactor
+    of ARIA's p2dx.p (0.0056), so a host's w = (r - l) / 2 * DiffConv matches the truth."""
 
-    track_mm: float = 330.0
+    track_mm: float = 2.0 / 0.0056
     footprint: str = "box"
     radius_mm: float = 250.0
     front_mm: float = 210.0
@@ -98,12 +99,31 @@ class DiffDriveRobot:
                  pose: Pose = (0.0, 0.0, 0.0), rng: np.random.Generator | None = None,
                  max_step_s: float = 0.01, stop_tolerance_deg: float = 0.1,
                  move_tolerance_mm: float = 0.5, head_gain_1_s: float = 3.0,
-                 move_gain_1_s: float = 3.0) -> None:
-        self.geometry = geometry or RobotGeometry()
+                 move_gain_1_s: float = 3.0, radius_mm: float | None = None,
+                 max_vel_mm_s: float | None = None, max_rvel_deg_s: float | None = None,
+                 angular_dynamics: bool | None = None,
+                 odometry_noise: float | None = None) -> None:
+        # The trailing keywords are shorthands used by the emulator: they override the
+        # matching field of geometry / limits / dynamics / odometry_error.
+        geometry = geometry or RobotGeometry()
+        if radius_mm is not None:
+            geometry = replace(geometry, radius_mm=radius_mm)
+        limits = limits or MotionLimits()
+        if max_vel_mm_s is not None:
+            limits = replace(limits, max_vel=max_vel_mm_s)
+        if max_rvel_deg_s is not None:
+            limits = replace(limits, max_rvel=max_rvel_deg_s)
+        dynamics = dynamics or AngularDynamics()
+        if angular_dynamics is not None:
+            dynamics = replace(dynamics, enabled=angular_dynamics)
+        odometry_error = odometry_error or OdometryError()
+        if odometry_noise is not None:
+            odometry_error = replace(odometry_error, noise_std=odometry_noise)
+        self.geometry = geometry
         if self.geometry.footprint not in ("box", "circle"):
             raise ValueError(f"footprint must be 'box' or 'circle', got {self.geometry.footprint!r}")
-        self.dynamics = dynamics or AngularDynamics()
-        self.odometry_error = odometry_error or OdometryError()
+        self.dynamics = dynamics
+        self.odometry_error = odometry_error
         self._rng = rng if rng is not None else np.random.default_rng(0)
         self.max_step_s = max_step_s
         self._head_tol = math.radians(stop_tolerance_deg)
@@ -112,17 +132,12 @@ class DiffDriveRobot:
         # of eq. (1): the sqrt braking profile alone has infinite gain at zero error.
         self._head_gain = head_gain_1_s
         self._move_gain = move_gain_1_s
-        lim = limits or MotionLimits()
-        self.max_vel, self.move_vel = lim.max_vel, lim.max_vel
-        self.max_rvel = math.radians(lim.max_rvel)
-        self.head_rvel = self.max_rvel
-        self.trans_accel, self.trans_decel = lim.trans_accel, lim.trans_decel
-        self.rot_accel = math.radians(lim.rot_accel)
-        self.rot_decel = math.radians(lim.rot_decel)
+        self.default_limits = limits
+        self.restore_default_limits()
         self._pose: Pose = tuple(float(v) for v in pose)  # type: ignore[assignment]
         self._odom: Pose = (0.0, 0.0, 0.0)
         self._phi_cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
-        self.motors_enabled = False
+        self._motors_enabled = False
         self.hold = False
         self.collisions = 0
         self.in_contact = False
@@ -174,15 +189,24 @@ class DiffDriveRobot:
         self._w_state = np.zeros(2)
         self._w_out = 0.0
 
+    @property
+    def motors_enabled(self) -> bool:
+        """ENABLE state; assigning False drops the setpoints (the wheels ramp to rest)."""
+        return self._motors_enabled
+
+    @motors_enabled.setter
+    def motors_enabled(self, enabled: bool) -> None:
+        self.set_motors_enabled(enabled)
+
     def set_motors_enabled(self, enabled: bool) -> None:
         """ENABLE 1/0. Disabling drops the setpoints: the wheels ramp down to rest."""
-        self.motors_enabled = bool(enabled)
+        self._motors_enabled = bool(enabled)
         if not enabled:
             self._trans_mode, self._rot_mode = "vel", "vel"
             self._v_set = self._w_set = 0.0
 
     def _accept(self) -> bool:
-        return self.motors_enabled
+        return self._motors_enabled
 
     def set_velocity(self, v_mm_s: float) -> bool:
         """VEL (mm/s); ignored (False) while motors are disabled."""
@@ -244,6 +268,65 @@ class DiffDriveRobot:
         self._clear_motion()
 
     # ------------------------------------------------------------------ limits
+    def restore_default_limits(self) -> None:
+        """CLOSE: speeds and accelerations back to the construction-time limits."""
+        lim = self.default_limits
+        self.max_vel = self.move_vel = lim.max_vel
+        self.max_rvel = self.head_rvel = math.radians(lim.max_rvel)
+        self.trans_accel, self.trans_decel = lim.trans_accel, lim.trans_decel
+        self.rot_accel = math.radians(lim.rot_accel)
+        self.rot_decel = math.radians(lim.rot_decel)
+
+    @property
+    def max_vel_mm_s(self) -> float:
+        """Maximum (and MOVE) translational speed, mm/s (SETV)."""
+        return self.max_vel
+
+    @max_vel_mm_s.setter
+    def max_vel_mm_s(self, value: float) -> None:
+        self.set_max_vel(value)
+
+    @property
+    def max_rvel_deg_s(self) -> float:
+        """Maximum (and HEAD) rotational speed, deg/s (SETRV)."""
+        return math.degrees(self.max_rvel)
+
+    @max_rvel_deg_s.setter
+    def max_rvel_deg_s(self, value: float) -> None:
+        self.set_max_rvel(value)
+
+    @property
+    def trans_accel_mm_s2(self) -> float:
+        return self.trans_accel
+
+    @trans_accel_mm_s2.setter
+    def trans_accel_mm_s2(self, value: float) -> None:
+        self.trans_accel = abs(float(value))
+
+    @property
+    def trans_decel_mm_s2(self) -> float:
+        return self.trans_decel
+
+    @trans_decel_mm_s2.setter
+    def trans_decel_mm_s2(self, value: float) -> None:
+        self.trans_decel = abs(float(value))
+
+    @property
+    def rot_accel_deg_s2(self) -> float:
+        return math.degrees(self.rot_accel)
+
+    @rot_accel_deg_s2.setter
+    def rot_accel_deg_s2(self, value: float) -> None:
+        self.rot_accel = math.radians(abs(float(value)))
+
+    @property
+    def rot_decel_deg_s2(self) -> float:
+        return math.degrees(self.rot_decel)
+
+    @rot_decel_deg_s2.setter
+    def rot_decel_deg_s2(self, value: float) -> None:
+        self.rot_decel = math.radians(abs(float(value)))
+
     def set_max_vel(self, mm_s: float) -> None:
         """SETV: maximum and MOVE translational speed (mm/s)."""
         self.max_vel = self.move_vel = abs(float(mm_s))

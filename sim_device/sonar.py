@@ -87,6 +87,8 @@ class SonarArray:
                     raise ValueError(f"disc {d} out of range 0..{self.n_discs - 1}")
         padded = [list(s) for s in sequence] + [[] for _ in range(self._n_arrays - len(sequence))]
         self._sequence = padded
+        longest = max((len(s) for s in padded), default=0)
+        self._polling = bytes(s[k] + 1 for k in range(longest) for s in padded if k < len(s))
         self._pos = [0] * self._n_arrays
 
     def set_sequence(self, discs_1based: bytes) -> None:
@@ -99,6 +101,13 @@ class SonarArray:
             if 0 <= d < self.n_discs:
                 per_array[d // _ARRAY_SIZE].append(d)
         self.set_sequence_lists(per_array)
+        self._polling = bytes(b for b in discs_1based if 0 < b <= self.n_discs)
+
+    @property
+    def sequence_1based(self) -> bytes:
+        """The firing order as POLLING would give it (1-based discs, interleaved by array
+        for set_sequence_lists orders)."""
+        return self._polling
 
     @property
     def sequence(self) -> list[list[int]]:

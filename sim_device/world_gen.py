@@ -215,9 +215,11 @@ def _draw_office(rng: np.random.Generator, cfg: OfficeGenConfig, name: str) -> W
                 if any(_overlap(rect, o, 300.0) for o in occupied[:i] + occupied[i + 1:]) or \
                         any(g0 < b + 500 and a - 500 < g1 for g0, g1 in gaps[(i, side)]):
                     continue
-                door = (a, b) if branch else (lambda c: (c - cfg.door_width / 2,
-                                                         c + cfg.door_width / 2))(
-                    float(rng.uniform(a + 600, b - 600)))
+                if branch:
+                    door = (a, b)
+                else:
+                    centre = float(rng.uniform(a + 600, b - 600))
+                    door = (centre - cfg.door_width / 2, centre + cfg.door_width / 2)
                 gaps[(i, side)].append(door)
                 occupied.append(rect)
                 p_a0, p_a1 = leg.at(a, side * w), leg.at(a, side * (w + depth))

@@ -11,7 +11,7 @@ import pytest
 
 from sim_device.emulator import EmulatorSettings
 from sim_device.serve import Server
-from tests.conftest import running_emulator
+from tests.emulated import running_emulator
 from tests.rawclient import (
     CLOSE_BARE, CLOSE_INT1, CONFIG_1, DIGOUT_CLEAR_ALL, DIGOUT_SET_1, ENABLE_0, ENABLE_1, HEAD_M90,
     OPEN_BARE, OPEN_INT1, POLLING_BAD_ADD, POLLING_NO_NUL, POLLING_NUL, PULSE, RVEL_M15, RVEL_P15,

@@ -14,7 +14,7 @@ from p2dx_bridge.driver import Driver, DriverSettings
 from p2dx_bridge.errors import ConnectError, TransportError
 from sim_device.emulator import EmulatorSettings
 from sim_device.serve import ServeOptions
-from tests.conftest import running_emulator
+from tests.emulated import running_emulator
 from tests.rawclient import OPEN_INT1, RawClient
 
 QUIET = EmulatorSettings(world="open_room", angular_dynamics=False)

@@ -201,3 +201,25 @@ def test_odometry_error_drifts_and_is_deterministic() -> None:
 def test_step_rejects_large_dt() -> None:
     with pytest.raises(ValueError, match="dt_s"):
         DiffDriveRobot().step(0.02, EMPTY)
+
+
+def test_emulator_shorthands_and_limit_properties() -> None:
+    robot = DiffDriveRobot(radius_mm=240.0, max_vel_mm_s=2200.0, max_rvel_deg_s=500.0,
+                           angular_dynamics=False, odometry_noise=0.0)
+    assert robot.geometry.radius_mm == 240.0 and robot.dynamics.enabled is False
+    assert robot.max_vel_mm_s == 2200.0 and robot.max_rvel_deg_s == pytest.approx(500.0)
+    robot.trans_accel_mm_s2 = 123.0
+    robot.trans_decel_mm_s2 = 456.0
+    robot.rot_accel_deg_s2 = 30.0
+    robot.rot_decel_deg_s2 = 40.0
+    robot.max_vel_mm_s = 300.0
+    assert (robot.trans_accel, robot.trans_decel, robot.move_vel) == (123.0, 456.0, 300.0)
+    assert robot.rot_accel_deg_s2 == pytest.approx(30.0)
+    assert robot.rot_decel == pytest.approx(math.radians(40.0))
+    robot.restore_default_limits()
+    assert robot.max_vel_mm_s == 2200.0 and robot.trans_accel_mm_s2 == 300.0
+    robot.motors_enabled = True
+    robot.set_velocity(200.0)
+    robot.motors_enabled = False
+    robot.advance(2.0, EMPTY)
+    assert robot.velocity[0] == 0.0

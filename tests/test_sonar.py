@@ -121,3 +121,11 @@ def test_disabled_fires_nothing_and_resumes() -> None:
 def test_bad_sequence_rejected() -> None:
     with pytest.raises(ValueError, match="disc 16"):
         SonarArray(P2DX_SONAR, sequence=[[16]])
+
+
+def test_sequence_1based_reports_the_polling_order() -> None:
+    sonar = SonarArray(P2DX_SONAR)
+    assert sonar.sequence_1based == bytes([1, 9, 2, 10, 3, 11, 4, 12, 5, 13, 6, 14, 7, 15, 8, 16])
+    sonar.set_sequence(b"\x01\x04")
+    assert sonar.sequence_1based == b"\x01\x04"
+    assert sonar.sequence == [[0, 3], []]

@@ -1,0 +1,108 @@
+"""Issue 7, figure 5: lockstep mission speed — robot-seconds simulated per wall-second for the
+office experiment through the real pty: ``run_office_mission`` end to end (telemetry off), and
+``run_mission`` alone (connect + loop, no report) as ``loop_speedup``."""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from benchmarks.stats import summarize
+from fusion_runtime.config import Config
+
+__all__ = ["MissionBenchOptions", "run_mission_bench"]
+
+
+@dataclass(frozen=True, slots=True)
+class MissionBenchOptions:
+    """World, goal (mm; None = the world's goal), repetitions."""
+
+    world: str = "office"
+    goal_mm: tuple[float, float] | None = None
+    repeats: int = 3
+    max_robot_s: float | None = None  # cap on simulated mission time (config loop.max_duration_s)
+
+
+def _bench_config(max_robot_s: float | None) -> Config:
+    """Defaults with telemetry off and, optionally, a cap on the mission's simulated time (s)."""
+    cfg = Config()
+    cfg = cfg.model_copy(update={"telemetry": cfg.telemetry.model_copy(update={"enabled": False})})
+    if max_robot_s is not None:
+        cfg = cfg.model_copy(
+            update={"loop": cfg.loop.model_copy(update={"max_duration_s": max_robot_s})}
+        )
+    return cfg
+
+
+def _loop_only(world: str, goal_mm: tuple[float, float] | None, cfg: Config,
+               out: Path) -> tuple[float, float]:
+    """(simulated s, wall s) of ``run_mission`` alone against a lockstep emulator on a pty,
+    without the world/route setup and report writing that ``run_office_mission`` adds."""
+    import math
+    import threading
+
+    from fusion_runtime.mission import MissionOptions, run_mission
+    from sim_device.emulator import Emulator, EmulatorSettings
+    from sim_device.serve import ServeOptions, Server
+    from sim_device.worlds import load_world
+
+    w = load_world(world)
+    goal = goal_mm if goal_mm is not None else w.goal
+    if goal is None:
+        raise ValueError(f"world {world} has no goal")
+    x, y, th = w.start
+    server = Server(Emulator(EmulatorSettings(world=world, pose=(x, y, math.degrees(th)))),
+                    ServeOptions(lockstep=True, lockstep_timeout_s=0.5))
+    thread = threading.Thread(target=server.run, name="emulator", daemon=True)
+    thread.start()
+    try:
+        t0 = time.perf_counter()
+        outcome = run_mission(MissionOptions(port=server.pty_path or "", goal_mm=goal, cfg=cfg,
+                                             out_dir=out, time_source="sip", origin=w.start))
+        wall = time.perf_counter() - t0
+    finally:
+        server.stop()
+        thread.join(5)
+        server.close()
+    return float(outcome.result.cycles) * 0.1, wall
+
+
+def run_mission_bench(opts: MissionBenchOptions) -> dict[str, Any]:
+    """Run the mission ``repeats`` times; speed-up = simulated s / wall s per run."""
+    from fusion_runtime.cli_demo import DemoOptions, run_office_mission
+
+    speedups: list[float] = []
+    robot_s: list[float] = []
+    wall_s: list[float] = []
+    reached: list[bool] = []
+    loop_speedups: list[float] = []
+    cfg = _bench_config(opts.max_robot_s)
+    for _ in range(opts.repeats):
+        with tempfile.TemporaryDirectory(prefix="p2dx-bench-") as tmp:
+            t0 = time.perf_counter()
+            res = run_office_mission(
+                DemoOptions(world=opts.world, goal=opts.goal_mm, cfg=cfg, out_dir=Path(tmp),
+                            quiet=True),
+                progress=False,
+            )
+            wall = time.perf_counter() - t0
+        sim = float(res.metrics.get("elapsed_time_s") or 0.0)
+        robot_s.append(sim)
+        wall_s.append(wall)
+        speedups.append(sim / wall if wall > 0 else 0.0)
+        reached.append(bool(res.metrics.get("goal_reached")))
+        with tempfile.TemporaryDirectory(prefix="p2dx-bench-") as tmp:
+            sim_l, wall_l = _loop_only(opts.world, opts.goal_mm, cfg, Path(tmp))
+        loop_speedups.append(sim_l / wall_l if wall_l > 0 else 0.0)
+    return {
+        "speedup": summarize(speedups, "x real time").as_dict(),
+        "loop_speedup": summarize(loop_speedups, "x real time").as_dict(),
+        "robot_s": summarize(robot_s, "s").as_dict(),
+        "wall_s": summarize(wall_s, "s").as_dict(),
+        "world": opts.world,
+        "goal_reached": all(reached),
+        "targets": {"speedup": 100.0},
+    }

@@ -1,0 +1,50 @@
+"""Shared test helpers: an emulated Pioneer served on a real pty (and TCP) in a background
+thread, and free loopback ports."""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+
+from sim_device.emulator import Emulator, EmulatorSettings
+from sim_device.serve import ServeOptions, Server
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that nobody listens on right now."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@contextmanager
+def running_emulator(
+    settings: EmulatorSettings | None = None,
+    options: ServeOptions | None = None,
+) -> Iterator[Server]:
+    """Serve an emulator until the block ends; the server object gives pty path / TCP port."""
+    emu = Emulator(settings or EmulatorSettings(world="open_room"))
+    server = Server(emu, options or ServeOptions())
+    th = threading.Thread(target=server.run, name="emulator", daemon=True)
+    th.start()
+    try:
+        yield server
+    finally:
+        server.stop()
+        th.join(timeout=5)
+        server.close()
+        if th.is_alive():
+            raise RuntimeError("emulator thread did not stop")
+
+
+def wait_until(pred: Callable[[], bool], timeout_s: float = 5.0, step_s: float = 0.01) -> bool:
+    """Poll ``pred`` until it is true or the timeout passes; returns its last value."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if pred():
+            return True
+        time.sleep(step_s)
+    return pred()

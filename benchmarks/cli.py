@@ -182,8 +182,8 @@ def _parse_only(text: str | None) -> list[str]:
     names = [n.strip() for n in text.split(",") if n.strip()]
     bad = [n for n in names if n not in BENCHES]
     if bad or not names:
-        raise UsageError(f"--only: unknown benchmark {', '.join(bad) or text!r}; "
-                         f"known: {', '.join(BENCHES)}")
+        what = ", ".join(bad) if bad else repr(text)
+        raise UsageError(f"--only: unknown benchmark {what}; known: {', '.join(BENCHES)}")
     return names
 
 

@@ -39,8 +39,10 @@ __all__ = [
     "ErrorStats",
     "SensedCorridorController",
     "law_omega",
+    "nominal_ranges",
     "fuse_omega",
     "error_statistics",
+    "summarize",
     "delta_eta",
     "run_common_objective",
 ]
@@ -205,7 +207,7 @@ def nominal_ranges(geo: SonarGeometry, width_mm: float) -> FloatArray:
     for k in range(geo.n):
         s = geo.s[k]
         if abs(s) > 1e-6:
-            out[k] = (0.5 * width_mm - math.copysign(geo.y[k], s)) / abs(s)
+            out[k] = (0.5 * width_mm - math.copysign(1.0, s) * geo.y[k]) / abs(s)
     return out
 
 

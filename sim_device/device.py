@@ -130,7 +130,7 @@ class ArcosDevice:
             return
         if self.state is DeviceState.READY:
             if cmd.command == Command.OPEN:
-                self._open()
+                self._open(now)
             return
         self.counters.commands += 1
         self.counters.by_command[cmd.command] = self.counters.by_command.get(cmd.command, 0) + 1
@@ -158,13 +158,14 @@ class ArcosDevice:
             self._out += Sync2Reply(s.name, s.robot_class, s.subclass).encode()
         self.state = nxt
 
-    def _open(self) -> None:
+    def _open(self, now: float) -> None:
         self.state = DeviceState.OPEN
         self.counters.sessions += 1
         self.robot.reset_odometry()
         self.robot.motors_enabled = False
         self.robot.stop()
         self.sonar.enabled = True
+        self.sonar.reset(now)  # first firing now, not a burst for the idle time
         self.sonar.take_new()
         self._watchdog_tripped = False
         self._last_translation = None

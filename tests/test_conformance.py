@@ -84,8 +84,8 @@ def test_garbage_then_bad_checksum_then_valid(client: RawClient, served: Server)
     bad_vel_200 = bytes.fromhex("FA FB 06 0B 3B C8 00 D3 3C")
     client.write(b"WMS2\r" + bytes([0x13, 0xFA, 0x00, 0x77]) + bad_vel_200)
     client.write(bytes.fromhex("FA FB 06 0B 3B 64 00 6F 3B"))  # VEL 100: 0x0B3B + 0x6400 = 0x6F3B
-    sips = client.sips(2.5)
-    speeds = [(s.lvel + s.rvel) / 2 for s in sips[-5:]]
+    sips = client.sips(1.6)  # < 2 s: the watchdog must not interfere
+    speeds = [(s.lvel + s.rvel) / 2 for s in sips[-3:]]
     assert all(95 <= v <= 105 for v in speeds), speeds
 
 
@@ -174,6 +174,8 @@ def test_close_returns_to_wait(client: RawClient) -> None:
         client.write(OPEN_BARE)
         sips = client.sips(0.5)
         assert sips and sips[-1].flags & 1 == 0  # motors come back disabled
+        client.write(CLOSE_INT1)
+        client.pump(0.3)
 
 
 @pytest.mark.parametrize("form", [bytes.fromhex("FA FB 03 12 00 12"), CONFIG_1])

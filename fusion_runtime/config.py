@@ -85,6 +85,11 @@ class LinkConfig(_Section):
     pulse_interval_s: float = Field(0.5, gt=0)
     enable_motors: bool = True
     sonar: bool = True
+    # Sent after OPEN when set (SETA/SETRA, ARCOS.md §3); unset = the robot's FLASH values.
+    trans_accel_mm_s2: float | None = Field(None, gt=0)
+    trans_decel_mm_s2: float | None = Field(None, gt=0)
+    rot_accel_deg_s2: float | None = Field(None, gt=0)
+    rot_decel_deg_s2: float | None = Field(None, gt=0)
 
 
 class LoopConfig(_Section):

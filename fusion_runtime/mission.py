@@ -61,6 +61,10 @@ def driver_settings(cfg: Config) -> DriverSettings:
         enable_motors=link.enable_motors,
         sonar=link.sonar,
         subtype=cfg.robot.subtype,
+        trans_accel_mm_s2=link.trans_accel_mm_s2,
+        trans_decel_mm_s2=link.trans_decel_mm_s2,
+        rot_accel_deg_s2=link.rot_accel_deg_s2,
+        rot_decel_deg_s2=link.rot_decel_deg_s2,
         params_overrides=dict(cfg.robot.params),
     )
 

@@ -43,6 +43,10 @@ class DriverSettings:
     enable_motors: bool = True
     sonar: bool = True
     subtype: str | None = None  # override the SYNC2 subclass
+    trans_accel_mm_s2: float | None = None  # SETA +value after OPEN
+    trans_decel_mm_s2: float | None = None  # SETA -value
+    rot_accel_deg_s2: float | None = None  # SETRA +value
+    rot_decel_deg_s2: float | None = None  # SETRA -value
     params_overrides: dict[str, float] = field(default_factory=dict)
 
 
@@ -163,6 +167,12 @@ class Driver:
         time.sleep(0.01)
         self.send(Command.OPEN, 1)
         self.config = self._request_config()
+        for command, value, sign in (
+            (Command.SETA, st.trans_accel_mm_s2, 1), (Command.SETA, st.trans_decel_mm_s2, -1),
+            (Command.SETRA, st.rot_accel_deg_s2, 1), (Command.SETRA, st.rot_decel_deg_s2, -1),
+        ):
+            if value is not None:
+                self.send(command, sign * int(round(value)))
         if st.sonar:
             self.send(Command.SONAR, 1)
         if st.enable_motors:

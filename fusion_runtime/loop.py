@@ -123,7 +123,7 @@ class ControlLoop:
         self._compute = deque[float](maxlen=2000)
         self.late = 0
         self.cycles = 0
-        self.rejected_inputs = 0
+        self.rejected_inputs: Callable[[], int] = lambda: 0
         self.telemetry_dropped: Callable[[], int] = lambda: 0
 
     def request_stop(self, reason: str = "requested") -> None:
@@ -153,7 +153,7 @@ class ControlLoop:
             late_cycles=self.late,
             cycles=self.cycles,
             telemetry_dropped=self.telemetry_dropped(),
-            rejected_inputs=self.rejected_inputs,
+            rejected_inputs=self.rejected_inputs(),
         )
 
     def _apply_inputs(self, goal: list[float]) -> None:

@@ -132,6 +132,7 @@ def run_mission(opts: MissionOptions) -> MissionOutcome:
         )
         if tel is not None:
             loop.telemetry_dropped = lambda: int(getattr(tel, "dropped", 0))
+            loop.rejected_inputs = lambda: int(getattr(tel, "rejected_total", 0))
         result = loop.run(opts.goal_mm)
     finally:
         driver.close()

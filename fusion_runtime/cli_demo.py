@@ -7,6 +7,8 @@ This is the only runtime module that imports sim_device (ARCHITECTURE.md §1).
 from __future__ import annotations
 
 import json
+import shutil
+import tempfile
 import math
 import sys
 import threading
@@ -45,6 +47,7 @@ class DemoOptions:
     quiet: bool = False
     corrupt: float = 0.0
     drop: float = 0.0
+    faults: FaultSettings | None = None  # overrides corrupt/drop when given
 
 
 @dataclass(slots=True)
@@ -54,6 +57,8 @@ class DemoResult:
     metrics: dict[str, Any]
     exit_code: int
     out_dir: Path
+    mission: Any = None  # fusion_runtime.mission.MissionOutcome
+    emulator: Any = None  # sim_device.emulator.Emulator (stopped)
 
 
 def _parse_start(text: str | None, world_start: tuple[float, float, float]) -> tuple[float, float, float]:
@@ -77,7 +82,7 @@ def run_office_mission(opts: DemoOptions, progress: bool = True) -> DemoResult:
     cfg = opts.cfg or Config()
     try:
         world = load_world(opts.world)
-    except (FileNotFoundError, KeyError, ValueError) as exc:
+    except (OSError, LookupError, ValueError) as exc:
         raise UsageError(f"--world {opts.world}: {exc}") from None
     start = _parse_start(opts.start, world.start)
     goal = opts.goal if opts.goal is not None else world.goal
@@ -90,12 +95,14 @@ def run_office_mission(opts: DemoOptions, progress: bool = True) -> DemoResult:
     out = opts.out_dir
     out.mkdir(parents=True, exist_ok=True)
     truth_path = out / "truth.jsonl"
-    faults = FaultSettings(corrupt_rate=opts.corrupt, drop_rate=opts.drop)
+    faults = opts.faults or FaultSettings(corrupt_rate=opts.corrupt, drop_rate=opts.drop)
     settings = EmulatorSettings(world=opts.world, pose=(start[0], start[1], math.degrees(start[2])),
                                 seed=opts.seed, faults=faults)
     truth_fh = truth_path.open("w", encoding="utf-8")
     emu = Emulator(settings, truth=truth_fh)
-    server = Server(emu, ServeOptions(lockstep=not opts.realtime, lockstep_timeout_s=0.5))
+    link_dir = tempfile.mkdtemp(prefix="p2dx-demo-")
+    link = str(Path(link_dir) / "robot")  # stable path: survives the device reopening its pty
+    server = Server(emu, ServeOptions(link=link, lockstep=not opts.realtime, lockstep_timeout_s=0.5))
     th = threading.Thread(target=server.run, name="emulator", daemon=True)
     th.start()
     dist = math.hypot(goal[0] - start[0], goal[1] - start[1])
@@ -112,7 +119,7 @@ def run_office_mission(opts: DemoOptions, progress: bool = True) -> DemoResult:
     }
     try:
         mission = run_mission(MissionOptions(
-            port=server.pty_path or "", goal_mm=goal, cfg=cfg, out_dir=out, record=opts.record,
+            port=link, goal_mm=goal, cfg=cfg, out_dir=out, record=opts.record,
             time_source="wall" if opts.realtime else "sip", run_info=run_info, progress=bar,
             origin=start,
         ))
@@ -122,6 +129,7 @@ def run_office_mission(opts: DemoOptions, progress: bool = True) -> DemoResult:
         th.join(timeout=5)
         server.close()
         truth_fh.close()
+        shutil.rmtree(link_dir, ignore_errors=True)
     m = dict(mission.metrics)
     collisions = int(emu.robot.collisions)
     m["collisions"] = collisions
@@ -149,7 +157,7 @@ def run_office_mission(opts: DemoOptions, progress: bool = True) -> DemoResult:
                                       encoding="utf-8")
     write_report(out, world.segments)
     ok = m["goal_reached"] and collisions == 0
-    return DemoResult(m, 0 if ok else 1, out)
+    return DemoResult(m, 0 if ok else 1, out, mission, emu)
 
 
 def _pct(values: list[float], q: float) -> float | None:

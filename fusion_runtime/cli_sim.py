@@ -80,7 +80,7 @@ def build_server(settings: EmulatorSettings, options: ServeOptions, truth_path: 
         emu = Emulator(settings, truth=open_truth(truth_path))
     except UnknownRobotType as exc:
         raise UsageError(f"--model: {exc}") from None
-    except (FileNotFoundError, ValueError, KeyError) as exc:
+    except (OSError, ValueError, LookupError) as exc:
         raise UsageError(f"--world {settings.world}: {exc}") from None
     try:
         return Server(emu, options)
@@ -91,7 +91,10 @@ def build_server(settings: EmulatorSettings, options: ServeOptions, truth_path: 
 
 def cmd_sim(args: argparse.Namespace) -> int:
     """Run the emulator until Ctrl-C / SIGTERM."""
-    tcp = parse_hostport(args.tcp) if args.tcp else None
+    try:
+        tcp = parse_hostport(args.tcp) if args.tcp else None
+    except ValueError as exc:
+        raise UsageError(f"--tcp: {exc}") from None
     if args.speed <= 0:
         raise UsageError(f"--speed must be positive, got {args.speed}")
     opts = ServeOptions(

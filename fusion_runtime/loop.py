@@ -192,6 +192,8 @@ class ControlLoop:
                 self._emit("on_health", replace(self._health(t, "lost", sip_times)))
                 if cfg.on_link_loss == "resume" and self.reconnect is not None and self.reconnect():
                     reconnects += 1
+                    # The controller reset odometry on OPEN: continue from the last known pose.
+                    self.origin = to_world(st, self.origin)
                     st = self.driver.state
                     if st is None:
                         raise

@@ -46,6 +46,10 @@ class MissionOutcome:
     metrics: dict[str, Any]
     telemetry_dropped: int = 0
     rejected_inputs: int = 0
+    sips: int = 0  # SIPs the driver decoded
+    bad_checksum: int = 0
+    bad_count: int = 0
+    resyncs: int = 0
 
 
 def driver_settings(cfg: Config) -> DriverSettings:
@@ -145,7 +149,10 @@ def run_mission(opts: MissionOptions) -> MissionOutcome:
     snap["final_error_m"] = result.final_error_mm / 1000.0
     snap["outcome"] = result.outcome
     rejected = int(getattr(tel, "rejected_total", 0) or 0) if tel is not None else 0
-    return MissionOutcome(result, snap, int(getattr(tel, "dropped", 0) or 0), rejected)
+    dec = driver.decoder
+    return MissionOutcome(result, snap, int(getattr(tel, "dropped", 0) or 0), rejected,
+                          sips=driver.sips_total, bad_checksum=driver.bad_checksum_total,
+                          bad_count=driver.bad_count_total, resyncs=dec.resyncs)
 
 
 def _reconnect(driver: Driver, cfg: Config) -> bool:

@@ -38,7 +38,7 @@ class DriverSettings:
     max_attempts: int = 50
     config_window_s: float = 1.0
     config_resend_s: float = 0.2
-    sip_timeout_s: float = 0.5  # no SIP for this long = link lost
+    sip_timeout_s: float = 2.0  # no SIP for this long = link lost
     pulse_interval_s: float = 0.5
     enable_motors: bool = True
     sonar: bool = True
@@ -101,6 +101,8 @@ class Driver:
         self._last_rx = 0.0
         self.last_sip_t = 0.0
         self.connected = False
+        self._bad_checksum_before = 0
+        self._bad_count_before = 0
 
     # ------------------------------------------------------------ bytes
     def _write(self, data: bytes) -> None:
@@ -142,9 +144,24 @@ class Driver:
         return self._frames.pop(0)
 
     # ---------------------------------------------------------- connect
+    @property
+    def sips_total(self) -> int:
+        """SIPs decoded over every connection of this driver."""
+        return self.counters.sips
+
+    @property
+    def bad_checksum_total(self) -> int:
+        return self._bad_checksum_before + self.decoder.bad_checksum
+
+    @property
+    def bad_count_total(self) -> int:
+        return self._bad_count_before + self.decoder.bad_count
+
     def open(self) -> None:
         """Open the link only (no handshake)."""
         self.link = self._link_factory(self.url, self.settings.baud)
+        self._bad_checksum_before += self.decoder.bad_checksum
+        self._bad_count_before += self.decoder.bad_count
         self.decoder = FrameDecoder()
         self._frames.clear()
 

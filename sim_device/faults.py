@@ -38,6 +38,7 @@ class FaultCounters:
 
     corrupted_bytes_out: int = 0
     corrupted_bytes_in: int = 0
+    corrupted_frames_out: int = 0  # writes (SIPs, replies) with at least one flipped byte
     corrupted_sips: int = 0
     dropped_sips: int = 0
     stalled_sips: int = 0
@@ -72,7 +73,7 @@ class FaultInjector:
         buf[hits] ^= self.rng.integers(1, 256, size=n, dtype=np.uint8)
         if outgoing:
             self.counters.corrupted_bytes_out += n
-            self.counters.corrupted_sips += 1
+            self.counters.corrupted_frames_out += 1
         else:
             self.counters.corrupted_bytes_in += n
         return buf.tobytes()

@@ -194,9 +194,10 @@ class Server:
         self._active: object | None = None  # the endpoint that last sent us bytes
         self._stop = threading.Event()
         self._closed_at: float | None = None  # simulated time the link was closed by a fault
-        self._fault_done_close = False
+        self._fault_done_close = False  # close and reset faults happen once per run
         self._fault_done_reset = False
-        self._was_open = False
+        self._awaiting_reply = True
+        self._bad_at_sip = 0
         self.sel = selectors.DefaultSelector()
         self._register()
 
@@ -231,14 +232,18 @@ class Server:
         self.emu.close_truth()
 
     # ----------------------------------------------------------------- I/O
-    def _send(self, data: bytes) -> None:
+    def _send(self, data: bytes) -> bool:
+        """Send to the active link; False when a fault corrupted the bytes on the way."""
         if not data:
-            return
-        data = self.emu.faults.corrupt(data, outgoing=True)
+            return True
+        sent = self.emu.faults.corrupt(data, outgoing=True)
+        intact = sent == data
+        data = sent
         if self._active is self.tcp and self.tcp is not None:
             self.tcp.write(data)
         elif self.pty is not None and self.pty.is_open:
             self.pty.write(data)
+        return intact
 
     def _poll(self, timeout: float) -> None:
         """Wait up to ``timeout`` s for input and feed everything that arrived."""
@@ -274,16 +279,16 @@ class Server:
 
     def _emit_sip(self) -> None:
         sip = self.emu.sip_bytes()
-        if sip is not None:
-            self._send(sip)
+        # In lockstep the client is only waited for when it really got this cycle's SIP.
+        self._awaiting_reply = sip is not None and self._send(sip)
+        if sip is not None and not self._awaiting_reply:
+            self.emu.faults.counters.corrupted_sips += 1
+        self._bad_at_sip = self.emu.device.decoder.bad_checksum + self.emu.device.decoder.bad_count
 
     # -------------------------------------------------------------- faults
     def _apply_faults(self) -> None:
         f = self.emu.faults.settings
         dev = self.emu.device
-        if dev.is_open and not self._was_open:
-            self._fault_done_close = self._fault_done_reset = False
-        self._was_open = dev.is_open
         st = self.emu.session_t
         if f.reset_after_s > 0 and dev.is_open and not self._fault_done_reset and st >= f.reset_after_s:
             self._fault_done_reset = True
@@ -344,13 +349,18 @@ class Server:
         while not self._done():
             dev = self.emu.device
             if not dev.is_open:
-                self._poll(0.02)
-                self._apply_faults()
+                # No session: the world runs in real time (a robot coasting, a link reopening).
+                self._poll(self.emu.settings.physics_dt_s)
+                self._physics_step()
                 continue
-            # Wait for the client's command for the previous SIP (or time out).
+            # Wait for the client's command for the previous SIP (or time out). A cycle whose
+            # command arrived corrupted ends after a short quiet gap instead of the timeout.
             deadline = time.monotonic() + self.opts.lockstep_timeout_s
-            while not self._done() and dev.is_open:
+            while self._awaiting_reply and not self._done() and dev.is_open:
                 if any(c in LOCKSTEP_TERMINATORS for c in dev.cycle_commands):
+                    break
+                if dev.decoder.bad_checksum + dev.decoder.bad_count > self._bad_at_sip:
+                    self._poll(0.005)
                     break
                 left = deadline - time.monotonic()
                 if left <= 0:

@@ -176,8 +176,6 @@ class PerceptionConfig(_Section):
     wall_max_dist_mm: float = Field(2000.0, gt=0)  # from the robot centre
     corridor_max_width_mm: float = Field(3000.0, gt=0)
     corridor_max_angle_diff_deg: float = Field(20.0, gt=0, le=90)
-    wall_max_angle_deg: float = Field(40.0, gt=0, le=90)  # steeper pair lines are not walls
-    bearing_weight_power: float = Field(4.0, ge=0)  # obstacle bearing: (d_nearest/d)^p weights
 
     @field_validator(
         "d_min_discs", "obstacle_discs", "left_discs", "right_discs",
@@ -212,11 +210,9 @@ class FuzzyConfig(_Section):
 class CorridorConfig(_Section):
     """R1: centring law w = k_psi*sin(psi) + v*q/e0^2 (1/s, mm, mm/s)."""
 
-    k_psi: float = Field(0.6, gt=0)
-    e0_mm: float = Field(1000.0, gt=0)
+    k_psi: float = Field(1.0, gt=0)
+    e0_mm: float = Field(500.0, gt=0)
     v_mm_s: float = Field(300.0, gt=0)
-    release_deg: float = Field(80.0, gt=0, le=90)  # goal this close to abeam: hand over
-    handover_mm: float = Field(1000.0, ge=0)  # goal nearer than this: goal seeking finishes
     r_scale_v: float = Field(1.0, gt=0)
     r_scale_w: float = Field(1.0, gt=0)
 
@@ -240,7 +236,6 @@ class AvoidConfig(_Section):
     d_stop_mm: float = Field(300.0, gt=0)
     k_psi: float = Field(1.5, gt=0)
     gamma: float = Field(0.8, gt=0, lt=1)  # v <= gamma*k_psi*d keeps dV/dt <= 0
-    clearance_mm: float = Field(450.0, gt=0)  # pass the nearest echo at this centre distance
     r_scale_v: float = Field(1.0, gt=0)
     r_scale_w: float = Field(1.0, gt=0)
 
@@ -254,13 +249,11 @@ class AvoidConfig(_Section):
 class WallConfig(_Section):
     """R4: w = k_psi*sin(psi) + s*v*(d - d_ref)/e0^2 (1/s, mm, mm/s)."""
 
-    d_ref_mm: float = Field(1000.0, gt=0)
-    e0_mm: float = Field(1000.0, gt=0)
-    k_psi: float = Field(0.6, gt=0)
-    max_dist_mm: float = Field(2000.0, gt=0)
+    d_ref_mm: float = Field(600.0, gt=0)
+    e0_mm: float = Field(500.0, gt=0)
+    k_psi: float = Field(1.0, gt=0)
+    max_dist_mm: float = Field(1500.0, gt=0)
     v_mm_s: float = Field(300.0, gt=0)
-    release_deg: float = Field(80.0, gt=0, le=90)
-    handover_mm: float = Field(1000.0, ge=0)
     r_scale_v: float = Field(1.0, gt=0)
     r_scale_w: float = Field(1.0, gt=0)
 
@@ -280,8 +273,8 @@ class DifConfig(_Section):
     """DIF: prediction memory and process noise per channel (normalized R units)."""
 
     memory: bool = True
-    q_v: float = Field(10.0, gt=0)
-    q_w: float = Field(10.0, gt=0)
+    q_v: float = Field(1.0, gt=0)
+    q_w: float = Field(1.0, gt=0)
 
 
 class SupervisorConfig(_Section):

@@ -5,10 +5,7 @@ Conventions (robot frame: x forward, y left, angles rad CCW from the heading):
   sonar ranges (mm from the transducer, what the sensor measures — as the paper's "distance
   measured by the sonars" and Table 3's safety index); least over the configured discs.
 * ``obstacle_mm``/``obstacle_bearing_rad`` and the wall/corridor geometry are measured from the
-  robot centre (the echo point is transducer position + range along the disc axis);
-  ``obstacle_mm`` is the nearest echo, the bearing the (d_nearest/d)^p-weighted direction of
-  the echo points (``bearing_weight_power``); wall lines steeper than ``wall_max_angle_deg``
-  (a pair straddling a door or a corner) are rejected.
+  robot centre (the echo point is transducer position + range along the disc axis).
 * A reading ``nan`` means "no fresh reading" and is skipped; ``inf`` or >= ``max_range_mm``
   means "no echo" (far). An aggregate over discs that are all ``nan`` is ``nan``.
 """
@@ -122,8 +119,7 @@ def _least(ranges: Sequence[float], discs: Sequence[int]) -> float:
 
 
 def _wall(
-    geo: SonarGeometry, ranges: Sequence[float], pair: tuple[int, int], side: int,
-    max_dist: float, max_angle: float,
+    geo: SonarGeometry, ranges: Sequence[float], pair: tuple[int, int], side: int, max_dist: float
 ) -> WallEstimate | None:
     front, rear = pair
     rf, rr = ranges[front], ranges[rear]
@@ -138,10 +134,9 @@ def _wall(
     if norm <= 0.0:
         return None
     dist = abs(bx * dy - by * dx) / norm
-    angle = math.atan2(dy, dx)
-    if dist > max_dist or abs(angle) > max_angle:  # steep: the pair straddles a door or corner
+    if dist > max_dist:
         return None
-    return WallEstimate(side, dist, angle)
+    return WallEstimate(side, dist, math.atan2(dy, dx))
 
 
 def perceive(
@@ -170,7 +165,6 @@ def perceive(
     obst = _INF
     bearing = 0.0
     seen = False
-    echoes: list[tuple[float, float, float]] = []
     for i in cfg.obstacle_discs:
         r = rl[i]
         if r != r:
@@ -184,26 +178,14 @@ def perceive(
         if r < _INF:
             px, py = geo.point(i, r)
             d = math.hypot(px, py)
-            echoes.append((px, py, d))
             if d < obst:
                 obst = d
+                bearing = math.atan2(py, px)
     if not seen:
         obst = _NAN
-    elif echoes:
-        # A sonar places its echo on the disc axis although it came from anywhere in the cone:
-        # the bearing is the direction of the echo points weighted by (d_nearest/d)^p, so
-        # neighbouring discs that see the same obstacle pull it to its true side.
-        p = cfg.bearing_weight_power
-        sx = sy = 0.0
-        for px, py, d in echoes:
-            wgt = (obst / d) ** p / d
-            sx += wgt * px
-            sy += wgt * py
-        bearing = math.atan2(sy, sx)
 
-    max_angle = math.radians(cfg.wall_max_angle_deg)
-    wl = _wall(geo, rl, cfg.left_wall_pair, 1, cfg.wall_max_dist_mm, max_angle)
-    wr = _wall(geo, rl, cfg.right_wall_pair, -1, cfg.wall_max_dist_mm, max_angle)
+    wl = _wall(geo, rl, cfg.left_wall_pair, 1, cfg.wall_max_dist_mm)
+    wr = _wall(geo, rl, cfg.right_wall_pair, -1, cfg.wall_max_dist_mm)
     corridor = None
     if wl is not None and wr is not None:
         width = wl.distance_mm + wr.distance_mm

@@ -1,11 +1,9 @@
-"""R1, corridor centring: keep the robot on the corridor axis, parallel to it, toward the goal.
+"""R1, corridor centring: keep the robot on the corridor axis, parallel to it.
 
-q = signed distance to the axis (mm, + = axis on the robot's left), psi = direction of travel
-along the axis relative to the heading (rad): the axis oriented so that following it nears the
-goal (``axis_toward_goal``); kinematics dq/dt = v*sin(psi), dpsi/dt = -w.
-v = v_nom*max(cos(psi), 0),   w = k_psi*sin*(psi) + v*tanh(q/e0)/e0   (rad/s, sent in deg/s)
-(sin* = ``turn_term``). V = ln(cosh(q/e0)) + (1 - cos(psi)),  dV/dt = -k_psi*sin(psi)*sin*(psi)
-<= 0. In context while the percept holds a corridor and following it leads to the goal.
+q = signed distance to the axis (mm, + = axis on the robot's left), psi = axis direction
+relative to the heading (rad); kinematics dq/dt = v*sin(psi), dpsi/dt = -w.
+v = v_nom*max(cos(psi), 0),   w = k_psi*sin(psi) + v*tanh(q/e0)/e0   (rad/s, sent in deg/s)
+V = ln(cosh(q/e0)) + (1 - cos(psi)),   dV/dt = -k_psi*sin(psi)^2 <= 0.
 """
 
 from __future__ import annotations
@@ -13,14 +11,8 @@ from __future__ import annotations
 import math
 
 from fusion_runtime.config import ControllersConfig
-from fusion_runtime.controllers.base import (
-    ControllerCommand,
-    Pose,
-    axis_toward_goal,
-    clip,
-    leads_to_goal,
-)
-from fusion_runtime.controllers.wall import line_energy, turn_term
+from fusion_runtime.controllers.base import ControllerCommand, Pose, clip
+from fusion_runtime.controllers.wall import line_energy
 from fusion_runtime.perception import Percept
 
 __all__ = ["CorridorController"]
@@ -29,10 +21,10 @@ _OUT = ControllerCommand(0.0, 0.0, 0.0, False)
 
 
 class CorridorController:
-    """In context only when the percept holds a corridor that leads toward the goal."""
+    """In context only when the percept holds a corridor (both walls, width limit)."""
 
     name = "corridor"
-    __slots__ = ("_e0", "_k", "_v", "_w_max", "_release", "_handover")
+    __slots__ = ("_e0", "_k", "_v", "_w_max")
 
     def __init__(self, cfg: ControllersConfig) -> None:
         c = cfg.corridor
@@ -40,21 +32,16 @@ class CorridorController:
         self._k = c.k_psi
         self._v = min(c.v_mm_s, cfg.v_max_mm_s)
         self._w_max = cfg.w_max_deg_s
-        self._release = math.radians(c.release_deg)
-        self._handover = c.handover_mm
 
     def command(self, percept: Percept, pose: Pose, goal: tuple[float, float]) -> ControllerCommand:
-        """Steer onto the corridor axis, travelling toward ``goal``."""
+        """Steer onto the corridor axis."""
         cor = percept.corridor
         if cor is None:
             return _OUT
-        ag = axis_toward_goal(cor.angle_rad, pose, goal)
-        if not leads_to_goal(ag, self._release, self._handover):
-            return _OUT
         q = cor.offset_mm
-        psi = ag.psi_rad
+        psi = cor.angle_rad
         c = math.cos(psi)
         v = self._v * (c if c > 0.0 else 0.0)
-        w = self._k * turn_term(psi) + v * math.tanh(q / self._e0) / self._e0
+        w = self._k * math.sin(psi) + v * math.tanh(q / self._e0) / self._e0
         w_deg = clip(math.degrees(w), -self._w_max, self._w_max)
         return ControllerCommand(v, w_deg, line_energy(q, self._e0, psi), True)

@@ -1,14 +1,10 @@
-"""R4, wall following at a reference distance from the nearest side wall, toward the goal.
+"""R4, wall following at a reference distance from the nearest side wall.
 
-e = d - d_ref (mm, d from the robot centre), s = +1 wall on the left, -1 on the right; psi =
-direction of travel along the wall relative to the heading (rad): the wall line oriented so
-that following it nears the goal (``axis_toward_goal``; flipped lines give |psi| > pi/2).
-Straight-wall kinematics de/dt = s*v*sin(psi), dpsi/dt = -w.
-v = v_nom*max(cos(psi), 0),   w = k_psi*sin*(psi) + s*v*tanh(e/e0)/e0   (rad/s, sent in deg/s)
-with sin*(psi) = sin(psi) when cos(psi) >= 0, else sign(psi) (turn around at full rate).
-V = ln(cosh(e/e0)) + (1 - cos(psi)),   dV/dt = -k_psi*sin(psi)*sin*(psi) <= 0.
-In context while a wall is within max_dist_mm and following it leads to the goal
-(``leads_to_goal``: goal not within release_deg of abeam, farther than handover_mm).
+e = d - d_ref (mm, d from the robot centre), psi = wall direction relative to the heading (rad),
+s = +1 wall on the left, -1 on the right; straight-wall kinematics de/dt = s*v*sin(psi),
+dpsi/dt = -w.
+v = v_nom*max(cos(psi), 0),   w = k_psi*sin(psi) + s*v*tanh(e/e0)/e0   (rad/s, sent in deg/s)
+V = ln(cosh(e/e0)) + (1 - cos(psi)),   dV/dt = -k_psi*sin(psi)^2 <= 0.
 """
 
 from __future__ import annotations
@@ -16,16 +12,10 @@ from __future__ import annotations
 import math
 
 from fusion_runtime.config import ControllersConfig
-from fusion_runtime.controllers.base import (
-    ControllerCommand,
-    Pose,
-    axis_toward_goal,
-    clip,
-    leads_to_goal,
-)
+from fusion_runtime.controllers.base import ControllerCommand, Pose, clip
 from fusion_runtime.perception import Percept, WallEstimate
 
-__all__ = ["WallController", "line_energy", "turn_term"]
+__all__ = ["WallController", "line_energy"]
 
 _OUT = ControllerCommand(0.0, 0.0, 0.0, False)
 
@@ -37,18 +27,11 @@ def line_energy(e: float, e0: float, psi: float) -> float:
     return x + math.log1p(math.exp(-2.0 * x)) - math.log(2.0) + 1.0 - math.cos(psi)
 
 
-def turn_term(psi: float) -> float:
-    """sin(psi) while the line is ahead (cos psi >= 0), else sign(psi): turn around at full rate."""
-    if math.cos(psi) >= 0.0:
-        return math.sin(psi)
-    return 1.0 if psi >= 0.0 else -1.0
-
-
 class WallController:
-    """Follows the nearer of the two side walls toward the goal."""
+    """Follows the nearer of the two side walls; out of context when none within max_dist_mm."""
 
     name = "wall"
-    __slots__ = ("_d_ref", "_e0", "_k", "_max", "_v", "_w_max", "_release", "_handover")
+    __slots__ = ("_d_ref", "_e0", "_k", "_max", "_v", "_w_max")
 
     def __init__(self, cfg: ControllersConfig) -> None:
         w = cfg.wall
@@ -58,8 +41,6 @@ class WallController:
         self._max = w.max_dist_mm
         self._v = min(w.v_mm_s, cfg.v_max_mm_s)
         self._w_max = cfg.w_max_deg_s
-        self._release = math.radians(w.release_deg)
-        self._handover = w.handover_mm
 
     def _pick(self, percept: Percept) -> WallEstimate | None:
         best = None
@@ -70,17 +51,14 @@ class WallController:
         return best
 
     def command(self, percept: Percept, pose: Pose, goal: tuple[float, float]) -> ControllerCommand:
-        """Hold ``d_ref_mm`` to the nearer wall, parallel to it, travelling toward ``goal``."""
+        """Hold ``d_ref_mm`` to the nearer wall, parallel to it."""
         wall = self._pick(percept)
         if wall is None:
             return _OUT
-        ag = axis_toward_goal(wall.angle_rad, pose, goal)
-        if not leads_to_goal(ag, self._release, self._handover):
-            return _OUT
         e = wall.distance_mm - self._d_ref
-        psi = ag.psi_rad
+        psi = wall.angle_rad
         c = math.cos(psi)
         v = self._v * (c if c > 0.0 else 0.0)
-        w = self._k * turn_term(psi) + wall.side * v * math.tanh(e / self._e0) / self._e0
+        w = self._k * math.sin(psi) + wall.side * v * math.tanh(e / self._e0) / self._e0
         w_deg = clip(math.degrees(w), -self._w_max, self._w_max)
         return ControllerCommand(v, w_deg, line_energy(e, self._e0, psi), True)

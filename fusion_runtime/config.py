@@ -86,8 +86,8 @@ class LinkConfig(_Section):
     enable_motors: bool = True
     sonar: bool = True
     # Sent after OPEN when set (SETA/SETRA, ARCOS.md §3); unset = the robot's FLASH values.
-    trans_accel_mm_s2: float | None = Field(None, gt=0)
-    trans_decel_mm_s2: float | None = Field(None, gt=0)
+    trans_accel_mm_s2: float | None = Field(500.0, gt=0)
+    trans_decel_mm_s2: float | None = Field(500.0, gt=0)
     rot_accel_deg_s2: float | None = Field(None, gt=0)
     rot_decel_deg_s2: float | None = Field(None, gt=0)
 
@@ -95,7 +95,7 @@ class LinkConfig(_Section):
 class LoopConfig(_Section):
     """Real-time loop (mm, seconds)."""
 
-    goal_tolerance_mm: float = Field(150.0, gt=0)
+    goal_tolerance_mm: float = Field(100.0, gt=0)
     stale_after_s: float = Field(0.35, gt=0)
     hold_on_stale: bool = True
     cycle_deadline_s: float = Field(0.1, gt=0)
@@ -176,6 +176,7 @@ class PerceptionConfig(_Section):
     wall_max_dist_mm: float = Field(2000.0, gt=0)  # from the robot centre
     corridor_max_width_mm: float = Field(3000.0, gt=0)
     corridor_max_angle_diff_deg: float = Field(20.0, gt=0, le=90)
+    wall_max_angle_deg: float = Field(35.0, gt=0, le=90)  # steeper pair lines are not walls
 
     @field_validator(
         "d_min_discs", "obstacle_discs", "left_discs", "right_discs",
@@ -189,7 +190,7 @@ class PerceptionConfig(_Section):
 class FuzzyConfig(_Section):
     """Ruspini partition breakpoints (mm) and singleton covariances for TS, S, M, B, TB."""
 
-    breakpoints_mm: tuple[float, float, float, float, float] = (250.0, 500.0, 900.0, 1500.0, 2500.0)
+    breakpoints_mm: tuple[float, float, float, float, float] = (500.0, 900.0, 1500.0, 2500.0, 4000.0)
     singletons: tuple[float, float, float, float, float] = (0.01, 0.1, 1.0, 10.0, 100.0)
 
     @field_validator("breakpoints_mm")
@@ -210,8 +211,8 @@ class FuzzyConfig(_Section):
 class CorridorConfig(_Section):
     """R1: centring law w = k_psi*sin(psi) + v*q/e0^2 (1/s, mm, mm/s)."""
 
-    k_psi: float = Field(1.0, gt=0)
-    e0_mm: float = Field(500.0, gt=0)
+    k_psi: float = Field(0.4, gt=0)
+    e0_mm: float = Field(1500.0, gt=0)
     v_mm_s: float = Field(300.0, gt=0)
     r_scale_v: float = Field(1.0, gt=0)
     r_scale_w: float = Field(1.0, gt=0)
@@ -224,34 +225,37 @@ class GoalConfig(_Section):
     k_alpha: float = Field(1.5, gt=0)
     rho0_mm: float = Field(1000.0, gt=0)
     stop_radius_mm: float = Field(10.0, gt=0)
+    full_speed_deg: float = Field(60.0, gt=0, lt=90)  # goal within this of the heading: full v
     r_scale_v: float = Field(1.0, gt=0)
     r_scale_w: float = Field(1.0, gt=0)
 
 
 class AvoidConfig(_Section):
-    """R3: tangent steering w = k_psi*psi + v*sin(phi)/d, slowing between d_stop and d_safe."""
+    """R3: pass the obstacle in the robot's path on a circle of pass_clearance_mm (mm, 1/s)."""
 
-    influence_mm: float = Field(1500.0, gt=0)  # in context when nearest obstacle is closer
-    d_safe_mm: float = Field(1000.0, gt=0)
+    influence_mm: float = Field(1800.0, gt=0)  # in context when an obstacle in the path is closer
+    path_half_width_mm: float = Field(450.0, gt=0)  # echoes this far off the heading line count
+    pass_clearance_mm: float = Field(600.0, gt=0)  # centre distance at which to pass an echo
+    d_slow_mm: float = Field(600.0, gt=0)  # full speed above, linear to 0 at d_stop_mm
     d_stop_mm: float = Field(300.0, gt=0)
-    k_psi: float = Field(1.5, gt=0)
-    gamma: float = Field(0.8, gt=0, lt=1)  # v <= gamma*k_psi*d keeps dV/dt <= 0
+    d_safe_mm: float = Field(1000.0, gt=0)  # energy normalisation
+    k_psi: float = Field(1.0, gt=0)
     r_scale_v: float = Field(1.0, gt=0)
     r_scale_w: float = Field(1.0, gt=0)
 
     @model_validator(mode="after")
     def _order(self) -> AvoidConfig:
-        if not self.d_stop_mm < self.d_safe_mm:
-            raise ValueError("d_stop_mm must be < d_safe_mm")
+        if not self.d_stop_mm < self.d_slow_mm < self.influence_mm:
+            raise ValueError("need d_stop_mm < d_slow_mm < influence_mm")
         return self
 
 
 class WallConfig(_Section):
     """R4: w = k_psi*sin(psi) + s*v*(d - d_ref)/e0^2 (1/s, mm, mm/s)."""
 
-    d_ref_mm: float = Field(600.0, gt=0)
-    e0_mm: float = Field(500.0, gt=0)
-    k_psi: float = Field(1.0, gt=0)
+    d_ref_mm: float = Field(1000.0, gt=0)
+    e0_mm: float = Field(1500.0, gt=0)
+    k_psi: float = Field(0.4, gt=0)
     max_dist_mm: float = Field(1500.0, gt=0)
     v_mm_s: float = Field(300.0, gt=0)
     r_scale_v: float = Field(1.0, gt=0)
@@ -263,6 +267,10 @@ class ControllersConfig(_Section):
 
     v_max_mm_s: float = Field(300.0, gt=0)
     w_max_deg_s: float = Field(90.0, gt=0)
+    # R1/R4 are out of context when the goal lies more than this off their line's direction
+    # (the structure no longer leads there) or is nearer than goal_handover_mm.
+    goal_release_deg: float = Field(75.0, gt=0, le=180)
+    goal_handover_mm: float = Field(700.0, ge=0)
     corridor: CorridorConfig = CorridorConfig()
     goal: GoalConfig = GoalConfig()
     avoid: AvoidConfig = AvoidConfig()

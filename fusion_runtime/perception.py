@@ -72,6 +72,7 @@ class Percept:
     wall_left: WallEstimate | None
     wall_right: WallEstimate | None
     corridor: CorridorEstimate | None
+    echoes: tuple[tuple[float, float], ...] = ()  # obstacle-disc echo points, robot frame (mm)
 
 
 def as_pose_tuples(sonar_poses: Sequence[Any]) -> tuple[tuple[float, float, float], ...]:
@@ -119,7 +120,8 @@ def _least(ranges: Sequence[float], discs: Sequence[int]) -> float:
 
 
 def _wall(
-    geo: SonarGeometry, ranges: Sequence[float], pair: tuple[int, int], side: int, max_dist: float
+    geo: SonarGeometry, ranges: Sequence[float], pair: tuple[int, int], side: int, max_dist: float,
+    max_angle: float,
 ) -> WallEstimate | None:
     front, rear = pair
     rf, rr = ranges[front], ranges[rear]
@@ -134,9 +136,12 @@ def _wall(
     if norm <= 0.0:
         return None
     dist = abs(bx * dy - by * dx) / norm
-    if dist > max_dist:
+    angle = math.atan2(dy, dx)
+    # A steep "wall" is two echoes from different surfaces (a door jamb and the room behind
+    # it, a corner): not a wall to follow or to centre between.
+    if dist > max_dist or abs(angle) > max_angle:
         return None
-    return WallEstimate(side, dist, math.atan2(dy, dx))
+    return WallEstimate(side, dist, angle)
 
 
 def perceive(
@@ -165,6 +170,7 @@ def perceive(
     obst = _INF
     bearing = 0.0
     seen = False
+    echoes: list[tuple[float, float]] = []
     for i in cfg.obstacle_discs:
         r = rl[i]
         if r != r:
@@ -177,6 +183,7 @@ def perceive(
             front_right = r
         if r < _INF:
             px, py = geo.point(i, r)
+            echoes.append((px, py))
             d = math.hypot(px, py)
             if d < obst:
                 obst = d
@@ -184,8 +191,9 @@ def perceive(
     if not seen:
         obst = _NAN
 
-    wl = _wall(geo, rl, cfg.left_wall_pair, 1, cfg.wall_max_dist_mm)
-    wr = _wall(geo, rl, cfg.right_wall_pair, -1, cfg.wall_max_dist_mm)
+    max_angle = math.radians(cfg.wall_max_angle_deg)
+    wl = _wall(geo, rl, cfg.left_wall_pair, 1, cfg.wall_max_dist_mm, max_angle)
+    wr = _wall(geo, rl, cfg.right_wall_pair, -1, cfg.wall_max_dist_mm, max_angle)
     corridor = None
     if wl is not None and wr is not None:
         width = wl.distance_mm + wr.distance_mm
@@ -194,4 +202,5 @@ def perceive(
             corridor = CorridorEstimate(
                 width, 0.5 * (wl.distance_mm - wr.distance_mm), 0.5 * (wl.angle_rad + wr.angle_rad)
             )
-    return Percept(d_min, d_left, d_right, front_left, front_right, obst, bearing, wl, wr, corridor)
+    return Percept(d_min, d_left, d_right, front_left, front_right, obst, bearing, wl, wr, corridor,
+                   tuple(echoes))

@@ -54,7 +54,7 @@ def _boxes(specs: list[tuple[float, float, float, float]]) -> FloatArray:
 def office() -> World:
     """The paper's office: corridor along +x (y = +-1000) from (0, 0), turning at x = 12 m
     into a corridor along +y (x = 11000..13000) up to the goal (12000, 5000); doors into
-    rooms, an open 3 m stretch (hall on the left) and three boxes in the way."""
+    rooms, an open 3 m stretch (hall on the left) and two boxes in the way."""
     walls: list[Seg] = []
     walls += _with_gaps(-1000, -1000, 13000, -1000, [(5000, 5900)])           # right side
     walls += _with_gaps(-1000, 1000, 11000, 1000, [(1500, 2400), (6000, 9000)])  # left side
@@ -66,12 +66,12 @@ def office() -> World:
     walls += [(4500, -1000, 4500, -4000), (4500, -4000, 7500, -4000), (7500, -4000, 7500, -1000)]
     walls += [(6000, 1000, 6000, 5000), (6000, 5000, 9000, 5000), (9000, 5000, 9000, 1000)]
     walls += [(11000, 2800, 9300, 2800), (9300, 2800, 9300, 5500), (9300, 5500, 11000, 5500)]
-    # Boxes: one narrows the x corridor to a 1.4 m pass, one blocks the centre line in the hall
-    # stretch, one narrows the y corridor; every pass leaves room for 400 mm sonar safety.
-    boxes = _boxes([(3200, 600, 400, 400), (7500, 0, 500, 500), (12600, 2800, 400, 400)])
+    # Two boxes narrow the x corridor to a 1.4 m pass (first on the left, then on the right), so
+    # the robot must leave the centre line twice; each pass leaves room for 400 mm sonar safety.
+    boxes = _boxes([(3200, 600, 400, 400), (10000, -600, 400, 400)])
     return World("office", np.array(walls, float), boxes, (0.0, 0.0, 0.0), (12000.0, 5000.0),
                  "L-shaped office of the paper: 12 m + 5 m corridors, doors, open stretch, "
-                 "3 boxes")
+                 "2 boxes")
 
 
 def open_room() -> World:

@@ -108,5 +108,5 @@ def test_frozen() -> None:
 
 def test_avoid_distances_ordered(tmp_path: Path) -> None:
     p = _write(tmp_path, "[controllers.avoid]\nd_stop_mm = 1200\n")
-    with pytest.raises(ConfigError, match=r"controllers\.avoid: .*d_stop_mm must be < d_safe_mm"):
+    with pytest.raises(ConfigError, match=r"controllers\.avoid: .*need d_stop_mm < d_slow_mm < influence_mm"):
         load_config(p)

@@ -43,7 +43,7 @@ def test_obstacles_lower_the_bottleneck() -> None:
     boxed = ideal_route(office, (0.0, 0.0), (12000.0, 5000.0), 250.0, include_obstacles=True)
     assert 250.0 <= boxed.min_clearance_mm < free.min_clearance_mm
     # the passes beside the boxes (1.4 m) set the bottleneck
-    assert boxed.min_clearance_mm == pytest.approx(345.0, abs=40.0)
+    assert boxed.min_clearance_mm == pytest.approx(420.0, abs=40.0)
 
 
 def test_corridor_route_is_straight() -> None:

@@ -73,27 +73,24 @@ def test_office_layout() -> None:
     walls = office.with_obstacles(False)
     assert walls.clearance(np.array([[500.0, 0.0]]))[0] == pytest.approx(1000.0)
     assert walls.clearance(np.array([[12000.0, 2000.0]]))[0] == pytest.approx(1000.0)
-    # Three boxes in the way (0.4 m, 0.5 m, 0.4 m).
-    boxes = office.obstacles.reshape(3, 4, 4)
+    # Two 0.4 m boxes in the way.
+    boxes = office.obstacles.reshape(2, 4, 4)
     sizes = [np.ptp(b[:, [0, 2]]) for b in boxes]
-    assert sizes == pytest.approx([400.0, 500.0, 400.0])
+    assert sizes == pytest.approx([400.0, 400.0])
     solid = office.with_obstacles(True)
-    # The hall box blocks the centre line for the 425 mm wide robot; the corridor boxes leave
-    # a robot on the centre line less than 200 mm of body clearance ...
-    on_line = np.array([[3200.0, 0.0], [12000.0, 2800.0]])
+    # Each box leaves a robot on the centre line less than 200 mm of body clearance ...
+    on_line = np.array([[3200.0, 0.0], [10000.0, 0.0]])
     np.testing.assert_allclose(solid.clearance(on_line), [400.0, 400.0], atol=1e-6)
-    assert solid.clearance(np.array([[7500.0, 350.0]]))[0] < 212.0  # even 0.35 m off the line
     # ... while each pass is wide enough for 400 mm of sonar safety on both sides.
-    passes = np.array([[3200.0, -300.0], [11700.0, 2800.0]])
+    passes = np.array([[3200.0, -300.0], [10000.0, 300.0]])
     np.testing.assert_allclose(solid.clearance(passes), 700.0)
-    assert solid.clearance(np.array([[7500.0, 1200.0]]))[0] >= 900.0  # around the hall box
     route = ideal_route(office, (0.0, 0.0), (12000.0, 5000.0), 250.0, include_obstacles=True)
     assert route.min_clearance_mm > 250.0
 
 
 def test_office_has_doors_and_one_sided_stretch() -> None:
     office = load_world("office")
-    up = office.raycast(np.array([[x, 0.0] for x in (1950.0, 6500.0, 4000.0)]),
+    up = office.raycast(np.array([[x, 0.0] for x in (1950.0, 7500.0, 4000.0)]),
                         np.full(3, math.pi / 2), 10000.0)
     assert up[0] == pytest.approx(4000.0)          # door into room A
     assert up[1] == pytest.approx(5000.0)          # open stretch into the hall

@@ -5,6 +5,9 @@ s = +1 wall on the left, -1 on the right; straight-wall kinematics de/dt = s*v*s
 dpsi/dt = -w.
 v = v_nom*max(cos(psi), 0),   w = k_psi*sin(psi) + s*v*tanh(e/e0)/e0   (rad/s, sent in deg/s)
 V = ln(cosh(e/e0)) + (1 - cos(psi)),   dV/dt = -k_psi*sin(psi)^2 <= 0.
+The wall is followed in the sense that leads toward the goal; out of context without a wall
+within ``max_dist_mm``, when the goal lies more than ``release_deg`` off the wall's direction
+or nearer than ``handover_mm``.
 """
 
 from __future__ import annotations
@@ -12,7 +15,7 @@ from __future__ import annotations
 import math
 
 from fusion_runtime.config import ControllersConfig
-from fusion_runtime.controllers.base import ControllerCommand, Pose, clip
+from fusion_runtime.controllers.base import ControllerCommand, Pose, clip, toward_goal
 from fusion_runtime.perception import Percept, WallEstimate
 
 __all__ = ["WallController", "line_energy"]
@@ -31,7 +34,7 @@ class WallController:
     """Follows the nearer of the two side walls; out of context when none within max_dist_mm."""
 
     name = "wall"
-    __slots__ = ("_d_ref", "_e0", "_k", "_max", "_v", "_w_max")
+    __slots__ = ("_d_ref", "_e0", "_k", "_max", "_v", "_w_max", "_release", "_handover")
 
     def __init__(self, cfg: ControllersConfig) -> None:
         w = cfg.wall
@@ -41,6 +44,8 @@ class WallController:
         self._max = w.max_dist_mm
         self._v = min(w.v_mm_s, cfg.v_max_mm_s)
         self._w_max = cfg.w_max_deg_s
+        self._release = math.radians(cfg.goal_release_deg)
+        self._handover = cfg.goal_handover_mm
 
     def _pick(self, percept: Percept) -> WallEstimate | None:
         best = None
@@ -55,8 +60,11 @@ class WallController:
         wall = self._pick(percept)
         if wall is None:
             return _OUT
+        h = toward_goal(wall.angle_rad, pose, goal)
+        if h.goal_off_rad > self._release or h.rho_mm < self._handover:
+            return _OUT
         e = wall.distance_mm - self._d_ref
-        psi = wall.angle_rad
+        psi = h.psi_rad
         c = math.cos(psi)
         v = self._v * (c if c > 0.0 else 0.0)
         w = self._k * math.sin(psi) + wall.side * v * math.tanh(e / self._e0) / self._e0

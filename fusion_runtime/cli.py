@@ -6,9 +6,10 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from p2dx_bridge.errors import ConnectError, LinkLost, TransportError, UnknownRobotType
+from p2dx_bridge.errors import ConnectError, LinkLost, PortOpenError, TransportError, UnknownRobotType
 
 from fusion_runtime.cli_errors import UsageError
+from fusion_runtime.telemetry_schema import TelemetryError
 
 __all__ = ["main", "build_parser"]
 
@@ -38,11 +39,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UsageError as exc:
         print(f"p2dx {args.command}: {exc}", file=sys.stderr)
         return 2
-    except TransportError as exc:
+    except PortOpenError as exc:
         print(f"p2dx {args.command}: {exc}", file=sys.stderr)
         return 2
+    except TransportError as exc:  # the link failed while in use
+        print(f"p2dx {args.command}: link failed: {exc}", file=sys.stderr)
+        return 1
     except UnknownRobotType as exc:
         print(f"p2dx {args.command}: {exc}", file=sys.stderr)
+        return 2
+    except TelemetryError as exc:
+        print(f"p2dx {args.command}: telemetry: {exc}", file=sys.stderr)
         return 2
     except ConnectError as exc:
         print(f"p2dx {args.command}: {exc}", file=sys.stderr)

@@ -157,7 +157,8 @@ def run_office_mission(opts: DemoOptions, progress: bool = True) -> DemoResult:
                                       encoding="utf-8")
     write_report(out, world.segments)
     ok = m["goal_reached"] and collisions == 0
-    return DemoResult(m, 0 if ok else 1, out, mission, emu)
+    code = 130 if mission.result.outcome == "interrupted" else (0 if ok else 1)
+    return DemoResult(m, code, out, mission, emu)
 
 
 def _pct(values: list[float], q: float) -> float | None:

@@ -115,12 +115,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     progress.done()
     res = outcome.result
     if out is not None:
-        from fusion_runtime.run_folder import RunFolderWriter  # noqa: F401  (folder already written)
         import json
 
         (out / "metrics.json").write_text(json.dumps(_jsonable(outcome.metrics), indent=2, sort_keys=True) + "\n")
     print(f"p2dx run: {res.outcome}: {res.message}; final error {res.final_error_mm / 1000:.3f} m "
           f"after {res.cycles} cycles")
+    if res.outcome == "interrupted":
+        print("p2dx run: robot stopped (VEL 0, RVEL 0, ENABLE 0, CLOSE sent)", file=sys.stderr)
+        return 130
     return 0 if res.outcome == "goal" else 1
 
 

@@ -61,7 +61,12 @@ def emulator_settings(args: argparse.Namespace) -> EmulatorSettings:
             reset_after_s=args.reset_after,
         )
     except ValueError as exc:
-        raise UsageError(str(exc)) from None
+        text = str(exc)
+        for field, option in (("corrupt_rate", "--corrupt"), ("drop_rate", "--drop"), ("stall_ms", "--stall-ms"),
+                              ("stall_every_s", "--stall-every"), ("close_after_s", "--close-after"),
+                              ("reopen_after_s", "--reopen-after"), ("reset_after_s", "--reset-after")):
+            text = text.replace(field, option)
+        raise UsageError(text) from None
     return EmulatorSettings(
         world=args.world,
         pose=parse_pose(args.pose) if args.pose else None,
@@ -95,6 +100,8 @@ def cmd_sim(args: argparse.Namespace) -> int:
         tcp = parse_hostport(args.tcp) if args.tcp else None
     except ValueError as exc:
         raise UsageError(f"--tcp: {exc}") from None
+    if args.no_pty and tcp is None:
+        raise UsageError("--no-pty needs --tcp HOST:PORT (otherwise nothing could connect)")
     if args.speed <= 0:
         raise UsageError(f"--speed must be positive, got {args.speed}")
     opts = ServeOptions(

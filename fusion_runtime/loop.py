@@ -183,80 +183,85 @@ class ControlLoop:
         holding = False
         reconnects = 0
         result: RunResult | None = None
-        while result is None:
-            try:
-                sip = self.driver.wait_sip(cfg.stale_after_s)
-            except (LinkLost, TransportError) as exc:
-                self._emit("on_disconnected", None)
-                t = self._now(t_start, n_sips)
-                self._emit("on_health", replace(self._health(t, "lost", sip_times)))
-                if cfg.on_link_loss == "resume" and self.reconnect is not None and self.reconnect():
-                    reconnects += 1
-                    # The controller reset odometry on OPEN: continue from the last known pose.
-                    self.origin = to_world(st, self.origin)
-                    st = self.driver.state
-                    if st is None:
-                        raise
-                    self.core.reset()
-                    self.core.set_goal((goal[0], goal[1]))
-                    self._emit("on_connected", None)
+        try:
+            while result is None:
+                try:
+                    sip = self.driver.wait_sip(cfg.stale_after_s)
+                except (LinkLost, TransportError) as exc:
+                    self._emit("on_disconnected", None)
+                    t = self._now(t_start, n_sips)
+                    self._emit("on_health", replace(self._health(t, "lost", sip_times)))
+                    if cfg.on_link_loss == "resume" and self.reconnect is not None and self.reconnect():
+                        reconnects += 1
+                        # The controller reset odometry on OPEN: continue from the last known pose.
+                        self.origin = to_world(st, self.origin)
+                        st = self.driver.state
+                        if st is None:
+                            raise
+                        self.core.reset()
+                        self.core.set_goal((goal[0], goal[1]))
+                        self._emit("on_connected", None)
+                        continue
+                    x, y, _ = to_world(st, self.origin)
+                    err = math.hypot(goal[0] - x, goal[1] - y)
+                    result = RunResult("link_lost", self.cycles, err, str(exc))
+                    break
+                if sip is None:
+                    # SIP stream late: hold still rather than act on stale state, and say so.
+                    if not holding:
+                        self.driver.drive(0, 0)
+                        holding = True
+                        stale += 1
                     continue
-                x, y, _ = to_world(st, self.origin)
+                holding = False
+                t_sip = self.clock()
+                n_sips += 1
+                t = self._now(t_start, n_sips)
+                sip_times.append(t if self.time_source == "sip" else t_sip)
+                self._emit("on_state", state_sample(st, t, self.origin))
+                self._apply_inputs(goal)
+                x, y, th = to_world(st, self.origin)
                 err = math.hypot(goal[0] - x, goal[1] - y)
-                result = RunResult("link_lost", self.cycles, err, str(exc))
-                break
-            if sip is None:
-                # SIP stream late: hold still rather than act on stale state, and say so.
-                if not holding:
+                if self._stop_requested is not None:
                     self.driver.drive(0, 0)
-                    holding = True
+                    result = RunResult("stopped", self.cycles, err, self._stop_requested)
+                    break
+                if err <= cfg.goal_tolerance_mm:
+                    self.driver.drive(0, 0)
+                    result = RunResult("goal", self.cycles, err, "goal reached")
+                    break
+                if t > cfg.max_duration_s:
+                    self.driver.drive(0, 0)
+                    result = RunResult("timeout", self.cycles, err, f"goal not reached in {cfg.max_duration_s:g} s")
+                    break
+                ranges = st.fresh_ranges(t_sip, cfg.stale_after_s)
+                record = self.core.step(t, x, y, th, st.v_mm_s, st.w_deg_s, ranges, (goal[0], goal[1]))
+                vel, rvel = record.fused_v_mm_s, record.fused_w_deg_s
+                notes: tuple[str, ...] = ()
+                if cfg.hold_on_stale and bool(np.all(np.isnan(ranges))) and n_sips > 5:
+                    # No fresh sonar at all (stalled stream): do not act on stale data.
+                    vel, rvel = 0.0, 0.0
                     stale += 1
-                continue
-            holding = False
-            t_sip = self.clock()
-            n_sips += 1
-            t = self._now(t_start, n_sips)
-            sip_times.append(t_sip)
-            self._emit("on_state", state_sample(st, t, self.origin))
-            self._apply_inputs(goal)
-            x, y, th = to_world(st, self.origin)
-            err = math.hypot(goal[0] - x, goal[1] - y)
-            if self._stop_requested is not None:
-                self.driver.drive(0, 0)
-                result = RunResult("stopped", self.cycles, err, self._stop_requested)
-                break
-            if err <= cfg.goal_tolerance_mm:
-                self.driver.drive(0, 0)
-                result = RunResult("goal", self.cycles, err, "goal reached")
-                break
-            if t > cfg.max_duration_s:
-                self.driver.drive(0, 0)
-                result = RunResult("timeout", self.cycles, err, f"goal not reached in {cfg.max_duration_s:g} s")
-                break
-            ranges = st.fresh_ranges(t_sip, cfg.stale_after_s)
-            record = self.core.step(t, x, y, th, st.v_mm_s, st.w_deg_s, ranges, (goal[0], goal[1]))
-            vel, rvel = record.fused_v_mm_s, record.fused_w_deg_s
-            notes: tuple[str, ...] = ()
-            if cfg.hold_on_stale and bool(np.all(np.isnan(ranges))) and n_sips > 5:
-                # No fresh sonar at all (stalled stream): do not act on stale data.
-                vel, rvel = 0.0, 0.0
-                stale += 1
-                notes = ("stale sonar: holding",)
-            vel_i, rvel_i = int(round(vel)), int(round(rvel))
-            self.driver.drive(vel_i, rvel_i)
-            compute = self.clock() - t_sip
-            self._compute.append(compute)
-            late = compute > cfg.cycle_deadline_s
-            self.late += int(late)
-            self.cycles += 1
-            record = replace(record, compute_s=compute, late=late, notes=record.notes + notes)
-            self._emit("on_cycle", record)
-            self._emit("on_command", CommandSample(t=t, cycle=record.cycle, vel_mm_s=vel_i, rvel_deg_s=rvel_i))
-            if self.progress is not None:
-                self.progress(record, err)
-            if t >= next_health:
-                next_health = t + self.cfg.telemetry.health_period_s
-                self._emit("on_health", self._health(t, "connected", sip_times))
+                    notes = ("stale sonar: holding",)
+                vel_i, rvel_i = int(round(vel)), int(round(rvel))
+                self.driver.drive(vel_i, rvel_i)
+                compute = self.clock() - t_sip
+                self._compute.append(compute)
+                late = compute > cfg.cycle_deadline_s
+                self.late += int(late)
+                self.cycles += 1
+                record = replace(record, compute_s=compute, late=late, notes=record.notes + notes)
+                self._emit("on_cycle", record)
+                self._emit("on_command", CommandSample(t=t, cycle=record.cycle, vel_mm_s=vel_i, rvel_deg_s=rvel_i))
+                if self.progress is not None:
+                    self.progress(record, err)
+                if t >= next_health:
+                    next_health = t + self.cfg.telemetry.health_period_s
+                    self._emit("on_health", self._health(t, "connected", sip_times))
+        except KeyboardInterrupt:
+            # Ctrl-C / SIGTERM: hand back what we have; the caller stops and closes the robot.
+            x, y, _ = to_world(st, self.origin)
+            result = RunResult("interrupted", self.cycles, math.hypot(goal[0] - x, goal[1] - y), "interrupted")
         result.compute_us = [c * 1e6 for c in self._compute]
         result.late_cycles = self.late
         result.stale_cycles = stale

@@ -112,11 +112,12 @@ def run_mission(opts: MissionOptions) -> MissionOutcome:
     metrics = MetricsListener(cfg.metrics.smoothness_period_s)
     writer: RunFolderWriter | None = None
     tel: Any = None
+    # Telemetry first: a busy port or bad Zenoh file is reported before the robot is touched.
+    tel, tel_listeners = _telemetry(cfg, metrics, opts.record)
     try:
         info = driver.connect()
         poses = [(p.x_mm, p.y_mm, p.th_deg) for p in info.params.sonar_poses]
         core = FusionCore(cfg, poses)
-        tel, tel_listeners = _telemetry(cfg, metrics, opts.record)
         listeners: list[Any] = [metrics, *tel_listeners, *opts.extra_listeners]
         if opts.out_dir is not None:
             run_info = {"robot": {"name": info.name, "class": info.robot_class, "subclass": info.subclass},

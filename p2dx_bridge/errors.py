@@ -4,9 +4,10 @@
     ├── ProtocolError            a packet or command that breaks the ARCOS contract
     │   └── UnknownRobotType     a SYNC2/CONFIG subtype with no parameter table
     ├── TransportError           the byte link failed (wraps OSError / SerialException)
+    │   ├── PortOpenError        the port could not be opened (missing, busy, denied)
     │   └── TransportTimeout     a read/write deadline passed (also a TimeoutError)
     ├── ConnectError             the SYNC0/1/2 + OPEN handshake did not complete
-    └── LinkLost                 a connected robot stopped talking (8 s rule, reset packet)
+    └── LinkLost                 a connected robot stopped talking (SIP timeout, reset packet)
 
 Line noise is *not* an exception: the frame decoder reports it as counted BadFrame events.
 """
@@ -17,6 +18,7 @@ __all__ = [
     "ConnectError",
     "LinkLost",
     "P2dxError",
+    "PortOpenError",
     "ProtocolError",
     "TransportError",
     "TransportTimeout",
@@ -38,6 +40,10 @@ class UnknownRobotType(ProtocolError):
 
 class TransportError(P2dxError):
     """The underlying byte transport (serial port, pty, socket) failed."""
+
+
+class PortOpenError(TransportError):
+    """The port named by the user could not be opened (a usage problem, not a runtime one)."""
 
 
 class TransportTimeout(TransportError, TimeoutError):

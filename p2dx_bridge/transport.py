@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import serial
 
-from p2dx_bridge.errors import TransportError
+from p2dx_bridge.errors import PortOpenError, TransportError
 
 __all__ = ["Link", "open_link", "LINK_BAUDS"]
 
@@ -61,7 +61,7 @@ class Link:
                 exclusive=True if self.kind == "serial" else None,
             )
         except (serial.SerialException, OSError, ValueError) as exc:
-            raise TransportError(_open_message(url, exc)) from exc
+            raise PortOpenError(_open_message(url, exc)) from exc
 
     @property
     def is_serial(self) -> bool:
@@ -79,14 +79,14 @@ class Link:
             return first + (self._port.read(waiting) if waiting else b"")
         except (serial.SerialException, OSError, TypeError, AttributeError) as exc:
             # pyserial raises TypeError/AttributeError from a socket closed under it.
-            raise TransportError(f"{self.url}: read failed: {exc}") from exc
+            raise TransportError(f"{self.url}: {exc}") from exc
 
     def write(self, data: bytes) -> None:
         """Write all of ``data``; a closed or broken link raises :class:`TransportError`."""
         try:
             self._port.write(data)
         except (serial.SerialException, OSError, TypeError, AttributeError) as exc:
-            raise TransportError(f"{self.url}: write failed: {exc}") from exc
+            raise TransportError(f"{self.url}: {exc}") from exc
 
     def set_baud(self, baud: int) -> None:
         """Change the local baud rate (serial links only)."""

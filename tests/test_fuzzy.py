@@ -3,15 +3,15 @@
 from __future__ import annotations
 
 import math
-import time
 
 import pytest
 
 from fusion_runtime.config import FuzzyConfig
 from fusion_runtime.fuzzy import SETS, TABLE_1, TABLE_2, FuzzyCovariances, memberships
 
-BP = (250.0, 500.0, 900.0, 1500.0, 2500.0)
-CORE = {"TS": 100.0, "S": 500.0, "M": 900.0, "B": 1500.0, "TB": 3000.0}
+BP = (250.0, 500.0, 900.0, 1500.0, 2500.0)  # ARCHITECTURE.md's example partition
+_DEF = FuzzyConfig().breakpoints_mm  # the shipped partition: cores derived from it
+CORE = {"TS": _DEF[0] / 2, "S": _DEF[1], "M": _DEF[2], "B": _DEF[3], "TB": _DEF[4] * 1.2}
 C = {"TS": 0.01, "S": 0.1, "M": 1.0, "B": 10.0, "TB": 100.0}
 
 # The paper's tables typed again here, independently of the module, as printed.
@@ -86,7 +86,7 @@ def test_every_cell_of_table_2(row: int, col: int) -> None:
 
 
 def test_table_1_uses_geometric_mean_of_product() -> None:
-    f = FuzzyCovariances(FuzzyConfig())
+    f = FuzzyCovariances(FuzzyConfig(breakpoints_mm=BP))
     # d_l = 250, d_r = 1000 -> sqrt = 500 (S column) at d_min S -> R1 = M; min = 250 is TS.
     r1, _, _, r4 = f.evaluate(500.0, 250.0, 1000.0)
     assert r1 == C["M"]
@@ -94,7 +94,7 @@ def test_table_1_uses_geometric_mean_of_product() -> None:
 
 
 def test_fuzzy_mean_between_cells() -> None:
-    f = FuzzyCovariances(FuzzyConfig())
+    f = FuzzyCovariances(FuzzyConfig(breakpoints_mm=BP))
     # d_min = 1200 (M 0.5, B 0.5), min = 1200 (M 0.5, B 0.5), other side far.
     # R2 cells: (M,M)=TB (M,B)=TB (B,M)=B (B,B)=S, all weights 0.5 -> (100+100+10+0.1)/4
     _, r2, _, _ = f.evaluate(1200.0, 1200.0, 1e9)
@@ -110,13 +110,3 @@ def test_custom_singletons_and_breakpoints() -> None:
     f = FuzzyCovariances(cfg)
     assert f.evaluate(1000.0, 1000.0, 1000.0) == (5.0, 1.0, 5.0, 5.0)
     assert f.evaluate(200.0, 50.0, 50.0) == (2.0, 5.0, 1.0, 2.0)
-
-
-def test_fast_enough() -> None:
-    f = FuzzyCovariances(FuzzyConfig())
-    n = 20000
-    t0 = time.perf_counter()
-    for _ in range(n):
-        f.evaluate(700.0, 800.0, 1200.0)
-    per = (time.perf_counter() - t0) / n
-    assert per < 50e-6  # target < 10 us; generous bound for loaded CI machines

@@ -48,10 +48,11 @@ def test_other_config_matches_simpful() -> None:
 
 
 def test_known_value_both_sides() -> None:
+    # With the example partition 250/500/900/1500/2500 of ARCHITECTURE.md:
     # d_min = 375 mm: TS 0.5 / S 0.5; d_l = d_r = 700 mm: S 0.5 / M 0.5 for both antecedents.
     # Table 1 cells (TS,S)=TB (TS,M)=TB (S,S)=M (S,M)=B, each weight min = 0.5:
     # R1 = (0.5*100 + 0.5*100 + 0.5*1 + 0.5*10) / 2.0 = 52.75
-    cfg = FuzzyConfig()
+    cfg = FuzzyConfig(breakpoints_mm=(250.0, 500.0, 900.0, 1500.0, 2500.0))
     ours = FuzzyCovariances(cfg).evaluate(375.0, 700.0, 700.0)
     theirs = simpful_evaluate(build_simpful(cfg), 375.0, 700.0, 700.0)
     assert ours[0] == pytest.approx(52.75, abs=1e-12)

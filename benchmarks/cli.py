@@ -1,5 +1,5 @@
-"""`p2dx bench [--quick] [--json] [--only NAME[,NAME]] [--fleet-max N]`: runs the issue-7
-benchmarks side by side in one process and prints a table or one JSON object."""
+"""`p2dx bench [--quick] [--json] [--only NAME[,NAME]] [--fleet-max N] [--suite]`: runs the
+issue-7 benchmarks side by side in one process and prints a table or one JSON object."""
 
 from __future__ import annotations
 
@@ -74,6 +74,16 @@ def _memory(plan: BenchPlan) -> dict[str, Any]:
     return run_memory_bench(MemoryBenchOptions(seconds=3.0 if plan.quick else 8.0))
 
 
+def _suite(plan: BenchPlan) -> dict[str, Any]:
+    from benchmarks.suite import METHODS, SuiteOptions, suite_results
+
+    opts = (SuiteOptions(offices=3, methods=("dif", "mean")) if plan.quick
+            else SuiteOptions(methods=METHODS))
+    res = suite_results(opts, progress=False)
+    del res["runs"]  # the per-mission rows belong in `python -m benchmarks.suite --out`
+    return res
+
+
 #: name -> runner, in the order the issue lists the figures.
 BENCHES: dict[str, Callable[[BenchPlan], dict[str, Any]]] = {
     "fuzzy": _fuzzy,
@@ -83,7 +93,11 @@ BENCHES: dict[str, Callable[[BenchPlan], dict[str, Any]]] = {
     "mission": _mission,
     "fleet": _fleet,
     "memory": _memory,
+    "suite": _suite,
 }
+
+#: run only when named (`--only suite` or `--suite`): minutes of missions, not a speed figure.
+OPT_IN: frozenset[str] = frozenset({"suite"})
 
 
 def run_benches(names: list[str], plan: BenchPlan,
@@ -158,6 +172,11 @@ _ROWS: dict[str, Callable[[dict[str, Any]], list[tuple[str, str]]]] = {
         ("peak RSS p2dx run (target < 120 MB)", f"{_num(d.get('run_peak_mb'), '.1f')} MB"),
         ("peak RSS p2dx sim", f"{_num(d.get('sim_peak_mb'), '.1f')} MB"),
     ],
+    "suite": lambda d: [
+        (f"suite {m}: success / runs w/ collisions",
+         f"{s['success']}/{s['runs']} / {s['runs_with_collisions']}")
+        for m, s in d.get("summary", {}).items()
+    ],
 }
 
 
@@ -178,7 +197,7 @@ def format_table(results: dict[str, Any]) -> str:
 
 def _parse_only(text: str | None) -> list[str]:
     if not text:
-        return list(BENCHES)
+        return [n for n in BENCHES if n not in OPT_IN]
     names = [n.strip() for n in text.split(",") if n.strip()]
     bad = [n for n in names if n not in BENCHES]
     if bad or not names:
@@ -190,6 +209,8 @@ def _parse_only(text: str | None) -> list[str]:
 def cmd_bench(args: argparse.Namespace) -> int:
     """Run the benchmarks and print them; exit 0 (figures, not pass/fail), 2 on bad options."""
     names = _parse_only(args.only)
+    if args.suite and "suite" not in names:
+        names.append("suite")
     if args.fleet_max < 1:
         raise UsageError(f"--fleet-max: must be >= 1, got {args.fleet_max}")
     plan = BenchPlan(quick=args.quick, fleet_max=args.fleet_max)
@@ -213,4 +234,6 @@ def add_bench_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[t
     p.add_argument("--only", metavar="NAME[,NAME]", help=f"subset of: {', '.join(BENCHES)}")
     p.add_argument("--fleet-max", type=int, default=60, metavar="N",
                    help="largest fleet size tried (default 60)")
+    p.add_argument("--suite", action="store_true",
+                   help="also run the fusion-method scenario suite (minutes; quick: 3 offices)")
     p.set_defaults(func=cmd_bench)

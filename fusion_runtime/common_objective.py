@@ -144,6 +144,8 @@ def _axis_both(p: Percept, width: float) -> tuple[float, float] | None:
     return 0.5 * (wl.distance_mm - wr.distance_mm), 0.5 * (wl.angle_rad + wr.angle_rad)
 
 
+_FAR_DOWN_AXIS_MM = 1.0e9  # a goal 'at infinity' along the corridor axis
+
 # (q mm, + = axis on the robot's left; ψ rad, axis direction relative to the heading)
 _AXIS_ESTIMATORS: dict[str, Callable[[Percept, float], tuple[float, float] | None]] = {
     "left": _axis_left, "right": _axis_right, "both": _axis_both,
@@ -151,10 +153,15 @@ _AXIS_ESTIMATORS: dict[str, Callable[[Percept, float], tuple[float, float] | Non
 
 
 def law_omega(law: CorridorController, q_mm: float, psi_rad: float, width_mm: float) -> float:
-    """ω (deg/s) of the R1 corridor law (controllers/corridor.py) for axis offset and angle."""
+    """ω (deg/s) of the R1 corridor law (controllers/corridor.py) for axis offset and angle.
+
+    The law is goal-directed; the goal is placed far down the axis (robot frame) so the
+    corridor stays in context and its forward sense (``psi_rad``) is the one followed.
+    """
     cor = CorridorEstimate(width_mm, q_mm, psi_rad)
     p = Percept(_NAN, _NAN, _NAN, _NAN, _NAN, _NAN, 0.0, None, None, cor)
-    return law.command(p, Pose(0.0, 0.0, 0.0), (0.0, 0.0)).w_deg_s
+    goal = (_FAR_DOWN_AXIS_MM * math.cos(psi_rad), _FAR_DOWN_AXIS_MM * math.sin(psi_rad))
+    return law.command(p, Pose(0.0, 0.0, 0.0), goal).w_deg_s
 
 
 class SensedCorridorController:

@@ -26,6 +26,7 @@ __all__ = ["DriverSettings", "ConnectInfo", "Driver", "LinkCounters"]
 
 _SIP_IDS = frozenset({0x32, 0x33})
 _INTRA_PACKET_GAP_S = 0.1  # ARIA abandons a half-received packet after 100 ms
+_POLL_S = 0.02  # read slice while waiting for a frame (a read returns as soon as bytes arrive)
 
 
 @dataclass(frozen=True, slots=True)
@@ -140,7 +141,8 @@ class Driver:
             left = deadline - self.clock()
             if left <= 0:
                 return None
-            self._pump(min(left, 0.05))
+            # A fixed poll slice: pyserial reconfigures the port whenever its timeout changes.
+            self._pump(_POLL_S if left > _POLL_S else left)
         return self._frames.pop(0)
 
     # ---------------------------------------------------------- connect
@@ -194,6 +196,7 @@ class Driver:
             self.send(Command.SONAR, 1)
         if st.enable_motors:
             self.send(Command.ENABLE, 1)
+        self.send(Command.PULSE)  # ends the connect burst (a lockstep emulator advances on it)
         self.info = ConnectInfo(
             reply.name, reply.robot_class, reply.subclass, self.config, params, self._attempts
         )

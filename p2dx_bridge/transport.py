@@ -62,6 +62,7 @@ class Link:
             )
         except (serial.SerialException, OSError, ValueError) as exc:
             raise PortOpenError(_open_message(url, exc)) from exc
+        self._timeout: float | None = 0.05
 
     @property
     def is_serial(self) -> bool:
@@ -71,7 +72,9 @@ class Link:
     def read(self, timeout_s: float = 0.05) -> bytes:
         """Return the bytes available within ``timeout_s`` seconds (``b""`` if none)."""
         try:
-            self._port.timeout = timeout_s
+            if timeout_s != self._timeout:  # pyserial reconfigures the port on every set
+                self._port.timeout = timeout_s
+                self._timeout = timeout_s
             first = self._port.read(1)
             if not first:
                 return b""

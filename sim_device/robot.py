@@ -16,6 +16,7 @@ from sim_device.world import World
 __all__ = ["RobotGeometry", "MotionLimits", "AngularDynamics", "OdometryError",
            "DiffDriveRobot"]
 
+_NEAR_MOVE_MM = 300.0  # collision broad phase: refresh the nearby segments after this travel
 Pose = tuple[float, float, float]
 
 
@@ -143,6 +144,9 @@ class DiffDriveRobot:
         self.in_contact = False
         self.stall_left = self.stall_right = False
         self.wheel_left_mm_s = self.wheel_right_mm_s = 0.0
+        self._near: np.ndarray | None = None
+        self._near_xy = (0.0, 0.0)
+        self._near_world: World | None = None
         self._clear_motion()
         self.reset_odometry()
 
@@ -385,8 +389,15 @@ class DiffDriveRobot:
         g = self.geometry
         if g.footprint == "circle":
             return world.collides_circle(pose[0], pose[1], g.radius_mm)
+        # Broad phase: only segments near the robot, refreshed after it moved a little.
+        if (self._near_world is not world or self._near is None
+                or math.hypot(pose[0] - self._near_xy[0], pose[1] - self._near_xy[1]) > _NEAR_MOVE_MM):
+            reach = math.hypot(max(g.front_mm, g.rear_mm), 0.5 * g.width_mm)
+            self._near = world.nearby(pose[0], pose[1], reach + 2.0 * _NEAR_MOVE_MM)
+            self._near_xy = (pose[0], pose[1])
+            self._near_world = world
         return world.collides_box(pose[0], pose[1], pose[2], g.front_mm, g.rear_mm,
-                                  0.5 * g.width_mm)
+                                  0.5 * g.width_mm, self._near)
 
     def _realise(self, world: World, ds: float, dth: float) -> tuple[float, float, bool]:
         """Largest collision-free part of the motion: (ds, dth, blocked)."""

@@ -275,6 +275,7 @@ class Server:
         self.emu.device.receive(self.emu.faults.corrupt(data, outgoing=False), self.emu.t)
         if self.emu.device.is_open and not was_open:
             self.emu.on_open()
+            self._awaiting_reply = False  # no SIP sent yet in this session: nothing to wait for
         self._send(self.emu.device.take_output())
 
     def _emit_sip(self) -> None:

@@ -132,30 +132,47 @@ class World:
         p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
         if len(self.segments) == 0:
             return np.full(p.shape[0], np.inf)
-        wx = p[:, 0:1] - self._a[None, :, 0]
-        wy = p[:, 1:2] - self._a[None, :, 1]
-        ex, ey = self._e[None, :, 0], self._e[None, :, 1]
-        t = np.clip((wx * ex + wy * ey) / self._len2[None, :], 0.0, 1.0)
-        qx, qy = wx - t * ex, wy - t * ey
-        return np.sqrt(np.min(qx * qx + qy * qy, axis=1))
+        return np.min(self.segment_distances(p), axis=1)
 
     def collides_circle(self, x: float, y: float, r: float) -> bool:
         """True if a disc of radius r mm centred at (x, y) mm touches any segment."""
         return bool(self.clearance(np.array([[x, y]]))[0] < r)
 
+    def nearby(self, x: float, y: float, radius: float) -> np.ndarray:
+        """Indices of the segments passing within ``radius`` mm of (x, y) (a broad phase)."""
+        if len(self.segments) == 0:
+            return np.zeros(0, dtype=np.intp)
+        d = self.segment_distances(np.array([[x, y]]))[0]
+        return np.nonzero(d < radius)[0]
+
+    def segment_distances(self, points: FloatArray) -> FloatArray:
+        """Distance (mm) from each point (K, 2) to each segment: shape (K, N)."""
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        wx = p[:, 0:1] - self._a[None, :, 0]
+        wy = p[:, 1:2] - self._a[None, :, 1]
+        ex, ey = self._e[None, :, 0], self._e[None, :, 1]
+        t = np.clip((wx * ex + wy * ey) / self._len2[None, :], 0.0, 1.0)
+        qx, qy = wx - t * ex, wy - t * ey
+        return np.sqrt(qx * qx + qy * qy)
+
     def collides_box(self, x: float, y: float, theta: float, front: float, rear: float,
-                     half_width: float) -> bool:
+                     half_width: float, candidates: np.ndarray | None = None) -> bool:
         """True if the rectangle [-rear, front] x [-half_width, half_width] (mm, body frame)
-        placed at pose (x, y mm, theta rad) intersects any segment (slab clipping test)."""
+        placed at pose (x, y mm, theta rad) intersects any segment (slab clipping test).
+        ``candidates``: indices from :meth:`nearby` to test instead of every segment."""
         if len(self.segments) == 0:
             return False
+        a = self._a if candidates is None else self._a[candidates]
+        e = self._e if candidates is None else self._e[candidates]
+        if len(a) == 0:
+            return False
         c, s = math.cos(theta), math.sin(theta)
-        ax = self._a[:, 0] - x
-        ay = self._a[:, 1] - y
+        ax = a[:, 0] - x
+        ay = a[:, 1] - y
         px = c * ax + s * ay
         py = -s * ax + c * ay
-        ex = c * self._e[:, 0] + s * self._e[:, 1]
-        ey = -s * self._e[:, 0] + c * self._e[:, 1]
+        ex = c * e[:, 0] + s * e[:, 1]
+        ey = -s * e[:, 0] + c * e[:, 1]
         t0 = np.zeros(len(px))
         t1 = np.ones(len(px))
         for p, d, lo, hi in ((px, ex, -rear, front), (py, ey, -half_width, half_width)):

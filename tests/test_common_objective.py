@@ -38,6 +38,20 @@ def _geo() -> SonarGeometry:
     return SonarGeometry(params_for("p2dx").sonar_poses)
 
 
+def _ideal_offset_mm(duration_s: float) -> float:
+    """Offset (mm) of an ideal unicycle at 250 mm/s under the fused-free R1 law, starting as the
+    scenario does (300 mm left of the axis, heading 5 deg CCW), w held over each 0.1 s cycle."""
+    law = _law()
+    y, th, dt = 300.0, math.radians(5.0), 0.01
+    w = 0.0
+    for k in range(int(round(duration_s / dt))):
+        if k % 10 == 0:
+            w = math.radians(law_omega(law, -y, -th, 2000.0))
+        y += 250.0 * dt * math.sin(th)
+        th += w * dt
+    return y
+
+
 def test_fuse_omega_is_inverse_variance_mean() -> None:
     w, var = fuse_omega([10.0, 20.0], [1.0, 4.0])
     assert w == pytest.approx(12.0, abs=1e-12)  # (10/1 + 20/4) / (1 + 1/4)
@@ -83,8 +97,8 @@ def test_nominal_ranges_and_law_on_the_axis() -> None:
     r = nominal_ranges(geo, 2000.0)
     assert r[0] == pytest.approx(864.0) and r[7] == pytest.approx(864.0)
     assert r[15] == pytest.approx(864.0) and r[8] == pytest.approx(864.0)
-    # R1 law: w = k_psi sin(psi) + v tanh(q/e0)/e0 (rad/s) -> deg/s
-    want = math.degrees(math.sin(0.1) + 250.0 * math.cos(0.1) * math.tanh(-0.6) / 500.0)
+    # R1 law: w = k_psi sin(psi) + v cos(psi) tanh(q/e0)/e0 (rad/s) -> deg/s; k_psi 0.4, e0 1500
+    want = math.degrees(0.4 * math.sin(0.1) + 250.0 * math.cos(0.1) * math.tanh(-0.2) / 1500.0)
     assert law_omega(_law(), -300.0, 0.1, 2000.0) == pytest.approx(want, rel=1e-12)
 
 
@@ -122,8 +136,11 @@ def test_scenario_fused_error_beats_every_controller(tmp_path: Path) -> None:
         assert stats[name]["std"] == pytest.approx(stats[name]["predicted_std"], rel=0.3)
     assert doc["fused_std_below_all"] is True
     assert len(doc["series"]["fused"]) == doc["cycles"]
-    # the robot moved from 300 mm off the axis towards it
-    assert abs(doc["final_offset_mm"]) < 150.0
+    # the robot moved from 300 mm off the axis towards it, as the R1 law predicts for an ideal
+    # unicycle (soft default centring, k_psi 0.4, e0 1500 mm: ~236 mm after 8 s)
+    ideal = _ideal_offset_mm(8.0)
+    assert ideal == pytest.approx(236.0, abs=1.0)
+    assert doc["final_offset_mm"] == pytest.approx(ideal, abs=30.0)
 
 
 def test_demo_entry_point_dispatches(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -76,14 +76,24 @@ def test_obstacle_ahead_avoidance_dominates() -> None:
     ranges = ray_ranges(0, 0, 0, [(x_face, -300, x_face, 300)])
     rec = core.step(0.0, 0.0, 0.0, 0.0, 300.0, 0.0, ranges, (5000.0, 0.0))
     assert rec.d_min_mm == pytest.approx(400.0)
-    r1, r2, r3, r4 = rec.fuzzy_r
-    assert r3 == 0.01 and r3 < min(r1, r2, r4)
+    assert rec.fuzzy_r == pytest.approx((100.0, 100.0, 0.01, 100.0))
     avoid = by_name(rec)["avoid"]
+    goal = by_name(rec)["goal"]
     assert avoid.active  # type: ignore[attr-defined]
-    assert rec.fused_v_mm_s < 150.0  # the goal alone would ask for ~300 mm/s
+    assert goal.v_mm_s == pytest.approx(300.0, abs=1e-5)  # type: ignore[attr-defined]
+    # R3: discs 3/4 echo at lateral +-96 mm (< 100 mm, dead ahead) and the front sonars tie,
+    # so the goal side decides; the goal is straight ahead (not left): pass on the right.
+    # The echo is nearer than the clearance: psi = phi - pi/2; v = 300 (d - 300)/300.
+    px, py = x_face, 27 + 400 * math.sin(math.radians(10))
+    d = math.hypot(px, py)
+    psi = math.atan2(py, px) - math.pi / 2
+    assert avoid.v_mm_s == pytest.approx(d - 300.0)  # type: ignore[attr-defined]
+    assert avoid.w_deg_s == pytest.approx(math.degrees(psi))  # type: ignore[attr-defined]
+    assert avoid.energy == pytest.approx(0.5 * psi * psi * (1000 / d) ** 2)  # type: ignore
+    # R = 0.01 against 100: the fused command is the avoider's to 1e-4
     assert rec.fused_v_mm_s == pytest.approx(avoid.v_mm_s, rel=1e-3)  # type: ignore
     assert rec.fused_w_deg_s == pytest.approx(avoid.w_deg_s, rel=1e-3)  # type: ignore
-    assert abs(rec.fused_w_deg_s) > 30.0
+    assert rec.fused_w_deg_s < -75.0
 
 
 def test_corridor_gives_lowest_r1() -> None:
@@ -91,11 +101,21 @@ def test_corridor_gives_lowest_r1() -> None:
     walls = [(-1e5, 800, 1e5, 800), (-1e5, -800, 1e5, -800)]
     rec = core.step(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, ray_ranges(0, 0, 0, walls), (20000.0, 0.0))
     r1, r2, r3, r4 = rec.fuzzy_r
-    assert r1 == 0.01
+    # d_min = 1444 mm: S 0.0933, M 0.9067; sqrt(d_l d_r) = 664 mm: TS 0.59, S 0.41
+    # (partition 500/900/1500/2500/4000). Table 1: (S,TS)=S, (S,S)=M, (M,TS)=(M,S)=TS.
+    s_, m_ = (1500 - 1444) / 600, (1444 - 900) / 600
+    ts, sm = (900 - 664) / 400, (664 - 500) / 400
+    w = (min(s_, ts), min(s_, sm), min(m_, ts), min(m_, sm))
+    want = (w[0] * 0.1 + w[1] * 1.0 + (w[2] + w[3]) * 0.01) / sum(w)
+    assert r1 == pytest.approx(want, rel=1e-12)
+    assert r1 == pytest.approx(0.094944, abs=1e-6)
+    assert r2 == pytest.approx(100.0) and r3 > 10.0
     assert r1 < r2 and r1 < r3
     # Tables 1 and 2 give R4 the same value as R1 whenever d_l = d_r (rows coincide).
     assert r4 == r1
     assert by_name(rec)["corridor"].active  # type: ignore[attr-defined]
+    assert by_name(rec)["wall"].active  # type: ignore[attr-defined]
+    assert not by_name(rec)["avoid"].active  # type: ignore[attr-defined]
 
 
 def test_winner_method_and_reset() -> None:

@@ -126,3 +126,46 @@ def test_pose_objects_and_length_check() -> None:
         perceive(np.zeros(8), GEO, CFG)
     p = perceive(list(ray_ranges(0, 0, 0, CORRIDOR)), P2DX, CFG)
     assert p.corridor is not None
+
+
+def test_echoes_are_obstacle_disc_points_in_disc_order() -> None:
+    r = ray_ranges(0, 0, 0, [(566, -5000, 566, 5000)])
+    p = perceive(r, GEO, CFG)
+    want = []
+    for i in CFG.obstacle_discs:  # (1, 2, 3, 4, 5, 6): 50, 30, 10, -10, -30, -50 deg
+        sx, sy, sth = P2DX[i]
+        want.append((566.0, sy + (566.0 - sx) * math.tan(math.radians(sth))))
+    assert len(p.echoes) == 6
+    for got, exp in zip(p.echoes, want):
+        assert got == pytest.approx(exp, abs=1e-9)
+    # stale (nan) and no-echo (inf / at max range) discs give no echo point
+    r[2], r[5], r[6] = math.nan, math.inf, 5000.0
+    p = perceive(r, GEO, CFG)
+    assert [e[1] for e in p.echoes] == pytest.approx([want[0][1], want[2][1], want[3][1]])
+    assert perceive(np.full(16, math.inf), GEO, CFG).echoes == ()
+
+
+def _left_pair(front: float, rear: float) -> np.ndarray:
+    r = np.full(16, math.inf)
+    r[0], r[15] = front, rear  # discs 0 (69, 136, 90 deg) and 15 (-157, 136, 90 deg)
+    return r
+
+
+def test_steep_side_lines_are_not_walls() -> None:
+    dx = 69.0 + 157.0
+    for deg, is_wall in ((23.0, True), (34.0, True), (36.0, False), (72.0, False)):
+        rear = 500.0
+        front = rear + dx * math.tan(math.radians(deg))
+        wl = perceive(_left_pair(front, rear), GEO, CFG).wall_left
+        if is_wall:
+            assert wl is not None and wl.angle_rad == pytest.approx(math.radians(deg))
+            # perpendicular distance from the centre to the line through both echo points
+            a = math.radians(deg)
+            assert wl.distance_mm == pytest.approx(abs(-157.0 * math.sin(a) - 636.0 * math.cos(a)))
+        else:
+            assert wl is None
+    # the limit is configurable
+    wide = PerceptionConfig(wall_max_angle_deg=80.0)
+    front = 500.0 + dx * math.tan(math.radians(72.0))
+    wl = perceive(_left_pair(front, 500.0), GEO, wide).wall_left
+    assert wl is not None and wl.angle_rad == pytest.approx(math.radians(72.0))

@@ -31,35 +31,34 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+# What each failure means for the user: (exception, exit code, message prefix). Order matters:
+# subclasses before their bases.
+_FAILURES: tuple[tuple[type[BaseException], int, str], ...] = (
+    (UsageError, 2, ""),
+    (PortOpenError, 2, ""),
+    (UnknownRobotType, 2, ""),
+    (TelemetryError, 2, "telemetry: "),
+    (TransportError, 1, "link failed: "),  # the link failed while in use
+    (ConnectError, 1, ""),
+    (LinkLost, 1, "link lost: "),
+)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run one subcommand; user mistakes and link failures end in one line, never a traceback."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))
-    except UsageError as exc:
-        print(f"p2dx {args.command}: {exc}", file=sys.stderr)
-        return 2
-    except PortOpenError as exc:
-        print(f"p2dx {args.command}: {exc}", file=sys.stderr)
-        return 2
-    except TransportError as exc:  # the link failed while in use
-        print(f"p2dx {args.command}: link failed: {exc}", file=sys.stderr)
-        return 1
-    except UnknownRobotType as exc:
-        print(f"p2dx {args.command}: {exc}", file=sys.stderr)
-        return 2
-    except TelemetryError as exc:
-        print(f"p2dx {args.command}: telemetry: {exc}", file=sys.stderr)
-        return 2
-    except ConnectError as exc:
-        print(f"p2dx {args.command}: {exc}", file=sys.stderr)
-        return 1
-    except LinkLost as exc:
-        print(f"p2dx {args.command}: link lost: {exc}", file=sys.stderr)
-        return 1
     except KeyboardInterrupt:
         print(f"p2dx {args.command}: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:
+        for kind, code, prefix in _FAILURES:
+            if isinstance(exc, kind):
+                print(f"p2dx {args.command}: {prefix}{exc}", file=sys.stderr)
+                return code
+        raise
 
 
 if __name__ == "__main__":

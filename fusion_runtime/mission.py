@@ -4,6 +4,7 @@ metrics, telemetry, recording), stop the robot, and gather the results."""
 from __future__ import annotations
 
 import math
+import sys
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -20,6 +21,8 @@ from fusion_runtime.records import CycleRecord
 from fusion_runtime.run_folder import MetricsListener, RunFolderWriter
 
 __all__ = ["MissionOptions", "MissionOutcome", "run_mission", "driver_settings"]
+
+_SWITCH_INTERVAL_S = 0.0005
 
 
 @dataclass(slots=True)
@@ -114,6 +117,10 @@ def run_mission(opts: MissionOptions) -> MissionOutcome:
     tel: Any = None
     # Telemetry first: a busy port or bad Zenoh file is reported before the robot is touched.
     tel, tel_listeners = _telemetry(cfg, metrics, opts.record)
+    if tel is not None:
+        # The publisher thread must not hold the GIL for CPython's default 5 ms slices while
+        # a SIP is waiting: hand it back to the control loop within half a millisecond.
+        sys.setswitchinterval(min(sys.getswitchinterval(), _SWITCH_INTERVAL_S))
     try:
         info = driver.connect()
         poses = [(p.x_mm, p.y_mm, p.th_deg) for p in info.params.sonar_poses]

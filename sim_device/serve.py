@@ -275,7 +275,9 @@ class Server:
         self.emu.device.receive(self.emu.faults.corrupt(data, outgoing=False), self.emu.t)
         if self.emu.device.is_open and not was_open:
             self.emu.on_open()
-            self._awaiting_reply = False  # no SIP sent yet in this session: nothing to wait for
+            # The first SIP of a session waits for the client's connect burst to end (a cycle
+            # terminator such as the driver's closing PULSE) so its contents are deterministic.
+            self._awaiting_reply = True
         self._send(self.emu.device.take_output())
 
     def _emit_sip(self) -> None:

@@ -11,7 +11,7 @@ from p2dx_bridge.framing import encode_frame
 from sim_device.emulator import Emulator, EmulatorSettings
 from sim_device.serve import ServeOptions
 from tests.emulated import running_emulator
-from tests.rawclient import ENABLE_1, OPEN_INT1, RawClient
+from tests.rawclient import ENABLE_1, OPEN_INT1, PULSE, RawClient
 
 
 def _vel(v: int) -> bytes:
@@ -34,6 +34,7 @@ def _scripted_run(seed: int, cycles: int = 40) -> list[bytes]:
             c.handshake()
             c.write(OPEN_INT1)
             c.write(ENABLE_1)
+            c.write(PULSE)  # ends the connect burst: the first SIP follows it
             sips: list[bytes] = []
             k = 0
             while len(sips) < cycles:

@@ -119,8 +119,16 @@ def test_wall_alone_holds_d_ref(tmp_path: Path) -> None:
     # the wall is y = -800 mm: d_ref from it is y = d_ref - 800, held before the handover
     held = [c for c in cycles
             if any(ctl["name"] == "wall" and ctl["active"] for ctl in c["controllers"])]
+    assert held[0]["y_mm"] == pytest.approx(0.0, abs=5.0)  # starts 200 mm inside d_ref
     y_last = held[-1]["y_mm"]
-    assert abs((y_last + 800.0) - d_ref) < 60.0
+    assert abs((y_last + 800.0) - d_ref) < _dead_band_mm(cfg) + 15.0
+
+
+def _dead_band_mm(cfg: Config) -> float:
+    """RVEL is whole deg/s: the soft line law asks for less than 0.5 deg/s (rounded to 0) while
+    |e| < 0.5 deg/s * e0^2 / v, i.e. ~65 mm with the defaults; the offset settles inside."""
+    w = cfg.controllers.wall
+    return math.radians(0.5) * w.e0_mm ** 2 / w.v_mm_s
 
 
 def test_corridor_alone_centres_from_an_offset(tmp_path: Path) -> None:
@@ -132,7 +140,7 @@ def test_corridor_alone_centres_from_an_offset(tmp_path: Path) -> None:
     held = [c for c in cycles
             if any(ctl["name"] == "corridor" and ctl["active"] for ctl in c["controllers"])]
     assert held[0]["y_mm"] == pytest.approx(400.0, abs=20.0)
-    assert abs(held[-1]["y_mm"]) < 100.0
+    assert abs(held[-1]["y_mm"]) < _dead_band_mm(Config()) + 15.0  # same e0, v as R4
 
 
 def test_avoid_passes_boxes_without_contact(tmp_path: Path) -> None:
@@ -141,5 +149,18 @@ def test_avoid_passes_boxes_without_contact(tmp_path: Path) -> None:
     assert m["collisions"] == 0
     assert m["goal_reached"] is True
     cycles = _cycles(res)
-    assert len(_energies(cycles, "avoid")) > 10
+    # V of R3 is not monotone over a run (each obstacle entering the path starts an episode and
+    # V = psi^2 (d_safe/d)^2 / 2 grows while the robot closes in; see docs/controllers.md).
+    # What holds: within an episode the robot passes on one side, it does not dither.
+    episodes: list[list[float]] = [[]]
+    for c in cycles:
+        ctl = next(x for x in c["controllers"] if x["name"] == "avoid")
+        if ctl["active"]:
+            episodes[-1].append(float(ctl["w_deg_s"]))
+        elif episodes[-1]:
+            episodes.append([])
+    long = [e for e in episodes if len(e) >= 5]
+    assert len(long) >= 3
+    for e in long:
+        assert all(w < 0 for w in e) or all(w > 0 for w in e), e
     assert m["safety_mm"] > 250.0

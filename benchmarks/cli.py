@@ -74,6 +74,13 @@ def _memory(plan: BenchPlan) -> dict[str, Any]:
     return run_memory_bench(MemoryBenchOptions(seconds=3.0 if plan.quick else 8.0))
 
 
+def _emulator(plan: BenchPlan) -> dict[str, Any]:
+    from benchmarks.emulator_bench import EmulatorBenchOptions, run_emulator_bench
+
+    opts = EmulatorBenchOptions(sim_seconds=5.0, repeats=2) if plan.quick else EmulatorBenchOptions()
+    return run_emulator_bench(opts)
+
+
 def _suite(plan: BenchPlan) -> dict[str, Any]:
     from benchmarks.suite import METHODS, SuiteOptions, suite_results
 
@@ -91,6 +98,7 @@ BENCHES: dict[str, Callable[[BenchPlan], dict[str, Any]]] = {
     "codec": _codec,
     "latency": _latency,
     "mission": _mission,
+    "emulator": _emulator,
     "fleet": _fleet,
     "memory": _memory,
     "suite": _suite,
@@ -162,6 +170,10 @@ _ROWS: dict[str, Callable[[dict[str, Any]], list[tuple[str, str]]]] = {
     "mission": lambda d: [
         (f"lockstep mission {d.get('world')} (target >= 100x)", _med(d, "speedup")),
         ("mission robot time / goal reached", f"{_med(d, 'robot_s')} / {d.get('goal_reached')}"),
+    ],
+    "emulator": lambda d: [
+        ("emulator cost (office, driving)", _med(d, "cost_ms_per_sim_s")),
+        ("emulator alone x real time", _num(d.get("speedup_alone"), ".0f")),
     ],
     "fleet": lambda d: [
         ("fleet: largest N with < 0.5 % late", str(d.get("largest_passing_n"))),

@@ -16,6 +16,7 @@ FIGURES = {
     "codec": ("sips_per_s", "commands_per_s"),
     "latency": ("p50_ms", "p99_ms", "context"),
     "mission": ("speedup", "loop_speedup", "robot_s"),
+    "emulator": ("cost_ms_per_sim_s", "speedup_alone"),
     "fleet": ("largest_passing_n", "stages"),
     "memory": ("run_peak_mb", "sim_peak_mb"),
 }

@@ -169,6 +169,8 @@ _ROWS: dict[str, Callable[[dict[str, Any]], list[tuple[str, str]]]] = {
     ],
     "mission": lambda d: [
         (f"lockstep mission {d.get('world')} (target >= 100x)", _med(d, "speedup")),
+        ("  runtime loop alone (emulator thread)", _med(d, "loop_speedup")),
+        ("  emulator in its own process (p2dx sim)", _med(d, "two_process_speedup")),
         ("mission robot time / goal reached", f"{_med(d, 'robot_s')} / {d.get('goal_reached')}"),
     ],
     "emulator": lambda d: [

@@ -1,6 +1,7 @@
 """Issue 7, figure 5: lockstep mission speed — robot-seconds simulated per wall-second for the
 office experiment through the real pty: ``run_office_mission`` end to end (telemetry off), and
-``run_mission`` alone (connect + loop, no report) as ``loop_speedup``."""
+``run_mission`` alone (connect + loop, no report) as ``loop_speedup``, and the emulator in its
+own ``p2dx sim --lockstep`` process as ``two_process_speedup``."""
 
 from __future__ import annotations
 
@@ -70,6 +71,39 @@ def _loop_only(world: str, goal_mm: tuple[float, float] | None, cfg: Config,
     return float(outcome.result.cycles) * 0.1, wall
 
 
+def _two_processes(world: str, goal_mm: tuple[float, float] | None, cfg: Config,
+                   tmp: Path) -> tuple[float, float]:
+    """(simulated s, wall s) with the emulator as its own `p2dx sim --lockstep` process and
+    the runtime in this one, the way a user runs them: both cores, no shared GIL."""
+    import os
+    import subprocess
+    import sys
+
+    from fusion_runtime.mission import MissionOptions, run_mission
+    from sim_device.worlds import load_world
+
+    w = load_world(world)
+    goal = goal_mm if goal_mm is not None else w.goal
+    if goal is None:
+        raise ValueError(f"world {world} has no goal")
+    link = str(tmp / "robot")
+    sim = subprocess.Popen([sys.executable, "-m", "fusion_runtime.cli", "sim", "--world", world,
+                            "--lockstep", "--lockstep-timeout", "0.5", "--link", link],
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 20.0
+        while not os.path.exists(link) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        t0 = time.perf_counter()
+        outcome = run_mission(MissionOptions(port=link, goal_mm=goal, cfg=cfg, time_source="sip",
+                                             origin=w.start))
+        wall = time.perf_counter() - t0
+    finally:
+        sim.terminate()
+        sim.wait(10)
+    return float(outcome.result.cycles) * 0.1, wall
+
+
 def run_mission_bench(opts: MissionBenchOptions) -> dict[str, Any]:
     """Run the mission ``repeats`` times; speed-up = simulated s / wall s per run."""
     from fusion_runtime.cli_demo import DemoOptions, run_office_mission
@@ -79,6 +113,7 @@ def run_mission_bench(opts: MissionBenchOptions) -> dict[str, Any]:
     wall_s: list[float] = []
     reached: list[bool] = []
     loop_speedups: list[float] = []
+    two_speedups: list[float] = []
     cfg = _bench_config(opts.max_robot_s)
     for _ in range(opts.repeats):
         with tempfile.TemporaryDirectory(prefix="p2dx-bench-") as tmp:
@@ -97,9 +132,13 @@ def run_mission_bench(opts: MissionBenchOptions) -> dict[str, Any]:
         with tempfile.TemporaryDirectory(prefix="p2dx-bench-") as tmp:
             sim_l, wall_l = _loop_only(opts.world, opts.goal_mm, cfg, Path(tmp))
         loop_speedups.append(sim_l / wall_l if wall_l > 0 else 0.0)
+        with tempfile.TemporaryDirectory(prefix="p2dx-bench-") as tmp:
+            sim_p, wall_p = _two_processes(opts.world, opts.goal_mm, cfg, Path(tmp))
+        two_speedups.append(sim_p / wall_p if wall_p > 0 else 0.0)
     return {
         "speedup": summarize(speedups, "x real time").as_dict(),
         "loop_speedup": summarize(loop_speedups, "x real time").as_dict(),
+        "two_process_speedup": summarize(two_speedups, "x real time").as_dict(),
         "robot_s": summarize(robot_s, "s").as_dict(),
         "wall_s": summarize(wall_s, "s").as_dict(),
         "world": opts.world,

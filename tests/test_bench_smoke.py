@@ -15,7 +15,7 @@ FIGURES = {
     "cycle": ("p50_us", "p99_us"),
     "codec": ("sips_per_s", "commands_per_s"),
     "latency": ("p50_ms", "p99_ms", "context"),
-    "mission": ("speedup", "loop_speedup", "robot_s"),
+    "mission": ("speedup", "loop_speedup", "two_process_speedup", "robot_s"),
     "emulator": ("cost_ms_per_sim_s", "speedup_alone"),
     "fleet": ("largest_passing_n", "stages"),
     "memory": ("run_peak_mb", "sim_peak_mb"),

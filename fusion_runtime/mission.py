@@ -3,10 +3,9 @@ metrics, telemetry, recording), stop the robot, and gather the results."""
 
 from __future__ import annotations
 
-import math
 import sys
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -178,13 +177,3 @@ def _reconnect(driver: Driver, cfg: Config) -> bool:
             driver.close()
             delay = min(cfg.loop.reconnect_backoff_max_s, delay * 2)
     return False
-
-
-def finite_or_none(v: float) -> float | None:
-    return v if math.isfinite(v) else None
-
-
-def merge(a: Mapping[str, Any], b: Mapping[str, Any]) -> dict[str, Any]:
-    out = dict(a)
-    out.update(b)
-    return out

@@ -16,7 +16,6 @@ import threading
 import time
 import tty
 from dataclasses import dataclass
-from pathlib import Path
 
 from sim_device.emulator import LOCKSTEP_TERMINATORS, Emulator
 

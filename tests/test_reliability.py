@@ -19,7 +19,6 @@ from p2dx_bridge.errors import TransportError
 from p2dx_bridge.transport import open_link
 from sim_device.emulator import EmulatorSettings
 from sim_device.faults import FaultSettings
-from sim_device.serve import ServeOptions
 from tests.emulated import running_emulator, wait_until
 
 P2DX = [sys.executable, "-m", "fusion_runtime.cli"]

@@ -4,6 +4,7 @@ this process; the client (Driver + FusionCore: wait_sip -> step -> drive) in a s
 
 from __future__ import annotations
 
+import gc
 import multiprocessing as mp
 import threading
 import time
@@ -98,6 +99,7 @@ def client_loop(port: str, seconds: float, goal_mm: tuple[float, float]) -> None
         st = drv.state
         if st is None:
             return
+        gc.freeze()  # as fusion_runtime.loop.ControlLoop.run does
         end = time.monotonic() + seconds
         while time.monotonic() < end:
             sip = drv.wait_sip()

@@ -6,6 +6,7 @@ listeners (telemetry, recorder, metrics, tests) and never imports Zenoh.
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 from collections import deque
@@ -175,6 +176,7 @@ class ControlLoop:
         if st is None:
             raise TransportError(f"{self.driver.url}: driver is not connected")
         self._emit("on_connected", None)
+        gc.freeze()  # long-lived setup objects out of the collector: shorter pauses in the cycle
         t_start = self.clock()
         sip_times: deque[float] = deque(maxlen=20)
         next_health = 0.0

@@ -204,10 +204,16 @@ class Driver:
         self.last_sip_t = self.clock()
         return self.info
 
-    def _flush(self, window_s: float) -> None:
+    def _flush(self, window_s: float, quiet_s: float = 0.05) -> None:
+        """Discard input for up to ``window_s`` (ARIA's 200 ms), ending early once the line
+        has been quiet for ``quiet_s``: a robot still streaming keeps it going to the end."""
         deadline = self.clock() + window_s
-        while self.clock() < deadline:
-            self._pump(min(0.05, max(0.0, deadline - self.clock())))
+        quiet_until = self.clock() + quiet_s
+        while self.clock() < min(deadline, quiet_until):
+            before = self.counters.bytes_in
+            self._pump(min(_POLL_S, max(0.0, deadline - self.clock())))
+            if self.counters.bytes_in != before:
+                quiet_until = self.clock() + quiet_s
         self._frames.clear()
 
     def _handshake(self) -> Sync2Reply:

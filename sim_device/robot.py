@@ -147,6 +147,7 @@ class DiffDriveRobot:
         self._near: np.ndarray | None = None
         self._near_xy = (0.0, 0.0)
         self._near_world: World | None = None
+        self._free_mm = -math.inf
         self._clear_motion()
         self.reset_odometry()
 
@@ -389,13 +390,20 @@ class DiffDriveRobot:
         g = self.geometry
         if g.footprint == "circle":
             return world.collides_circle(pose[0], pose[1], g.radius_mm)
-        # Broad phase: only segments near the robot, refreshed after it moved a little.
-        if (self._near_world is not world or self._near is None
-                or math.hypot(pose[0] - self._near_xy[0], pose[1] - self._near_xy[1]) > _NEAR_MOVE_MM):
+        # Broad phase: only segments near the robot, refreshed after it moved a little; and no
+        # test at all while the whole footprint (within ``reach`` of the pose) stays inside the
+        # free disc around the refresh point.
+        moved = math.hypot(pose[0] - self._near_xy[0], pose[1] - self._near_xy[1])
+        if self._near_world is not world or self._near is None or moved > _NEAR_MOVE_MM:
             reach = math.hypot(max(g.front_mm, g.rear_mm), 0.5 * g.width_mm)
             self._near = world.nearby(pose[0], pose[1], reach + 2.0 * _NEAR_MOVE_MM)
             self._near_xy = (pose[0], pose[1])
             self._near_world = world
+            d = world.segment_distances(np.array([self._near_xy]))[0][self._near]
+            self._free_mm = (float(d.min()) if len(d) else math.inf) - reach
+            moved = 0.0
+        if moved < self._free_mm:
+            return False
         return world.collides_box(pose[0], pose[1], pose[2], g.front_mm, g.rear_mm,
                                   0.5 * g.width_mm, self._near)
 

@@ -8,6 +8,7 @@ talking go to the device and its replies go back on that link.
 from __future__ import annotations
 
 import errno
+import gc
 import logging
 import os
 import selectors
@@ -317,6 +318,9 @@ class Server:
     # ---------------------------------------------------------------- run
     def run(self) -> None:
         """Serve until :meth:`stop` (or ``max_sim_s``)."""
+        # Everything built so far lives for the whole run: keep it out of the collector's
+        # generations so a full collection cannot stall a SIP for milliseconds.
+        gc.freeze()
         if self.opts.lockstep:
             self._run_lockstep()
         else:

@@ -48,3 +48,8 @@ def wait_until(pred: Callable[[], bool], timeout_s: float = 5.0, step_s: float =
             return True
         time.sleep(step_s)
     return pred()
+
+
+def wait_for(cond: Callable[[], bool], timeout: float = 5.0, step: float = 0.02) -> bool:
+    """:func:`wait_until` with the keyword names the telemetry tests use."""
+    return wait_until(cond, timeout, step)

@@ -4,10 +4,8 @@ from __future__ import annotations
 
 import io
 import json
-import socket
 import threading
-import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 
 import pytest
 
@@ -20,22 +18,12 @@ from fusion_runtime.telemetry_schema import (
     StatePayload,
 )
 from fusion_runtime.zenoh_session import TelemetrySettings, open_session
+from tests.emulated import free_port, wait_for
 from test_telemetry_schema import make_command, make_cycle, make_health, make_state
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
-def wait_for(cond: Callable[[], bool], timeout: float = 5.0, step: float = 0.02) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if cond():
-            return True
-        time.sleep(step)
-    return cond()
 
 
 @pytest.fixture(autouse=True)

@@ -26,24 +26,14 @@ from fusion_runtime.telemetry_schema import (
     validate_payload,
 )
 from fusion_runtime.zenoh_session import TelemetrySettings, build_zenoh_config, open_session
+from tests.emulated import free_port, wait_for
 from test_telemetry_schema import make_command, make_cycle, make_health, make_state
 
 REPO = Path(__file__).resolve().parents[1]
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
-def wait_for(cond: Callable[[], bool], timeout: float = 5.0, step: float = 0.01) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if cond():
-            return True
-        time.sleep(step)
-    return cond()
 
 
 @pytest.fixture(autouse=True)

@@ -117,6 +117,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     if out is not None:
         import json
 
+        # Without a map the route-dependent ideals are unknown: only safety and v_max are.
+        outcome.metrics["ideal"] = {"safety_mm": cfg.metrics.safety_ideal_mm,
+                                    "average_velocity_mm_s": cfg.metrics.v_max_mm_s}
         (out / "metrics.json").write_text(json.dumps(_jsonable(outcome.metrics), indent=2, sort_keys=True) + "\n")
     print(f"p2dx run: {res.outcome}: {res.message}; final error {res.final_error_mm / 1000:.3f} m "
           f"after {res.cycles} cycles")

@@ -48,7 +48,7 @@ def _loop_only(world: str, goal_mm: tuple[float, float] | None, cfg: Config,
     from fusion_runtime.mission import MissionOptions, run_mission
     from sim_device.emulator import Emulator, EmulatorSettings
     from sim_device.serve import ServeOptions, Server
-    from sim_device.worlds import load_world
+    from p2dx_maps.worlds import load_world
 
     w = load_world(world)
     goal = goal_mm if goal_mm is not None else w.goal
@@ -80,7 +80,7 @@ def _two_processes(world: str, goal_mm: tuple[float, float] | None, cfg: Config,
     import sys
 
     from fusion_runtime.mission import MissionOptions, run_mission
-    from sim_device.worlds import load_world
+    from p2dx_maps.worlds import load_world
 
     w = load_world(world)
     goal = goal_mm if goal_mm is not None else w.goal

@@ -85,8 +85,8 @@ def _config(method: str, max_duration_s: float) -> Any:
 def _budget_s(world: str) -> float:
     """Robot-time budget (s) for the world's own start and goal."""
     from fusion_runtime.config import Config
-    from sim_device.route import ideal_route
-    from sim_device.worlds import load_world
+    from p2dx_maps.route import ideal_route
+    from p2dx_maps.worlds import load_world
 
     w = load_world(world)
     if w.goal is None:
@@ -106,8 +106,8 @@ def run_one(job: tuple[Scenario, str]) -> dict[str, Any]:
     try:
         world = scenario.name
         if scenario.random_office:
-            from sim_device.map_format import dump_map
-            from sim_device.world_gen import random_office
+            from p2dx_maps.map_format import dump_map
+            from p2dx_maps.world_gen import random_office
 
             map_path = tmp / f"{scenario.name}.map"
             map_path.write_text(dump_map(random_office(scenario.seed)), encoding="utf-8")

@@ -18,9 +18,9 @@ from typing import Any
 
 from sim_device.emulator import Emulator, EmulatorSettings
 from sim_device.faults import FaultSettings
-from sim_device.route import NoRouteError, ideal_route, route_smoothness_deg
+from p2dx_maps.route import NoRouteError, ideal_route, route_smoothness_deg
 from sim_device.serve import ServeOptions, Server
-from sim_device.worlds import WORLDS, load_world
+from p2dx_maps.worlds import WORLDS, load_world
 
 from fusion_runtime.cli_errors import UsageError
 from fusion_runtime.config import Config

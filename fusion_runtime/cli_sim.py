@@ -10,7 +10,7 @@ from p2dx_bridge.errors import UnknownRobotType
 from sim_device.emulator import Emulator, EmulatorSettings, open_truth
 from sim_device.faults import FaultSettings
 from sim_device.serve import ServeOptions, Server, parse_hostport
-from sim_device.worlds import list_worlds
+from p2dx_maps.worlds import list_worlds
 
 from fusion_runtime.cli_errors import UsageError
 

@@ -19,8 +19,8 @@ from sim_device.device import ArcosDevice, DeviceSettings
 from sim_device.faults import FaultInjector, FaultSettings
 from sim_device.robot import DiffDriveRobot
 from sim_device.sonar import SonarArray
-from sim_device.world import World
-from sim_device.worlds import load_world
+from p2dx_maps.world import World
+from p2dx_maps.worlds import load_world
 
 __all__ = ["EmulatorSettings", "Emulator"]
 

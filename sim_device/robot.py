@@ -11,7 +11,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.linalg import expm
 
-from sim_device.world import World
+from p2dx_maps.world import World
 
 __all__ = ["RobotGeometry", "MotionLimits", "AngularDynamics", "OdometryError",
            "DiffDriveRobot"]

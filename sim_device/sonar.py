@@ -9,7 +9,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from sim_device.world import World
+from p2dx_maps.world import World
 
 __all__ = ["SonarArray", "Reading"]
 

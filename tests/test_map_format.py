@@ -6,8 +6,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim_device.map_format import MapFormatError, dump_map, load_map, parse_map
-from sim_device.world import World, box_segments
+from p2dx_maps.map_format import MapFormatError, dump_map, load_map, parse_map
+from p2dx_maps.world import World, box_segments
 
 SMALL = """2D-Map
 MinPos: 0 0

@@ -7,7 +7,7 @@ import pytest
 
 from sim_device.robot import (AngularDynamics, DiffDriveRobot, MotionLimits, OdometryError,
                               RobotGeometry)
-from sim_device.world import World
+from p2dx_maps.world import World
 
 EMPTY = World("empty", np.zeros((0, 4)), np.zeros((0, 4)))
 WALL_AHEAD = World("wall", np.array([[1000.0, -3000.0, 1000.0, 3000.0]]), np.zeros((0, 4)))

@@ -5,10 +5,10 @@ import time
 import numpy as np
 import pytest
 
-from sim_device.route import (NoRouteError, ideal_route, resample_route, route_smoothness_deg,
+from p2dx_maps.route import (NoRouteError, ideal_route, resample_route, route_smoothness_deg,
                               route_time_s)
-from sim_device.world import World
-from sim_device.worlds import load_world
+from p2dx_maps.world import World
+from p2dx_maps.worlds import load_world
 
 
 def test_office_ideal_route_is_17_m_along_the_centre_lines() -> None:

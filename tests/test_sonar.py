@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from sim_device.sonar import SonarArray
-from sim_device.world import World
+from p2dx_maps.world import World
 
 # ARIA p2dx.p sonar poses (ARCOS.md 6.2): x mm forward, y mm left, heading deg CCW.
 P2DX_SONAR = [(69, 136, 90), (114, 119, 50), (148, 78, 30), (166, 27, 10),

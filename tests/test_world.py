@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from sim_device.route import ideal_route
-from sim_device.world import World
-from sim_device.worlds import WORLDS, UnknownWorldError, list_worlds, load_world
+from p2dx_maps.route import ideal_route
+from p2dx_maps.world import World
+from p2dx_maps.worlds import WORLDS, UnknownWorldError, list_worlds, load_world
 
 SQUARE = World("sq", np.array([[-1000, -1000, 1000, -1000], [1000, -1000, 1000, 1000],
                                [1000, 1000, -1000, 1000], [-1000, 1000, -1000, -1000]], float),

@@ -5,10 +5,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim_device.map_format import dump_map
-from sim_device.route import ideal_route
-from sim_device.world_gen import BUILTIN_BUILDERS, random_office
-from sim_device.worlds import WORLDS
+from p2dx_maps.map_format import dump_map
+from p2dx_maps.route import ideal_route
+from p2dx_maps.world_gen import BUILTIN_BUILDERS, random_office
+from p2dx_maps.worlds import WORLDS
 
 
 @pytest.mark.parametrize("seed", range(20))

@@ -1,12 +1,12 @@
-"""Registry of the built-in worlds shipped as ARIA .map files in sim_device/worlds/:
+"""Registry of the built-in worlds shipped as ARIA .map files in p2dx_maps/worlds/:
 ``WORLDS`` (name -> path), ``list_worlds()`` and ``load_world(name_or_path)``."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from sim_device.map_format import load_map
-from sim_device.world import World
+from p2dx_maps.map_format import load_map
+from p2dx_maps.world import World
 
 __all__ = ["WORLDS", "WORLD_DESCRIPTIONS", "UnknownWorldError", "list_worlds", "load_world"]
 

@@ -11,9 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
-from sim_device.map_format import dump_map
-from sim_device.route import NoRouteError, ideal_route
-from sim_device.world import FloatArray, World, box_segments
+from p2dx_maps.map_format import dump_map
+from p2dx_maps.route import NoRouteError, ideal_route
+from p2dx_maps.world import FloatArray, World, box_segments
 
 __all__ = ["office", "open_room", "corridor", "cluttered", "wall", "BUILTIN_BUILDERS",
            "write_builtin_maps", "random_office", "OfficeGenConfig"]

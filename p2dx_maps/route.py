@@ -13,7 +13,7 @@ from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from sim_device.world import FloatArray, World
+from p2dx_maps.world import FloatArray, World
 
 __all__ = ["Route", "NoRouteError", "ideal_route", "route_time_s", "route_smoothness_deg",
            "resample_route"]

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim_device.world import FloatArray, World, box_segments
+from p2dx_maps.world import FloatArray, World, box_segments
 
 __all__ = ["MapFormatError", "load_map", "parse_map", "dump_map", "OBSTACLE_CAIRN_TYPE"]
 

@@ -74,7 +74,7 @@ def _emulator_worker(conn: Connection, world: str, seed: int) -> None:
 
 
 def _runtime_cmd(port: str, goal: str, zenoh_port: int) -> list[str]:
-    return [sys.executable, "-m", "fusion_runtime.cli", "run", "--port", port, "--goal", goal,
+    return [sys.executable, "-m", "fusion_runtime.cli.main", "run", "--port", port, "--goal", goal,
             "--quiet", "--listen", f"tcp/127.0.0.1:{zenoh_port}"]
 
 

@@ -15,7 +15,7 @@ from typing import Any
 
 from benchmarks.stats import ratio, summarize
 from fusion_runtime.config import FuzzyConfig
-from fusion_runtime.fuzzy import SETS, TABLE_1, TABLE_2, FuzzyCovariances
+from fusion_runtime.fusion.fuzzy import SETS, TABLE_1, TABLE_2, FuzzyCovariances
 
 __all__ = [
     "FuzzyBenchOptions",

@@ -89,7 +89,7 @@ class TimedServer(Server):
 def client_loop(port: str, seconds: float, goal_mm: tuple[float, float]) -> None:
     """The minimal real loop: connect, then wait_sip -> FusionCore.step -> drive for ``seconds``."""
     from fusion_runtime.config import Config
-    from fusion_runtime.core import FusionCore
+    from fusion_runtime.fusion.core import FusionCore
     from p2dx_bridge.driver import Driver
 
     with Driver(port) as drv:

@@ -28,7 +28,7 @@ class MemoryBenchOptions:
 
 
 def _cli(*args: str) -> list[str]:
-    return [sys.executable, "-m", "fusion_runtime.cli", *args]
+    return [sys.executable, "-m", "fusion_runtime.cli.main", *args]
 
 
 def _reap(p: subprocess.Popen[bytes], timeout_s: float) -> None:

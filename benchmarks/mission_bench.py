@@ -46,9 +46,9 @@ def _loop_only(world: str, goal_mm: tuple[float, float] | None, cfg: Config,
     import threading
 
     from fusion_runtime.mission import MissionOptions, run_mission
+    from p2dx_maps.worlds import load_world
     from sim_device.emulator import Emulator, EmulatorSettings
     from sim_device.serve import ServeOptions, Server
-    from p2dx_maps.worlds import load_world
 
     w = load_world(world)
     goal = goal_mm if goal_mm is not None else w.goal
@@ -87,7 +87,7 @@ def _two_processes(world: str, goal_mm: tuple[float, float] | None, cfg: Config,
     if goal is None:
         raise ValueError(f"world {world} has no goal")
     link = str(tmp / "robot")
-    sim = subprocess.Popen([sys.executable, "-m", "fusion_runtime.cli", "sim", "--world", world,
+    sim = subprocess.Popen([sys.executable, "-m", "fusion_runtime.cli.main", "sim", "--world", world,
                             "--lockstep", "--lockstep-timeout", "0.5", "--link", link],
                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
@@ -106,7 +106,7 @@ def _two_processes(world: str, goal_mm: tuple[float, float] | None, cfg: Config,
 
 def run_mission_bench(opts: MissionBenchOptions) -> dict[str, Any]:
     """Run the mission ``repeats`` times; speed-up = simulated s / wall s per run."""
-    from fusion_runtime.cli_demo import DemoOptions, run_office_mission
+    from fusion_runtime.experiments.office import DemoOptions, run_office_mission
 
     speedups: list[float] = []
     robot_s: list[float] = []
@@ -121,7 +121,6 @@ def run_mission_bench(opts: MissionBenchOptions) -> dict[str, Any]:
             res = run_office_mission(
                 DemoOptions(world=opts.world, goal=opts.goal_mm, cfg=cfg, out_dir=Path(tmp),
                             quiet=True),
-                progress=False,
             )
             wall = time.perf_counter() - t0
         sim = float(res.metrics.get("elapsed_time_s") or 0.0)

@@ -97,7 +97,7 @@ def _budget_s(world: str) -> float:
 
 def run_one(job: tuple[Scenario, str]) -> dict[str, Any]:
     """One mission (worker entry point): its metrics, or ``error`` if it could not run."""
-    from fusion_runtime.cli_demo import DemoOptions, run_office_mission
+    from fusion_runtime.experiments.office import DemoOptions, run_office_mission
 
     scenario, method = job
     tmp = Path(tempfile.mkdtemp(prefix="p2dx-suite-"))
@@ -115,8 +115,7 @@ def run_one(job: tuple[Scenario, str]) -> dict[str, Any]:
         budget = _budget_s(world)
         row["budget_s"] = budget
         res = run_office_mission(DemoOptions(world=world, goal=None, cfg=_config(method, budget),
-                                             out_dir=tmp / "out", quiet=True, seed=scenario.seed),
-                                 progress=False)
+                                             out_dir=tmp / "out", quiet=True, seed=scenario.seed))
         m = res.metrics
         row.update({k: m[k] for k in INDEXES})
         row.update({"goal_reached": bool(m["goal_reached"]), "collisions": int(m["collisions"]),

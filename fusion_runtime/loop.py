@@ -16,14 +16,19 @@ from typing import Protocol
 
 import numpy as np
 
+from fusion_runtime.config import Config
+from fusion_runtime.fusion.core import FusionCore
+from fusion_runtime.records import (
+    CommandSample,
+    CycleRecord,
+    GoalRequest,
+    HealthSample,
+    StateSample,
+    StopRequest,
+)
 from p2dx_bridge.driver import Driver
 from p2dx_bridge.errors import LinkLost, TransportError
 from p2dx_bridge.robot_state import RobotState
-
-from fusion_runtime.config import Config
-from fusion_runtime.core import FusionCore
-from fusion_runtime.records import CommandSample, CycleRecord, HealthSample, StateSample
-from fusion_runtime.telemetry_schema import GoalRequest, StopRequest
 
 __all__ = ["LoopListener", "ControlLoop", "RunResult", "GoalRequest", "StopRequest", "percentile"]
 

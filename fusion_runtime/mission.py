@@ -10,14 +10,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from p2dx_bridge.driver import Driver, DriverSettings
-from p2dx_bridge.errors import ConnectError, TransportError
-
 from fusion_runtime.config import Config, config_to_dict
-from fusion_runtime.core import FusionCore
+from fusion_runtime.fusion.core import FusionCore
 from fusion_runtime.loop import ControlLoop, LoopListener, RunResult
 from fusion_runtime.records import CycleRecord
-from fusion_runtime.run_folder import MetricsListener, RunFolderWriter
+from fusion_runtime.report.run_folder import MetricsListener, RunFolderWriter
+from p2dx_bridge.driver import Driver, DriverSettings
+from p2dx_bridge.errors import ConnectError, TransportError
 
 __all__ = ["MissionOptions", "MissionOutcome", "run_mission", "driver_settings"]
 
@@ -80,12 +79,12 @@ def _telemetry(cfg: Config, metrics: MetricsListener, record: Path | None) -> tu
     listeners: list[Any] = []
     sinks: list[Any] = []
     if record is not None:
-        from fusion_runtime.recorder import McapRecorder
+        from fusion_runtime.telemetry.recorder import McapRecorder
 
         sinks.append(McapRecorder(record))
     if cfg.telemetry.enabled:
-        from fusion_runtime.telemetry import ZenohTelemetry
-        from fusion_runtime.zenoh_session import TelemetrySettings
+        from fusion_runtime.telemetry.publisher import ZenohTelemetry
+        from fusion_runtime.telemetry.session import TelemetrySettings
 
         t = cfg.telemetry
         settings = TelemetrySettings(
@@ -98,7 +97,7 @@ def _telemetry(cfg: Config, metrics: MetricsListener, record: Path | None) -> tu
         listeners.append(tel)
         return tel, listeners
     if sinks:
-        from fusion_runtime.telemetry import TelemetryFanout
+        from fusion_runtime.telemetry.publisher import TelemetryFanout
 
         fan = TelemetryFanout(cfg.robot.name, sinks, queue_size=cfg.telemetry.queue_size,
                               health_period_s=cfg.telemetry.health_period_s)

@@ -9,7 +9,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-__all__ = ["StateSample", "ControllerOutput", "CycleRecord", "CommandSample", "HealthSample"]
+__all__ = [
+    "StateSample",
+    "ControllerOutput",
+    "CycleRecord",
+    "CommandSample",
+    "HealthSample",
+    "GoalRequest",
+    "StopRequest",
+]
 
 
 @dataclass(frozen=True, slots=True)
@@ -98,3 +106,18 @@ class HealthSample:
     cycles: int
     telemetry_dropped: int
     rejected_inputs: int
+
+
+@dataclass(frozen=True, slots=True)
+class GoalRequest:
+    """A validated new goal for the loop, in mm (world frame)."""
+
+    x_mm: float
+    y_mm: float
+
+
+@dataclass(frozen=True, slots=True)
+class StopRequest:
+    """A validated stop request for the loop."""
+
+    reason: str = ""

@@ -17,13 +17,27 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from p2dx_bridge.commands import ClientCommand, Command, MalformedCommand, decode_command, split_two_bytes, signed_byte
+from p2dx_bridge.commands import (
+    ClientCommand,
+    Command,
+    MalformedCommand,
+    decode_command,
+    signed_byte,
+    split_two_bytes,
+)
 from p2dx_bridge.config_packet import ConfigPacket, encode_config
 from p2dx_bridge.framing import Frame, FrameDecoder, encode_frame
 from p2dx_bridge.params import RobotParams
-from p2dx_bridge.sip import FLAG_MOTORS, SIP_MOVING, SIP_STOPPED, Sip, SipTail, SonarReading, encode_sip
+from p2dx_bridge.sip import (
+    FLAG_MOTORS,
+    SIP_MOVING,
+    SIP_STOPPED,
+    Sip,
+    SipTail,
+    SonarReading,
+    encode_sip,
+)
 from p2dx_bridge.sync import Sync2Reply
-
 from sim_device.robot import DiffDriveRobot
 from sim_device.sonar import SonarArray
 

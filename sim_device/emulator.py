@@ -15,12 +15,12 @@ from typing import IO
 import numpy as np
 
 from p2dx_bridge.params import RobotParams, params_for
+from p2dx_maps.world import World
+from p2dx_maps.worlds import load_world
 from sim_device.device import ArcosDevice, DeviceSettings
 from sim_device.faults import FaultInjector, FaultSettings
 from sim_device.robot import DiffDriveRobot
 from sim_device.sonar import SonarArray
-from p2dx_maps.world import World
-from p2dx_maps.worlds import load_world
 
 __all__ = ["EmulatorSettings", "Emulator"]
 

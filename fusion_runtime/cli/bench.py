@@ -1,0 +1,253 @@
+"""`p2dx bench [--quick] [--json] [--only NAME[,NAME]] [--fleet-max N] [--suite]`: runs the
+issue-7 benchmarks side by side in one process and prints a table or one JSON object."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from fusion_runtime.cli.errors import UsageError
+
+__all__ = ["BENCHES", "BenchPlan", "add_bench_parser", "run_benches", "cmd_bench"]
+
+
+@dataclass(frozen=True, slots=True)
+class BenchPlan:
+    """How much work each benchmark does: ``quick`` (< 60 s in all) or full."""
+
+    quick: bool
+    fleet_max: int
+
+
+def _fuzzy(plan: BenchPlan) -> dict[str, Any]:
+    from benchmarks.fuzzy_bench import FuzzyBenchOptions, run_fuzzy_bench
+
+    return run_fuzzy_bench(FuzzyBenchOptions(rounds=3) if plan.quick else FuzzyBenchOptions())
+
+
+def _cycle(plan: BenchPlan) -> dict[str, Any]:
+    from benchmarks.cycle_bench import CycleBenchOptions, run_cycle_bench
+
+    return run_cycle_bench(CycleBenchOptions(rounds=3) if plan.quick else CycleBenchOptions())
+
+
+def _codec(plan: BenchPlan) -> dict[str, Any]:
+    from benchmarks.codec_bench import CodecBenchOptions, run_codec_bench
+
+    return run_codec_bench(CodecBenchOptions(rounds=3) if plan.quick else CodecBenchOptions())
+
+
+def _latency(plan: BenchPlan) -> dict[str, Any]:
+    from benchmarks.latency_bench import LatencyBenchOptions, run_latency_bench
+
+    return run_latency_bench(LatencyBenchOptions(seconds=3.0 if plan.quick else 20.0))
+
+
+def _mission(plan: BenchPlan) -> dict[str, Any]:
+    from benchmarks.mission_bench import MissionBenchOptions, run_mission_bench
+
+    if plan.quick:
+        return run_mission_bench(MissionBenchOptions(
+            world="corridor", goal_mm=(5000.0, 0.0), repeats=1, max_robot_s=60.0))
+    return run_mission_bench(MissionBenchOptions())
+
+
+def _fleet(plan: BenchPlan) -> dict[str, Any]:
+    from benchmarks.fleet_bench import FleetBenchOptions, run_fleet_bench
+
+    if plan.quick:
+        return run_fleet_bench(FleetBenchOptions(sizes=(2,), fleet_max=2, seconds=3.0))
+    return run_fleet_bench(FleetBenchOptions(fleet_max=plan.fleet_max))
+
+
+def _memory(plan: BenchPlan) -> dict[str, Any]:
+    from benchmarks.memory_bench import MemoryBenchOptions, run_memory_bench
+
+    return run_memory_bench(MemoryBenchOptions(seconds=3.0 if plan.quick else 8.0))
+
+
+def _emulator(plan: BenchPlan) -> dict[str, Any]:
+    from benchmarks.emulator_bench import EmulatorBenchOptions, run_emulator_bench
+
+    opts = EmulatorBenchOptions(sim_seconds=5.0, repeats=2) if plan.quick else EmulatorBenchOptions()
+    return run_emulator_bench(opts)
+
+
+def _suite(plan: BenchPlan) -> dict[str, Any]:
+    from benchmarks.suite import METHODS, SuiteOptions, suite_results
+
+    opts = (SuiteOptions(offices=3, methods=("dif", "mean")) if plan.quick
+            else SuiteOptions(methods=METHODS))
+    res = suite_results(opts, progress=False)
+    del res["runs"]  # the per-mission rows belong in `python -m benchmarks.suite --out`
+    return res
+
+
+#: name -> runner, in the order the issue lists the figures.
+BENCHES: dict[str, Callable[[BenchPlan], dict[str, Any]]] = {
+    "fuzzy": _fuzzy,
+    "cycle": _cycle,
+    "codec": _codec,
+    "latency": _latency,
+    "mission": _mission,
+    "emulator": _emulator,
+    "fleet": _fleet,
+    "memory": _memory,
+    "suite": _suite,
+}
+
+#: run only when named (`--only suite` or `--suite`): minutes of missions, not a speed figure.
+OPT_IN: frozenset[str] = frozenset({"suite"})
+
+
+def run_benches(names: list[str], plan: BenchPlan,
+                progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Run the named benchmarks; a benchmark that fails yields ``{"error": ...}`` in its slot."""
+    out: dict[str, Any] = {
+        "quick": plan.quick,
+        "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
+                    "platform": platform.platform()},
+    }
+    for name in names:
+        if progress is not None:
+            progress(name)
+        t0 = time.perf_counter()
+        try:
+            fig = BENCHES[name](plan)
+        except Exception as exc:  # a broken benchmark must not hide the other figures
+            fig = {"error": f"{type(exc).__name__}: {exc}"}
+        fig["bench_wall_s"] = time.perf_counter() - t0
+        out[name] = fig
+    return out
+
+
+def _med(d: dict[str, Any], key: str, fmt: str = ".3g") -> str:
+    f = d.get(key)
+    if not isinstance(f, dict):
+        return "n/a"
+    return f"{format(f['median'], fmt)} [{format(f['p5'], fmt)}..{format(f['p95'], fmt)}] {f['unit']}"
+
+
+def _num(value: Any, fmt: str = ".3g") -> str:
+    if isinstance(value, (int, float)) and not (isinstance(value, float) and math.isnan(value)):
+        return format(value, fmt)
+    return "n/a"
+
+
+_ROWS: dict[str, Callable[[dict[str, Any]], list[tuple[str, str]]]] = {
+    "fuzzy": lambda d: [
+        ("fuzzy ours (R1..R4)", _med(d, "ours_us")),
+        ("fuzzy simpful", _med(d, "simpful_us")),
+        ("fuzzy skfuzzy", _med(d, "skfuzzy_us")),
+        ("ratio simpful/ours (target >= 200)", _med(d, "ratio_simpful", ".0f")),
+        ("ratio skfuzzy/ours (target >= 2000)", _med(d, "ratio_skfuzzy", ".0f")),
+        ("equal to simpful within 1e-9",
+         f"{d.get('equivalent')} ({d.get('equivalence_checked')} inputs, max diff "
+         f"{_num(d.get('equivalence_max_abs_diff'), '.1e')})"),
+    ],
+    "cycle": lambda d: [
+        ("control cycle p50", _med(d, "p50_us")),
+        ("control cycle p99 (target <= 300 us)", _med(d, "p99_us")),
+    ],
+    "codec": lambda d: [
+        (f"SIPs decoded ({d.get('sonar_per_sip')} sonar) (target >= 1e5)", _med(d, "sips_per_s")),
+        ("commands encoded", _med(d, "commands_per_s")),
+    ],
+    "latency": lambda d: [
+        ("SIP->command p50 (pty)", f"{_num(d.get('p50_ms'))} ms"),
+        ("SIP->command p99 (target <= 2 ms)",
+         f"{_num(d.get('p99_ms'))} ms over {d.get('samples')} cycles, missed {d.get('missed')}"),
+        ("context", str(d.get("context"))),
+    ],
+    "mission": lambda d: [
+        (f"lockstep mission {d.get('world')} (target >= 100x)", _med(d, "speedup")),
+        ("  runtime loop alone (emulator thread)", _med(d, "loop_speedup")),
+        ("  emulator in its own process (p2dx sim)", _med(d, "two_process_speedup")),
+        ("mission robot time / goal reached", f"{_med(d, 'robot_s')} / {d.get('goal_reached')}"),
+    ],
+    "emulator": lambda d: [
+        ("emulator cost (office, driving)", _med(d, "cost_ms_per_sim_s")),
+        ("emulator alone x real time", _num(d.get("speedup_alone"), ".0f")),
+    ],
+    "fleet": lambda d: [
+        ("fleet: largest N with < 0.5 % late", str(d.get("largest_passing_n"))),
+        *[(f"  N={s['n']}", f"{'pass' if s['passed'] else 'FAIL'} late {s['late_fraction']:.2%}"
+           f" p99 {_num(s['p99_ms'])} ms {s['error']}") for s in d.get("stages", [])],
+    ],
+    "memory": lambda d: [
+        ("peak RSS p2dx run (target < 120 MB)", f"{_num(d.get('run_peak_mb'), '.1f')} MB"),
+        ("peak RSS p2dx sim", f"{_num(d.get('sim_peak_mb'), '.1f')} MB"),
+    ],
+    "suite": lambda d: [
+        (f"suite {m}: success / runs w/ collisions",
+         f"{s['success']}/{s['runs']} / {s['runs_with_collisions']}")
+        for m, s in d.get("summary", {}).items()
+    ],
+}
+
+
+def format_table(results: dict[str, Any]) -> str:
+    """The readable table: one line per figure, median [p5..p95] unit."""
+    lines = [f"p2dx bench ({'quick' if results.get('quick') else 'full'}; "
+             f"{results['machine']['cpus']} CPUs, Python {results['machine']['python']})"]
+    for name, rows in _ROWS.items():
+        d = results.get(name)
+        if d is None:
+            continue
+        if "error" in d:
+            lines.append(f"{name:44s} ERROR {d['error']}")
+            continue
+        lines.extend(f"{label:44s} {value}" for label, value in rows(d))
+    return "\n".join(lines)
+
+
+def _parse_only(text: str | None) -> list[str]:
+    if not text:
+        return [n for n in BENCHES if n not in OPT_IN]
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    bad = [n for n in names if n not in BENCHES]
+    if bad or not names:
+        what = ", ".join(bad) if bad else repr(text)
+        raise UsageError(f"--only: unknown benchmark {what}; known: {', '.join(BENCHES)}")
+    return names
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    """Run the benchmarks and print them; exit 0 (figures, not pass/fail), 2 on bad options."""
+    names = _parse_only(args.only)
+    if args.suite and "suite" not in names:
+        names.append("suite")
+    if args.fleet_max < 1:
+        raise UsageError(f"--fleet-max: must be >= 1, got {args.fleet_max}")
+    plan = BenchPlan(quick=args.quick, fleet_max=args.fleet_max)
+
+    def _progress(name: str) -> None:
+        print(f"p2dx bench: {name} ...", file=sys.stderr, flush=True)
+
+    results = run_benches(names, plan, _progress)
+    if args.json:
+        print(json.dumps(results, allow_nan=True))
+    else:
+        print(format_table(results))
+    return 0
+
+
+def add_bench_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    """Add the ``bench`` subcommand to a ``p2dx`` subparsers object."""
+    p = sub.add_parser("bench", help="benchmark figures (fuzzy, cycle, codec, latency, ...)")
+    p.add_argument("--quick", action="store_true", help="fewer repetitions, fleet N=2 (< 60 s)")
+    p.add_argument("--json", action="store_true", help="one JSON object with every figure")
+    p.add_argument("--only", metavar="NAME[,NAME]", help=f"subset of: {', '.join(BENCHES)}")
+    p.add_argument("--fleet-max", type=int, default=60, metavar="N",
+                   help="largest fleet size tried (default 60)")
+    p.add_argument("--suite", action="store_true",
+                   help="also run the fusion-method scenario suite (minutes; quick: 3 offices)")
+    p.set_defaults(func=cmd_bench)

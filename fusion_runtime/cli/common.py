@@ -1,0 +1,116 @@
+"""Argument helpers shared by the subcommands: coordinates, configuration, telemetry flags."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import re
+import signal
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from fusion_runtime.cli.errors import UsageError
+from fusion_runtime.config import Config, ConfigError, load_config
+
+__all__ = [
+    "add_telemetry_args",
+    "install_sigterm",
+    "join_negative_values",
+    "load_cfg",
+    "parse_xy",
+    "timestamp_dir",
+]
+
+# A value that starts with '-' but is a number list ("-2.8,-2.9,-92"), not an option name.
+_NEGATIVE_VALUE = re.compile(r"^-(\d|\.\d)[\d.eE+-]*(,\s*-?[\d.eE+-]+)*$")
+
+
+def join_negative_values(argv: Sequence[str]) -> list[str]:
+    """Glue ``--opt -1,2`` into ``--opt=-1,2`` so argparse takes negative coordinates as values.
+
+    argparse reads any token that starts with '-' and is not a plain negative number as an option
+    name, so ``--pose -2.8,-2.9,-92`` would fail with "expected one argument".
+    """
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        tok = argv[i]
+        if (tok.startswith("--") and "=" not in tok and i + 1 < len(argv)
+                and _NEGATIVE_VALUE.match(argv[i + 1])):
+            out.append(f"{tok}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(tok)
+        i += 1
+    return out
+
+
+def parse_xy(text: str, what: str) -> tuple[float, float]:
+    """``"X,Y"`` in metres -> (mm, mm); UsageError naming the option otherwise."""
+    parts = text.split(",")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        x, y = float(parts[0]), float(parts[1])
+    except ValueError:
+        raise UsageError(f"{what}: expected X,Y in metres, got {text!r}") from None
+    if not (math.isfinite(x) and math.isfinite(y)) or abs(x) > 1000 or abs(y) > 1000:
+        raise UsageError(f"{what}: {text!r} is not a finite position within 1000 m")
+    return x * 1000.0, y * 1000.0
+
+
+def load_cfg(args: argparse.Namespace) -> Config:
+    """The configuration file (``--config``) with the command-line overrides applied."""
+    try:
+        cfg = load_config(args.config)
+    except ConfigError as exc:
+        raise UsageError(str(exc)) from None
+    tel = cfg.telemetry
+    changes: dict[str, Any] = {}
+    if getattr(args, "no_telemetry", False):
+        changes["enabled"] = False
+    if getattr(args, "zenoh_config", None):
+        if not Path(args.zenoh_config).is_file():
+            raise UsageError(f"--zenoh-config: no such file {args.zenoh_config}")
+        changes["zenoh_config"] = args.zenoh_config
+    if getattr(args, "connect", None):
+        changes["connect"] = tuple(args.connect)
+    if getattr(args, "listen", None):
+        changes["listen"] = tuple(args.listen)
+    if getattr(args, "accept_commands", False):
+        changes["accept_commands"] = True
+    if changes:
+        cfg = cfg.model_copy(update={"telemetry": tel.model_copy(update=changes)})
+    if getattr(args, "on_link_loss", None):
+        loop = cfg.loop.model_copy(update={"on_link_loss": args.on_link_loss})
+        cfg = cfg.model_copy(update={"loop": loop})
+    return cfg
+
+
+def install_sigterm() -> None:
+    """Turn SIGTERM into KeyboardInterrupt so a terminated mission stops the robot cleanly."""
+
+    def _raise(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, _raise)
+
+
+def timestamp_dir() -> Path:
+    """``runs/YYYYmmdd-HHMMSS``: the default run folder."""
+    return Path("runs") / time.strftime("%Y%m%d-%H%M%S")
+
+
+def add_telemetry_args(p: argparse.ArgumentParser) -> None:
+    """The Zenoh and recording options of `run` and `demo`."""
+    p.add_argument("--zenoh-config", metavar="FILE", help="standard Zenoh JSON5 configuration")
+    p.add_argument("--connect", action="append", metavar="ENDPOINT",
+                   help="Zenoh endpoint to connect to")
+    p.add_argument("--listen", action="append", metavar="ENDPOINT",
+                   help="Zenoh endpoint to listen on")
+    p.add_argument("--no-telemetry", action="store_true", help="do not open a Zenoh session")
+    p.add_argument("--accept-commands", action="store_true",
+                   help="accept goal/stop inputs over Zenoh")
+    p.add_argument("--record", metavar="FILE.mcap", help="record every published sample as MCAP")

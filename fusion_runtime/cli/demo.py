@@ -1,0 +1,84 @@
+"""`p2dx demo`: the paper's experiment on an emulated P2DX, Table 3 beside the paper's numbers."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from fusion_runtime.cli.common import (
+    add_telemetry_args,
+    install_sigterm,
+    load_cfg,
+    parse_xy,
+    timestamp_dir,
+)
+from fusion_runtime.cli.progress import ProgressLine
+from fusion_runtime.experiments.common_objective import run_common_objective
+from fusion_runtime.experiments.office import DemoOptions, run_office_mission
+from fusion_runtime.report.document import format_table3
+
+__all__ = ["add_demo_parser", "cmd_demo", "run_demo"]
+
+
+def run_demo(opts: DemoOptions) -> int:
+    """Run the scenario, print Table 3 and where the run folder is; the mission's exit code."""
+    if opts.scenario == "common-objective":
+        return run_common_objective(opts)
+    progress = ProgressLine(enabled=not opts.quiet)
+    try:
+        res = run_office_mission(opts, progress=progress)
+    except KeyboardInterrupt:
+        print("p2dx demo: interrupted; robot stopped", file=sys.stderr)
+        return 130
+    finally:
+        progress.done()
+    m = res.metrics
+    print(format_table3(m))
+    print(f"goal reached: {m['goal_reached']}  final error: {m['final_error_m']:.3f} m  "
+          f"collisions: {m['collisions']}  outcome: {m.get('outcome')}")
+    p50, p99 = m.get("cycle_compute_us_p50"), m.get("cycle_compute_us_p99")
+    if p50 is not None:
+        print(f"cycle compute: p50 {p50:.0f} µs, p99 {p99:.0f} µs")
+    print(f"run folder: {res.out_dir}  "
+          "(report.md, path.png, energy.png, covariances.png, commands.png)")
+    return res.exit_code
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """The paper's experiment on an emulated P2DX over a real pty; Table 3 and a run folder."""
+    cfg = load_cfg(args)
+    install_sigterm()
+    opts = DemoOptions(
+        world=args.world,
+        start=args.start,
+        goal=parse_xy(args.goal, "--goal") if args.goal else None,
+        seed=args.seed,
+        cfg=cfg,
+        out_dir=Path(args.out) if args.out else timestamp_dir(),
+        realtime=args.realtime,
+        record=Path(args.record) if args.record else None,
+        scenario=args.scenario,
+        quiet=args.quiet,
+        corrupt=args.corrupt,
+        drop=args.drop,
+    )
+    return run_demo(opts)
+
+
+def add_demo_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    """Register `p2dx demo`."""
+    d = sub.add_parser("demo", help="the paper's office experiment on the emulator, with Table 3")
+    d.add_argument("--world", default="office")
+    d.add_argument("--start", help="X,Y[,TH] (m, m, deg); default: the world's start")
+    d.add_argument("--goal", help="X,Y (m); default: the world's goal")
+    d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--config", help="TOML configuration")
+    d.add_argument("--out", help="run folder (default runs/<timestamp>)")
+    d.add_argument("--realtime", action="store_true", help="run at robot speed instead of lockstep")
+    d.add_argument("--scenario", choices=("office", "common-objective"), default="office")
+    d.add_argument("--corrupt", type=float, default=0.0, help="emulator byte corruption rate")
+    d.add_argument("--drop", type=float, default=0.0, help="emulator SIP drop rate")
+    d.add_argument("--quiet", action="store_true")
+    add_telemetry_args(d)
+    d.set_defaults(func=cmd_demo)

@@ -1,0 +1,41 @@
+"""`p2dx report`: rebuild Table 3 and the plots from a run folder or an .mcap recording."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from fusion_runtime.cli.errors import UsageError
+from fusion_runtime.report.document import format_table3, load_run, rebuild_report
+from fusion_runtime.report.from_mcap import run_folder_from_mcap
+
+__all__ = ["add_report_parser", "cmd_report"]
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """Rebuild report.md and the plots; print Table 3 and the report's path."""
+    src = Path(args.run)
+    if src.suffix == ".mcap":
+        if not src.is_file():
+            raise UsageError(f"{src}: no such recording")
+        dest = Path(args.out) if args.out else src.with_suffix("")
+        run_folder_from_mcap(src, dest)
+        src = dest
+    if not (src / "cycles.jsonl").is_file():
+        raise UsageError(f"{src}: not a run folder (no cycles.jsonl)")
+    try:
+        report = rebuild_report(src)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    data = load_run(src)
+    print(format_table3(data.metrics))
+    print(f"report: {report}")
+    return 0
+
+
+def add_report_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    """Register `p2dx report`."""
+    rep = sub.add_parser("report", help="rebuild Table 3 and plots from a run folder or .mcap")
+    rep.add_argument("run", help="run folder or FILE.mcap")
+    rep.add_argument("--out", help="folder to rebuild an .mcap into")
+    rep.set_defaults(func=cmd_report)

@@ -1,0 +1,61 @@
+"""`p2dx run`: connect to a robot (real or emulated) and navigate to a goal."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from fusion_runtime.cli.common import add_telemetry_args, install_sigterm, load_cfg, parse_xy
+from fusion_runtime.cli.progress import ProgressLine
+from fusion_runtime.mission import MissionOptions, run_mission
+from fusion_runtime.report.jsonl import to_jsonable
+
+__all__ = ["add_run_parser", "cmd_run"]
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    """Connect to a robot and navigate to --goal; 0 when reached, 1 otherwise, 130 on Ctrl-C."""
+    goal = parse_xy(args.goal, "--goal")
+    cfg = load_cfg(args)
+    install_sigterm()
+    progress = ProgressLine(enabled=not args.quiet)
+    out = Path(args.out) if args.out else None
+    opts = MissionOptions(port=args.port, goal_mm=goal, cfg=cfg, out_dir=out,
+                          record=Path(args.record) if args.record else None, progress=progress)
+    try:
+        outcome = run_mission(opts)
+    except KeyboardInterrupt:
+        progress.done()
+        print("p2dx run: interrupted; robot stopped (VEL 0, ENABLE 0, CLOSE sent)",
+              file=sys.stderr)
+        return 130
+    progress.done()
+    res = outcome.result
+    if out is not None:
+        # Without a map the route-dependent ideals are unknown: only safety and v_max are.
+        outcome.metrics["ideal"] = {"safety_mm": cfg.metrics.safety_ideal_mm,
+                                    "average_velocity_mm_s": cfg.metrics.v_max_mm_s}
+        text = json.dumps(to_jsonable(outcome.metrics), indent=2, sort_keys=True) + "\n"
+        (out / "metrics.json").write_text(text, encoding="utf-8")
+    print(f"p2dx run: {res.outcome}: {res.message}; final error {res.final_error_mm / 1000:.3f} m "
+          f"after {res.cycles} cycles")
+    if res.outcome == "interrupted":
+        print("p2dx run: robot stopped (VEL 0, RVEL 0, ENABLE 0, CLOSE sent)", file=sys.stderr)
+        return 130
+    return 0 if res.outcome == "goal" else 1
+
+
+def add_run_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    """Register `p2dx run`."""
+    r = sub.add_parser("run", help="navigate a robot to a goal with the fused controllers")
+    r.add_argument("--port", required=True, help="serial device, pty path or socket://HOST:PORT")
+    r.add_argument("--goal", required=True, help="X,Y in metres (odometry frame at connect)")
+    r.add_argument("--config", help="TOML configuration (see config/default.toml)")
+    r.add_argument("--out", help="write a run folder here (cycles, states, metrics)")
+    r.add_argument("--on-link-loss", choices=("stop", "resume"),
+                   help="after a lost link (default from config)")
+    r.add_argument("--quiet", action="store_true", help="no live status line")
+    add_telemetry_args(r)
+    r.set_defaults(func=cmd_run)

@@ -1,0 +1,163 @@
+"""`p2dx sim` and `p2dx worlds`: run the emulated Pioneer on a pty and/or TCP."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import threading
+
+from fusion_runtime.cli.errors import UsageError
+from p2dx_bridge.errors import UnknownRobotType
+from p2dx_maps.worlds import list_worlds
+from sim_device.emulator import Emulator, EmulatorSettings, open_truth
+from sim_device.faults import FaultSettings
+from sim_device.serve import ServeOptions, Server, parse_hostport
+
+__all__ = ["add_sim_arguments", "cmd_sim", "cmd_worlds", "build_server", "parse_pose"]
+
+
+def parse_pose(text: str) -> tuple[float, float, float]:
+    """``"X,Y,TH"`` in metres and degrees -> (mm, mm, deg)."""
+    parts = text.split(",")
+    if len(parts) not in (2, 3):
+        raise UsageError(f"--pose: expected X,Y[,TH] in metres and degrees, got {text!r}")
+    try:
+        vals = [float(p) for p in parts]
+    except ValueError:
+        raise UsageError(f"--pose: not a number in {text!r}") from None
+    th = vals[2] if len(vals) == 3 else 0.0
+    return vals[0] * 1000.0, vals[1] * 1000.0, th
+
+
+def add_sim_arguments(p: argparse.ArgumentParser) -> None:
+    """Emulator options shared by `sim` (and reused by `demo`)."""
+    p.add_argument("--world", default="office", help="built-in world name or a .map file")
+    p.add_argument("--pose", help="start pose X,Y,TH (m, m, deg); default: the world's start")
+    p.add_argument("--model", default="p2dx", help="robot model: p2dx (default), p3dx, p3dx-sh, p2de")
+    p.add_argument("--seed", type=int, default=0, help="seed for noise and faults")
+    p.add_argument("--sonar-noise", type=float, default=0.0, metavar="MM", help="sonar noise std (mm)")
+    p.add_argument("--odometry-error", type=float, default=0.0, metavar="REL", help="random wheel error")
+    p.add_argument("--no-dynamics", action="store_true", help="turn off the eq. (1) angular dynamics")
+    p.add_argument("--corrupt", type=float, default=0.0, metavar="RATE", help="fraction of bytes flipped")
+    p.add_argument("--drop", type=float, default=0.0, metavar="RATE", help="fraction of SIPs not sent")
+    p.add_argument("--stall-ms", type=float, default=0.0, help="SIP stream pause (ms)")
+    p.add_argument("--stall-every", type=float, default=0.0, metavar="S", help="pause period (s)")
+    p.add_argument("--close-after", type=float, default=0.0, metavar="S", help="close the link after S s")
+    p.add_argument("--reopen-after", type=float, default=0.0, metavar="S", help="accept again after S s")
+    p.add_argument("--reset-after", type=float, default=0.0, metavar="S", help="send a reset notice after S s")
+    p.add_argument("--truth", metavar="FILE", help="write ground truth (JSON lines) per SIP cycle")
+
+
+def emulator_settings(args: argparse.Namespace) -> EmulatorSettings:
+    try:
+        faults = FaultSettings(
+            corrupt_rate=args.corrupt,
+            drop_rate=args.drop,
+            stall_ms=args.stall_ms,
+            stall_every_s=args.stall_every,
+            close_after_s=args.close_after,
+            reopen_after_s=args.reopen_after,
+            reset_after_s=args.reset_after,
+        )
+    except ValueError as exc:
+        text = str(exc)
+        for field, option in (("corrupt_rate", "--corrupt"), ("drop_rate", "--drop"), ("stall_ms", "--stall-ms"),
+                              ("stall_every_s", "--stall-every"), ("close_after_s", "--close-after"),
+                              ("reopen_after_s", "--reopen-after"), ("reset_after_s", "--reset-after")):
+            text = text.replace(field, option)
+        raise UsageError(text) from None
+    return EmulatorSettings(
+        world=args.world,
+        pose=parse_pose(args.pose) if args.pose else None,
+        model=args.model,
+        seed=args.seed,
+        sonar_noise_mm=args.sonar_noise,
+        odometry_error=args.odometry_error,
+        angular_dynamics=not args.no_dynamics,
+        faults=faults,
+    )
+
+
+def build_server(settings: EmulatorSettings, options: ServeOptions, truth_path: str | None) -> Server:
+    """Build emulator + front ends; clear UsageError for a bad world, model or port."""
+    try:
+        emu = Emulator(settings, truth=open_truth(truth_path))
+    except UnknownRobotType as exc:
+        raise UsageError(f"--model: {exc}") from None
+    except (OSError, ValueError, LookupError) as exc:
+        raise UsageError(f"--world {settings.world}: {exc}") from None
+    try:
+        return Server(emu, options)
+    except OSError as exc:
+        where = f"{options.tcp[0]}:{options.tcp[1]}" if options.tcp else (options.link or "pty")
+        raise UsageError(f"cannot listen on {where}: {exc.strerror or exc}") from None
+
+
+def cmd_sim(args: argparse.Namespace) -> int:
+    """Run the emulator until Ctrl-C / SIGTERM."""
+    try:
+        tcp = parse_hostport(args.tcp) if args.tcp else None
+    except ValueError as exc:
+        raise UsageError(f"--tcp: {exc}") from None
+    if args.no_pty and tcp is None:
+        raise UsageError("--no-pty needs --tcp HOST:PORT (otherwise nothing could connect)")
+    if args.speed <= 0:
+        raise UsageError(f"--speed must be positive, got {args.speed}")
+    opts = ServeOptions(
+        link=args.link,
+        pty=not args.no_pty,
+        tcp=tcp,
+        lockstep=args.lockstep,
+        lockstep_timeout_s=args.lockstep_timeout,
+        speed=args.speed,
+        max_sim_s=args.seconds,
+    )
+    server = build_server(emulator_settings(args), opts, args.truth)
+    stop = threading.Event()
+
+    def _on_signal(signum: int, frame: object) -> None:
+        server.stop()
+        stop.set()
+
+    signal.signal(signal.SIGTERM, _on_signal)
+    signal.signal(signal.SIGINT, _on_signal)
+    w = server.emu.world
+    print(f"p2dx sim: world {w.name}, model {server.emu.params.subtype}, "
+          f"clock {'lockstep' if opts.lockstep else f'{opts.speed:g}x real time'}", flush=True)
+    if server.pty_path:
+        print(f"serial device: {server.pty_path}" + (f" (link {args.link})" if args.link else ""), flush=True)
+    if server.tcp_port is not None and tcp is not None:
+        print(f"tcp: {tcp[0]}:{server.tcp_port}", flush=True)
+    try:
+        server.run()
+    finally:
+        server.close()
+        c = server.emu.device.counters
+        print(f"p2dx sim: stopped after {server.emu.t:.1f} s simulated; sessions {c.sessions}, "
+              f"SIPs {c.sips}, commands {c.commands}, collisions {server.emu.robot.collisions}", flush=True)
+    return 0
+
+
+def cmd_worlds(args: argparse.Namespace) -> int:
+    """List the built-in worlds."""
+    for name, description in list_worlds():
+        print(f"{name:12s} {description}")
+    return 0
+
+
+def add_sim_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser("sim", help="run the emulated Pioneer on a pty (and TCP)")
+    add_sim_arguments(p)
+    p.add_argument("--link", help="keep a symlink to the pty slave at this path")
+    p.add_argument("--tcp", metavar="HOST:PORT", help="also listen on TCP like MobileSim (e.g. 127.0.0.1:8101)")
+    p.add_argument("--no-pty", action="store_true", help="TCP only")
+    clock = p.add_mutually_exclusive_group()
+    clock.add_argument("--lockstep", action="store_true", help="advance one SIP cycle per client cycle")
+    clock.add_argument("--speed", type=float, default=1.0, help="run N times faster than real time")
+    p.add_argument("--lockstep-timeout", type=float, default=0.1, metavar="S",
+                   help="wall time to wait for the client's cycle in lockstep (default 0.1)")
+    p.add_argument("--seconds", type=float, default=None, help="stop after this much simulated time")
+    p.set_defaults(func=cmd_sim)
+    w = sub.add_parser("worlds", help="list the built-in worlds")
+    w.set_defaults(func=cmd_worlds)
+

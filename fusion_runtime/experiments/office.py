@@ -1,0 +1,171 @@
+"""The paper's office experiment: the emulator on a real pty, the runtime through the driver
+exactly as `p2dx run`, ground truth from the emulator, Table 3 and a run folder.
+
+Experiments are the only runtime code that imports the emulator (``sim_device``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import tempfile
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from fusion_runtime.config import Config
+from fusion_runtime.mission import MissionOptions, run_mission
+from fusion_runtime.records import CycleRecord
+from fusion_runtime.report.document import write_report
+from fusion_runtime.report.jsonl import read_jsonl, to_jsonable
+from fusion_runtime.report.metrics import ideal_metrics
+from fusion_runtime.report.run_folder import truth_metrics
+from p2dx_maps.route import NoRouteError, ideal_route, route_smoothness_deg
+from p2dx_maps.worlds import WORLDS, load_world
+from sim_device.emulator import Emulator, EmulatorSettings
+from sim_device.faults import FaultSettings
+from sim_device.serve import ServeOptions, Server
+
+__all__ = ["DemoOptions", "DemoResult", "ScenarioError", "run_office_mission"]
+
+
+class ScenarioError(ValueError):
+    """An experiment that cannot be set up (unknown world, no route, bad start); names the option."""
+
+
+@dataclass(slots=True)
+class DemoOptions:
+    """What `p2dx demo` was asked for."""
+
+    world: str = "office"
+    start: str | None = None
+    goal: tuple[float, float] | None = None  # mm
+    seed: int = 0
+    cfg: Config | None = None
+    out_dir: Path = Path("runs/demo")
+    realtime: bool = False
+    record: Path | None = None
+    scenario: str = "office"
+    quiet: bool = False
+    corrupt: float = 0.0
+    drop: float = 0.0
+    faults: FaultSettings | None = None  # overrides corrupt/drop when given
+
+
+@dataclass(slots=True)
+class DemoResult:
+    """Outcome of one emulated mission."""
+
+    metrics: dict[str, Any]
+    exit_code: int
+    out_dir: Path
+    mission: Any = None  # fusion_runtime.mission.MissionOutcome
+    emulator: Any = None  # sim_device.emulator.Emulator (stopped)
+
+
+def _parse_start(text: str | None, world_start: tuple[float, float, float]) -> tuple[float, float, float]:
+    if text is None:
+        return world_start
+    parts = text.split(",")
+    try:
+        vals = [float(p) for p in parts]
+        if len(vals) not in (2, 3):
+            raise ValueError
+    except ValueError:
+        raise ScenarioError(f"--start: expected X,Y[,TH] in metres and degrees, got {text!r}") from None
+    return vals[0] * 1000, vals[1] * 1000, math.radians(vals[2] if len(vals) == 3 else 0.0)
+
+
+def run_office_mission(opts: DemoOptions,
+                       progress: Callable[[CycleRecord, float], None] | None = None) -> DemoResult:
+    """Emulator (lockstep unless realtime) + mission + metrics + report; returns the result.
+
+    ``progress`` is called every cycle with the record and the distance to the goal (mm).
+    """
+    cfg = opts.cfg or Config()
+    try:
+        world = load_world(opts.world)
+    except (OSError, LookupError, ValueError) as exc:
+        raise ScenarioError(f"--world {opts.world}: {exc}") from None
+    start = _parse_start(opts.start, world.start)
+    goal = opts.goal if opts.goal is not None else world.goal
+    if goal is None:
+        raise ScenarioError(f"--goal: world {world.name} has no goal; give one")
+    try:
+        route = ideal_route(world, start[:2], goal, 250.0)
+    except NoRouteError as exc:
+        raise ScenarioError(f"--goal: {exc}") from None
+    out = opts.out_dir
+    out.mkdir(parents=True, exist_ok=True)
+    truth_path = out / "truth.jsonl"
+    faults = opts.faults or FaultSettings(corrupt_rate=opts.corrupt, drop_rate=opts.drop)
+    settings = EmulatorSettings(world=opts.world, pose=(start[0], start[1], math.degrees(start[2])),
+                                seed=opts.seed, faults=faults)
+    truth_fh = truth_path.open("w", encoding="utf-8")
+    emu = Emulator(settings, truth=truth_fh)
+    link_dir = tempfile.mkdtemp(prefix="p2dx-demo-")
+    link = str(Path(link_dir) / "robot")  # stable path: survives the device reopening its pty
+    server = Server(emu, ServeOptions(link=link, lockstep=not opts.realtime, lockstep_timeout_s=0.5))
+    th = threading.Thread(target=server.run, name="emulator", daemon=True)
+    th.start()
+    map_path = WORLDS.get(opts.world)
+    run_info = {
+        "world": world.name,
+        "map": str(map_path.resolve()) if map_path is not None else str(Path(opts.world).resolve()),
+        "segments": world.segments.tolist(),
+        "start": [start[0], start[1], math.degrees(start[2])],
+        "goal": list(goal),
+        "seed": opts.seed,
+        "clock": "realtime" if opts.realtime else "lockstep",
+    }
+    try:
+        mission = run_mission(MissionOptions(
+            port=link, goal_mm=goal, cfg=cfg, out_dir=out, record=opts.record,
+            time_source="wall" if opts.realtime else "sip", run_info=run_info, progress=progress,
+            origin=start,
+        ))
+    finally:
+        server.stop()
+        th.join(timeout=5)
+        server.close()
+        truth_fh.close()
+        shutil.rmtree(link_dir, ignore_errors=True)
+    m = dict(mission.metrics)
+    collisions = int(emu.robot.collisions)
+    m["collisions"] = collisions
+    ideal = ideal_metrics(route.length_mm,
+                          route_smoothness_deg(route.points, cfg.metrics.v_max_mm_s,
+                                               cfg.metrics.smoothness_period_s),
+                          cfg.metrics.safety_ideal_mm, cfg.metrics.v_max_mm_s,
+                          cfg.metrics.smoothness_period_s)
+    m["ideal"] = ideal
+    states = read_jsonl(out / "states.jsonl")
+    sonar_min = [min([r for r in s.get("sonar_mm", []) if r is not None] or [math.inf]) for s in states]
+    truth_rows = read_jsonl(truth_path)
+    if truth_rows:
+        tm, _ = truth_metrics(truth_rows, sonar_min, cfg.metrics.smoothness_period_s)
+        m["truth"] = tm
+        last = truth_rows[-1]
+        m["final_error_true_m"] = math.hypot(goal[0] - last["x_mm"], goal[1] - last["y_mm"]) / 1000
+    m["smoothness_period_s"] = cfg.metrics.smoothness_period_s
+    m["cycle_compute_us_p50"] = _pct(mission.result.compute_us, 50)
+    m["cycle_compute_us_p99"] = _pct(mission.result.compute_us, 99)
+    m["emulator"] = {"sips": emu.device.counters.sips, "dropped_sips": emu.faults.counters.dropped_sips,
+                     "corrupted_bytes_out": emu.faults.counters.corrupted_bytes_out,
+                     "corrupted_bytes_in": emu.faults.counters.corrupted_bytes_in}
+    (out / "metrics.json").write_text(json.dumps(to_jsonable(m), indent=2, sort_keys=True) + "\n",
+                                      encoding="utf-8")
+    write_report(out, world.segments)
+    ok = m["goal_reached"] and collisions == 0
+    code = 130 if mission.result.outcome == "interrupted" else (0 if ok else 1)
+    return DemoResult(m, code, out, mission, emu)
+
+
+def _pct(values: list[float], q: float) -> float | None:
+    if not values:
+        return None
+    s = sorted(values)
+    return s[min(len(s) - 1, int(round(q / 100 * (len(s) - 1))))]

@@ -1,0 +1,85 @@
+"""Ideal route: shortest among the safest routes; time and smoothness figures."""
+
+import time
+
+import numpy as np
+import pytest
+
+from p2dx_maps.route import (
+    NoRouteError,
+    ideal_route,
+    resample_route,
+    route_smoothness_deg,
+    route_time_s,
+)
+from p2dx_maps.world import World
+from p2dx_maps.worlds import load_world
+
+
+def test_office_ideal_route_is_17_m_along_the_centre_lines() -> None:
+    office = load_world("office")
+    t0 = time.perf_counter()
+    route = ideal_route(office, (0.0, 0.0), (12000.0, 5000.0), 250.0)
+    assert time.perf_counter() - t0 < 1.0
+    assert route.length_mm == pytest.approx(17000.0, abs=100.0)
+    pts = route.points
+    np.testing.assert_array_equal(pts[0], [0.0, 0.0])
+    np.testing.assert_array_equal(pts[-1], [12000.0, 5000.0])
+    dense = resample_route(pts, 50.0)
+    in_x_corridor = (np.abs(dense[:, 1]) <= 1000.0) & (dense[:, 0] <= 13000.0)
+    in_y_corridor = (dense[:, 0] >= 11000.0) & (dense[:, 0] <= 13000.0)
+    assert np.all(in_x_corridor | in_y_corridor)
+    # Stays on the centre lines within one grid cell (+ the band's cell).
+    off_centre = np.minimum(np.abs(dense[:, 1]), np.abs(dense[:, 0] - 12000.0))
+    assert off_centre.max() <= 50.0
+    assert route.min_clearance_mm == pytest.approx(1000.0 - 250.0, abs=50.0)
+
+
+def test_euclidean_metric_cuts_the_corner() -> None:
+    office = load_world("office")
+    route = ideal_route(office, (0.0, 0.0), (12000.0, 5000.0), 250.0, metric="euclidean")
+    # Rounding the inner corner by c* ~ 975 mm saves (2 - pi/2) * 975 ~ 418 mm.
+    assert route.length_mm == pytest.approx(17000.0 - 418.0, abs=60.0)
+
+
+def test_obstacles_lower_the_bottleneck() -> None:
+    office = load_world("office")
+    free = ideal_route(office, (0.0, 0.0), (12000.0, 5000.0), 250.0)
+    boxed = ideal_route(office, (0.0, 0.0), (12000.0, 5000.0), 250.0, include_obstacles=True)
+    assert 250.0 <= boxed.min_clearance_mm < free.min_clearance_mm
+    # the passes beside the boxes (1.4 m) set the bottleneck
+    assert boxed.min_clearance_mm == pytest.approx(420.0, abs=40.0)
+
+
+def test_corridor_route_is_straight() -> None:
+    world = load_world("corridor")
+    route = ideal_route(world, (0.0, 0.0), (18000.0, 0.0), 250.0)
+    assert route.length_mm == pytest.approx(18000.0, abs=1e-6)
+    assert len(route.points) == 2
+
+
+def test_no_route_errors() -> None:
+    closed = World("closed", np.array([[-2000, -2000, 2000, -2000], [2000, -2000, 2000, 2000],
+                                       [2000, 2000, -2000, 2000], [-2000, 2000, -2000, -2000],
+                                       [500, -2000, 500, 2000]], float), np.zeros((0, 4)))
+    with pytest.raises(NoRouteError, match="no route"):
+        ideal_route(closed, (0.0, 0.0), (1200.0, 0.0), 250.0)
+    with pytest.raises(NoRouteError, match="start point is within"):
+        ideal_route(closed, (400.0, 0.0), (-1000.0, 0.0), 250.0)
+    narrow = World("narrow", np.array([[-1000, 300, 5000, 300], [-1000, -300, 5000, -300]],
+                                      float), np.zeros((0, 4)))
+    with pytest.raises(NoRouteError, match="start point"):
+        ideal_route(narrow, (0.0, 0.0), (4000.0, 0.0), 350.0)
+    with pytest.raises(ValueError, match="metric"):
+        ideal_route(closed, (0.0, 0.0), (-1000.0, 0.0), 250.0, metric="manhattan")
+
+
+def test_time_and_smoothness_of_the_paper_route() -> None:
+    assert route_time_s(17000.0, 300.0) == pytest.approx(56.667, abs=1e-3)
+    l_route = np.array([[0.0, 0.0], [12000.0, 0.0], [12000.0, 5000.0]])
+    # Samples every 60 mm (0..16980) plus the end: 285 points, 284 steps, 283 differences.
+    assert route_smoothness_deg(l_route, 300.0, 0.2) == pytest.approx(90.0 / 283.0, abs=1e-9)
+    assert round(route_smoothness_deg(l_route, 300.0, 0.2), 2) == 0.32
+    assert route_smoothness_deg(np.array([[0.0, 0.0], [5000.0, 0.0]]), 300.0, 0.2) == 0.0
+    with pytest.raises(ValueError):
+        route_time_s(1.0, 0.0)

@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: test demo install bench fuzz clean
+.PHONY: test lint demo install bench fuzz clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -16,6 +16,13 @@ install: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest tests
+
+# ruff (pyflakes, pycodestyle, isort, bugbear, pyupgrade) over the tree; mypy over the packages,
+# with the protocol and the paper's core held to --strict.
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/mypy
+	$(VENV)/bin/mypy --strict p2dx_bridge fusion_runtime/fusion
 
 demo: $(STAMP)
 	$(VENV)/bin/p2dx demo

@@ -1,4 +1,4 @@
-"""Issue 7, figure 3: the ARCOS codec — SIPs decoded per second (``FrameDecoder.feed`` +
+"""The ARCOS codec — SIPs decoded per second (``FrameDecoder.feed`` +
 ``decode_sip`` on a chunked stream of SIPs with 5 sonar readings) and commands encoded per
 second (VEL/RVEL with varying arguments)."""
 

@@ -1,4 +1,4 @@
-"""Issue 7, figure 2: one full control cycle (``FusionCore.step``) on realistic varying sonar
+"""One full control cycle (``FusionCore.step``) on realistic varying sonar
 ranges (a robot driving along a 2 m corridor with an obstacle); p50/p99 in microseconds."""
 
 from __future__ import annotations

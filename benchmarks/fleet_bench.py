@@ -1,4 +1,4 @@
-"""Issue 7, figure 6: the largest fleet this machine runs in real time (10 Hz) with under 0.5 %
+"""The largest fleet this machine runs in real time (10 Hz) with under 0.5 %
 of commands late. Each robot = its own emulator process (a ``TimedServer`` on its own pty) and
 its own ``p2dx run`` process with telemetry on (own Zenoh session, own free loopback port)."""
 

@@ -1,4 +1,4 @@
-"""Issue 7, figure 1: one cycle of fuzzy inference (R1..R4) with our ``FuzzyCovariances``
+"""One cycle of fuzzy inference (R1..R4) with our ``FuzzyCovariances``
 against simpful (Sugeno, same rules, same sets, AND = min) and scikit-fuzzy's control API.
 Times are microseconds per evaluation of all four covariances; ratios are per round."""
 
@@ -90,7 +90,7 @@ def build_simpful(cfg: FuzzyConfig, universe_mm: float = 10000.0) -> Any:
             name, LinguisticVariable(sets, concept=name, universe_of_discourse=[0, universe_mm])
         )
     with contextlib.redirect_stdout(io.StringIO()):  # simpful prints its model type
-        for term, value in zip(SETS, cfg.singletons):
+        for term, value in zip(SETS, cfg.singletons, strict=False):
             fs.set_crisp_output_value(f"c_{term}", value)
     fs.add_rules([
         f"IF (dmin IS {a}) AND ({var} IS {b}) THEN ({out} IS c_{c})"
@@ -134,7 +134,7 @@ def build_skfuzzy(cfg: FuzzyConfig, universe_mm: float = 10000.0, step_mm: float
     cons = {name: ctrl.Consequent(out_grid, name) for name in _OUTPUTS}
     width = top / 50.0
     for con in cons.values():
-        for term, c in zip(SETS, cfg.singletons):
+        for term, c in zip(SETS, cfg.singletons, strict=False):
             con[term] = mf.trimf(out_grid, [max(0.0, c - width), c, c + width])
     rules = [ctrl.Rule(ants["dmin"][a] & ants[var][b], cons[out][c])
              for var, a, b, out, c in _rules()]
@@ -183,7 +183,7 @@ def run_fuzzy_bench(opts: FuzzyBenchOptions, cfg: FuzzyConfig | None = None) -> 
         for x in xs_s:
             got = ours.evaluate(*x)
             ref = simpful_evaluate(sfs, *x)
-            max_diff = max(max_diff, max(abs(g - r) for g, r in zip(got, ref)))
+            max_diff = max(max_diff, max(abs(g - r) for g, r in zip(got, ref, strict=False)))
             checked += 1
         xs_k = random_inputs(rng, opts.skfuzzy_per_round, opts.range_mm)
         t_sk.append(_time_per_eval_us(lambda a, b, c: skfuzzy_evaluate(sks, a, b, c), xs_k))

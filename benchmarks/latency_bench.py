@@ -1,4 +1,4 @@
-"""Issue 7, figure 4: SIP-to-command latency over a real pty, measured on the emulator's side
+"""SIP-to-command latency over a real pty, measured on the emulator's side
 (last SIP byte written -> the client's VEL/RVEL bytes read). The emulator runs in real time in
 this process; the client (Driver + FusionCore: wait_sip -> step -> drive) in a subprocess."""
 

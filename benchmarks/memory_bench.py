@@ -1,4 +1,4 @@
-"""Issue 7, figure 7: peak resident memory (MB) of `p2dx run` (telemetry on) and of the
+"""Peak resident memory (MB) of `p2dx run` (telemetry on) and of the
 emulator `p2dx sim`, as separate processes, during a short real-time mission (/proc VmHWM;
 wait4's ru_maxrss would include the forked parent's pages from before exec)."""
 

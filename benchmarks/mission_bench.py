@@ -1,4 +1,4 @@
-"""Issue 7, figure 5: lockstep mission speed — robot-seconds simulated per wall-second for the
+"""Lockstep mission speed — robot-seconds simulated per wall-second for the
 office experiment through the real pty: ``run_office_mission`` end to end (telemetry off), and
 ``run_mission`` alone (connect + loop, no report) as ``loop_speedup``, and the emulator in its
 own ``p2dx sim --lockstep`` process as ``two_process_speedup``."""

@@ -64,5 +64,5 @@ def summarize(values: Sequence[float], unit: str) -> Figure:
 
 def ratio(numerators: Sequence[float], denominators: Sequence[float]) -> Figure:
     """Per-round ratios num[i]/den[i] (rounds measured side by side) summarised."""
-    values = [a / b for a, b in zip(numerators, denominators) if b > 0]
+    values = [a / b for a, b in zip(numerators, denominators, strict=False) if b > 0]
     return summarize(values, "x")

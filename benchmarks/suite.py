@@ -208,7 +208,7 @@ def format_table(summary: dict[str, Any]) -> str:
     """Plain-text table; index cells are ``mean [p5..p95]`` over successful runs."""
     head, body = _table_rows(summary)
     widths = [max(len(r[i]) for r in [head, *body]) for i in range(len(head))]
-    return "\n".join("  ".join(c.ljust(w) for c, w in zip(r, widths)) for r in [head, *body])
+    return "\n".join("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=False)) for r in [head, *body])
 
 
 def format_markdown(summary: dict[str, Any]) -> str:

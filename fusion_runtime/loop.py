@@ -73,7 +73,8 @@ def to_world(st: RobotState, origin: tuple[float, float, float]) -> tuple[float,
     return x0 + c * st.x_mm - s * st.y_mm, y0 + s * st.x_mm + c * st.y_mm, th
 
 
-def state_sample(st: RobotState, t: float, origin: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> StateSample:
+def state_sample(st: RobotState, t: float,
+                 origin: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> StateSample:
     """The driver's decoded state as a listener record (pose in the world frame)."""
     x, y, th = to_world(st, origin)
     return StateSample(
@@ -239,7 +240,8 @@ class ControlLoop:
                     break
                 if t > cfg.max_duration_s:
                     self.driver.drive(0, 0)
-                    result = RunResult("timeout", self.cycles, err, f"goal not reached in {cfg.max_duration_s:g} s")
+                    result = RunResult("timeout", self.cycles, err,
+                                       f"goal not reached in {cfg.max_duration_s:g} s")
                     break
                 ranges = st.fresh_ranges(t_sip, cfg.stale_after_s)
                 record = self.core.step(t, x, y, th, st.v_mm_s, st.w_deg_s, ranges, (goal[0], goal[1]))
@@ -259,7 +261,8 @@ class ControlLoop:
                 self.cycles += 1
                 record = replace(record, compute_s=compute, late=late, notes=record.notes + notes)
                 self._emit("on_cycle", record)
-                self._emit("on_command", CommandSample(t=t, cycle=record.cycle, vel_mm_s=vel_i, rvel_deg_s=rvel_i))
+                self._emit("on_command", CommandSample(t=t, cycle=record.cycle, vel_mm_s=vel_i,
+                                                       rvel_deg_s=rvel_i))
                 if self.progress is not None:
                     self.progress(record, err)
                 if t >= next_health:
@@ -267,8 +270,10 @@ class ControlLoop:
                     self._emit("on_health", self._health(t, "connected", sip_times))
         except KeyboardInterrupt:
             # Ctrl-C / SIGTERM: hand back what we have; the caller stops and closes the robot.
-            x, y, _ = to_world(st, self.origin)
-            result = RunResult("interrupted", self.cycles, math.hypot(goal[0] - x, goal[1] - y), "interrupted")
+            # before the first SIP the robot is still where it started: at the origin
+            x, y, _ = to_world(st, self.origin) if st is not None else self.origin
+            result = RunResult("interrupted", self.cycles, math.hypot(goal[0] - x, goal[1] - y),
+                               "interrupted")
         result.compute_us = [c * 1e6 for c in self._compute]
         result.late_cycles = self.late
         result.stale_cycles = stale

@@ -124,7 +124,8 @@ def _open_message(url: str, exc: BaseException) -> str:
     """One clear line for a port that cannot be opened."""
     code = getattr(exc, "errno", None)
     text = str(exc)
-    if code == errno.ENOENT or "No such file" in text or "could not open port" in text and not os.path.exists(url):
+    missing = "could not open port" in text and not os.path.exists(url)
+    if code == errno.ENOENT or "No such file" in text or missing:
         if _describe(url).kind == "serial":
             return f"{url}: no such serial port"
     if code == errno.EACCES or "Permission denied" in text:

@@ -172,7 +172,8 @@ class TcpEndpoint:
     def drop_client(self, reset: bool = False) -> None:
         if self.client is not None:
             if reset:
-                self.client.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, b"\x01\x00\x00\x00\x00\x00\x00\x00")
+                linger_now = b"\x01\x00\x00\x00\x00\x00\x00\x00"  # l_onoff=1, l_linger=0: RST
+                self.client.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, linger_now)
             self.client.close()
             self.client = None
 

@@ -140,7 +140,7 @@ class SonarArray:
         if self.noise_std_mm > 0.0:
             ranges = ranges + self._rng.normal(0.0, self.noise_std_mm, ranges.size)
         ranges = np.clip(ranges, self.min_range_mm, self.max_range_mm)
-        return [float(r) if e else self.max_range_mm for r, e in zip(ranges, echo)]
+        return [float(r) if e else self.max_range_mm for r, e in zip(ranges, echo, strict=False)]
 
     def advance(self, t_s: float, pose: tuple[float, float, float],
                 world: World) -> list[Reading]:
@@ -167,7 +167,7 @@ class SonarArray:
             return []
         fired.sort()
         discs = [d for _, _, d in fired]
-        readings = list(zip(discs, self.measure(discs, pose, world)))
+        readings = list(zip(discs, self.measure(discs, pose, world), strict=False))
         for disc, rng_mm in readings:
             self._pending.pop(disc, None)
             self._pending[disc] = rng_mm

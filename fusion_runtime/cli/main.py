@@ -30,7 +30,8 @@ __all__ = ["main", "build_parser"]
 
 def build_parser() -> argparse.ArgumentParser:
     """The `p2dx` parser with every subcommand group registered."""
-    parser = argparse.ArgumentParser(prog="p2dx", description="Pioneer 2DX driver, emulator and fusion runtime")
+    parser = argparse.ArgumentParser(prog="p2dx",
+                                     description="Pioneer 2DX driver, emulator and fusion runtime")
     sub = parser.add_subparsers(dest="command", required=True)
     add_sim_parser(sub)
     add_robot_parsers(sub)

@@ -34,7 +34,9 @@ def state_dict(st: RobotState, t: float) -> dict[str, object]:
 
 def state_line(d: dict[str, object]) -> str:
     """A readable one-line view of :func:`state_dict`."""
-    sonar = " ".join("----" if r is None else f"{r:4d}" for r in d["sonar_mm"])  # type: ignore[union-attr]
+    ranges = d["sonar_mm"]
+    assert isinstance(ranges, list)
+    sonar = " ".join("----" if r is None else f"{r:4d}" for r in ranges)
     stall = d["stall"]
     return (
         f"t={d['t']:7.2f}s x={d['x_mm']:8.1f} y={d['y_mm']:8.1f} th={d['th_deg']:7.2f}° "
@@ -47,7 +49,7 @@ def state_line(d: dict[str, object]) -> str:
 def _config_lines(cfg: ConfigPacket | None) -> list[str]:
     if cfg is None:
         return ["config: no CONFIG packet received within the window"]
-    names = [f for f in getattr(cfg, "__dataclass_fields__")]
+    names = [f for f in cfg.__dataclass_fields__]
     return ["config: " + ", ".join(f"{n}={getattr(cfg, n)!r}" for n in names)]
 
 

@@ -44,7 +44,8 @@ def add_sim_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--stall-every", type=float, default=0.0, metavar="S", help="pause period (s)")
     p.add_argument("--close-after", type=float, default=0.0, metavar="S", help="close the link after S s")
     p.add_argument("--reopen-after", type=float, default=0.0, metavar="S", help="accept again after S s")
-    p.add_argument("--reset-after", type=float, default=0.0, metavar="S", help="send a reset notice after S s")
+    p.add_argument("--reset-after", type=float, default=0.0, metavar="S",
+                   help="send a reset notice after S s")
     p.add_argument("--truth", metavar="FILE", help="write ground truth (JSON lines) per SIP cycle")
 
 
@@ -61,7 +62,8 @@ def emulator_settings(args: argparse.Namespace) -> EmulatorSettings:
         )
     except ValueError as exc:
         text = str(exc)
-        for field, option in (("corrupt_rate", "--corrupt"), ("drop_rate", "--drop"), ("stall_ms", "--stall-ms"),
+        for field, option in (("corrupt_rate", "--corrupt"), ("drop_rate", "--drop"),
+                              ("stall_ms", "--stall-ms"),
                               ("stall_every_s", "--stall-every"), ("close_after_s", "--close-after"),
                               ("reopen_after_s", "--reopen-after"), ("reset_after_s", "--reset-after")):
             text = text.replace(field, option)
@@ -149,7 +151,8 @@ def add_sim_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
     p = sub.add_parser("sim", help="run the emulated Pioneer on a pty (and TCP)")
     add_sim_arguments(p)
     p.add_argument("--link", help="keep a symlink to the pty slave at this path")
-    p.add_argument("--tcp", metavar="HOST:PORT", help="also listen on TCP like MobileSim (e.g. 127.0.0.1:8101)")
+    p.add_argument("--tcp", metavar="HOST:PORT",
+                   help="also listen on TCP like MobileSim (e.g. 127.0.0.1:8101)")
     p.add_argument("--no-pty", action="store_true", help="TCP only")
     clock = p.add_mutually_exclusive_group()
     clock.add_argument("--lockstep", action="store_true", help="advance one SIP cycle per client cycle")

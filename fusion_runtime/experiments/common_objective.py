@@ -223,7 +223,7 @@ def fuse_omega(omegas: Sequence[float], variances: Sequence[float]) -> tuple[flo
     A nan output (controller out of context) enters with R = inf. Returns (nan, inf) when no
     controller contributes.
     """
-    R = [math.inf if w != w else r for w, r in zip(omegas, variances)]  # noqa: N806
+    R = [math.inf if w != w else r for w, r in zip(omegas, variances, strict=False)]  # noqa: N806
     z = [0.0 if w != w else w for w in omegas]
     if all(r == math.inf for r in R):
         return _NAN, math.inf
@@ -316,7 +316,7 @@ def _drive(driver: Driver, emu: Emulator, ctrls: Sequence[SensedCorridorControll
         tr.ref.append(ref)
         tr.fused.append(fused)
         tr.cmd.append(rvel)
-        for c, w in zip(ctrls, ws):
+        for c, w in zip(ctrls, ws, strict=False):
             tr.omegas[c.spec.name].append(w)
     return tr
 

@@ -16,7 +16,7 @@ start). Methods:
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Protocol
 
 from fusion_runtime.fusion.information_filter import DecentralizedInformationFilter
@@ -139,7 +139,7 @@ class PriorityFuser(_Held):
 def make_fuser(cfg: CoreSettings) -> Fuser:
     """Build the fuser named by ``cfg.fusion.method``."""
     method = cfg.fusion.method
-    factories = {
+    factories: dict[str, Callable[[], Fuser]] = {
         "dif": lambda: DecentralizedInformationFilter(cfg.dif),
         "weighted": WeightedFuser,
         "winner": WinnerFuser,
@@ -148,5 +148,4 @@ def make_fuser(cfg: CoreSettings) -> Fuser:
             [CONTROLLER_NAMES.index(n) for n in cfg.fusion.priority], cfg.fusion.priority_r_half
         ),
     }
-    fuser: Fuser = factories[method]()
-    return fuser
+    return factories[method]()

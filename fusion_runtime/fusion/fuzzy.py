@@ -66,7 +66,7 @@ class FuzzyCovariances:
     __slots__ = ("_bp", "_t1", "_t2", "_t3", "_t4")
 
     def __init__(self, cfg: FuzzyConfig) -> None:
-        c = dict(zip(SETS, cfg.singletons))
+        c = dict(zip(SETS, cfg.singletons, strict=False))
         self._bp = tuple(cfg.breakpoints_mm)
         self._t1 = tuple(tuple(c[cell] for cell in row) for row in TABLE_1)
         self._t2 = tuple(tuple(c[cell[0]] for cell in row) for row in TABLE_2)

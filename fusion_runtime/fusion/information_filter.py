@@ -77,7 +77,7 @@ class InformationFilter:
             Y, y = predict(self.Y, self.y, self.Q)  # noqa: N806
         else:
             Y, y = 0.0, 0.0  # noqa: N806
-        for zi, ri in zip(z, R):
+        for zi, ri in zip(z, R, strict=False):
             if ri != math.inf:
                 y += zi / ri
                 Y += 1.0 / ri  # noqa: N806

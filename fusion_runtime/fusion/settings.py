@@ -40,7 +40,7 @@ class Section(BaseModel):
 
 
 def _strictly_increasing(values: tuple[float, ...], what: str) -> tuple[float, ...]:
-    if any(b <= a for a, b in zip(values, values[1:])):
+    if any(b <= a for a, b in zip(values, values[1:], strict=False)):
         raise ValueError(f"{what} must be strictly increasing, got {list(values)}")
     return values
 

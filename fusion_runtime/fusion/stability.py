@@ -160,7 +160,7 @@ def simulate_error_dynamics(
     if state.shape != (2,):
         raise ValueError(f"x0 must have 2 elements, got {state.shape[0]}")
     n = int(math.ceil(t_end / dt - 1e-9))
-    t = np.arange(n + 1) * dt
+    t: FloatArray = np.arange(n + 1, dtype=np.float64) * dt
     x = np.empty((n + 1, 2))
     x[0] = state
     a10, a11 = A[1, 0], A[1, 1]

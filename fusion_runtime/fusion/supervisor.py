@@ -132,9 +132,9 @@ class Supervisor:
         else:
             d_total = 0.0
             for k, name in enumerate(names):
-                dv = dvs[k]
-                if dv is not None and name not in self._sticky:
-                    d_total += dv
+                dv_k = dvs[k]
+                if dv_k is not None and name not in self._sticky:
+                    d_total += dv_k
             if self._total.feed(d_total, alpha, eps, False) >= n_grad:
                 for k, name in enumerate(names):
                     if (counts[k] >= n_grad and name not in self._protected

@@ -52,7 +52,7 @@ def _save(fig: Figure, path: Path, dpi: int) -> Path:
 
 def _controller_names(cycles: Sequence[Row]) -> list[str]:
     seen: list[str] = []
-    for row in cycles[:1] + cycles[-1:]:
+    for row in (*cycles[:1], *cycles[-1:]):
         for c in row.get("controllers", []):
             if c["name"] not in seen:
                 seen.append(c["name"])
@@ -189,7 +189,7 @@ def plot_covariances(path: Path, cycles: Sequence[Row], dpi: int = 100) -> Path:
     names = _controller_names(cycles)
     # R = inf (eliminated or out of context) is written as JSON null.
     series = {n: _controller_series(cycles, n, "covariance_v", math.inf) for n in names}
-    finite = np.concatenate([s[np.isfinite(s) & (s > 0)] for s in series.values()] or [[]])
+    finite = np.concatenate([s[np.isfinite(s) & (s > 0)] for s in series.values()] or [np.empty(0)])
     top = float(finite.max()) * 3.0 if finite.size else 1.0
     for k, name in enumerate(names):
         s = series[name]

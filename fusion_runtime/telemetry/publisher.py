@@ -144,7 +144,7 @@ class TelemetryFanout:
                 item = _WAKE
             if item is _STOP:
                 break
-            if item is not _WAKE:
+            if isinstance(item, StateSample | CycleRecord | CommandSample | HealthSample):
                 try:
                     self._emit(item)
                 except Exception:  # noqa: BLE001 - a bad record must not kill the worker
@@ -155,12 +155,12 @@ class TelemetryFanout:
                 except Exception:  # noqa: BLE001 - must not kill the worker
                     _log.exception("telemetry housekeeping failed")
 
-    def _emit(self, record: object) -> None:
+    def _emit(self, record: StateSample | CycleRecord | CommandSample | HealthSample) -> None:
         suffix, build = OUTPUT_SUFFIXES[type(record)]
         payload = build(record, self.robot)
         data = payload.model_dump_json().encode()
         key = key_for(self.robot, suffix)
-        t = float(getattr(record, "t"))
+        t = float(record.t)
         for sink in self._sinks:
             try:
                 sink.write(key, data, t)

@@ -87,7 +87,7 @@ def test_no_sip_before_open_then_period(client: RawClient) -> None:
     client.pump(2.0)
     times = [t for t, f in client.frames if f.packet_id in (0x32, 0x33)]
     assert len(times) >= 15
-    gaps = [b - a for a, b in zip(times, times[1:])]
+    gaps = [b - a for a, b in zip(times, times[1:], strict=False)]
     assert 0.08 <= statistics.median(gaps) <= 0.12
     assert max(gaps) < 0.2
 
@@ -261,7 +261,8 @@ def test_polling_strings(client: RawClient, served: Server) -> None:
 def test_tcp_front_end_and_second_client() -> None:
     from sim_device.serve import ServeOptions
 
-    with running_emulator(EmulatorSettings(world="open_room"), ServeOptions(pty=False, tcp=("127.0.0.1", 0))) as srv:
+    tcp_only = ServeOptions(pty=False, tcp=("127.0.0.1", 0))
+    with running_emulator(EmulatorSettings(world="open_room"), tcp_only) as srv:
         for _ in range(2):
             c = RawClient(tcp=("127.0.0.1", srv.tcp_port))
             try:

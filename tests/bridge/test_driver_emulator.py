@@ -132,7 +132,7 @@ def test_driver_keeps_link_alive_while_idle() -> None:
 def test_nonexistent_port_is_a_clear_error() -> None:
     with pytest.raises(TransportError, match="/dev/ttyNOPE9"):
         Driver("/dev/ttyNOPE9").connect()
-    proc = subprocess.run([sys.executable, "-m", "fusion_runtime.cli.main", "status", "--port", "/dev/ttyNOPE9"],
+    proc = subprocess.run([sys.executable, "-m", "fusion_runtime.cli", "status", "--port", "/dev/ttyNOPE9"],
                           capture_output=True, text=True, timeout=30)
     assert proc.returncode == 2
     assert "/dev/ttyNOPE9" in proc.stderr

@@ -297,7 +297,7 @@ def test_goal_reaches_3m_with_decreasing_energy() -> None:
         pose = integrate(pose, c.v_mm_s, c.w_deg_s)
     assert math.hypot(pose.x_mm - goal[0], pose.y_mm - goal[1]) < 50.0
     tail = energies[3:]
-    assert all(b <= a + 1e-12 for a, b in zip(tail, tail[1:]))
+    assert all(b <= a + 1e-12 for a, b in zip(tail, tail[1:], strict=False))
     assert energies[-1] < 1e-3 * energies[0]
 
 

@@ -22,7 +22,7 @@ def _check(cfg: FuzzyConfig, triples: list[tuple[float, float, float]]) -> int:
     for d_min, d_l, d_r in triples:
         got = ours.evaluate(d_min, d_l, d_r)
         want = simpful_evaluate(ref, d_min, d_l, d_r)
-        for k, (g, w) in enumerate(zip(got, want)):
+        for k, (g, w) in enumerate(zip(got, want, strict=False)):
             if abs(g - w) > TOL:
                 raise AssertionError(f"R{k + 1} at {(d_min, d_l, d_r)}: ours {g!r}, simpful {w!r}")
     return len(triples)

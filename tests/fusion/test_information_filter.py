@@ -79,7 +79,7 @@ def test_memory_converges_to_constant_input() -> None:
     xs = [f.step([200.0], [1.0]) for _ in range(30)]
     # first update: Y- = 1/(1+1) = 0.5, x = (0.5*100 + 200)/1.5
     assert xs[0] == pytest.approx((0.5 * 100 + 200) / 1.5)
-    assert all(b >= a for a, b in zip(xs, xs[1:]))
+    assert all(b >= a for a, b in zip(xs, xs[1:], strict=False))
     assert xs[-1] == pytest.approx(200.0, abs=1e-6)
 
 

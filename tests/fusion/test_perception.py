@@ -110,7 +110,7 @@ def test_echoes_are_obstacle_disc_points_in_disc_order() -> None:
         sx, sy, sth = P2DX[i]
         want.append((566.0, sy + (566.0 - sx) * math.tan(math.radians(sth))))
     assert len(p.echoes) == 6
-    for got, exp in zip(p.echoes, want):
+    for got, exp in zip(p.echoes, want, strict=False):
         assert got == pytest.approx(exp, abs=1e-9)
     # stale (nan) and no-echo (inf / at max range) discs give no echo point
     r[2], r[5], r[6] = math.nan, math.inf, 5000.0

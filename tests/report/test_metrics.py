@@ -21,7 +21,7 @@ from fusion_runtime.report.metrics import (
 
 def _accumulate(t, x, y, th, d, period=0.2):
     acc = MetricsAccumulator(period)
-    for row in zip(t, x, y, th, d):
+    for row in zip(t, x, y, th, d, strict=False):
         acc.add(*(float(v) for v in row))
     return acc.snapshot()
 
@@ -133,7 +133,7 @@ def test_accumulator_equals_batch_on_random_walk():
     live = _accumulate(t, x, y, th, d)
     assert live == pytest.approx(batch, rel=1e-9, abs=1e-12)
     assert batch["safety_mm"] == float(np.nanmin(d))
-    rows = list(zip(t, x, y, th, d))
+    rows = list(zip(t, x, y, th, d, strict=False))
     assert metrics_from_samples(rows) == pytest.approx(batch, rel=1e-12)
 
 

@@ -6,7 +6,7 @@ import re
 from pathlib import Path
 
 import pytest
-from pydantic import BaseModel
+from pydantic import BaseModel, ValidationError
 
 from fusion_runtime.config import Config, ConfigError, config_to_dict, load_config
 
@@ -102,7 +102,7 @@ def test_invalid_toml_and_missing_file(tmp_path: Path) -> None:
 
 def test_frozen() -> None:
     cfg = Config()
-    with pytest.raises(Exception):
+    with pytest.raises(ValidationError):
         cfg.dif.memory = False  # type: ignore[misc]
 
 

@@ -1,4 +1,4 @@
-"""Reliability and safety (issue 8): link faults, reconnection, watchdog on a killed runtime,
+"""Reliability and safety: link faults, reconnection, watchdog on a killed runtime,
 bad configuration and command lines, shutdown by signal — each over real ptys."""
 
 from __future__ import annotations

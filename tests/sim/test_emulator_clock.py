@@ -1,4 +1,4 @@
-"""Emulator clock modes, models, ground truth and walls, over real ptys (issue 3)."""
+"""Emulator clock modes, models, ground truth and walls, over real ptys."""
 
 from __future__ import annotations
 

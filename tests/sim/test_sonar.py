@@ -29,7 +29,7 @@ def expected_front_wall(disc: int, half_angle: float = 15.0) -> float:
 def test_forward_discs_see_the_wall_at_expected_ranges() -> None:
     sonar = SonarArray(P2DX_SONAR)
     ranges = sonar.measure([2, 3, 4, 5], (0.0, 0.0, 0.0), FRONT_WALL)
-    for disc, got in zip([2, 3, 4, 5], ranges):
+    for disc, got in zip([2, 3, 4, 5], ranges, strict=False):
         assert abs(got - expected_front_wall(disc)) < 20.0, disc
     assert abs(ranges[1] - 834.0) < 20.0 and abs(ranges[2] - 834.0) < 20.0
 

@@ -8,7 +8,6 @@ import threading
 from collections.abc import Iterator
 
 import pytest
-from tests.support.samples import make_command, make_cycle, make_health, make_state
 
 from fusion_runtime.telemetry.listen import format_sample, run_listen
 from fusion_runtime.telemetry.publisher import ZenohTelemetry
@@ -20,6 +19,7 @@ from fusion_runtime.telemetry.schema import (
 )
 from fusion_runtime.telemetry.session import TelemetrySettings, open_session
 from tests.support.emulated import free_port, wait_for
+from tests.support.samples import make_command, make_cycle, make_health, make_state
 
 
 @pytest.fixture(autouse=True)

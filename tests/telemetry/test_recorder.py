@@ -7,11 +7,11 @@ from pathlib import Path
 
 import pytest
 from mcap.reader import make_reader
-from tests.support.samples import make_command, make_cycle, make_health, make_state
 
 from fusion_runtime.telemetry.publisher import TelemetryFanout
 from fusion_runtime.telemetry.recorder import McapRecorder, RecordingError, read_recording
 from fusion_runtime.telemetry.schema import FusionPayload, StatePayload
+from tests.support.samples import make_command, make_cycle, make_health, make_state
 
 
 class ListSink:

@@ -13,7 +13,6 @@ from typing import Any
 
 import pytest
 import zenoh
-from tests.support.samples import make_command, make_cycle, make_health, make_state
 
 from fusion_runtime.telemetry.publisher import TelemetryFanout, ZenohTelemetry
 from fusion_runtime.telemetry.schema import (
@@ -28,6 +27,7 @@ from fusion_runtime.telemetry.schema import (
 )
 from fusion_runtime.telemetry.session import TelemetrySettings, build_zenoh_config, open_session
 from tests.support.emulated import free_port, wait_for
+from tests.support.samples import make_command, make_cycle, make_health, make_state
 
 REPO = Path(__file__).resolve().parents[2]
 

@@ -1,5 +1,5 @@
 """Telemetry of a real mission: emulator on a pty, the runtime through the driver, a second
-Zenoh session on loopback watching, querying and commanding it (issue 6)."""
+Zenoh session on loopback watching, querying and commanding it."""
 
 from __future__ import annotations
 

@@ -9,8 +9,6 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from tests.support.samples import make_command, make_cycle, make_health, make_state
-
 from fusion_runtime.telemetry.schema import (
     SCHEMAS,
     CommandPayload,
@@ -26,6 +24,7 @@ from fusion_runtime.telemetry.schema import (
     validate_payload,
     validate_robot_name,
 )
+from tests.support.samples import make_command, make_cycle, make_health, make_state
 
 INF = math.inf
 

@@ -119,7 +119,6 @@ class TelemetryConfig(Section):
 class MetricsConfig(Section):
     """Ideal values of the paper's Table 3 and the smoothness sampling period."""
 
-    safety_ideal_mm: float = Field(500.0, gt=0)
     v_max_mm_s: float = Field(300.0, gt=0)
     smoothness_period_s: float = Field(0.2, gt=0)
 

@@ -226,20 +226,24 @@ class ControlLoop:
                 n_sips += 1
                 t = self._now(t_start, n_sips)
                 sip_times.append(t if self.time_source == "sip" else t_sip)
-                self._emit("on_state", state_sample(st, t, self.origin))
+                # The command goes out first; listeners (files, telemetry) hear of the SIP after.
+                sample = state_sample(st, t, self.origin)
                 self._apply_inputs(goal)
                 x, y, th = to_world(st, self.origin)
                 err = math.hypot(goal[0] - x, goal[1] - y)
                 if self._stop_requested is not None:
                     self.driver.drive(0, 0)
+                    self._emit("on_state", sample)
                     result = RunResult("stopped", self.cycles, err, self._stop_requested)
                     break
                 if err <= cfg.goal_tolerance_mm:
                     self.driver.drive(0, 0)
+                    self._emit("on_state", sample)
                     result = RunResult("goal", self.cycles, err, "goal reached")
                     break
                 if t > cfg.max_duration_s:
                     self.driver.drive(0, 0)
+                    self._emit("on_state", sample)
                     result = RunResult("timeout", self.cycles, err,
                                        f"goal not reached in {cfg.max_duration_s:g} s")
                     break
@@ -247,7 +251,7 @@ class ControlLoop:
                 record = self.core.step(t, x, y, th, st.v_mm_s, st.w_deg_s, ranges, (goal[0], goal[1]))
                 vel, rvel = record.fused_v_mm_s, record.fused_w_deg_s
                 notes: tuple[str, ...] = ()
-                if cfg.hold_on_stale and bool(np.all(np.isnan(ranges))) and n_sips > 5:
+                if cfg.hold_on_stale and n_sips > 5 and bool(np.isnan(ranges).all()):
                     # No fresh sonar at all (stalled stream): do not act on stale data.
                     vel, rvel = 0.0, 0.0
                     stale += 1
@@ -255,6 +259,7 @@ class ControlLoop:
                 vel_i, rvel_i = int(round(vel)), int(round(rvel))
                 self.driver.drive(vel_i, rvel_i)
                 compute = self.clock() - t_sip
+                self._emit("on_state", sample)
                 self._compute.append(compute)
                 late = compute > cfg.cycle_deadline_s
                 self.late += int(late)

@@ -3,6 +3,7 @@ metrics, telemetry, recording), stop the robot, and gather the results."""
 
 from __future__ import annotations
 
+import json
 import sys
 import time
 from collections.abc import Callable
@@ -14,6 +15,7 @@ from fusion_runtime.config import Config, config_to_dict
 from fusion_runtime.fusion.core import FusionCore
 from fusion_runtime.loop import ControlLoop, LoopListener, RunResult
 from fusion_runtime.records import CycleRecord
+from fusion_runtime.report.jsonl import to_jsonable
 from fusion_runtime.report.run_folder import MetricsListener, RunFolderWriter
 from p2dx_bridge.driver import Driver, DriverSettings
 from p2dx_bridge.errors import ConnectError, TransportError
@@ -74,14 +76,10 @@ def driver_settings(cfg: Config) -> DriverSettings:
     )
 
 
-def _telemetry(cfg: Config, metrics: MetricsListener, record: Path | None) -> tuple[Any, list[Any]]:
+def _telemetry(cfg: Config, metrics: MetricsListener, recorder: Any) -> tuple[Any, list[Any]]:
     """(inputs-capable telemetry or None, listeners) as configured; zenoh imported only here."""
     listeners: list[Any] = []
-    sinks: list[Any] = []
-    if record is not None:
-        from fusion_runtime.telemetry.recorder import McapRecorder
-
-        sinks.append(McapRecorder(record))
+    sinks: list[Any] = [recorder] if recorder is not None else []
     if cfg.telemetry.enabled:
         from fusion_runtime.telemetry.publisher import ZenohTelemetry
         from fusion_runtime.telemetry.session import TelemetrySettings
@@ -114,7 +112,12 @@ def run_mission(opts: MissionOptions) -> MissionOutcome:
     writer: RunFolderWriter | None = None
     tel: Any = None
     # Telemetry first: a busy port or bad Zenoh file is reported before the robot is touched.
-    tel, tel_listeners = _telemetry(cfg, metrics, opts.record)
+    recorder: Any = None
+    if opts.record is not None:
+        from fusion_runtime.telemetry.recorder import McapRecorder
+
+        recorder = McapRecorder(opts.record)
+    tel, tel_listeners = _telemetry(cfg, metrics, recorder)
     if tel is not None:
         # The publisher thread must not hold the GIL for CPython's default 5 ms slices while
         # a SIP is waiting: hand it back to the control loop within half a millisecond.
@@ -124,10 +127,13 @@ def run_mission(opts: MissionOptions) -> MissionOutcome:
         poses = [(p.x_mm, p.y_mm, p.th_deg) for p in info.params.sonar_poses]
         core = FusionCore(cfg, poses)
         listeners: list[Any] = [metrics, *tel_listeners, *opts.extra_listeners]
+        run_info = {"robot": {"name": info.name, "class": info.robot_class, "subclass": info.subclass},
+                    "sonar_poses": poses, "goal": list(opts.goal_mm), "config": config_to_dict(cfg),
+                    **opts.run_info}
+        if recorder is not None:
+            # the run's description travels in the recording: `p2dx report X.mcap` needs no more
+            recorder.write_metadata("p2dx.run", {"json": json.dumps(to_jsonable(run_info))})
         if opts.out_dir is not None:
-            run_info = {"robot": {"name": info.name, "class": info.robot_class, "subclass": info.subclass},
-                        "sonar_poses": poses, "goal": list(opts.goal_mm), "config": config_to_dict(cfg),
-                        **opts.run_info}
             writer = RunFolderWriter(opts.out_dir, run_info)
             listeners.insert(0, writer)
         sip_cycle = (info.config.sip_cycle / 1000.0) if info.config and info.config.sip_cycle else 0.1

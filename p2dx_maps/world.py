@@ -155,6 +155,39 @@ class World:
         qx, qy = wx - t * ex, wy - t * ey
         return np.sqrt(qx * qx + qy * qy)
 
+    def box_clearance(self, x: float, y: float, theta: float, front: float, rear: float,
+                      half_width: float, radius: float = 2000.0) -> float:
+        """Least distance (mm) from the rectangle [-rear, front] x [-half_width, half_width]
+        (body frame) at pose (x, y mm, theta rad) to any segment; 0 when they touch.
+
+        Only segments within ``radius`` mm of (x, y) plus the body's half diagonal are looked
+        at; ``inf`` when there is none. For a segment and a convex body that do not meet, the
+        least distance is reached at an endpoint of the segment or at a corner of the body.
+        """
+        reach = radius + math.hypot(max(front, rear), half_width)
+        idx = self.nearby(x, y, reach)
+        if len(idx) == 0:
+            return math.inf
+        if self.collides_box(x, y, theta, front, rear, half_width, candidates=idx):
+            return 0.0
+        c, s = math.cos(theta), math.sin(theta)
+        a = self._a[idx] - (x, y)
+        b = a + self._e[idx]
+        # segment endpoints in the body frame -> distance to the axis-aligned body
+        ends = np.concatenate([a, b])
+        bx = c * ends[:, 0] + s * ends[:, 1]
+        by = -s * ends[:, 0] + c * ends[:, 1]
+        dx = np.maximum(np.maximum(-rear - bx, bx - front), 0.0)
+        dy = np.maximum(np.abs(by) - half_width, 0.0)
+        d_ends = float(np.min(np.hypot(dx, dy)))
+        # body corners in the world frame -> distance to the segments
+        corners = np.array([(front, half_width), (front, -half_width),
+                            (-rear, -half_width), (-rear, half_width)])
+        wx = x + c * corners[:, 0] - s * corners[:, 1]
+        wy = y + s * corners[:, 0] + c * corners[:, 1]
+        d_corners = float(np.min(self.segment_distances(np.column_stack([wx, wy]))[:, idx]))
+        return min(d_ends, d_corners)
+
     def collides_box(self, x: float, y: float, theta: float, front: float, rear: float,
                      half_width: float, candidates: np.ndarray | None = None) -> bool:
         """True if the rectangle [-rear, front] x [-half_width, half_width] (mm, body frame)

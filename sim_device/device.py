@@ -102,6 +102,8 @@ class ArcosDevice:
         self.params = params
         self.robot = robot
         self.sonar = sonar
+        #: the latest range (mm) each disc reported in a SIP; inf before its first reading
+        self.last_ranges_mm: list[float] = [math.inf] * sonar.n_discs
         self.settings = settings or DeviceSettings()
         self.decoder = FrameDecoder()
         self.state = DeviceState.WAIT
@@ -180,6 +182,7 @@ class ArcosDevice:
         self.robot.stop()
         self.sonar.enabled = True
         self.sonar.reset(now)  # first firing now, not a burst for the idle time
+        self.last_ranges_mm = [math.inf] * self.sonar.n_discs
         self.sonar.take_new()
         self._watchdog_tripped = False
         self._last_translation = None
@@ -227,6 +230,8 @@ class ArcosDevice:
         x, y, th = self.robot.odometry_pose
         left, right = self.robot.wheel_speeds
         readings = self.sonar.take_new()[:_MAX_SONAR_PER_SIP] if self.sonar.enabled else []
+        for disc, rng in readings:
+            self.last_ranges_mm[disc] = rng
         max_raw = min(0xFFFF, int(round(p.sonar_max_range_mm / p.range_conv)))
         sonar = tuple(
             SonarReading(disc, min(max_raw, int(round(rng / p.range_conv)))) for disc, rng in readings

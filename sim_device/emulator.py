@@ -135,12 +135,20 @@ class Emulator:
             "collisions": self.robot.collisions,
             "in_contact": self.robot.in_contact,
             "stall": bool(self.robot.stall_left or self.robot.stall_right),
+            # measured here, not by the host: the body's distance to the nearest solid, and the
+            # least range among the latest reading of every disc (None = no echo yet)
+            "clearance_mm": _finite_or_none(self.robot.clearance_mm(self.world)),
+            "sonar_min_mm": _finite_or_none(min(self.device.last_ranges_mm, default=math.inf)),
         }
         self._truth.write(json.dumps(rec) + "\n")
 
     def close_truth(self) -> None:
         if self._truth is not None:
             self._truth.flush()
+
+
+def _finite_or_none(value: float) -> float | None:
+    return round(value, 1) if math.isfinite(value) else None
 
 
 def open_truth(path: str | None) -> IO[str] | None:

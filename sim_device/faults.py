@@ -3,7 +3,7 @@ link closes and controller resets (all times in simulated seconds)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -44,7 +44,6 @@ class FaultCounters:
     stalled_sips: int = 0
     closes: int = 0
     resets: int = 0
-    extra: dict[str, int] = field(default_factory=dict)
 
 
 class FaultInjector:
@@ -54,11 +53,6 @@ class FaultInjector:
         self.settings = settings
         self.rng = np.random.default_rng(seed + 7919)
         self.counters = FaultCounters()
-
-    @property
-    def active(self) -> bool:
-        s = self.settings
-        return bool(s.corrupt_rate or s.drop_rate or s.stall_ms or s.close_after_s or s.reset_after_s)
 
     def corrupt(self, data: bytes, outgoing: bool) -> bytes:
         """Flip each byte with probability ``corrupt_rate`` (XOR with a non-zero mask)."""

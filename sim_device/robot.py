@@ -386,6 +386,19 @@ class DiffDriveRobot:
             self._phi_cache[key] = hit
         return hit
 
+    def clearance_mm(self, world: World, radius_mm: float = 2000.0) -> float:
+        """Least distance (mm) from the robot's body at its true pose to any solid of the world;
+        0 in contact, ``inf`` when nothing is within ``radius_mm``."""
+        g = self.geometry
+        x, y, th = self.true_pose
+        if g.footprint == "circle":
+            idx = world.nearby(x, y, radius_mm + g.radius_mm)
+            if len(idx) == 0:
+                return math.inf
+            d = float(world.segment_distances(np.array([[x, y]]))[0][idx].min())
+            return max(0.0, d - g.radius_mm)
+        return world.box_clearance(x, y, th, g.front_mm, g.rear_mm, 0.5 * g.width_mm, radius_mm)
+
     def _collides(self, world: World, pose: Pose) -> bool:
         g = self.geometry
         if g.footprint == "circle":

@@ -17,7 +17,7 @@ def no_leaked_threads() -> Iterator[None]:
     deadline = time.monotonic() + 3.0
     while time.monotonic() < deadline:
         extra = [t for t in threading.enumerate() if t not in before and t.is_alive()
-                 and t.name.startswith(("emulator", "telemetry"))]
+                 and t.name.startswith(("emulator", "telemetry", "run-folder"))]
         if not extra:
             return
         time.sleep(0.05)

@@ -13,6 +13,7 @@ from fusion_runtime.cli.common import (
     parse_xy,
     timestamp_dir,
 )
+from fusion_runtime.cli.errors import UsageError
 from fusion_runtime.cli.progress import ProgressLine
 from fusion_runtime.experiments.common_objective import run_common_objective
 from fusion_runtime.experiments.office import DemoOptions, run_office_mission
@@ -45,8 +46,21 @@ def run_demo(opts: DemoOptions) -> int:
     return res.exit_code
 
 
+# Options of the office mission that the common-objective scenario has no use for.
+_OFFICE_ONLY = (("--world", "world", "office"), ("--start", "start", None), ("--goal", "goal", None),
+                ("--corrupt", "corrupt", 0.0), ("--drop", "drop", 0.0), ("--record", "record", None),
+                ("--zenoh-config", "zenoh_config", None), ("--connect", "connect", None),
+                ("--listen", "listen", None), ("--accept-commands", "accept_commands", False),
+                ("--realtime", "realtime", False))
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     """The paper's experiment on an emulated P2DX over a real pty; Table 3 and a run folder."""
+    if args.scenario == "common-objective":
+        ignored = [opt for opt, attr, default in _OFFICE_ONLY if getattr(args, attr) != default]
+        if ignored:
+            raise UsageError(f"{', '.join(ignored)}: not used by --scenario common-objective "
+                             "(it runs its own corridor, with no telemetry)")
     cfg = load_cfg(args)
     install_sigterm()
     opts = DemoOptions(
@@ -72,7 +86,9 @@ def add_demo_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[ty
     d.add_argument("--world", default="office")
     d.add_argument("--start", help="X,Y[,TH] (m, m, deg); default: the world's start")
     d.add_argument("--goal", help="X,Y (m); default: the world's goal")
-    d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--seed", type=int, default=0,
+                   help="seed of the emulator's faults (--corrupt, --drop); without faults every "
+                        "seed gives the same run, as the default world has no noise")
     d.add_argument("--config", help="TOML configuration")
     d.add_argument("--out", help="run folder (default runs/<timestamp>)")
     d.add_argument("--realtime", action="store_true", help="run at robot speed instead of lockstep")

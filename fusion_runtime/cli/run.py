@@ -34,9 +34,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     progress.done()
     res = outcome.result
     if out is not None:
-        # Without a map the route-dependent ideals are unknown: only safety and v_max are.
-        outcome.metrics["ideal"] = {"safety_mm": cfg.metrics.safety_ideal_mm,
-                                    "average_velocity_mm_s": cfg.metrics.v_max_mm_s}
+        # Without a map the route's ideals are unknown: only the robot's top speed is.
+        outcome.metrics["ideal"] = {"average_velocity_mm_s": cfg.metrics.v_max_mm_s}
         text = json.dumps(to_jsonable(outcome.metrics), indent=2, sort_keys=True) + "\n"
         (out / "metrics.json").write_text(text, encoding="utf-8")
     print(f"p2dx run: {res.outcome}: {res.message}; final error {res.final_error_mm / 1000:.3f} m "

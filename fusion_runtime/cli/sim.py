@@ -49,7 +49,26 @@ def add_sim_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--truth", metavar="FILE", help="write ground truth (JSON lines) per SIP cycle")
 
 
+# An option that acts only together with another: (option, attribute, needed option, needed attr).
+_NEEDS: tuple[tuple[str, str, str, str], ...] = (
+    ("--stall-ms", "stall_ms", "--stall-every", "stall_every"),
+    ("--stall-every", "stall_every", "--stall-ms", "stall_ms"),
+    ("--reopen-after", "reopen_after", "--close-after", "close_after"),
+)
+
+
+def check_option_pairs(args: argparse.Namespace) -> None:
+    """UsageError for an option given without the one it works with (it would do nothing)."""
+    for option, attr, needed, needed_attr in _NEEDS:
+        if getattr(args, attr, 0.0) and not getattr(args, needed_attr, 0.0):
+            raise UsageError(f"{option} does nothing without {needed}")
+    if getattr(args, "lockstep_timeout", None) is not None and not getattr(args, "lockstep", False):
+        raise UsageError("--lockstep-timeout does nothing without --lockstep")
+
+
 def emulator_settings(args: argparse.Namespace) -> EmulatorSettings:
+    """The emulator's settings from the `p2dx sim` options; UsageError naming a bad one."""
+    check_option_pairs(args)
     try:
         faults = FaultSettings(
             corrupt_rate=args.corrupt,
@@ -110,7 +129,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
         pty=not args.no_pty,
         tcp=tcp,
         lockstep=args.lockstep,
-        lockstep_timeout_s=args.lockstep_timeout,
+        lockstep_timeout_s=0.1 if args.lockstep_timeout is None else args.lockstep_timeout,
         speed=args.speed,
         max_sim_s=args.seconds,
     )
@@ -157,7 +176,7 @@ def add_sim_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
     clock = p.add_mutually_exclusive_group()
     clock.add_argument("--lockstep", action="store_true", help="advance one SIP cycle per client cycle")
     clock.add_argument("--speed", type=float, default=1.0, help="run N times faster than real time")
-    p.add_argument("--lockstep-timeout", type=float, default=0.1, metavar="S",
+    p.add_argument("--lockstep-timeout", type=float, default=None, metavar="S",
                    help="wall time to wait for the client's cycle in lockstep (default 0.1)")
     p.add_argument("--seconds", type=float, default=None, help="stop after this much simulated time")
     p.set_defaults(func=cmd_sim)

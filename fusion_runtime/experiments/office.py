@@ -98,6 +98,11 @@ def run_office_mission(opts: DemoOptions,
         route = ideal_route(world, start[:2], goal, 250.0)
     except NoRouteError as exc:
         raise ScenarioError(f"--goal: {exc}") from None
+    ideal = ideal_metrics(route.length_mm,
+                          route_smoothness_deg(route.points, cfg.metrics.v_max_mm_s,
+                                               cfg.metrics.smoothness_period_s),
+                          route.min_clearance_mm, cfg.metrics.v_max_mm_s,
+                          cfg.metrics.smoothness_period_s)
     out = opts.out_dir
     out.mkdir(parents=True, exist_ok=True)
     truth_path = out / "truth.jsonl"
@@ -120,6 +125,7 @@ def run_office_mission(opts: DemoOptions,
         "goal": list(goal),
         "seed": opts.seed,
         "clock": "realtime" if opts.realtime else "lockstep",
+        "ideal": ideal,
     }
     try:
         mission = run_mission(MissionOptions(
@@ -136,17 +142,10 @@ def run_office_mission(opts: DemoOptions,
     m = dict(mission.metrics)
     collisions = int(emu.robot.collisions)
     m["collisions"] = collisions
-    ideal = ideal_metrics(route.length_mm,
-                          route_smoothness_deg(route.points, cfg.metrics.v_max_mm_s,
-                                               cfg.metrics.smoothness_period_s),
-                          cfg.metrics.safety_ideal_mm, cfg.metrics.v_max_mm_s,
-                          cfg.metrics.smoothness_period_s)
     m["ideal"] = ideal
-    states = read_jsonl(out / "states.jsonl")
-    sonar_min = [min([r for r in s.get("sonar_mm", []) if r is not None] or [math.inf]) for s in states]
     truth_rows = read_jsonl(truth_path)
     if truth_rows:
-        tm, _ = truth_metrics(truth_rows, sonar_min, cfg.metrics.smoothness_period_s)
+        tm, _ = truth_metrics(truth_rows, cfg.metrics.smoothness_period_s)
         m["truth"] = tm
         last = truth_rows[-1]
         m["final_error_true_m"] = math.hypot(goal[0] - last["x_mm"], goal[1] - last["y_mm"]) / 1000

@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 
 from fusion_runtime.report import plots
 from fusion_runtime.report.jsonl import Row, read_jsonl
-from fusion_runtime.report.metrics import PAPER_IDEAL, PAPER_TABLE3
+from fusion_runtime.report.metrics import PAPER_TABLE3
 
 __all__ = [
     "RunData",
@@ -131,7 +131,7 @@ def _cell(key: str, fmt: str, unit: str, values: Mapping[str, Any] | None) -> st
 
 
 def _table_rows(metrics: Mapping[str, Any]) -> tuple[list[str], list[list[str]]]:
-    ideal = metrics.get("ideal") or PAPER_IDEAL
+    ideal = metrics.get("ideal") or {}
     truth = metrics.get("truth")
     header = ["Index", "This run"] + (["Truth"] if truth else []) + ["Paper", "Ideal"]
     rows = []
@@ -148,7 +148,7 @@ def format_table3(metrics: Mapping[str, Any]) -> str:
     """Table 3 for a terminal: index | this run [| truth] | paper | ideal, aligned, with units.
 
     ``metrics`` has the keys of :data:`fusion_runtime.report.metrics.INDEX_KEYS`, optionally
-    ``ideal`` (defaults to the paper's ideal column) and ``truth`` dicts of the same keys.
+    ``ideal`` (from the world and route; "—" where missing) and ``truth`` dicts of the same keys.
     """
     header, rows = _table_rows(metrics)
     widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]

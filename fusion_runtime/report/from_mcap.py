@@ -11,12 +11,13 @@ from typing import Any
 from fusion_runtime.records import StateSample
 from fusion_runtime.report.jsonl import write_jsonl
 from fusion_runtime.report.run_folder import MetricsListener
-from fusion_runtime.telemetry.recorder import read_recording
+from fusion_runtime.telemetry.recorder import read_metadata, read_recording
 from p2dx_bridge.params import params_for
 
 __all__ = ["run_folder_from_mcap", "metrics_from_states"]
 
 _DROP = ("schema", "robot", "active")
+_DEFAULT_PERIOD_S = 0.2
 
 
 def _none_to(value: Any, default: float) -> float:
@@ -42,8 +43,13 @@ def metrics_from_states(states: list[dict[str, Any]], smoothness_period_s: float
     return m.snapshot()
 
 
-def run_folder_from_mcap(path: Path, dest: Path, smoothness_period_s: float = 0.2) -> Path:
-    """Write cycles.jsonl, states.jsonl, metrics.json and run.json into ``dest``."""
+def run_folder_from_mcap(path: Path, dest: Path) -> Path:
+    """Write cycles.jsonl, states.jsonl, metrics.json and run.json into ``dest``.
+
+    The run's description (sonar poses, world, smoothness period, ideals) comes from the
+    recording's ``p2dx.run`` metadata; a recording without it gets the p2dx sonar ring, the
+    default period and no ideals (the report then shows "—").
+    """
     states: list[dict[str, Any]] = []
     cycles: list[dict[str, Any]] = []
     robot = "p2dx"
@@ -54,17 +60,29 @@ def run_folder_from_mcap(path: Path, dest: Path, smoothness_period_s: float = 0.
             robot = str(payload.get("robot", robot))
         elif suffix == "fusion":
             cycles.append({k: v for k, v in payload.items() if k not in _DROP})
+    recorded = read_metadata(path).get("p2dx.run", {}).get("json")
+    run: dict[str, Any] = json.loads(recorded) if recorded else {}
+    period = float(run.get("config", {}).get("metrics", {}).get("smoothness_period_s",
+                                                                 _DEFAULT_PERIOD_S))
+    if "sonar_poses" not in run:
+        run["sonar_poses"] = [(p.x_mm, p.y_mm, p.th_deg) for p in params_for("p2dx").sonar_poses]
+    run.setdefault("world", None)
+    run.setdefault("robot", {"name": robot})
+    run["source"] = str(path)
+    if cycles and "goal" not in run:
+        run["goal"] = [cycles[-1]["goal_x_mm"], cycles[-1]["goal_y_mm"]]
     dest.mkdir(parents=True, exist_ok=True)
     write_jsonl(dest / "states.jsonl", ({k: v for k, v in s.items() if k not in _DROP} for s in states))
     write_jsonl(dest / "cycles.jsonl", cycles)
-    metrics = metrics_from_states(states, smoothness_period_s)
+    metrics = metrics_from_states(states, period)
+    metrics["smoothness_period_s"] = period
+    if "ideal" in run:
+        metrics["ideal"] = run["ideal"]
     if cycles:
         last = cycles[-1]
         err = math.hypot(last["goal_x_mm"] - last["x_mm"], last["goal_y_mm"] - last["y_mm"])
         metrics["final_error_m"] = err / 1000.0
-    poses = [(p.x_mm, p.y_mm, p.th_deg) for p in params_for("p2dx").sonar_poses]
-    run = {"world": None, "source": str(path), "robot": {"name": robot}, "sonar_poses": poses,
-           "goal": [cycles[-1]["goal_x_mm"], cycles[-1]["goal_y_mm"]] if cycles else None}
     (dest / "run.json").write_text(json.dumps(run, indent=2) + "\n", encoding="utf-8")
-    (dest / "metrics.json").write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+    (dest / "metrics.json").write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n",
+                                       encoding="utf-8")
     return dest

@@ -245,7 +245,7 @@ def smoothness_of_turn(turn_deg: float, elapsed_s: float, period_s: float = 0.2)
 def ideal_metrics(
     route_length_mm: float,
     route_smoothness_deg: float,
-    safety_ideal_mm: float = 500.0,
+    route_clearance_mm: float | None = None,
     v_max_mm_s: float = 300.0,
     smoothness_period_s: float = 0.2,
     cycle_period_s: float = 0.1,
@@ -256,7 +256,8 @@ def ideal_metrics(
         route_length_mm: shortest collision-free path length (mm), 17000 for the office route.
         route_smoothness_deg: ideal smoothness index at ``smoothness_period_s`` (deg), e.g.
             ``smoothness_of_turn(90, 56.67)``.
-        safety_ideal_mm: ideal least obstacle distance (mm).
+        route_clearance_mm: least distance (mm) from the robot's body to a solid along the
+            route, the best safety a run can have; without it the ideal safety is unknown.
         v_max_mm_s: top speed (mm/s); elapsed time = length / v_max.
         smoothness_period_s: period at which ``route_smoothness_deg`` is given (s).
         cycle_period_s: control cycle period (s) for the per-cycle smoothness figure, which
@@ -264,14 +265,16 @@ def ideal_metrics(
     """
     if not (v_max_mm_s > 0.0 and smoothness_period_s > 0.0 and cycle_period_s > 0.0):
         raise ValueError("v_max_mm_s, smoothness_period_s and cycle_period_s must be > 0")
-    return {
-        "safety_mm": float(safety_ideal_mm),
+    ideal = {
         "average_velocity_mm_s": float(v_max_mm_s),
         "smoothness_deg": float(route_smoothness_deg),
         "smoothness_cycle_deg": float(route_smoothness_deg) * cycle_period_s / smoothness_period_s,
         "travelled_distance_m": route_length_mm / 1000.0,
         "elapsed_time_s": route_length_mm / v_max_mm_s,
     }
+    if route_clearance_mm is not None:
+        ideal["safety_mm"] = float(route_clearance_mm)
+    return ideal
 
 
 def metrics_from_samples(

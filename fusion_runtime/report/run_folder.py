@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import json
 import math
+import queue
+import threading
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import IO, Any
@@ -38,32 +40,67 @@ def _line(fh: IO[str], obj: Any) -> None:
 
 
 class RunFolderWriter:
-    """Streams cycles.jsonl and states.jsonl; ``finish`` writes metrics.json and run.json."""
+    """Streams cycles.jsonl, states.jsonl, commands.jsonl and health.jsonl; ``finish`` writes
+    metrics.json.
 
-    def __init__(self, run_dir: Path, run_info: Mapping[str, Any]) -> None:
+    The loop thread only puts the record on a bounded queue (no JSON, no file I/O there); a
+    writer thread encodes and writes it. When the queue is full the record is dropped and
+    counted in ``dropped``, so a slow disk can never delay a command.
+    """
+
+    def __init__(self, run_dir: Path, run_info: Mapping[str, Any], queue_size: int = 4096) -> None:
         self.dir = Path(run_dir)
         self.dir.mkdir(parents=True, exist_ok=True)
         (self.dir / "run.json").write_text(json.dumps(to_jsonable(dict(run_info)), indent=2) + "\n",
                                            encoding="utf-8")
-        self._cycles = (self.dir / "cycles.jsonl").open("w", encoding="utf-8")
-        self._states = (self.dir / "states.jsonl").open("w", encoding="utf-8")
-        self._commands = (self.dir / "commands.jsonl").open("w", encoding="utf-8")
-        self._health = (self.dir / "health.jsonl").open("w", encoding="utf-8")
+        self._files: dict[str, IO[str]] = {
+            name: (self.dir / f"{name}.jsonl").open("w", encoding="utf-8")
+            for name in ("cycles", "states", "commands", "health")
+        }
+        self._queue: queue.Queue[tuple[str, object] | None] = queue.Queue(maxsize=queue_size)
+        self.dropped = 0
+        self.write_errors = 0
+        self._closed = False
+        self._thread = threading.Thread(target=self._run, name="run-folder", daemon=True)
+        self._thread.start()
+
+    def _put(self, name: str, record: object) -> None:
+        try:
+            self._queue.put_nowait((name, record))
+        except queue.Full:
+            self.dropped += 1
+
+    def _run(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:  # close() asked the writer to stop
+                return
+            name, record = item
+            try:
+                _line(self._files[name], record)
+            except (OSError, ValueError, TypeError):
+                self.write_errors += 1
 
     def on_state(self, sample: StateSample) -> None:
-        _line(self._states, sample)
+        self._put("states", sample)
 
     def on_cycle(self, record: CycleRecord) -> None:
-        _line(self._cycles, record)
+        self._put("cycles", record)
 
     def on_command(self, sample: CommandSample) -> None:
-        _line(self._commands, sample)
+        self._put("commands", sample)
 
     def on_health(self, sample: HealthSample) -> None:
-        _line(self._health, sample)
+        self._put("health", sample)
 
     def close(self) -> None:
-        for fh in (self._cycles, self._states, self._commands, self._health):
+        """Write what is queued, stop the writer thread and close the files. Idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        self._queue.put(None)
+        self._thread.join()
+        for fh in self._files.values():
             if not fh.closed:
                 fh.close()
 
@@ -76,13 +113,27 @@ class RunFolderWriter:
         return path
 
 
-def truth_metrics(rows: Sequence[Mapping[str, Any]], sonar_min_mm: Sequence[float],
+def truth_metrics(rows: Sequence[Mapping[str, Any]],
                   smoothness_period_s: float) -> tuple[dict[str, Any], int]:
-    """Table 3 from the emulator's ground truth rows; returns (indexes, collision count)."""
+    """Table 3 from the emulator's ground-truth rows alone; returns (indexes, collision count).
+
+    Each row is one SIP cycle of the emulator (simulated time ``t`` s, true pose mm/rad). The
+    safety index is the least range the emulator's own sonar reported (``sonar_min_mm``), so
+    it is comparable with the host's figure; ``clearance_min_mm`` adds the least true distance
+    from the robot's body to any solid. Rows carry their own time, so SIPs lost on the wire
+    leave no gap and nothing has to be matched with the host's rows.
+    """
     acc = MetricsAccumulator(smoothness_period_s)
     collisions = 0
-    for i, row in enumerate(rows):
-        d = sonar_min_mm[i] if i < len(sonar_min_mm) else math.inf
+    clearance = math.inf
+    for row in rows:
+        sonar_min = row.get("sonar_min_mm")
+        d = math.inf if sonar_min is None else float(sonar_min)
         acc.add(float(row["t"]), float(row["x_mm"]), float(row["y_mm"]), float(row["th_rad"]), d)
         collisions = max(collisions, int(row.get("collisions", 0)))
-    return dict(to_jsonable(acc.snapshot())), collisions
+        c = row.get("clearance_mm")
+        if c is not None:
+            clearance = min(clearance, float(c))
+    out = dict(to_jsonable(acc.snapshot()))
+    out["clearance_min_mm"] = clearance if math.isfinite(clearance) else None
+    return out, collisions

@@ -12,18 +12,18 @@ from __future__ import annotations
 import json
 import struct
 import threading
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import IO, Any
 
 from mcap.exceptions import InvalidMagic, McapError
-from mcap.records import Channel, Message, Schema
+from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from fusion_runtime.telemetry.schema import SCHEMAS, TelemetryError, key_suffix
 
-__all__ = ["McapRecorder", "read_recording", "RecordingError"]
+__all__ = ["McapRecorder", "read_recording", "read_metadata", "RecordingError"]
 
 _PROFILE = "p2dx"
 _LIBRARY = "p2dx-fusion"
@@ -99,6 +99,14 @@ class McapRecorder:
                 self._written_size = position
                 self._file.flush()
 
+    def write_metadata(self, name: str, data: Mapping[str, str]) -> None:
+        """Store a named string map in the recording (an MCAP Metadata record), e.g. the run's
+        description, so a reader needs nothing but the file."""
+        with self._lock:
+            if self._closed:
+                return
+            self._writer.add_metadata(name, dict(data))
+
     def close(self) -> None:
         """Write the last chunk, summary and footer; close the file. Idempotent."""
         with self._lock:
@@ -115,6 +123,31 @@ class McapRecorder:
 
     def __exit__(self, *exc_info: object) -> None:
         self.close()
+
+
+def read_metadata(path: str | Path) -> dict[str, dict[str, str]]:
+    """The Metadata records of a recording by name (the last one wins); ``{}`` if none."""
+    path = Path(path)
+    try:
+        stream = open(path, "rb")  # noqa: SIM115 - closed in finally
+    except OSError as exc:
+        raise RecordingError(f"cannot open recording {path}: {exc}") from exc
+    found: dict[str, dict[str, str]] = {}
+    try:
+        records = StreamReader(stream, skip_magic=False).records
+        while True:
+            try:
+                record = next(records)
+            except StopIteration:
+                return found
+            except InvalidMagic as exc:
+                raise RecordingError(f"{path} is not an MCAP file: {exc}") from exc
+            except (McapError, struct.error, EOFError):
+                return found  # truncated tail of a crashed recording
+            if isinstance(record, Metadata):
+                found[record.name] = dict(record.metadata)
+    finally:
+        stream.close()
 
 
 def read_recording(path: str | Path) -> Iterator[tuple[str, float, dict[str, Any]]]:

@@ -2,8 +2,10 @@
 
 Rules, in order: a standard Zenoh JSON5 file (``zenoh_config``) if given; then ``mode``,
 ``listen`` and ``connect`` from the settings — without a file they always apply, with a file
-only where they differ from the TelemetrySettings defaults (so the file's choices survive);
-multicast scouting is always set from ``multicast_scouting`` (off unless asked for). A listen
+only where they differ from the TelemetrySettings defaults (so the file's choices survive).
+Multicast scouting is set from ``multicast_scouting`` (off unless asked for), except when the
+file itself mentions ``multicast``: then the file decides, as it says. A client does not listen,
+so a listen endpoint asked for in client mode is an error, not silently dropped. A listen
 endpoint already in use raises TelemetryConfigError naming it (no silent fallback port).
 """
 
@@ -78,12 +80,18 @@ def build_zenoh_config(settings: SettingsLike) -> zenoh.Config:
     if settings.mode not in _MODES:
         raise TelemetryConfigError(f"telemetry.mode {settings.mode!r} is not one of {_MODES}")
     from_file = settings.zenoh_config is not None
+    if settings.mode == "client" and list(settings.listen) not in ([], _DEFAULTS.listen):
+        raise TelemetryConfigError(
+            f"telemetry.listen {list(settings.listen)}: a Zenoh client does not listen; "
+            "use mode 'peer' or drop the listen endpoints")
+    file_sets_multicast = False
     try:
         if settings.zenoh_config is not None:
             path = Path(settings.zenoh_config)
             if not path.is_file():
                 raise TelemetryConfigError(f"Zenoh config file {path} does not exist")
             config = zenoh.Config.from_file(path)
+            file_sets_multicast = "multicast" in path.read_text(encoding="utf-8", errors="replace")
         else:
             config = zenoh.Config()
     except zenoh.ZError as exc:
@@ -99,7 +107,8 @@ def build_zenoh_config(settings: SettingsLike) -> zenoh.Config:
         if from_file and value == default:
             continue
         _insert(config, key, value)
-    _insert(config, "scouting/multicast/enabled", bool(settings.multicast_scouting))
+    if not file_sets_multicast or settings.multicast_scouting:
+        _insert(config, "scouting/multicast/enabled", bool(settings.multicast_scouting))
     return config
 
 

@@ -47,6 +47,28 @@ def test_collides_box_front_rear_and_rotation() -> None:
     assert tiny.collides_box(0.0, 0.0, 0.3, 210.0, 301.0, 212.5)
 
 
+def test_box_clearance_facing_rotated_and_touching() -> None:
+    # front 210, rear 301, half width 212.5 at the centre of a 2 m square
+    assert SQUARE.box_clearance(0.0, 0.0, 0.0, 210.0, 301.0, 212.5) == pytest.approx(699.0)
+    # 500 mm forward: the front face is 290 mm from the east wall
+    assert SQUARE.box_clearance(500.0, 0.0, 0.0, 210.0, 301.0, 212.5) == pytest.approx(290.0)
+    # turned 90°: the side (212.5) faces north and south, 787.5 mm from both walls
+    assert SQUARE.box_clearance(0.0, 0.0, math.pi / 2, 210.0, 301.0, 212.5) == pytest.approx(699.0)
+    assert SQUARE.box_clearance(0.0, 500.0, math.pi / 2, 210.0, 301.0, 212.5) == pytest.approx(290.0)
+    # 45° in a corner: the nearest point is a body corner, not a face
+    th = math.radians(45)
+    cx, cy = 500.0, 500.0
+    corner = (cx + math.cos(th) * 210.0 - math.sin(th) * 212.5,
+              cy + math.sin(th) * 210.0 + math.cos(th) * 212.5)
+    expected = min(1000.0 - corner[1], 1000.0 - (cx + math.cos(th) * 210.0 + math.sin(th) * 212.5))
+    assert SQUARE.box_clearance(cx, cy, th, 210.0, 301.0, 212.5) == pytest.approx(expected)
+    assert SQUARE.box_clearance(800.0, 0.0, 0.0, 210.0, 301.0, 212.5) == 0.0
+    # a segment's endpoint nearer than any corner: a short wall stub in front of the face
+    stub = World("s", np.array([[600.0, -50.0, 600.0, 50.0]]), np.zeros((0, 4)))
+    assert stub.box_clearance(0.0, 0.0, 0.0, 210.0, 301.0, 212.5) == pytest.approx(390.0)
+    assert stub.box_clearance(0.0, 0.0, 0.0, 210.0, 301.0, 212.5, radius=100.0) == math.inf
+
+
 def test_registry_lists_and_loads_every_world() -> None:
     names = [n for n, _ in list_worlds()]
     assert names == list(WORLDS) == ["office", "open_room", "corridor", "cluttered", "wall"]

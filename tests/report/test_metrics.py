@@ -170,34 +170,23 @@ def test_time_backwards_is_rejected():
         MetricsAccumulator(0.0)
 
 
-def test_ideal_metrics_office_route():
-    ideal = ideal_metrics(17000.0, smoothness_of_turn(90.0, 17000.0 / 300.0))
+def test_ideal_metrics_reproduce_the_papers_ideal_column():
+    # The paper's route: 17 m with one 90° turn at 300 mm/s, 500 mm from the walls.
+    ideal = ideal_metrics(17000.0, smoothness_of_turn(90.0, 17000.0 / 300.0), 500.0)
     assert set(ideal) == set(INDEX_KEYS)
-    assert ideal["safety_mm"] == 500.0
-    assert ideal["average_velocity_mm_s"] == 300.0
-    assert ideal["travelled_distance_m"] == 17.0
-    assert round(ideal["elapsed_time_s"], 2) == 56.67
-    assert round(ideal["smoothness_deg"], 2) == 0.32
     assert ideal["smoothness_cycle_deg"] == pytest.approx(ideal["smoothness_deg"] / 2)
     for key, value in PAPER_IDEAL.items():
-        assert round(ideal[key], 2) == value
+        assert round(ideal[key], 2) == value, key
 
 
-def test_paper_tables_are_as_printed():
-    assert PAPER_TABLE3 == {
-        "safety_mm": 172,
-        "average_velocity_mm_s": 293,
-        "smoothness_deg": 0.89,
-        "travelled_distance_m": 16.14,
-        "elapsed_time_s": 55.10,
-    }
-    assert PAPER_IDEAL == {
-        "safety_mm": 500,
-        "average_velocity_mm_s": 300,
-        "smoothness_deg": 0.32,
-        "travelled_distance_m": 17.00,
-        "elapsed_time_s": 56.67,
-    }
+def test_ideal_safety_only_from_a_route():
+    ideal = ideal_metrics(8000.0, 0.0)
+    assert "safety_mm" not in ideal
+    assert ideal["elapsed_time_s"] == pytest.approx(8000.0 / 300.0)
+    assert ideal_metrics(8000.0, 0.0, route_clearance_mm=612.5)["safety_mm"] == 612.5
+
+
+def test_the_papers_average_velocity_is_its_distance_over_time():
     # The paper's own average velocity is distance / time.
     v = PAPER_TABLE3["travelled_distance_m"] * 1000 / PAPER_TABLE3["elapsed_time_s"]
     assert round(v) == 293

@@ -80,7 +80,7 @@ def _make_run(run_dir: Path, n: int = 300, truth: bool = True) -> dict:
              "stall": False} for i in range(n)))
     m = compute_metrics(t, x, y, th, d_mins)
     metrics = dict(m, goal_reached=False, final_error_m=7.25, collisions=0,
-                   ideal=ideal_metrics(17000.0, smoothness_of_turn(90.0, 17000.0 / 300.0)))
+                   ideal=ideal_metrics(17000.0, smoothness_of_turn(90.0, 17000.0 / 300.0), 500.0))
     (run_dir / "metrics.json").write_text(json.dumps(to_jsonable(metrics)))
     run = {"world": "test-corridor", "segments": SEGMENTS.tolist(), "start": [0, 0, 0],
            "goal": [12000, 5000], "seed": 3, "config": {}, "sonar_poses": P2DX_SONARS}
@@ -137,8 +137,10 @@ def test_format_table3_contains_paper_numbers_aligned():
     out = format_table3(m)
     for s in ("172 mm", "293 mm/s", "0.89°", "16.14 m", "55.10 s"):
         assert s in out
-    for s in ("500 mm", "300 mm/s", "0.32°", "17.00 m", "56.67 s"):  # paper ideal by default
-        assert s in out
+    # no ideal given: the Ideal column is "—" everywhere, never the paper's office values
+    for line in out.splitlines()[2:]:
+        assert line.rstrip().endswith("—"), line
+    assert "56.67 s" not in out and "17.00 m" not in out
     for s in ("180 mm", "288 mm/s", "0.81°", "16.30 m", "56.70 s"):
         assert s in out
     lines = out.rstrip("\n").split("\n")
@@ -147,7 +149,7 @@ def test_format_table3_contains_paper_numbers_aligned():
     ends = {len(line) for line in lines}
     assert len(ends) == 1  # every column right-aligned to the same width
     safety = next(line for line in lines if line.startswith("Safety"))
-    assert safety.split() == ["Safety", "180", "mm", "172", "mm", "500", "mm"]
+    assert safety.split() == ["Safety", "180", "mm", "172", "mm", "—"]
 
 
 def test_format_table3_no_echo_and_missing():

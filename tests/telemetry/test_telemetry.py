@@ -254,10 +254,27 @@ def test_config_file_first_then_overrides(tmp_path: Path) -> None:
     config = build_zenoh_config(TelemetrySettings(zenoh_config=str(path)))
     assert json.loads(config.get_json("mode")) == "client"
     assert json.loads(config.get_json("connect/endpoints")) == ["tcp/10.0.0.1:7447"]
-    assert json.loads(config.get_json("scouting/multicast/enabled")) is False
+    # the file says multicast on, in so many words: the file decides (this test opens nothing)
+    assert json.loads(config.get_json("scouting/multicast/enabled")) is True
     config = build_zenoh_config(TelemetrySettings(zenoh_config=str(path),
                                                   connect=["tcp/10.0.0.2:7447"]))
     assert json.loads(config.get_json("connect/endpoints")) == ["tcp/10.0.0.2:7447"]
+
+
+def test_a_file_without_multicast_gets_it_off(tmp_path: Path) -> None:
+    path = tmp_path / "z.json5"
+    path.write_text('{ mode: "peer" }')
+    config = build_zenoh_config(TelemetrySettings(zenoh_config=str(path)))
+    assert json.loads(config.get_json("scouting/multicast/enabled")) is False
+
+
+def test_listen_in_client_mode_is_an_error_not_dropped() -> None:
+    with pytest.raises(TelemetryConfigError, match="client does not listen"):
+        build_zenoh_config(TelemetrySettings(mode="client", listen=["tcp/127.0.0.1:7999"],
+                                             connect=["tcp/127.0.0.1:7447"]))
+    # the default listen endpoint is not something the user asked for: a client just skips it
+    config = build_zenoh_config(TelemetrySettings(mode="client", connect=["tcp/127.0.0.1:7447"]))
+    assert json.loads(config.get_json("mode")) == "client"
 
 
 def test_missing_config_file_is_named(tmp_path: Path) -> None:

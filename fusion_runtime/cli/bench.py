@@ -51,6 +51,12 @@ def _latency(plan: BenchPlan) -> dict[str, Any]:
     return run_latency_bench(LatencyBenchOptions(seconds=3.0 if plan.quick else 20.0))
 
 
+def _loop(plan: BenchPlan) -> dict[str, Any]:
+    from benchmarks.loop_bench import LoopBenchOptions, run_loop_bench
+
+    return run_loop_bench(LoopBenchOptions(seconds=4.0 if plan.quick else 30.0))
+
+
 def _mission(plan: BenchPlan) -> dict[str, Any]:
     from benchmarks.mission_bench import MissionBenchOptions, run_mission_bench
 
@@ -97,6 +103,7 @@ BENCHES: dict[str, Callable[[BenchPlan], dict[str, Any]]] = {
     "cycle": _cycle,
     "codec": _codec,
     "latency": _latency,
+    "loop": _loop,
     "mission": _mission,
     "emulator": _emulator,
     "fleet": _fleet,
@@ -166,6 +173,14 @@ _ROWS: dict[str, Callable[[dict[str, Any]], list[tuple[str, str]]]] = {
         ("SIP->command p99 (target <= 2 ms)",
          f"{_num(d.get('p99_ms'))} ms over {d.get('samples')} cycles, missed {d.get('missed')}"),
         ("context", str(d.get("context"))),
+    ],
+    "loop": lambda d: [
+        ("whole loop: SIP->command p50 / p99 (target p99 <= 2 ms)",
+         f"{_num(d.get('p50_ms'))} / {_num(d.get('p99_ms'))} ms over {d.get('samples')} cycles"),
+        ("whole loop: compute p50 / p99 (target p99 <= 500 µs)",
+         f"{_num(d.get('compute_p50_us'))} / {_num(d.get('compute_p99_us'))} µs, "
+         f"missed {d.get('missed')}, telemetry dropped {d.get('telemetry_dropped')}"),
+        ("  with", str(d.get("listeners"))),
     ],
     "mission": lambda d: [
         (f"lockstep mission {d.get('world')} (target >= 100x)", _med(d, "speedup")),

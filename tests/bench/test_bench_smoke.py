@@ -1,11 +1,15 @@
-"""`p2dx bench --quick --json` finishes and emits every figure (no thresholds)."""
+"""`p2dx bench --quick --json` finishes and emits every figure as a real number (no thresholds:
+figures live in the benchmark, not in tests)."""
 
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -15,6 +19,7 @@ FIGURES = {
     "cycle": ("p50_us", "p99_us"),
     "codec": ("sips_per_s", "commands_per_s"),
     "latency": ("p50_ms", "p99_ms", "context"),
+    "loop": ("p50_ms", "p99_ms", "compute_p50_us", "compute_p99_us"),
     "mission": ("speedup", "loop_speedup", "two_process_speedup", "robot_s"),
     "emulator": ("cost_ms_per_sim_s", "speedup_alone"),
     "fleet": ("largest_passing_n", "stages"),
@@ -22,10 +27,24 @@ FIGURES = {
 }
 
 
+def _numbers(value: object) -> list[float]:
+    """Every number inside a figure (summaries are dicts of median/p5/p95, stages lists)."""
+    if isinstance(value, bool):
+        return []
+    if isinstance(value, (int, float)):
+        return [float(value)]
+    if isinstance(value, dict):
+        return [x for v in value.values() for x in _numbers(v)]
+    if isinstance(value, list):
+        return [x for v in value for x in _numbers(v)]
+    return []
+
+
+@pytest.mark.timeout(300)  # every benchmark once, on a loaded 2-core machine
 def test_quick_json_has_every_figure() -> None:
     proc = subprocess.run(
-        [sys.executable, "-m", "fusion_runtime.cli.main", "bench", "--quick", "--json"],
-        cwd=ROOT, capture_output=True, text=True, timeout=120,
+        [sys.executable, "-m", "fusion_runtime.cli", "bench", "--quick", "--json"],
+        cwd=ROOT, capture_output=True, text=True, timeout=240,
     )
     assert proc.returncode == 0, proc.stderr
     data = json.loads(proc.stdout)
@@ -35,13 +54,17 @@ def test_quick_json_has_every_figure() -> None:
         assert "error" not in data[name], data[name].get("error")
         for key in keys:
             assert key in data[name], f"{name}.{key}"
+            if key != "context":
+                numbers = _numbers(data[name][key])
+                assert numbers or isinstance(data[name][key], bool), f"{name}.{key} has no number"
+                assert all(math.isfinite(x) and x >= 0 for x in numbers), f"{name}.{key}: {numbers}"
     assert data["fuzzy"]["equivalent"] is True
     assert [s["n"] for s in data["fleet"]["stages"]] == [2]
 
 
 def test_unknown_only_is_a_usage_error() -> None:
     proc = subprocess.run(
-        [sys.executable, "-m", "fusion_runtime.cli.main", "bench", "--only", "nope"],
+        [sys.executable, "-m", "fusion_runtime.cli", "bench", "--only", "nope"],
         cwd=ROOT, capture_output=True, text=True, timeout=60,
     )
     assert proc.returncode == 2

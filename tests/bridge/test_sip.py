@@ -131,3 +131,35 @@ def test_oversized_sip_rejected_by_encoder() -> None:
     sip = _sip(sonar=tuple(SonarReading(i % 16, i) for i in range(55)))
     with pytest.raises(ProtocolError, match="200"):
         encode_sip(sip)
+
+
+SIP_STOPPED_HEX = (
+    "FA FB 26 32 A6 04 AD 7D 00 04 C8 00 C8 00 82 00 00 00 00 1F 00 00 00 00 00 00 FF FF 82 00"
+    " 00 00 00 00 00 00 00 81 00 5A E6"
+)
+
+
+def test_reference_sips_through_decoder_to_robot_units() -> None:
+    """Both worked examples of ARCOS.md §8, fed as one byte stream, read back in mm and degrees."""
+    from p2dx_bridge.framing import FrameDecoder
+    from p2dx_bridge.params import params_for
+    from p2dx_bridge.robot_state import RobotState
+
+    frames = FrameDecoder().feed(bytes.fromhex(SIP_MOVING_HEX) + bytes.fromhex(SIP_STOPPED_HEX))
+    assert [type(f).__name__ for f in frames] == ["Frame", "Frame"]
+    moving, stopped = (decode_sip(f) for f in frames)  # type: ignore[arg-type]
+    assert (moving.packet_type, stopped.packet_type) == (0x33, 0x32)
+    assert stopped.sonar == () and stopped.tail is SipTail.ARCOS
+    state = RobotState(params_for("p2dx"))
+    state.update(_sip(), t=0.0)  # odometry at raw zero: the literal's pose is then absolute
+    state.update(moving, t=0.1)
+    assert state.x_mm == pytest.approx(999.6, abs=0.05)
+    assert state.y_mm == pytest.approx(-499.8, abs=0.05)
+    assert state.th_rad == pytest.approx(1.5708, abs=1e-3)
+    assert (state.left_mm_s, state.right_mm_s) == (200.0, 200.0)
+    assert state.battery_v == pytest.approx(13.0)
+    assert state.ranges_mm[3] == pytest.approx(1500.0, abs=0.5)
+    assert state.ranges_mm[12] == pytest.approx(4000.0, abs=0.5)
+    state.update(stopped, t=0.2)
+    assert state.x_mm == pytest.approx(999.6, abs=0.05)  # same position, no sonar change
+    assert state.ranges_mm[3] == pytest.approx(1500.0, abs=0.5)

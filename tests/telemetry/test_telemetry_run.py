@@ -70,8 +70,13 @@ def test_live_mission_publishes_answers_and_obeys(tmp_path: Path) -> None:
         replies = list(obs.get("p2dx/p2dx/config"))
         cfg_reply = json.loads(replies[0].ok.payload.to_bytes())
         assert cfg_reply["telemetry"]["accept_commands"] is True
-        metrics_reply = json.loads(list(obs.get("p2dx/p2dx/metrics"))[0].ok.payload.to_bytes())
-        assert metrics_reply["travelled_distance_m"] >= 0
+        def travelled_m() -> float:
+            reply = list(obs.get("p2dx/p2dx/metrics"))[0].ok.payload.to_bytes()
+            return float(json.loads(reply)["travelled_distance_m"] or 0.0)
+
+        # the queryable answers with the live figures: the distance grows while the robot drives
+        assert wait_until(lambda: travelled_m() > 0.05, 10.0)
+        assert travelled_m() < 6.0
         obs.put("p2dx/p2dx/goal", b'{"x": "far", "y": 0}')  # wrong type: rejected
         obs.put("p2dx/p2dx/goal", b'{"x": NaN, "y": 0}')  # not JSON / NaN: rejected
         obs.put("p2dx/p2dx/goal", json.dumps({"x": 2.5, "y": 0.0}).encode())  # closer goal

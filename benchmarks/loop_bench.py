@@ -1,0 +1,107 @@
+"""The loop as users run it: `run_mission` with the run folder, Zenoh telemetry and an MCAP
+recording all on, against the emulator on a real pty in real time (10 Hz).
+
+Two figures, both from the same run:
+- SIP in -> command out as the emulator sees it (last SIP byte written -> first VEL/RVEL
+  byte read), the latency the robot feels;
+- the loop's own compute time per cycle (SIP decoded -> command written), p50 and p99.
+The emulator runs in this process; the mission in a spawned process, as `p2dx run` would.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import queue
+import socket
+import tempfile
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from benchmarks.latency_bench import TimedServer, latency_summary
+from benchmarks.stats import percentile
+from sim_device.emulator import Emulator, EmulatorSettings
+from sim_device.serve import ServeOptions
+
+__all__ = ["LoopBenchOptions", "run_loop_bench", "mission_client"]
+
+
+@dataclass(frozen=True, slots=True)
+class LoopBenchOptions:
+    """Measured mission length (robot seconds at 10 Hz) and the world."""
+
+    seconds: float = 30.0
+    world: str = "office"
+    goal_mm: tuple[float, float] = (12000.0, 5000.0)
+    connect_timeout_s: float = 20.0
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def mission_client(port: str, seconds: float, goal_mm: tuple[float, float], out_dir: str,
+                   zenoh_port: int, results: Any) -> None:
+    """Run the whole mission (folder + telemetry + recording) for ``seconds``; report timings."""
+    from fusion_runtime.config import Config
+    from fusion_runtime.mission import MissionOptions, run_mission
+
+    cfg = Config()
+    cfg = cfg.model_copy(update={
+        "loop": cfg.loop.model_copy(update={"max_duration_s": seconds}),
+        "telemetry": cfg.telemetry.model_copy(update={
+            "enabled": True, "listen": (f"tcp/127.0.0.1:{zenoh_port}",)}),
+    })
+    out = Path(out_dir)
+    outcome = run_mission(MissionOptions(port=port, goal_mm=goal_mm, cfg=cfg, out_dir=out / "run",
+                                         record=out / "run.mcap"))
+    results.put({"compute_us": outcome.result.compute_us, "outcome": outcome.result.outcome,
+                 "cycles": outcome.result.cycles, "telemetry_dropped": outcome.telemetry_dropped})
+
+
+def run_loop_bench(opts: LoopBenchOptions) -> dict[str, Any]:
+    """Emulator here (real time), the full mission in a spawned process; figures in ms and µs.
+
+    Raises RuntimeError when the mission never commanded the robot or reported nothing.
+    """
+    server = TimedServer(Emulator(EmulatorSettings(world=opts.world)), ServeOptions())
+    th = threading.Thread(target=server.run, name="emulator", daemon=True)
+    th.start()
+    ctx = mp.get_context("spawn")
+    results = ctx.Queue()
+    with tempfile.TemporaryDirectory(prefix="p2dx-loop-bench-") as tmp:
+        proc = ctx.Process(target=mission_client,
+                           args=(server.pty_path, opts.seconds, opts.goal_mm, tmp, _free_port(),
+                                 results))
+        proc.start()
+        try:
+            try:
+                report = results.get(timeout=opts.seconds * 3 + opts.connect_timeout_s)
+            except queue.Empty:
+                raise RuntimeError("loop bench: the mission reported nothing") from None
+            log = server.snapshot()
+        finally:
+            proc.join(10)
+            if proc.is_alive():
+                proc.terminate()
+                proc.join(5)
+            server.stop()
+            th.join(5)
+            server.close()
+    if not log.first_command_ns:
+        raise RuntimeError("loop bench: the mission sent no command")
+    out = latency_summary(log)
+    compute = report["compute_us"]
+    out.update({
+        "compute_p50_us": percentile(compute, 50.0),
+        "compute_p99_us": percentile(compute, 99.0),
+        "cycles": report["cycles"],
+        "outcome": report["outcome"],
+        "telemetry_dropped": report["telemetry_dropped"],
+        "listeners": "run folder + Zenoh telemetry + MCAP recording",
+        "targets": {"compute_p99_us": 500.0, "p99_ms": 2.0},
+    })
+    return out

@@ -5,6 +5,7 @@ own ``p2dx sim --lockstep`` process as ``two_process_speedup``."""
 
 from __future__ import annotations
 
+import json
 import tempfile
 import time
 from dataclasses import dataclass
@@ -61,14 +62,15 @@ def _loop_only(world: str, goal_mm: tuple[float, float] | None, cfg: Config,
     thread.start()
     try:
         t0 = time.perf_counter()
-        outcome = run_mission(MissionOptions(port=server.pty_path or "", goal_mm=goal, cfg=cfg,
-                                             out_dir=out, time_source="sip", origin=w.start))
+        run_mission(MissionOptions(port=server.pty_path or "", goal_mm=goal, cfg=cfg,
+                                   out_dir=out, time_source="sip", origin=w.start))
         wall = time.perf_counter() - t0
     finally:
         server.stop()
         thread.join(5)
         server.close()
-    return float(outcome.result.cycles) * 0.1, wall
+    # the emulator's own clock since OPEN: robot seconds, whatever the host counted
+    return float(server.emu.session_t), wall
 
 
 def _two_processes(world: str, goal_mm: tuple[float, float] | None, cfg: Config,
@@ -87,21 +89,26 @@ def _two_processes(world: str, goal_mm: tuple[float, float] | None, cfg: Config,
     if goal is None:
         raise ValueError(f"world {world} has no goal")
     link = str(tmp / "robot")
-    sim = subprocess.Popen([sys.executable, "-m", "fusion_runtime.cli.main", "sim", "--world", world,
-                            "--lockstep", "--lockstep-timeout", "0.5", "--link", link],
+    truth = tmp / "truth.jsonl"
+    sim = subprocess.Popen([sys.executable, "-m", "fusion_runtime.cli", "sim", "--world", world,
+                            "--lockstep", "--lockstep-timeout", "0.5", "--link", link,
+                            "--truth", str(truth)],
                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         deadline = time.monotonic() + 20.0
         while not os.path.exists(link) and time.monotonic() < deadline:
             time.sleep(0.02)
         t0 = time.perf_counter()
-        outcome = run_mission(MissionOptions(port=link, goal_mm=goal, cfg=cfg, time_source="sip",
-                                             origin=w.start))
+        run_mission(MissionOptions(port=link, goal_mm=goal, cfg=cfg, time_source="sip",
+                                   origin=w.start))
         wall = time.perf_counter() - t0
     finally:
         sim.terminate()
         sim.wait(10)
-    return float(outcome.result.cycles) * 0.1, wall
+    # robot seconds from the emulator's ground truth: one row per SIP cycle, simulated time
+    rows = [json.loads(line) for line in truth.read_text(encoding="utf-8").splitlines() if line]
+    robot_s = float(rows[-1]["t"]) - float(rows[0]["t"]) if len(rows) > 1 else 0.0
+    return robot_s, wall
 
 
 def run_mission_bench(opts: MissionBenchOptions) -> dict[str, Any]:
@@ -123,7 +130,7 @@ def run_mission_bench(opts: MissionBenchOptions) -> dict[str, Any]:
                             quiet=True),
             )
             wall = time.perf_counter() - t0
-        sim = float(res.metrics.get("elapsed_time_s") or 0.0)
+        sim = float(res.emulator.session_t) if res.emulator is not None else 0.0
         robot_s.append(sim)
         wall_s.append(wall)
         speedups.append(sim / wall if wall > 0 else 0.0)

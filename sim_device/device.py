@@ -111,6 +111,7 @@ class ArcosDevice:
         self._out = bytearray()
         self._last_packet_t = 0.0
         self._watchdog_tripped = False
+        self.watchdog_trip_after_s = math.nan
         # Last motion setpoints, re-applied when the watchdog revives (ARCOS.md §2.5).
         self._last_translation: ClientCommand | None = None
         self._last_rotation: ClientCommand | None = None
@@ -210,6 +211,8 @@ class ArcosDevice:
         if self.settings.watchdog_ms > 0 and now - self._last_packet_t > self.settings.watchdog_ms / 1000:
             self._watchdog_tripped = True
             self.counters.watchdog_trips += 1
+            #: silence (simulated s) between the last packet and the trip, for tests and logs
+            self.watchdog_trip_after_s = now - self._last_packet_t
             self.robot.stop()
 
     @property

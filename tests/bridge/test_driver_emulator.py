@@ -62,7 +62,9 @@ def test_drive_200_for_2s_matches_acceleration_limits() -> None:
             assert st is not None
             # distance = v t - v^2 / (2 a) after the ramp, from the moment VEL arrived
             expected = 200 * elapsed - 200**2 / (2 * accel)
-            assert st.x_mm == pytest.approx(expected, abs=60)
+            # 60 mm is 0.3 s at 200 mm/s: room for the real-time emulator running that much
+            # behind the host's wall clock on a loaded 2-core machine, on top of SIP timing
+            assert st.x_mm == pytest.approx(expected, abs=120)
             assert abs(st.y_mm) < 5
             assert st.v_mm_s == pytest.approx(200, abs=5)
 

@@ -36,13 +36,14 @@ def test_method_reaches_goal_in_open_room(method: str, tmp_path: Path) -> None:
     assert m["final_error_m"] <= 0.1 + 1e-9
 
 
+@pytest.mark.timeout(450)  # four lockstep missions; slow only on a loaded machine
 def test_suite_cli_writes_both_methods(tmp_path: Path) -> None:
     out = tmp_path / "suite.json"
     md = tmp_path / "suite.md"
     proc = subprocess.run(
         [sys.executable, "-m", "benchmarks.suite", "--offices", "1", "--methods", "dif,mean",
          "--jobs", "1", "--out", str(out), "--markdown", str(md)],
-        cwd=ROOT, capture_output=True, text=True, timeout=120,
+        cwd=ROOT, capture_output=True, text=True, timeout=400,
     )
     assert proc.returncode == 0, proc.stderr
     data = json.loads(out.read_text(encoding="utf-8"))

@@ -92,10 +92,15 @@ def test_killed_runtime_is_stopped_by_the_robot_watchdog() -> None:
             assert wait_until(lambda: srv.emu.robot.wheel_speeds[0] > 150, 10.0), "never drove"
             proc.kill()  # SIGKILL: no CLOSE, no VEL 0
             t_kill = time.monotonic()
-            assert wait_until(lambda: srv.emu.device.watchdog_tripped, 3.0)
+            assert wait_until(lambda: srv.emu.device.watchdog_tripped, 6.0)
             t_trip = time.monotonic() - t_kill
-            assert t_trip <= 2.3
-            assert wait_until(lambda: abs(srv.emu.robot.wheel_speeds[0]) < 1, 2.0)
+            # On the robot's clock the trip comes 2 s after the last packet, one physics step
+            # late at most. The wall-clock bound is loose on purpose: on a loaded 2-core machine
+            # the emulator thread may run late, which says nothing about the watchdog.
+            after = srv.emu.device.watchdog_trip_after_s
+            assert 2.0 < after <= 2.0 + 2 * srv.emu.settings.physics_dt_s + 1e-9
+            assert t_trip <= 4.0
+            assert wait_until(lambda: abs(srv.emu.robot.wheel_speeds[0]) < 1, 4.0)
         finally:
             proc.kill()
             proc.wait(5)

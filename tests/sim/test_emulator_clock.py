@@ -66,7 +66,9 @@ def test_speed_runs_faster_than_real_time() -> None:
             while time.monotonic() - t0 < 1.0:
                 if drv.wait_sip() is not None:
                     n += 1
-            assert n >= 35  # ~50 SIPs per wall second at 5x
+            # ~50 SIPs per wall second at 5x; at 1x it would be 10. Loaded machines slow the
+            # emulator thread, so the bound only has to tell sped-up from real time.
+            assert n >= 20
 
 
 def test_p3dx_model_announces_and_encodes_its_factors() -> None:

@@ -1,6 +1,10 @@
-"""ARIA / MobileSim ``.map`` files <-> World: ``load_map``, ``parse_map``, ``dump_map`` and
-``MapFormatError``. Walls come from LINES (and DATA points as small squares); start and goal
-from RobotHome / Goal cairns; obstacles from ``BoxObstacle`` sector cairns (see docs/world.md)."""
+"""ARIA / MobileSim / AMRISim ``.map`` files <-> World: ``load_map``, ``parse_map``,
+``dump_map`` and ``MapFormatError``. Walls come from LINES (and DATA points as small squares);
+start and goal from RobotHome / Dock and Goal cairns; obstacles from sector cairns of the types
+``Sim.BoxObstacle``, ``BoxObstacle`` and any type a ``MapInfo:`` line marks
+``Sim.Obstacle=yes``. Sector corners follow ARIA: map coordinates in a frame rotated by the
+cairn's heading about the map origin (see docs/world.md). Lengths in mm, angles in degrees
+in the file."""
 
 from __future__ import annotations
 
@@ -13,15 +17,21 @@ import numpy as np
 
 from p2dx_maps.world import FloatArray, World, box_segments
 
-__all__ = ["MapFormatError", "load_map", "parse_map", "dump_map", "OBSTACLE_CAIRN_TYPE"]
+__all__ = ["MapFormatError", "load_map", "parse_map", "dump_map", "OBSTACLE_CAIRN_TYPE",
+           "BUILTIN_OBSTACLE_TYPES", "sector_box"]
 
 OBSTACLE_CAIRN_TYPE = "BoxObstacle"
+BUILTIN_OBSTACLE_TYPES = frozenset({"Sim.BoxObstacle", OBSTACLE_CAIRN_TYPE})
+"""Sector cairn types that are obstacles unless a MapInfo line says ``Sim.Obstacle=no``."""
+# Sim.Obstacle=yes must stay the last attribute: AMRISim only honours the last one it reads.
 _OBSTACLE_MAPINFO = (f"MapInfo: SectorType Name={OBSTACLE_CAIRN_TYPE} Label=Sim_BoxObstacle "
                      "Sim.Obstacle=yes")
 _HEADER_PREFIX = "2D-Map"
 _DEFAULT_RESOLUTION_MM = 50.0
 _START_CAIRNS = ("RobotHome", "Dock")
 _GOAL_CAIRNS = ("Goal", "GoalWithHeading")
+_YES = ("yes", "true")
+_NO = ("no", "false")
 
 
 class MapFormatError(ValueError):
@@ -34,6 +44,19 @@ class MapFormatError(ValueError):
         self.problem = problem
 
 
+def sector_box(th_deg: float, x1: float, y1: float, x2: float, y2: float) -> FloatArray:
+    """The 4 edges (4, 4) mm of a sector cairn's box, as ARIA and AMRISim place it.
+
+    (x1, y1) and (x2, y2) are opposite corners in mm, in a frame rotated by th_deg about the
+    map origin: the box centre is the corners' midpoint rotated by th_deg, its sides are
+    |x2 - x1| and |y2 - y1|, its heading th_deg. The cairn's own x, y play no part.
+    """
+    uc, vc = (x1 + x2) / 2.0, (y1 + y2) / 2.0
+    th = math.radians(th_deg)
+    c, s = math.cos(th), math.sin(th)
+    return box_segments(c * uc - s * vc, s * uc + c * vc, abs(x2 - x1), abs(y2 - y1), th)
+
+
 class _Parser:
     """Line-by-line state: current section and collected geometry."""
 
@@ -42,7 +65,10 @@ class _Parser:
         self.section = "header"
         self.lines: list[tuple[float, float, float, float]] = []
         self.points: list[tuple[float, float]] = []
-        self.obstacles: list[FloatArray] = []
+        # (type, th deg, type-specific tokens, line number) of every cairn; obstacles are
+        # resolved at the end because a MapInfo line may follow the cairns it describes.
+        self.cairns: list[tuple[str, float, list[str], int]] = []
+        self.obstacle_flags: dict[str, bool] = {}  # type -> MapInfo Sim.Obstacle
         self.start: tuple[float, float, float] | None = None
         self.goal: tuple[float, float] | None = None
         self.resolution = _DEFAULT_RESOLUTION_MM
@@ -92,13 +118,24 @@ class _Parser:
             self.start = (x, y, math.radians(th))
         elif kind in _GOAL_CAIRNS and self.goal is None:
             self.goal = (x, y)
-        elif kind == OBSTACLE_CAIRN_TYPE:
-            x1, y1, x2, y2 = self.numbers(tokens[7:], 4, line_no, f"Cairn {kind} corners")
-            # Sector corners are in the cairn frame: pose (x, y) plus rotation th.
-            cx, cy = (x1 + x2) / 2.0, (y1 + y2) / 2.0
-            c, s = math.cos(math.radians(th)), math.sin(math.radians(th))
-            self.obstacles.append(box_segments(x + c * cx - s * cy, y + s * cx + c * cy,
-                                               abs(x2 - x1), abs(y2 - y1), math.radians(th)))
+        self.cairns.append((kind, th, tokens[7:], line_no))
+
+    def key_mapinfo(self, rest: str, line_no: int) -> None:
+        """``MapInfo: SectorType Name=T ... Sim.Obstacle=yes|no``: whether type T is solid.
+        Lines without a ``Name=`` or an obstacle attribute are kept for nothing."""
+        try:
+            tokens = shlex.split(rest)
+        except ValueError as exc:
+            raise self.fail(line_no, f"MapInfo: {exc}") from None
+        attrs = dict(tok.split("=", 1) for tok in tokens[1:] if "=" in tok)
+        name = attrs.get("Name")
+        flag = attrs.get("Sim.Obstacle", "").lower()
+        if name and flag in _YES + _NO:
+            self.obstacle_flags[name] = flag in _YES
+
+    def is_obstacle_type(self, kind: str) -> bool:
+        """Sim.BoxObstacle / BoxObstacle, or a type marked Sim.Obstacle=yes; =no wins."""
+        return self.obstacle_flags.get(kind, kind in BUILTIN_OBSTACLE_TYPES)
 
     # ------------------------------------------------------------------ one line
     def feed(self, raw: str, line_no: int) -> None:
@@ -129,6 +166,9 @@ class _Parser:
         if key == "Cairn":
             self.key_cairn(rest, line_no)
             return
+        if key == "MapInfo":
+            self.key_mapinfo(rest, line_no)
+            return
         handler = _KEY_HANDLERS.get(_strip_sensor(key))
         if handler is not None:
             handler(self, rest.split(), line_no, key)
@@ -136,8 +176,12 @@ class _Parser:
     def world(self, name: str, description: str) -> World:
         walls: list[FloatArray] = [np.array(self.lines, dtype=np.float64).reshape(-1, 4)]
         walls += [box_segments(x, y, self.resolution, self.resolution) for x, y in self.points]
-        obstacles = (np.concatenate(self.obstacles) if self.obstacles
-                     else np.zeros((0, 4), dtype=np.float64))
+        boxes = []
+        for kind, th, extra, line_no in self.cairns:
+            if self.is_obstacle_type(kind):
+                x1, y1, x2, y2 = self.numbers(extra, 4, line_no, f"Cairn {kind} corners")
+                boxes.append(sector_box(th, x1, y1, x2, y2))
+        obstacles = (np.concatenate(boxes) if boxes else np.zeros((0, 4), dtype=np.float64))
         return World(name=name, walls=np.concatenate(walls), obstacles=obstacles,
                      start=self.start or (0.0, 0.0, 0.0), goal=self.goal,
                      description=description)
@@ -204,25 +248,45 @@ def _obstacle_boxes(obstacles: FloatArray) -> list[tuple[float, float, float, fl
     return boxes
 
 
+def _fmt_deg(value: float) -> str:
+    """An angle in degrees, to 1e-4 deg (ARIA keeps sector headings precise: they rotate the
+    corners about the map origin)."""
+    return format(round(value, 4) + 0.0, "g")
+
+
 def dump_map(world: World) -> str:
-    """The world as 2D-Map text: walls in LINES, start/goal as RobotHome/Goal cairns, every
-    4 obstacle segments as one BoxObstacle sector cairn (obstacles must be boxes, e.g. made
-    with box_segments). Coordinates are rounded to whole mm."""
+    """The world as 2D-Map text that ARIA's ArMap (and so AMRISim, MobileSim, Mapper3) loads.
+
+    Walls go in LINES; start/goal become RobotHome/Goal cairns; every 4 obstacle segments
+    become one BoxObstacle sector cairn (obstacles must be boxes, e.g. made with
+    box_segments), its corners in ARIA's frame rotated by the box heading about the map
+    origin, and its x, y the box centre (informative only). ``MinPos``/``MaxPos`` bound all
+    geometry; ``NumLines``/``LineMinPos``/``LineMaxPos`` appear only when there are lines and
+    there is never a ``NumPoints`` line (ARIA rejects a count of 0). Coordinates are rounded to
+    whole mm, box headings to 1e-4 deg.
+    """
     walls = world.walls
-    out = ["2D-Map"]
+    xmin, ymin, xmax, ymax = world.bounds
+    out = ["2D-Map",
+           f"MinPos: {_fmt(math.floor(xmin))} {_fmt(math.floor(ymin))}",
+           f"MaxPos: {_fmt(math.ceil(xmax))} {_fmt(math.ceil(ymax))}"]
     if len(walls):
         xs, ys = walls[:, [0, 2]], walls[:, [1, 3]]
         out += [f"LineMinPos: {_fmt(xs.min())} {_fmt(ys.min())}",
-                f"LineMaxPos: {_fmt(xs.max())} {_fmt(ys.max())}"]
-    out += [f"NumLines: {len(walls)}", "NumPoints: 0", f"Resolution: {_fmt(_DEFAULT_RESOLUTION_MM)}"]
-    out.append(_OBSTACLE_MAPINFO)
+                f"LineMaxPos: {_fmt(xs.max())} {_fmt(ys.max())}",
+                f"NumLines: {len(walls)}"]
+    out += [f"Resolution: {_fmt(_DEFAULT_RESOLUTION_MM)}", _OBSTACLE_MAPINFO]
     sx, sy, sth = world.start
     out.append(f'Cairn: RobotHome {_fmt(sx)} {_fmt(sy)} {_fmt(math.degrees(sth))} "" ICON "start"')
     if world.goal is not None:
         out.append(f'Cairn: Goal {_fmt(world.goal[0])} {_fmt(world.goal[1])} 0 "" ICON "goal"')
     for k, (cx, cy, wx, wy, th) in enumerate(_obstacle_boxes(world.obstacles), start=1):
-        out.append(f'Cairn: {OBSTACLE_CAIRN_TYPE} {_fmt(cx)} {_fmt(cy)} {_fmt(th)} "" ICON '
-                   f'"box{k}" {_fmt(-wx / 2)} {_fmt(-wy / 2)} {_fmt(wx / 2)} {_fmt(wy / 2)}')
+        th_deg = float(_fmt_deg(th))
+        c, s = math.cos(math.radians(th_deg)), math.sin(math.radians(th_deg))
+        uc, vc = c * cx + s * cy, -s * cx + c * cy  # the centre in the rotated frame
+        corners = (uc - wx / 2, vc - wy / 2, uc + wx / 2, vc + wy / 2)
+        out.append(f'Cairn: {OBSTACLE_CAIRN_TYPE} {_fmt(cx)} {_fmt(cy)} {_fmt_deg(th_deg)} "" '
+                   f'ICON "box{k}" ' + " ".join(_fmt(v) for v in corners))
     out.append("LINES")
     out += [" ".join(_fmt(v) for v in seg) for seg in walls]
     out.append("DATA")

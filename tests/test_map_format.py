@@ -21,7 +21,7 @@ Cairn: RobotHome 100 -200 90 "" ICON "home"
 Cairn: Goal 900 800 0 "" ICON "The goal"
 Cairn: ForbiddenLine 0 0 0 "" ICON "" 0 0 10 10
 MapInfo: SectorType Name=BoxObstacle Label=Sim_BoxObstacle Sim.Obstacle=yes
-Cairn: BoxObstacle 500 0 0 "" ICON "box1" -250 -100 250 100
+Cairn: BoxObstacle 500 0 0 "" ICON "box1" 250 -100 750 100
 SomethingElse: whatever 1 2 3
 LINES
 -1000 -1000 1000 -1000
@@ -55,10 +55,11 @@ def test_ex_header_sensor_sections_and_defaults() -> None:
 
 
 def test_rotated_box_cairn() -> None:
-    text = ('2D-Map\nCairn: BoxObstacle 1000 0 90 "" ICON "b" -200 -100 200 100\nLINES\n')
+    # ARIA convention: corners rotated by th about the map origin; the cairn x, y are unused.
+    text = ('2D-Map\nCairn: BoxObstacle 5 5 90 "" ICON "b" 800 -100 1200 100\nLINES\n')
     world = parse_map(text)
     xs, ys = world.obstacles[:, [0, 2]], world.obstacles[:, [1, 3]]
-    assert np.allclose([xs.min(), xs.max(), ys.min(), ys.max()], [900, 1100, -200, 200])
+    assert np.allclose([xs.min(), xs.max(), ys.min(), ys.max()], [-100, 100, 800, 1200])
 
 
 @pytest.mark.parametrize(("text", "line", "what"), [

@@ -190,7 +190,7 @@ def ideal_route(world: World, start_xy: tuple[float, float], goal_xy: tuple[floa
     grid = _rasterise(solid, resolution_mm, margin=4 * resolution_mm + robot_radius_mm)
     clear = _clearance_grid(grid, metric)
     cells = [grid.cell(*start_xy), grid.cell(*goal_xy)]
-    for (r, c), what in zip(cells, ("start", "goal")):
+    for (r, c), what in zip(cells, ("start", "goal"), strict=True):
         if not (0 <= r < clear.shape[0] and 0 <= c < clear.shape[1]):
             raise NoRouteError(f"{what} point lies outside world {world.name!r}")
         if clear[r, c] < robot_radius_mm:

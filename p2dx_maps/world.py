@@ -82,7 +82,7 @@ class World:
         object.__setattr__(self, "_e", e)
         object.__setattr__(self, "_len2", np.maximum(np.einsum("ij,ij->i", e, e), 1e-12))
 
-    def with_obstacles(self, include: bool) -> "World":
+    def with_obstacles(self, include: bool) -> World:
         """This world, or a copy without obstacles (building structure only)."""
         if include:
             return self

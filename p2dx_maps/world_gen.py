@@ -275,7 +275,7 @@ def random_office(seed: int, config: OfficeGenConfig | None = None) -> World:
     world is drawn within config.max_attempts."""
     cfg = config or OfficeGenConfig()
     rng = np.random.default_rng(seed)
-    for attempt in range(cfg.max_attempts):
+    for _attempt in range(cfg.max_attempts):
         world = _draw_office(rng, cfg, f"random_office_{seed}")
         if world.goal is None:
             continue

@@ -47,6 +47,8 @@ class SuiteOptions:
     methods: tuple[str, ...] = METHODS
     jobs: int = 2
     include_office: bool = True
+    sonar_model: str = "single"  # emulator sonar projection: single | closest
+    sonar_noise_mm: float = 0.0  # emulator sonar noise std, mm
 
 
 @dataclass(frozen=True, slots=True)
@@ -95,11 +97,13 @@ def _budget_s(world: str) -> float:
     return max(BUDGET_MIN_S, BUDGET_FACTOR * route.length_mm / Config().metrics.v_max_mm_s)
 
 
-def run_one(job: tuple[Scenario, str]) -> dict[str, Any]:
-    """One mission (worker entry point): its metrics, or ``error`` if it could not run."""
+def run_one(job: tuple[Scenario, str] | tuple[Scenario, str, str, float]) -> dict[str, Any]:
+    """One mission (worker entry point): its metrics, or ``error`` if it could not run.
+    job = (scenario, method[, sonar model, sonar noise mm]); default sonar: single, 0 mm."""
     from fusion_runtime.cli_demo import DemoOptions, run_office_mission
 
-    scenario, method = job
+    scenario, method = job[0], job[1]
+    sonar_model, sonar_noise = (job[2], job[3]) if len(job) == 4 else ("single", 0.0)
     tmp = Path(tempfile.mkdtemp(prefix="p2dx-suite-"))
     row: dict[str, Any] = {"scenario": scenario.name, "seed": scenario.seed, "method": method}
     t0 = time.perf_counter()
@@ -115,7 +119,9 @@ def run_one(job: tuple[Scenario, str]) -> dict[str, Any]:
         budget = _budget_s(world)
         row["budget_s"] = budget
         res = run_office_mission(DemoOptions(world=world, goal=None, cfg=_config(method, budget),
-                                             out_dir=tmp / "out", quiet=True, seed=scenario.seed),
+                                             out_dir=tmp / "out", quiet=True, seed=scenario.seed,
+                                             sonar_model=sonar_model,
+                                             sonar_noise_mm=sonar_noise),
                                  progress=False)
         m = res.metrics
         row.update({k: m[k] for k in INDEXES})
@@ -138,7 +144,8 @@ def _bar(done: int, total: int, width: int = 30) -> None:
 
 def run_suite(opts: SuiteOptions, progress: bool = True) -> list[dict[str, Any]]:
     """Run every (scenario, method) pair; rows in scenario-then-method order."""
-    jobs = [(s, m) for s in scenarios(opts) for m in opts.methods]
+    jobs = [(s, m, opts.sonar_model, opts.sonar_noise_mm)
+            for s in scenarios(opts) for m in opts.methods]
     tick: Callable[[int, int], None] = _bar if progress else (lambda done, total: None)
     rows: list[dict[str, Any]] = []
     tick(0, len(jobs))
@@ -154,7 +161,7 @@ def run_suite(opts: SuiteOptions, progress: bool = True) -> list[dict[str, Any]]
                 tick(len(rows), len(jobs))
     if progress:
         print(file=sys.stderr)
-    order = {(s.name, m): i for i, (s, m) in enumerate(jobs)}
+    order = {(job[0].name, job[1]): i for i, job in enumerate(jobs)}
     rows.sort(key=lambda r: order[(r["scenario"], r["method"])])
     return rows
 
@@ -235,7 +242,8 @@ def suite_results(opts: SuiteOptions, progress: bool = True) -> dict[str, Any]:
     rows = run_suite(opts, progress)
     return {
         "options": {"offices": opts.offices, "methods": list(opts.methods), "jobs": opts.jobs,
-                    "include_office": opts.include_office, "budget_factor": BUDGET_FACTOR,
+                    "include_office": opts.include_office, "sonar_model": opts.sonar_model,
+                    "sonar_noise_mm": opts.sonar_noise_mm, "budget_factor": BUDGET_FACTOR,
                     "budget_min_s": BUDGET_MIN_S},
         "wall_s": time.perf_counter() - t0,
         "summary": summarize_runs(rows, opts.methods),
@@ -250,6 +258,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--methods", default=",".join(METHODS), help="comma-separated methods")
     ap.add_argument("--jobs", type=int, default=2, help="worker processes")
     ap.add_argument("--no-office", action="store_true", help="skip the office experiment")
+    ap.add_argument("--sonar-model", choices=("single", "closest"), default="single",
+                    help="emulator sonar projection (default single)")
+    ap.add_argument("--sonar-noise", type=float, default=0.0, metavar="MM",
+                    help="emulator sonar noise std (mm)")
     ap.add_argument("--out", type=Path, default=Path("/tmp/p2dx-suite.json"),
                     help="results JSON (default /tmp/p2dx-suite.json)")
     ap.add_argument("--markdown", type=Path, default=None, help="also write the table as Markdown")
@@ -257,7 +269,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.offices < 0 or args.jobs < 1:
         raise SystemExit("--offices must be >= 0 and --jobs >= 1")
     opts = SuiteOptions(offices=args.offices, methods=_parse_methods(args.methods),
-                        jobs=args.jobs, include_office=not args.no_office)
+                        jobs=args.jobs, include_office=not args.no_office,
+                        sonar_model=args.sonar_model, sonar_noise_mm=args.sonar_noise)
     results = suite_results(opts)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(results, indent=1), encoding="utf-8")

@@ -48,6 +48,9 @@ class DemoOptions:
     corrupt: float = 0.0
     drop: float = 0.0
     faults: FaultSettings | None = None  # overrides corrupt/drop when given
+    sonar_model: str = "single"  # emulator sonar projection: single | closest
+    sonar_noise_mm: float = 0.0  # emulator sonar noise std, mm
+    sonar_throwaway_prob: float = 0.0  # closest only: dropout probability
 
 
 @dataclass(slots=True)
@@ -97,7 +100,9 @@ def run_office_mission(opts: DemoOptions, progress: bool = True) -> DemoResult:
     truth_path = out / "truth.jsonl"
     faults = opts.faults or FaultSettings(corrupt_rate=opts.corrupt, drop_rate=opts.drop)
     settings = EmulatorSettings(world=opts.world, pose=(start[0], start[1], math.degrees(start[2])),
-                                seed=opts.seed, faults=faults)
+                                seed=opts.seed, faults=faults, sonar_model=opts.sonar_model,
+                                sonar_noise_mm=opts.sonar_noise_mm,
+                                sonar_throwaway_prob=opts.sonar_throwaway_prob)
     truth_fh = truth_path.open("w", encoding="utf-8")
     emu = Emulator(settings, truth=truth_fh)
     link_dir = tempfile.mkdtemp(prefix="p2dx-demo-")
@@ -116,6 +121,8 @@ def run_office_mission(opts: DemoOptions, progress: bool = True) -> DemoResult:
         "goal": list(goal),
         "seed": opts.seed,
         "clock": "realtime" if opts.realtime else "lockstep",
+        "sonar_model": opts.sonar_model,
+        "sonar_noise_mm": opts.sonar_noise_mm,
     }
     try:
         mission = run_mission(MissionOptions(

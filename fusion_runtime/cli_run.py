@@ -139,6 +139,7 @@ def _jsonable(obj: Any) -> Any:
 def cmd_demo(args: argparse.Namespace) -> int:
     """The paper's experiment on an emulated P2DX over a real pty; Table 3 and a run folder."""
     from fusion_runtime.cli_demo import DemoOptions, run_demo
+    from fusion_runtime.cli_sim import sonar_model_settings
 
     cfg = _load_cfg(args)
     _install_sigterm()
@@ -155,6 +156,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
         quiet=args.quiet,
         corrupt=args.corrupt,
         drop=args.drop,
+        sonar_noise_mm=args.sonar_noise,
+        **sonar_model_settings(args),
     )
     return run_demo(opts)
 
@@ -225,6 +228,11 @@ def add_run_parsers(sub: argparse._SubParsersAction) -> None:  # type: ignore[ty
     d.add_argument("--scenario", choices=("office", "common-objective"), default="office")
     d.add_argument("--corrupt", type=float, default=0.0, help="emulator byte corruption rate")
     d.add_argument("--drop", type=float, default=0.0, help="emulator SIP drop rate")
+    d.add_argument("--sonar-noise", type=float, default=0.0, metavar="MM",
+                   help="emulator sonar noise std (mm)")
+    from fusion_runtime.cli_sim import add_sonar_model_arguments
+
+    add_sonar_model_arguments(d)
     d.add_argument("--quiet", action="store_true")
     _add_telemetry_args(d)
     d.set_defaults(func=cmd_demo)

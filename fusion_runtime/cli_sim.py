@@ -10,6 +10,7 @@ from p2dx_bridge.errors import UnknownRobotType
 from sim_device.emulator import Emulator, EmulatorSettings, open_truth
 from sim_device.faults import FaultSettings
 from sim_device.serve import ServeOptions, Server, parse_hostport
+from sim_device.sonar import SONAR_MODELS
 from p2dx_maps.worlds import list_worlds
 
 from fusion_runtime.cli_errors import UsageError
@@ -30,6 +31,26 @@ def parse_pose(text: str) -> tuple[float, float, float]:
     return vals[0] * 1000.0, vals[1] * 1000.0, th
 
 
+def add_sonar_model_arguments(p: argparse.ArgumentParser) -> None:
+    """--sonar-model and --sonar-throwaway (shared by `sim` and `demo`)."""
+    p.add_argument("--sonar-model", choices=SONAR_MODELS, default="single",
+                   help="sonar projection as Stage names it: single (one ray per disc, as AMRISim; "
+                        "default) or closest (30 deg cone, nearest hit)")
+    p.add_argument("--sonar-throwaway", type=float, default=0.0, metavar="PROB",
+                   help="closest only: drop a reading whose cone hits spread >= 400 mm with "
+                        "this probability (AMRISim's throwaway; seeded by --seed)")
+
+
+def sonar_model_settings(args: argparse.Namespace) -> dict[str, object]:
+    """EmulatorSettings fields from --sonar-model / --sonar-throwaway; UsageError if bad."""
+    prob = getattr(args, "sonar_throwaway", 0.0)
+    if not 0.0 <= prob <= 1.0:
+        raise UsageError(f"--sonar-throwaway must be within 0..1, got {prob}")
+    if prob > 0.0 and args.sonar_model != "closest":
+        raise UsageError("--sonar-throwaway needs --sonar-model closest")
+    return {"sonar_model": args.sonar_model, "sonar_throwaway_prob": prob}
+
+
 def add_sim_arguments(p: argparse.ArgumentParser) -> None:
     """Emulator options shared by `sim` (and reused by `demo`)."""
     p.add_argument("--world", default="office", help="built-in world name or a .map file")
@@ -37,6 +58,7 @@ def add_sim_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", default="p2dx", help="robot model: p2dx (default), p3dx, p3dx-sh, p2de")
     p.add_argument("--seed", type=int, default=0, help="seed for noise and faults")
     p.add_argument("--sonar-noise", type=float, default=0.0, metavar="MM", help="sonar noise std (mm)")
+    add_sonar_model_arguments(p)
     p.add_argument("--odometry-error", type=float, default=0.0, metavar="REL", help="random wheel error")
     p.add_argument("--no-dynamics", action="store_true", help="turn off the eq. (1) angular dynamics")
     p.add_argument("--corrupt", type=float, default=0.0, metavar="RATE", help="fraction of bytes flipped")
@@ -73,6 +95,7 @@ def emulator_settings(args: argparse.Namespace) -> EmulatorSettings:
         model=args.model,
         seed=args.seed,
         sonar_noise_mm=args.sonar_noise,
+        **sonar_model_settings(args),  # type: ignore[arg-type]
         odometry_error=args.odometry_error,
         angular_dynamics=not args.no_dynamics,
         faults=faults,
@@ -124,6 +147,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGINT, _on_signal)
     w = server.emu.world
     print(f"p2dx sim: world {w.name}, model {server.emu.params.subtype}, "
+          f"sonar {server.emu.settings.sonar_model}, "
           f"clock {'lockstep' if opts.lockstep else f'{opts.speed:g}x real time'}", flush=True)
     if server.pty_path:
         print(f"serial device: {server.pty_path}" + (f" (link {args.link})" if args.link else ""), flush=True)

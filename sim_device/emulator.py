@@ -38,8 +38,11 @@ class EmulatorSettings:
     seed: int = 0
     physics_dt_s: float = 0.01
     sip_period_s: float = 0.1
+    sonar_model: str = "single"  # "single" (one ray per disc, as AMRISim) or "closest" (cone)
     sonar_noise_mm: float = 0.0
     sonar_specular_prob: float = 0.0
+    sonar_throwaway_prob: float = 0.0  # closest only: AMRISim-style dropout probability
+    sonar_throwaway_thresh_mm: float = 400.0  # closest only: cone spread that allows a dropout
     odometry_error: float = 0.0  # relative random wheel error (std), 0 = exact odometry
     angular_dynamics: bool = True
     faults: FaultSettings = field(default_factory=FaultSettings)
@@ -76,6 +79,9 @@ class Emulator:
             noise_std_mm=settings.sonar_noise_mm,
             specular_miss_prob=settings.sonar_specular_prob,
             rng=rng,
+            model=settings.sonar_model,
+            throwaway_prob=settings.sonar_throwaway_prob,
+            throwaway_thresh_mm=settings.sonar_throwaway_thresh_mm,
         )
         self.device = ArcosDevice(
             self.params,

@@ -1,6 +1,9 @@
-"""Sonar ring physics: cone ray casting against a World, the ARCOS firing schedule (one disc
-per array every firing period, POLLING order, SONAR on/off) and the per-SIP "new readings
-only" buffer. Ranges in mm, angles in degrees at the interface, time in s."""
+"""Sonar ring physics: ray casting against a World with Stage's two projection models
+(``single``: one ray along each transducer axis, as AMRISim's Pioneer sonar; ``closest``: a
+cone of rays, nearest hit wins, with optional AMRISim-style throwaway dropouts), the ARCOS
+firing schedule (one disc per array every firing period, POLLING order, SONAR on/off) and the
+per-SIP "new readings only" buffer. Ranges in mm, angles in degrees at the interface, time
+in s."""
 
 from __future__ import annotations
 
@@ -11,10 +14,13 @@ import numpy as np
 
 from p2dx_maps.world import World
 
-__all__ = ["SonarArray", "Reading"]
+__all__ = ["SonarArray", "Reading", "SONAR_MODELS"]
 
 Reading = tuple[int, float]
 """(disc number 0-based, range mm); no echo = max_range_mm."""
+
+SONAR_MODELS = ("single", "closest")
+"""Projection models, named as Stage's ranger ``projection_type``."""
 
 _ARRAY_SIZE = 8
 _TIME_EPS = 1e-9
@@ -24,8 +30,14 @@ class SonarArray:
     """A set of sonar discs on a robot, fired array by array.
 
     poses: (x mm forward, y mm left, heading deg CCW) per disc, disc k = poses[k].
-    Each cone is sampled by ``rays`` rays over [-half_angle_deg, +half_angle_deg]; the
-    range is the nearest hit. A ray whose incidence angle (to the surface normal) exceeds
+    model: ``"closest"`` (the default of this class) samples each cone by ``rays`` rays over
+    [-half_angle_deg, +half_angle_deg] and the range is the nearest hit; if the hits of one
+    cone spread by >= throwaway_thresh_mm (farthest - nearest), the reading is dropped (no
+    echo) with probability throwaway_prob, Stage's ``enable_throwaway`` idea (AMRISim's
+    commented-out Pioneer settings: 400 mm, 0.8). ``"single"`` casts one ray along each disc
+    axis (``rays`` and ``half_angle_deg`` unused), Stage's ``projection_type "single"`` that
+    AMRISim uses for every Pioneer; the emulator defaults to it. A ray whose incidence angle
+    (to the surface normal) exceeds
     specular_angle_deg is lost with probability specular_miss_prob. Readings below
     min_range_mm are clamped up to it; no echo gives max_range_mm (the device encodes it
     as the largest raw range). Noise: gaussian, noise_std_mm, from rng.
@@ -43,15 +55,25 @@ class SonarArray:
                  specular_miss_prob: float = 0.0, specular_angle_deg: float = 60.0,
                  firing_period_s: float = 0.04, stagger_s: float = 0.0,
                  sequence: list[list[int]] | None = None,
-                 rng: np.random.Generator | None = None, t0_s: float = 0.0) -> None:
+                 rng: np.random.Generator | None = None, t0_s: float = 0.0,
+                 model: str = "closest", throwaway_prob: float = 0.0,
+                 throwaway_thresh_mm: float = 400.0) -> None:
         if not poses:
             raise ValueError("SonarArray needs at least one disc pose")
         if rays < 1 or firing_period_s <= 0 or max_range_mm <= min_range_mm:
             raise ValueError("need rays >= 1, firing_period_s > 0, max_range > min_range")
+        if model not in SONAR_MODELS:
+            raise ValueError(f"sonar model must be one of {', '.join(SONAR_MODELS)}, got {model!r}")
+        if not 0.0 <= throwaway_prob <= 1.0 or throwaway_thresh_mm < 0.0:
+            raise ValueError("need 0 <= throwaway_prob <= 1 and throwaway_thresh_mm >= 0")
         self._pose = np.array(poses, dtype=np.float64).reshape(-1, 3)
         self.n_discs = len(self._pose)
+        self.model = model
+        self.throwaway_prob = float(throwaway_prob) if model == "closest" else 0.0
+        self.throwaway_thresh_mm = float(throwaway_thresh_mm)
+        cone = model == "closest" and rays > 1
         self._offsets = np.radians(np.linspace(-half_angle_deg, half_angle_deg, rays)
-                                   if rays > 1 else np.zeros(1))
+                                   if cone else np.zeros(1))
         self.min_range_mm = float(min_range_mm)
         self.max_range_mm = float(max_range_mm)
         self.noise_std_mm = float(noise_std_mm)
@@ -135,12 +157,20 @@ class SonarArray:
             grazing = (cos_inc < self._cos_specular) & np.isfinite(dist)
             lost = grazing & (self._rng.random(dist.size) < self.specular_miss_prob)
             dist = np.where(lost, np.inf, dist)
-        ranges = dist.reshape(idx.size, nr).min(axis=1)
+        per_disc = dist.reshape(idx.size, nr)
+        ranges = per_disc.min(axis=1)
         echo = np.isfinite(ranges)
+        if self.throwaway_prob > 0.0 and nr > 1:
+            hit = np.isfinite(per_disc)
+            far = np.where(hit, per_disc, -np.inf).max(axis=1)
+            spread = np.where(echo, far - ranges, 0.0)
+            thrown = (spread >= self.throwaway_thresh_mm) & echo
+            thrown &= self._rng.random(idx.size) < self.throwaway_prob
+            echo &= ~thrown
         if self.noise_std_mm > 0.0:
             ranges = ranges + self._rng.normal(0.0, self.noise_std_mm, ranges.size)
         ranges = np.clip(ranges, self.min_range_mm, self.max_range_mm)
-        return [float(r) if e else self.max_range_mm for r, e in zip(ranges, echo)]
+        return [float(r) if e else self.max_range_mm for r, e in zip(ranges, echo, strict=True)]
 
     def advance(self, t_s: float, pose: tuple[float, float, float],
                 world: World) -> list[Reading]:
@@ -167,7 +197,7 @@ class SonarArray:
             return []
         fired.sort()
         discs = [d for _, _, d in fired]
-        readings = list(zip(discs, self.measure(discs, pose, world)))
+        readings = list(zip(discs, self.measure(discs, pose, world), strict=True))
         for disc, rng_mm in readings:
             self._pending.pop(disc, None)
             self._pending[disc] = rng_mm

@@ -9,7 +9,7 @@ import threading
 from p2dx_bridge.errors import UnknownRobotType
 from sim_device.emulator import Emulator, EmulatorSettings, open_truth
 from sim_device.faults import FaultSettings
-from sim_device.serve import ServeOptions, Server, parse_hostport
+from sim_device.serve import BAUD_RATES, ServeOptions, Server, parse_hostport
 from sim_device.sonar import SONAR_MODELS
 from p2dx_maps.worlds import list_worlds
 
@@ -127,6 +127,8 @@ def cmd_sim(args: argparse.Namespace) -> int:
         raise UsageError("--no-pty needs --tcp HOST:PORT (otherwise nothing could connect)")
     if args.speed <= 0:
         raise UsageError(f"--speed must be positive, got {args.speed}")
+    if args.baud is not None and args.lockstep:
+        raise UsageError("--baud paces the pty in real time; it cannot be combined with --lockstep")
     opts = ServeOptions(
         link=args.link,
         pty=not args.no_pty,
@@ -135,6 +137,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
         lockstep_timeout_s=args.lockstep_timeout,
         speed=args.speed,
         max_sim_s=args.seconds,
+        baud=args.baud,
     )
     server = build_server(emulator_settings(args), opts, args.truth)
     stop = threading.Event()
@@ -150,7 +153,9 @@ def cmd_sim(args: argparse.Namespace) -> int:
           f"sonar {server.emu.settings.sonar_model}, "
           f"clock {'lockstep' if opts.lockstep else f'{opts.speed:g}x real time'}", flush=True)
     if server.pty_path:
-        print(f"serial device: {server.pty_path}" + (f" (link {args.link})" if args.link else ""), flush=True)
+        line = f", {args.baud} baud (10 bits per byte)" if args.baud else ""
+        print(f"serial device: {server.pty_path}" + (f" (link {args.link})" if args.link else "")
+              + line, flush=True)
     if server.tcp_port is not None and tcp is not None:
         print(f"tcp: {tcp[0]}:{server.tcp_port}", flush=True)
     try:
@@ -182,6 +187,9 @@ def add_sim_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
     p.add_argument("--lockstep-timeout", type=float, default=0.1, metavar="S",
                    help="wall time to wait for the client's cycle in lockstep (default 0.1)")
     p.add_argument("--seconds", type=float, default=None, help="stop after this much simulated time")
+    p.add_argument("--baud", type=int, choices=BAUD_RATES, default=None, metavar="N",
+                   help="pace what the pty sends as a serial line at N baud, 10 bits per byte "
+                        f"({', '.join(map(str, BAUD_RATES))}); default: unpaced")
     p.set_defaults(func=cmd_sim)
     w = sub.add_parser("worlds", help="list the built-in worlds")
     w.set_defaults(func=cmd_worlds)

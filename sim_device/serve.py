@@ -20,7 +20,13 @@ from dataclasses import dataclass
 
 from sim_device.emulator import LOCKSTEP_TERMINATORS, Emulator
 
-__all__ = ["ServeOptions", "Server", "PtyEndpoint", "TcpEndpoint", "parse_hostport"]
+__all__ = ["ServeOptions", "Server", "PtyEndpoint", "TcpEndpoint", "parse_hostport", "BAUD_RATES",
+           "BITS_PER_BYTE"]
+
+BAUD_RATES = (9600, 19200, 38400, 57600, 115200)
+"""Line rates a P2DX serial port runs at (ARCOS.md: ARIA tries these)."""
+BITS_PER_BYTE = 10
+"""8N1 framing on the wire: start bit + 8 data bits + stop bit."""
 
 log = logging.getLogger(__name__)
 
@@ -36,6 +42,15 @@ class ServeOptions:
     lockstep_timeout_s: float = 0.1  # wall time to wait for the client's cycle before advancing
     speed: float = 1.0
     max_sim_s: float | None = None  # stop after this much simulated time
+    baud: int | None = None  # pace what the pty sends at this line rate (None: as fast as possible)
+
+    def __post_init__(self) -> None:
+        if self.baud is not None:
+            if self.baud not in BAUD_RATES:
+                raise ValueError(f"baud must be one of {', '.join(map(str, BAUD_RATES))}, "
+                                 f"got {self.baud}")
+            if self.lockstep:
+                raise ValueError("baud pacing runs on the wall clock; it cannot be lockstep")
 
 
 def parse_hostport(text: str) -> tuple[str, int]:
@@ -47,13 +62,26 @@ def parse_hostport(text: str) -> tuple[str, int]:
 
 
 class PtyEndpoint:
-    """The master side of a pty; the slave path is what clients open as a serial port."""
+    """The master side of a pty; the slave path is what clients open as a serial port.
 
-    def __init__(self, link: str | None) -> None:
+    With ``baud`` the bytes written are queued and released as a real line would deliver
+    them: one byte every BITS_PER_BYTE / baud s (divided by ``speed`` when the emulator runs
+    faster than real time), each at the moment its stop bit ends. The server calls
+    :meth:`flush` and sleeps no longer than :meth:`next_due`. A queue longer than one second
+    of line time overflows (the bytes are dropped and counted in ``overrun_bytes``), as a
+    UART's buffer would.
+    """
+
+    def __init__(self, link: str | None, baud: int | None = None, speed: float = 1.0) -> None:
         self.link = link
         self.master = -1
         self.slave = -1
         self.path = ""
+        self.baud = baud
+        self._rate = baud / BITS_PER_BYTE * speed if baud else 0.0  # bytes per wall second
+        self._queue = bytearray()
+        self._line_t = 0.0  # wall time (monotonic s) at which the line finished its last byte
+        self.overrun_bytes = 0
         self.open()
 
     def open(self) -> None:
@@ -88,12 +116,50 @@ class PtyEndpoint:
             raise
 
     def write(self, data: bytes) -> None:
+        """Send ``data`` now, or queue it behind the line when paced."""
+        if not self._rate:
+            self._raw_write(bytes(data))
+            return
+        now = time.monotonic()
+        if not self._queue:
+            self._line_t = max(self._line_t, now)  # an idle line saves up no time
+        room = max(0, int(self._rate) - len(self._queue))
+        self._queue += data[:room]
+        self.overrun_bytes += max(0, len(data) - room)
+        self.flush(now)
+
+    def flush(self, now: float | None = None) -> None:
+        """Release the queued bytes whose last bit has gone out by ``now`` (monotonic s)."""
+        if not self._queue:
+            return
+        now = time.monotonic() if now is None else now
+        n = min(len(self._queue), int((now - self._line_t) * self._rate + 1e-9))
+        if n <= 0:
+            return
+        chunk = bytes(self._queue[:n])
+        del self._queue[:n]
+        self._line_t += n / self._rate
+        self._raw_write(chunk)
+
+    def next_due(self) -> float | None:
+        """Monotonic time (s) the next queued byte is complete, or None when idle."""
+        if not self._queue:
+            return None
+        return self._line_t + 1.0 / self._rate
+
+    @property
+    def queued(self) -> int:
+        """Bytes waiting for the line."""
+        return len(self._queue)
+
+    def _raw_write(self, data: bytes) -> None:
         try:
             os.write(self.master, data)
         except (BlockingIOError, OSError):
             pass  # nobody reading: a serial line drops bytes too
 
     def close(self) -> None:
+        self._queue.clear()
         for fd in (self.master, self.slave):
             if fd >= 0:
                 try:
@@ -189,7 +255,8 @@ class Server:
     def __init__(self, emulator: Emulator, options: ServeOptions) -> None:
         self.emu = emulator
         self.opts = options
-        self.pty = PtyEndpoint(options.link) if options.pty else None
+        self.pty = (PtyEndpoint(options.link, options.baud, options.speed)
+                    if options.pty else None)
         self.tcp = TcpEndpoint(*options.tcp) if options.tcp else None
         self._active: object | None = None  # the endpoint that last sent us bytes
         self._stop = threading.Event()
@@ -246,7 +313,16 @@ class Server:
         return intact
 
     def _poll(self, timeout: float) -> None:
-        """Wait up to ``timeout`` s for input and feed everything that arrived."""
+        """Wait up to ``timeout`` s for input and feed everything that arrived; a paced pty
+        line is served meanwhile (the wait ends early when its next byte is due)."""
+        due = self.pty.next_due() if self.pty is not None else None
+        if due is not None:
+            timeout = min(timeout, due - time.monotonic())
+        self._poll_once(timeout)
+        if self.pty is not None:
+            self.pty.flush()
+
+    def _poll_once(self, timeout: float) -> None:
         for key, _ in self.sel.select(max(0.0, timeout)):
             tag = key.data
             if tag == "listen" and self.tcp is not None:

@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: test demo install bench fuzz clean
+.PHONY: test demo install bench fuzz clean interop
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -16,6 +16,11 @@ install: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest tests
+
+# Opt-in: real ARIA and AMRISim builds, found through ARIA / AMRISIM / LD_LIBRARY_PATH as
+# ../shared/interop/build.sh prints them (docs/interop.md). Without them every test skips.
+interop: $(STAMP)
+	$(PY) -m pytest -m interop -rs -p no:cacheprovider tests/interop
 
 demo: $(STAMP)
 	$(VENV)/bin/p2dx demo

@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: test lint demo install bench fuzz clean
+.PHONY: test lint demo install bench fuzz clean interop
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -23,6 +23,10 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/mypy
 	$(VENV)/bin/mypy --strict p2dx_bridge fusion_runtime/fusion
+# Opt-in: real ARIA and AMRISim builds, found through ARIA / AMRISIM / LD_LIBRARY_PATH as
+# ../shared/interop/build.sh prints them (docs/interop.md). Without them every test skips.
+interop: $(STAMP)
+	$(PY) -m pytest -m interop -rs -p no:cacheprovider tests/interop
 
 demo: $(STAMP)
 	$(VENV)/bin/p2dx demo

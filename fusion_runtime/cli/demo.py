@@ -15,6 +15,7 @@ from fusion_runtime.cli.common import (
 )
 from fusion_runtime.cli.errors import UsageError
 from fusion_runtime.cli.progress import ProgressLine
+from fusion_runtime.cli.sim import add_sonar_model_arguments, sonar_model_settings
 from fusion_runtime.experiments.common_objective import run_common_objective
 from fusion_runtime.experiments.office import DemoOptions, run_office_mission
 from fusion_runtime.report.document import format_table3
@@ -51,7 +52,8 @@ _OFFICE_ONLY = (("--world", "world", "office"), ("--start", "start", None), ("--
                 ("--corrupt", "corrupt", 0.0), ("--drop", "drop", 0.0), ("--record", "record", None),
                 ("--zenoh-config", "zenoh_config", None), ("--connect", "connect", None),
                 ("--listen", "listen", None), ("--accept-commands", "accept_commands", False),
-                ("--realtime", "realtime", False))
+                ("--realtime", "realtime", False), ("--sonar-noise", "sonar_noise", 0.0),
+                ("--sonar-model", "sonar_model", "single"), ("--sonar-throwaway", "sonar_throwaway", 0.0))
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
@@ -76,6 +78,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
         quiet=args.quiet,
         corrupt=args.corrupt,
         drop=args.drop,
+        sonar_noise_mm=args.sonar_noise,
+        **sonar_model_settings(args),  # type: ignore[arg-type]
     )
     return run_demo(opts)
 
@@ -87,14 +91,17 @@ def add_demo_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[ty
     d.add_argument("--start", help="X,Y[,TH] (m, m, deg); default: the world's start")
     d.add_argument("--goal", help="X,Y (m); default: the world's goal")
     d.add_argument("--seed", type=int, default=0,
-                   help="seed of the emulator's faults (--corrupt, --drop); without faults every "
-                        "seed gives the same run, as the default world has no noise")
+                   help="seed of the emulator's noise and faults (--sonar-noise, --sonar-throwaway, "
+                        "--corrupt, --drop); with none of them set every seed gives the same run")
     d.add_argument("--config", help="TOML configuration")
     d.add_argument("--out", help="run folder (default runs/<timestamp>)")
     d.add_argument("--realtime", action="store_true", help="run at robot speed instead of lockstep")
     d.add_argument("--scenario", choices=("office", "common-objective"), default="office")
     d.add_argument("--corrupt", type=float, default=0.0, help="emulator byte corruption rate")
     d.add_argument("--drop", type=float, default=0.0, help="emulator SIP drop rate")
+    d.add_argument("--sonar-noise", type=float, default=0.0, metavar="MM",
+                   help="emulator sonar noise std (mm)")
+    add_sonar_model_arguments(d)
     d.add_argument("--quiet", action="store_true")
     add_telemetry_args(d)
     d.set_defaults(func=cmd_demo)

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from mcap.exceptions import InvalidMagic, McapError
-from mcap.records import Channel, Message, Metadata, Schema
+from mcap.records import Channel, Message, Metadata
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
@@ -125,35 +125,9 @@ class McapRecorder:
         self.close()
 
 
-def read_metadata(path: str | Path) -> dict[str, dict[str, str]]:
-    """The Metadata records of a recording by name (the last one wins); ``{}`` if none."""
-    path = Path(path)
-    try:
-        stream = open(path, "rb")  # noqa: SIM115 - closed in finally
-    except OSError as exc:
-        raise RecordingError(f"cannot open recording {path}: {exc}") from exc
-    found: dict[str, dict[str, str]] = {}
-    try:
-        records = StreamReader(stream, skip_magic=False).records
-        while True:
-            try:
-                record = next(records)
-            except StopIteration:
-                return found
-            except InvalidMagic as exc:
-                raise RecordingError(f"{path} is not an MCAP file: {exc}") from exc
-            except (McapError, struct.error, EOFError):
-                return found  # truncated tail of a crashed recording
-            if isinstance(record, Metadata):
-                found[record.name] = dict(record.metadata)
-    finally:
-        stream.close()
+def _records(path: str | Path) -> Iterator[object]:
+    """Every MCAP record of the file in order; stops quietly at a crashed writer's torn tail.
 
-
-def read_recording(path: str | Path) -> Iterator[tuple[str, float, dict[str, Any]]]:
-    """Yield (topic, t seconds, payload dict) in file order from an MCAP recording.
-
-    A file whose writer died (no footer) is read up to its last complete chunk.
     Raises RecordingError if the file cannot be opened or is not MCAP.
     """
     path = Path(path)
@@ -161,7 +135,6 @@ def read_recording(path: str | Path) -> Iterator[tuple[str, float, dict[str, Any
         stream = open(path, "rb")  # noqa: SIM115 - closed in finally
     except OSError as exc:
         raise RecordingError(f"cannot open recording {path}: {exc}") from exc
-    topics: dict[int, str] = {}
     try:
         records = StreamReader(stream, skip_magic=False).records
         while True:
@@ -173,11 +146,25 @@ def read_recording(path: str | Path) -> Iterator[tuple[str, float, dict[str, Any
                 raise RecordingError(f"{path} is not an MCAP file: {exc}") from exc
             except (McapError, struct.error, EOFError):
                 return  # truncated tail of a crashed recording
-            if isinstance(record, Channel):
-                topics[record.id] = record.topic
-            elif isinstance(record, Message):
-                yield topics[record.channel_id], record.log_time / 1e9, json.loads(record.data)
-            elif isinstance(record, Schema):
-                continue
+            yield record
     finally:
         stream.close()
+
+
+def read_metadata(path: str | Path) -> dict[str, dict[str, str]]:
+    """The Metadata records of a recording by name (the last one wins); ``{}`` if none."""
+    return {r.name: dict(r.metadata) for r in _records(path) if isinstance(r, Metadata)}
+
+
+def read_recording(path: str | Path) -> Iterator[tuple[str, float, dict[str, Any]]]:
+    """Yield (topic, t seconds, payload dict) in file order from an MCAP recording.
+
+    A file whose writer died (no footer) is read up to its last complete chunk.
+    Raises RecordingError if the file cannot be opened or is not MCAP.
+    """
+    topics: dict[int, str] = {}
+    for record in _records(path):
+        if isinstance(record, Channel):
+            topics[record.id] = record.topic
+        elif isinstance(record, Message):
+            yield topics[record.channel_id], record.log_time / 1e9, json.loads(record.data)

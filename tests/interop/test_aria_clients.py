@@ -12,8 +12,8 @@ import pytest
 
 from sim_device.emulator import EmulatorSettings
 from sim_device.serve import ServeOptions
-from tests.emulated import running_emulator
 from tests.interop.tools import aria_dir, aria_env, free_port, stop, tool
+from tests.support.emulated import running_emulator
 
 
 def _run(argv: list[str], timeout_s: float) -> subprocess.CompletedProcess[str]:

@@ -8,12 +8,12 @@ import time
 
 import pytest
 
-from fusion_runtime.cli import build_parser
-from fusion_runtime.cli_errors import UsageError
-from fusion_runtime.cli_sim import cmd_sim
+from fusion_runtime.cli.errors import UsageError
+from fusion_runtime.cli.main import build_parser
+from fusion_runtime.cli.sim import cmd_sim
 from sim_device.emulator import EmulatorSettings
 from sim_device.serve import ServeOptions
-from tests.emulated import running_emulator
+from tests.support.emulated import running_emulator
 
 # Wire bytes from ARCOS.md (section 2: handshake; command table: OPEN, PULSE).
 SYNC0 = bytes.fromhex("FA FB 03 00 00 00")

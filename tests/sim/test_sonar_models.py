@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from fusion_runtime.cli import build_parser
-from fusion_runtime.cli_errors import UsageError
-from fusion_runtime.cli_sim import emulator_settings
+from fusion_runtime.cli.errors import UsageError
+from fusion_runtime.cli.main import build_parser
+from fusion_runtime.cli.sim import emulator_settings
 from p2dx_maps.world import World, box_segments
 from sim_device.emulator import Emulator, EmulatorSettings
 from sim_device.sonar import SonarArray

@@ -18,7 +18,7 @@ from p2dx_bridge.framing import Frame, FrameDecoder
 from p2dx_bridge.packets import decode_server_packet
 from p2dx_bridge.params import RobotParams, params_for
 from p2dx_bridge.robot_state import RobotState
-from p2dx_bridge.sip import Sip
+from p2dx_bridge.sip import FLAG_MOTORS, FLAG_SONAR_MASK, Sip
 from p2dx_bridge.sync import ResetNotice, Sync2Reply, SyncEcho
 from p2dx_bridge.transport import Link, open_link
 
@@ -26,6 +26,8 @@ __all__ = ["DriverSettings", "ConnectInfo", "Driver", "LinkCounters"]
 
 _SIP_IDS = frozenset({0x32, 0x33})
 _INTRA_PACKET_GAP_S = 0.1  # ARIA abandons a half-received packet after 100 ms
+_VERIFY_LAG_S = 0.15  # a SIP this long after a command was built after it arrived (real time)
+_NOISE_QUIET_S = 0.03  # quiet after a damaged frame: the reply it was is lost
 _POLL_S = 0.02  # read slice while waiting for a frame (a read returns as soon as bytes arrive)
 
 
@@ -48,7 +50,14 @@ class DriverSettings:
     trans_decel_mm_s2: float | None = None  # SETA -value
     rot_accel_deg_s2: float | None = None  # SETRA +value
     rot_decel_deg_s2: float | None = None  # SETRA -value
+    trans_vel_max_mm_s: float | None = None  # SETV after OPEN
+    rot_vel_max_deg_s: float | None = None  # SETRV after OPEN
     params_overrides: dict[str, float] = field(default_factory=dict)
+    connect_timeout_s: float = 8.0  # whole connect, retries included (ARIA: 8 s)
+    open_timeout_s: float = 1.0  # OPEN -> first SIP before the connect is retried
+    connect_backoff_min_s: float = 0.1  # first pause between connect tries, doubling
+    connect_backoff_max_s: float = 1.0
+    verify_retries: int = 3  # re-sends of a command the robot did not take
 
 
 @dataclass(frozen=True, slots=True)
@@ -60,7 +69,12 @@ class ConnectInfo:
     subclass: str
     config: ConfigPacket | None
     params: RobotParams
-    attempts: int
+    attempts: int  # SYNC packets sent, over every try
+    tries: int = 1  # whole connect tries (handshake + OPEN + first SIP)
+    motors_enabled: bool = False  # FLAGS bit 0 of the last SIP seen while connecting
+    sonar_enabled: bool = False
+    unverified: tuple[str, ...] = ()  # commands the robot never confirmed (e.g. "ENABLE")
+    resent: int = 0  # commands sent again because the robot had not taken them
 
 
 @dataclass(slots=True)
@@ -75,6 +89,23 @@ class LinkCounters:
     bytes_in: int = 0
     bytes_out: int = 0
     pulses: int = 0
+
+
+def _setting_taken(cfg: ConfigPacket, field_name: str, wanted: int) -> bool:
+    """Whether CONFIG reports ``wanted`` for ``field_name`` (a speed may be capped at its top)."""
+    got = int(getattr(cfg, field_name))
+    if got == wanted:
+        return True
+    top = {"trans_vel_max": cfg.trans_vel_top, "rot_vel_max": cfg.rot_vel_top}.get(field_name)
+    return top is not None and wanted > int(top) == got
+
+
+class _TryFailed(Exception):
+    """One connect try did not complete; ``silent``: the robot never answered a SYNC."""
+
+    def __init__(self, message: str, silent: bool = False) -> None:
+        super().__init__(message)
+        self.silent = silent
 
 
 class Driver:
@@ -104,6 +135,8 @@ class Driver:
         self.connected = False
         self._bad_checksum_before = 0
         self._bad_count_before = 0
+        self._attempts = 0
+        self._pending_sip: Sip | None = None  # the SIP connect() saw last, for wait_sip
 
     # ------------------------------------------------------------ bytes
     def _write(self, data: bytes) -> None:
@@ -136,10 +169,18 @@ class Driver:
                 if isinstance(ev, Frame):
                     self._frames.append(ev)
 
-    def _next_frame(self, deadline: float) -> Frame | None:
+    def _next_frame(self, deadline: float, noise_ends: bool = False) -> Frame | None:
+        """The next decoded frame, or None at ``deadline``. ``noise_ends``: also None once a
+        damaged frame was decoded and the line stayed quiet for ``_NOISE_QUIET_S`` (the
+        awaited reply was lost; waiting for the deadline would only waste time)."""
+        bad_before = self.decoder.bad_checksum + self.decoder.bad_count
         while not self._frames:
-            left = deadline - self.clock()
+            now = self.clock()
+            left = deadline - now
             if left <= 0:
+                return None
+            if (noise_ends and self.decoder.bad_checksum + self.decoder.bad_count > bad_before
+                    and not self.decoder.pending and now - self._last_rx >= _NOISE_QUIET_S):
                 return None
             # A fixed poll slice: pyserial reconfigures the port whenever its timeout changes.
             self._pump(_POLL_S if left > _POLL_S else left)
@@ -168,40 +209,72 @@ class Driver:
         self._frames.clear()
 
     def connect(self) -> ConnectInfo:
-        """Open the link and run SYNC0/1/2, OPEN, CONFIG, ENABLE, SONAR (ARCOS.md §2.3).
+        """Open the link and connect: SYNC0/1/2, OPEN, CONFIG, settings, SONAR, ENABLE, and the
+        first SIP (ARCOS.md §2.3), each checked against what the robot reports.
 
-        Raises :class:`ConnectError` when no Pioneer answers, :class:`TransportError` when the
-        port cannot be opened.
+        A try that does not end with a SIP within ``open_timeout_s`` of OPEN is retried from
+        SYNC0 after a pause (``connect_backoff_min_s`` doubling up to ``connect_backoff_max_s``)
+        until ``connect_timeout_s`` has passed since the call. Raises :class:`ConnectError`
+        when no try succeeded (at once if not a single byte came back: nothing is there),
+        :class:`TransportError` when the port cannot be opened or fails.
         """
         if self.link is None:
             self.open()
-        assert_link = self.link
-        if assert_link is None:
-            raise TransportError(f"{self.url}: not open")
-        self._flush(0.2)
-        reply = self._handshake()
         st = self.settings
+        start = self.clock()
+        deadline = start + st.connect_timeout_s
+        bytes_before = self.counters.bytes_in
+        delay = st.connect_backoff_min_s
+        self._attempts = 0
+        tries = 0
+        while True:
+            tries += 1
+            try:
+                info = self._connect_once(deadline, tries)
+            except _TryFailed as exc:
+                silent = self.counters.bytes_in == bytes_before
+                if silent and exc.silent:
+                    raise ConnectError(f"{self.url}: {exc}") from None
+                left = deadline - self.clock()
+                if left <= delay:
+                    raise ConnectError(
+                        f"{self.url}: no connection within {st.connect_timeout_s:g} s "
+                        f"after {tries} tries (last: {exc})"
+                    ) from None
+                time.sleep(delay)
+                delay = min(st.connect_backoff_max_s, delay * 2)
+                continue
+            return info
+
+    def _connect_once(self, deadline: float, tries: int) -> ConnectInfo:
+        """One try: flush, handshake, OPEN (proved by a SIP), settings checked against CONFIG,
+        SONAR and ENABLE checked against the SIP FLAGS. Raises _TryFailed."""
+        st = self.settings
+        self._pending_sip = None
+        self._flush(0.2)
+        reply = self._handshake(deadline)
         params = params_for(st.subtype or reply.subclass, st.params_overrides or None)
         self.state = RobotState(params)
+        self.config = None
         time.sleep(0.01)
-        self.send(Command.OPEN, 1)
-        self.config = self._request_config()
-        for command, value, sign in (
-            (Command.SETA, st.trans_accel_mm_s2, 1), (Command.SETA, st.trans_decel_mm_s2, -1),
-            (Command.SETRA, st.rot_accel_deg_s2, 1), (Command.SETRA, st.rot_decel_deg_s2, -1),
-        ):
-            if value is not None:
-                self.send(command, sign * int(round(value)))
+        self._open(deadline)
+        for command, value, _ in self._wanted_settings():
+            self.send(command, value)
         if st.sonar:
             self.send(Command.SONAR, 1)
         if st.enable_motors:
             self.send(Command.ENABLE, 1)
-        self.send(Command.PULSE)  # ends the connect burst (a lockstep emulator advances on it)
+        resent, unverified_settings = self._check_settings(deadline)
+        sip, more, unverified = self._check_flags(deadline)
         self.info = ConnectInfo(
-            reply.name, reply.robot_class, reply.subclass, self.config, params, self._attempts
+            reply.name, reply.robot_class, reply.subclass, self.config, params, self._attempts,
+            tries=tries, motors_enabled=sip.motors_enabled,
+            sonar_enabled=bool(sip.flags & FLAG_SONAR_MASK),
+            unverified=unverified_settings + unverified, resent=resent + more,
         )
         self.connected = True
         self.last_sip_t = self.clock()
+        self._pending_sip = sip
         return self.info
 
     def _flush(self, window_s: float, quiet_s: float = 0.05) -> None:
@@ -216,21 +289,30 @@ class Driver:
                 quiet_until = self.clock() + quiet_s
         self._frames.clear()
 
-    def _handshake(self) -> Sync2Reply:
+    def _handshake(self, deadline: float) -> Sync2Reply:
+        """SYNC0/1/2 until the SYNC2 reply; raises _TryFailed (``silent`` when nothing answered)."""
         st = self.settings
-        s, silent, self._attempts = 0, 0, 0
+        s, silent, sent = 0, 0, 0
         while True:
+            if self.clock() >= deadline:
+                raise _TryFailed(f"handshake unfinished at SYNC{s}")
+            sent += 1
+            if sent > st.max_attempts:
+                raise _TryFailed(f"handshake did not complete after {st.max_attempts} attempts")
             self._attempts += 1
-            if self._attempts > st.max_attempts:
-                raise ConnectError(f"{self.url}: handshake did not complete after {st.max_attempts} attempts")
             self.send(Sync(s))
             start = self.clock()
-            frame = self._next_frame(start + st.sync_timeout_s)
+            bytes_before = self.counters.bytes_in
+            frame = self._next_frame(min(start + st.sync_timeout_s, deadline), noise_ends=True)
+            if frame is None and self.counters.bytes_in != bytes_before:
+                s = 0  # the reply came back damaged: ask again at once, from SYNC0
+                continue
             if frame is None:
                 silent += 1
                 if silent > st.sync_retries:
-                    raise ConnectError(
-                        f"{self.url}: no Pioneer responding (no reply to SYNC{s} after {silent} tries)"
+                    raise _TryFailed(
+                        f"no Pioneer responding (no reply to SYNC{s} after {silent} tries)",
+                        silent=True,
                     )
                 if silent > 3:
                     self.send(Command.OPEN, 1)  # dislodge a robot connected but not open
@@ -262,21 +344,143 @@ class Driver:
                 self.send(Command.CLOSE, 1)
         self._flush(0.15)
 
-    def _request_config(self) -> ConfigPacket | None:
-        st = self.settings
-        start = self.clock()
-        next_send = start
-        while self.clock() - start < st.config_window_s:
-            if self.clock() >= next_send:
-                self.send(Command.CONFIG, 1)
-                next_send = self.clock() + st.config_resend_s
-            frame = self._next_frame(min(next_send, start + st.config_window_s))
-            if frame is None:
-                continue
+    def _connected_frame(self, deadline: float) -> tuple[Frame | None, object]:
+        """Next frame after OPEN and its packet; a sync echo means the robot is not open."""
+        frame = self._next_frame(deadline)
+        if frame is None:
+            return None, None
+        if frame.packet_id in (0, 1) and not frame.payload:
+            raise _TryFailed("the robot answered as if not open (a sync echo after OPEN)")
+        try:
             packet = self._dispatch(frame)
+        except LinkLost as exc:
+            raise _TryFailed(str(exc)) from None
+        return frame, packet
+
+    def _open(self, deadline: float) -> Sip:
+        """OPEN (int 1) + CONFIG + PULSE, re-sent every ``config_resend_s`` until a SIP proves
+        the robot open, within ``open_timeout_s``. The PULSE ends the burst for a lockstep
+        robot; a robot that did not take OPEN answers it with a SYNC0 echo (-> _TryFailed)."""
+        st = self.settings
+        end = min(self.clock() + st.open_timeout_s, deadline)
+        next_send = self.clock()
+        while True:
+            now = self.clock()
+            if now >= end:
+                raise _TryFailed(f"no SIP within {st.open_timeout_s:g} s of OPEN")
+            if now >= next_send:
+                # OPEN while open does nothing and CONFIG only asks: both are safe to repeat.
+                self._write(encode_command(Command.OPEN, 1) + encode_command(Command.CONFIG, 1)
+                            + encode_command(Command.PULSE))
+                next_send = self.clock() + max(st.config_resend_s, 0.05)
+            _, packet = self._connected_frame(min(next_send, end))
+            if isinstance(packet, Sip):
+                return packet
+
+    def _wanted_settings(self) -> list[tuple[int, int, str]]:
+        """(command, value, CONFIG field) for every configured SETA/SETV/SETRA/SETRV."""
+        st = self.settings
+        out: list[tuple[int, int, str]] = []
+        for command, value, sign, fname in (
+            (Command.SETA, st.trans_accel_mm_s2, 1, "trans_accel"),
+            (Command.SETA, st.trans_decel_mm_s2, -1, "trans_decel"),
+            (Command.SETRA, st.rot_accel_deg_s2, 1, "rot_accel"),
+            (Command.SETRA, st.rot_decel_deg_s2, -1, "rot_decel"),
+            (Command.SETV, st.trans_vel_max_mm_s, 1, "trans_vel_max"),
+            (Command.SETRV, st.rot_vel_max_deg_s, 1, "rot_vel_max"),
+        ):
+            if value is not None:
+                out.append((command, sign * int(round(value)), fname))
+        return out
+
+    def _check_settings(self, deadline: float) -> tuple[int, tuple[str, ...]]:
+        """Check the configured SETA/SETV/SETRA/SETRV (already sent) against a CONFIG packet,
+        re-sending the ones the robot did not take, at most ``verify_retries`` rounds.
+        Returns (commands re-sent, names never confirmed). Without a CONFIG reply nothing can
+        be checked: the settings count as unconfirmed."""
+        wanted = self._wanted_settings()
+        resent = 0
+        pending = wanted
+        for round_no in range(self.settings.verify_retries + 1):
+            if round_no:
+                for command, value, _ in pending:
+                    self.send(command, value)
+                resent += len(pending)
+            cfg = self._ask_config(deadline)
+            if cfg is None:
+                break
+            pending = [w for w in wanted if not _setting_taken(cfg, w[2], abs(w[1]))]
+            if not pending:
+                return resent, ()
+        names: dict[int, str] = {Command.SETA: "SETA", Command.SETRA: "SETRA",
+                                 Command.SETV: "SETV", Command.SETRV: "SETRV"}
+        return resent, tuple(dict.fromkeys(names[c] for c, _, _ in pending))
+
+    def _ask_config(self, deadline: float) -> ConfigPacket | None:
+        """Ask for CONFIG (with a PULSE, so a lockstep robot keeps its cycle going), re-sent
+        every ``config_resend_s`` within ``config_window_s``; the packet or None."""
+        st = self.settings
+        end = min(self.clock() + st.config_window_s, deadline)
+        next_send = self.clock()
+        while self.clock() < end:
+            if self.clock() >= next_send:
+                self._write(encode_command(Command.CONFIG, 1) + encode_command(Command.PULSE))
+                next_send = self.clock() + st.config_resend_s
+            _, packet = self._connected_frame(min(next_send, end))
             if isinstance(packet, ConfigPacket):
                 return packet
         return None
+
+    def _sip_after(self, sent_at: float, deadline: float) -> Sip | None:
+        """The first SIP that surely reflects what was written at ``sent_at``: the second SIP
+        after it, or the first one that arrived ``_VERIFY_LAG_S`` later. A PULSE follows each
+        SIP so a lockstep robot keeps cycling. None when SIPs stopped."""
+        st = self.settings
+        end = min(self.clock() + max(st.open_timeout_s, 2 * st.pulse_interval_s), deadline)
+        seen = 0
+        while True:
+            frame, packet = self._connected_frame(end)
+            if frame is None:
+                return None
+            if isinstance(packet, Sip):
+                seen += 1
+                if seen >= 2 or self.clock() - sent_at >= _VERIFY_LAG_S:
+                    return packet
+                self.send(Command.PULSE)
+
+    def _check_flags(self, deadline: float) -> tuple[Sip, int, tuple[str, ...]]:
+        """Check SONAR and ENABLE against the SIP FLAGS, re-sending what the robot did not take
+        (at most ``verify_retries`` times). Returns (last SIP, commands re-sent, commands
+        still not confirmed). Raises _TryFailed when the SIPs stopped altogether."""
+        st = self.settings
+        self.send(Command.PULSE)
+        sip = self._sip_after(self._last_write, deadline)
+        if sip is None:
+            raise _TryFailed("SIPs stopped right after OPEN")
+        resent = 0
+        for _ in range(st.verify_retries):
+            missing = self._missing_flags(sip)
+            if not missing:
+                return sip, resent, ()
+            for command in missing:
+                self.send(command, 1)
+            self.send(Command.PULSE)
+            resent += len(missing)
+            nxt = self._sip_after(self._last_write, deadline)
+            if nxt is None:
+                break  # SIPs stopped: report what is known; the caller's loop will notice
+            sip = nxt
+        names: dict[int, str] = {Command.SONAR: "SONAR", Command.ENABLE: "ENABLE"}
+        return sip, resent, tuple(names[c] for c in self._missing_flags(sip))
+
+    def _missing_flags(self, sip: Sip) -> list[int]:
+        st = self.settings
+        missing: list[int] = []
+        if st.sonar and not sip.flags & FLAG_SONAR_MASK:
+            missing.append(Command.SONAR)
+        if st.enable_motors and not sip.flags & FLAG_MOTORS:
+            missing.append(Command.ENABLE)
+        return missing
 
     # --------------------------------------------------------- running
     def _dispatch(self, frame: Frame) -> object:
@@ -306,6 +510,9 @@ class Driver:
         ``sip_timeout_s`` or the robot reset, :class:`TransportError` if the port failed.
         """
         st = self.settings
+        if self._pending_sip is not None:
+            sip, self._pending_sip = self._pending_sip, None
+            return sip
         timeout = st.sip_timeout_s if timeout_s is None else timeout_s
         deadline = self.clock() + timeout
         while True:
@@ -328,7 +535,8 @@ class Driver:
 
     def drive(self, vel_mm_s: int, rvel_deg_s: int) -> None:
         """Send VEL and RVEL together in one write (one cycle's command)."""
-        data = encode_command(Command.VEL, int(vel_mm_s)) + encode_command(Command.RVEL, int(rvel_deg_s))
+        data = encode_command(Command.VEL, int(vel_mm_s))
+        data += encode_command(Command.RVEL, int(rvel_deg_s))
         self._write(data)
 
     def close(self) -> None:

@@ -32,6 +32,7 @@ __all__ = ["DeviceState", "DeviceSettings", "ArcosDevice", "RESET_NOTICE"]
 RESET_NOTICE = encode_frame(0xFF)
 _SONAR_ARRAY_FLAGS = 0x0006  # two arrays on a DX: FLAGS bits 1 and 2
 _MAX_SONAR_PER_SIP = 32
+_INTRA_PACKET_GAP_S = 0.05  # a partial packet older than this (device clock) is abandoned
 
 
 class DeviceState(enum.Enum):
@@ -94,6 +95,7 @@ class ArcosDevice:
         self.counters = DeviceCounters()
         self._out = bytearray()
         self._last_packet_t = 0.0
+        self._last_rx_t = 0.0
         self._watchdog_tripped = False
         # Last motion setpoints, re-applied when the watchdog revives (ARCOS.md §2.5).
         self._last_translation: ClientCommand | None = None
@@ -103,7 +105,19 @@ class ArcosDevice:
 
     # ------------------------------------------------------------------ input
     def receive(self, data: bytes, now: float) -> None:
-        """Feed raw client bytes received at time ``now`` (s, device clock)."""
+        """Feed raw client bytes received at time ``now`` (s, device clock).
+
+        A half-received packet older than ``_INTRA_PACKET_GAP_S`` is abandoned first (as a
+        host does, ARCOS.md 1.6): a corrupted count byte would otherwise swallow the client's
+        next packets until the bogus count was filled."""
+        if self.decoder.pending and now - self._last_rx_t >= _INTRA_PACKET_GAP_S:
+            while self.decoder.pending:
+                if not self.decoder.discard_partial():
+                    break
+                for event in self.decoder.feed(b""):
+                    if isinstance(event, Frame):
+                        self._on_frame(event, now)
+        self._last_rx_t = now
         for event in self.decoder.feed(data):
             if isinstance(event, Frame):
                 self._on_frame(event, now)

@@ -202,7 +202,7 @@ def run_one(mix: Mix, seed: int, out_root: Path) -> SuiteRun:
     wall = time.monotonic() - t0
     m = res.metrics
     outcome = str(m.get("outcome"))
-    elapsed = float(m.get("elapsed_time_s", m.get("elapsed_s", math.nan)) or math.nan)
+    elapsed = float(m.get("mission_elapsed_s", math.nan))
     return SuiteRun(mix.name, seed, outcome, outcome in mix.expect, elapsed, wall,
                     int(m.get("collisions", 0)), res.mission.result.message)
 
@@ -295,8 +295,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(f"  failed seed {f['seed']}: {f['error']}")
     if args.seeds > 0:
         def _r(r: SuiteRun) -> None:
-            print(f"{r.mix} seed {r.seed}: {r.outcome} ({'as expected' if r.expected else 'UNEXPECTED'}"
-                  f", {r.elapsed_s:.1f} s simulated, {r.wall_s:.1f} s wall)", file=sys.stderr)
+            mark = "as expected" if r.expected else "UNEXPECTED"
+            print(f"{r.mix} seed {r.seed}: {r.outcome} ({mark}, {r.elapsed_s:.1f} s simulated, "
+                  f"{r.wall_s:.1f} s wall)", file=sys.stderr)
 
         seeds = range(args.first_seed, args.first_seed + args.seeds)
         rows = run_suite(seeds, mixes, report=_r)

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from fusion_runtime.cli_errors import UsageError
-from fusion_runtime.config import Config, ConfigError, load_config
+from fusion_runtime.config import Config, ConfigError, load_config, with_overrides
 from fusion_runtime.records import CycleRecord
 
 __all__ = ["add_run_parsers", "parse_xy"]
@@ -55,6 +55,17 @@ def _load_cfg(args: argparse.Namespace) -> Config:
         cfg = cfg.model_copy(update={"telemetry": tel.model_copy(update=changes)})
     if getattr(args, "on_link_loss", None):
         cfg = cfg.model_copy(update={"loop": cfg.loop.model_copy(update={"on_link_loss": args.on_link_loss})})
+    try:
+        cfg = with_overrides(
+            cfg,
+            loop={"on_motors_off": getattr(args, "on_motors_off", None),
+                  "on_stall": getattr(args, "on_stall", None),
+                  "max_duration_s": getattr(args, "timeout", None)},
+            link={"connect_timeout_s": getattr(args, "connect_timeout", None)},
+        )
+    except ConfigError as exc:
+        raise UsageError(str(exc).replace("option: loop.max_duration_s", "--timeout")
+                         .replace("option: link.connect_timeout_s", "--connect-timeout")) from None
     return cfg
 
 
@@ -125,8 +136,9 @@ def cmd_run(args: argparse.Namespace) -> int:
           f"after {res.cycles} cycles")
     if res.outcome == "interrupted":
         print("p2dx run: robot stopped (VEL 0, RVEL 0, ENABLE 0, CLOSE sent)", file=sys.stderr)
-        return 130
-    return 0 if res.outcome == "goal" else 1
+    from fusion_runtime.safety import exit_code
+
+    return exit_code(res.outcome)
 
 
 def _jsonable(obj: Any) -> Any:
@@ -203,6 +215,19 @@ def _add_telemetry_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--record", metavar="FILE.mcap", help="record every published sample as MCAP")
 
 
+def add_safety_args(p: argparse.ArgumentParser) -> None:
+    """Watchdog options of `run` (and `demo`); unset = the configuration's values."""
+    p.add_argument("--on-motors-off", choices=("stop", "wait"),
+                   help="motors stay off after ENABLE retries: end (default) or hold until back")
+    p.add_argument("--on-stall", choices=("stop", "backoff"),
+                   help="wheels stalled while driving forward: end (default) or reverse and retry")
+    p.add_argument("--timeout", type=float, metavar="S",
+                   help="mission time limit (default: 4 x straight-line distance at v_max, "
+                        ">= 120 s)")
+    p.add_argument("--connect-timeout", type=float, metavar="S",
+                   help="give up connecting after S s of retries (default 8)")
+
+
 def add_run_parsers(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     r = sub.add_parser("run", help="navigate a robot to a goal with the fused controllers")
     r.add_argument("--port", required=True, help="serial device, pty path or socket://HOST:PORT")
@@ -211,6 +236,7 @@ def add_run_parsers(sub: argparse._SubParsersAction) -> None:  # type: ignore[ty
     r.add_argument("--out", help="write a run folder here (cycles, states, metrics)")
     r.add_argument("--on-link-loss", choices=("stop", "resume"), help="after a lost link (default from config)")
     r.add_argument("--quiet", action="store_true", help="no live status line")
+    add_safety_args(r)
     _add_telemetry_args(r)
     r.set_defaults(func=cmd_run)
 
@@ -226,6 +252,7 @@ def add_run_parsers(sub: argparse._SubParsersAction) -> None:  # type: ignore[ty
     d.add_argument("--corrupt", type=float, default=0.0, help="emulator byte corruption rate")
     d.add_argument("--drop", type=float, default=0.0, help="emulator SIP drop rate")
     d.add_argument("--quiet", action="store_true")
+    add_safety_args(d)
     _add_telemetry_args(d)
     d.set_defaults(func=cmd_demo)
 

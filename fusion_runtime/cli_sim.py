@@ -46,6 +46,14 @@ def add_sim_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--close-after", type=float, default=0.0, metavar="S", help="close the link after S s")
     p.add_argument("--reopen-after", type=float, default=0.0, metavar="S", help="accept again after S s")
     p.add_argument("--reset-after", type=float, default=0.0, metavar="S", help="send a reset notice after S s")
+    p.add_argument("--motors-off-at", type=float, default=0.0, metavar="S",
+                   help="press the MOTORS button (motors off, ENABLE ignored) S s after OPEN")
+    p.add_argument("--motors-on-at", type=float, default=0.0, metavar="S",
+                   help="press it again (motors on) S s after OPEN")
+    p.add_argument("--jam-at", type=float, default=0.0, metavar="S",
+                   help="jam the wheels for forward motion S s after OPEN (stall bits)")
+    p.add_argument("--jam-for", type=float, default=0.0, metavar="S",
+                   help="jam length (0 = for good)")
     p.add_argument("--truth", metavar="FILE", help="write ground truth (JSON lines) per SIP cycle")
 
 
@@ -59,12 +67,20 @@ def emulator_settings(args: argparse.Namespace) -> EmulatorSettings:
             close_after_s=args.close_after,
             reopen_after_s=args.reopen_after,
             reset_after_s=args.reset_after,
+            motors_off_at_s=getattr(args, "motors_off_at", 0.0),
+            motors_on_at_s=getattr(args, "motors_on_at", 0.0),
+            jam_at_s=getattr(args, "jam_at", 0.0),
+            jam_for_s=getattr(args, "jam_for", 0.0),
         )
     except ValueError as exc:
         text = str(exc)
         for field, option in (("corrupt_rate", "--corrupt"), ("drop_rate", "--drop"), ("stall_ms", "--stall-ms"),
                               ("stall_every_s", "--stall-every"), ("close_after_s", "--close-after"),
-                              ("reopen_after_s", "--reopen-after"), ("reset_after_s", "--reset-after")):
+                              ("reopen_after_s", "--reopen-after"),
+                              ("reset_after_s", "--reset-after"),
+                              ("motors_off_at_s", "--motors-off-at"),
+                              ("motors_on_at_s", "--motors-on-at"),
+                              ("jam_at_s", "--jam-at"), ("jam_for_s", "--jam-for")):
             text = text.replace(field, option)
         raise UsageError(text) from None
     return EmulatorSettings(

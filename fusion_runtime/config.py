@@ -19,6 +19,7 @@ __all__ = [
     "ConfigError",
     "load_config",
     "config_to_dict",
+    "with_overrides",
     "RobotConfig",
     "LinkConfig",
     "LoopConfig",
@@ -90,19 +91,49 @@ class LinkConfig(_Section):
     trans_decel_mm_s2: float | None = Field(500.0, gt=0)
     rot_accel_deg_s2: float | None = Field(None, gt=0)
     rot_decel_deg_s2: float | None = Field(None, gt=0)
+    trans_vel_max_mm_s: float | None = Field(None, gt=0)  # SETV after OPEN
+    rot_vel_max_deg_s: float | None = Field(None, gt=0)  # SETRV after OPEN
+    # A connect try that gets no SIP within open_timeout_s of OPEN is retried (backoff
+    # 0.1 s doubling to 1 s) until connect_timeout_s; a command the robot did not take
+    # (CONFIG values, SIP flags) is sent again up to verify_retries times.
+    connect_timeout_s: float = Field(8.0, gt=0)
+    open_timeout_s: float = Field(1.0, gt=0)
+    verify_retries: int = Field(3, ge=0)
 
 
 class LoopConfig(_Section):
-    """Real-time loop (mm, seconds)."""
+    """Real-time loop and its watchdogs (mm, mm/s, seconds)."""
 
     goal_tolerance_mm: float = Field(100.0, gt=0)
     stale_after_s: float = Field(0.35, gt=0)
     hold_on_stale: bool = True
     cycle_deadline_s: float = Field(0.1, gt=0)
-    max_duration_s: float = Field(600.0, gt=0)
+    # Mission time limit; unset = max(timeout_min_s, timeout_factor x straight-line distance
+    # to the goal / controllers.v_max_mm_s).
+    max_duration_s: float | None = Field(None, gt=0)
+    timeout_factor: float = Field(4.0, gt=0)
+    timeout_min_s: float = Field(120.0, gt=0)
     on_link_loss: Literal["stop", "resume"] = "stop"
     reconnect_backoff_min_s: float = Field(0.5, gt=0)
     reconnect_backoff_max_s: float = Field(5.0, gt=0)
+    # Motors off while the mission wants motion: ENABLE re-sent motors_enable_retries times,
+    # motors_enable_interval_s apart; then "stop" (outcome motors_disabled) or "wait".
+    on_motors_off: Literal["stop", "wait"] = "stop"
+    motors_enable_retries: int = Field(3, ge=0)
+    motors_enable_interval_s: float = Field(0.5, gt=0)
+    # Wheels stalled for stall_time_s while commanding forward (>= stall_min_vel_mm_s):
+    # "stop" (outcome stalled) or "backoff" (reverse backoff_distance_mm at backoff_speed_mm_s,
+    # at most backoff_max times per mission, then stalled).
+    on_stall: Literal["stop", "backoff"] = "stop"
+    stall_time_s: float = Field(1.0, gt=0)
+    stall_min_vel_mm_s: float = Field(20.0, ge=0)
+    backoff_distance_mm: float = Field(300.0, gt=0, le=2000)
+    backoff_speed_mm_s: float = Field(150.0, gt=0, le=500)
+    backoff_max: int = Field(3, ge=1)
+    # No progress: the distance to the goal did not fall by progress_min_mm within
+    # progress_window_s (time spent waiting for motors or backing off does not count).
+    progress_window_s: float = Field(30.0, gt=0)
+    progress_min_mm: float = Field(500.0, gt=0)
 
     @model_validator(mode="after")
     def _backoff_order(self) -> LoopConfig:
@@ -351,6 +382,22 @@ def load_config(path: str | Path | None) -> Config:
         return Config.model_validate(data)
     except ValidationError as exc:
         raise ConfigError(_format_errors(where, exc)) from exc
+
+
+def with_overrides(cfg: Config, **sections: dict[str, Any]) -> Config:
+    """A copy of ``cfg`` with keys of sections replaced, e.g. ``loop={"on_stall": "backoff"}``;
+    ``None`` values are skipped (an option not given). Raises ConfigError for a bad value."""
+    update: dict[str, Any] = {}
+    for name, changes in sections.items():
+        given = {k: v for k, v in changes.items() if v is not None}
+        if not given:
+            continue
+        section = getattr(cfg, name)
+        try:
+            update[name] = type(section).model_validate({**section.model_dump(), **given})
+        except ValidationError as exc:
+            raise ConfigError(_format_errors("option", exc)) from exc
+    return cfg.model_copy(update=update) if update else cfg
 
 
 def config_to_dict(cfg: Config) -> dict[str, Any]:

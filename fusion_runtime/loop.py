@@ -16,6 +16,7 @@ from typing import Protocol
 
 import numpy as np
 
+from p2dx_bridge.commands import Command
 from p2dx_bridge.driver import Driver
 from p2dx_bridge.errors import LinkLost, TransportError
 from p2dx_bridge.robot_state import RobotState
@@ -23,6 +24,7 @@ from p2dx_bridge.robot_state import RobotState
 from fusion_runtime.config import Config
 from fusion_runtime.core import FusionCore
 from fusion_runtime.records import CommandSample, CycleRecord, HealthSample, StateSample
+from fusion_runtime.safety import Safety, mission_timeout_s
 from fusion_runtime.telemetry_schema import GoalRequest, StopRequest
 
 __all__ = ["LoopListener", "ControlLoop", "RunResult", "GoalRequest", "StopRequest", "percentile"]
@@ -43,7 +45,7 @@ class LoopListener(Protocol):
 class RunResult:
     """How a mission ended."""
 
-    outcome: str  # "goal" | "link_lost" | "stopped" | "timeout" | "interrupted"
+    outcome: str  # a key of fusion_runtime.safety.OUTCOMES ("goal", "link_lost", ...)
     cycles: int
     final_error_mm: float
     message: str = ""
@@ -51,6 +53,8 @@ class RunResult:
     late_cycles: int = 0
     stale_cycles: int = 0
     reconnects: int = 0
+    elapsed_s: float = 0.0  # mission time on the loop's clock (simulated s in lockstep)
+    safety: dict[str, object] = field(default_factory=dict)  # SafetyReport.as_dict()
 
 
 def percentile(values: Sequence[float], q: float) -> float:
@@ -125,6 +129,7 @@ class ControlLoop:
         self.late = 0
         self.cycles = 0
         self.rejected_inputs: Callable[[], int] = lambda: 0
+        self.safety: Safety | None = None
         self.telemetry_dropped: Callable[[], int] = lambda: 0
 
     def request_stop(self, reason: str = "requested") -> None:
@@ -155,6 +160,10 @@ class ControlLoop:
             cycles=self.cycles,
             telemetry_dropped=self.telemetry_dropped(),
             rejected_inputs=self.rejected_inputs(),
+            motors=self.safety.report.motors if self.safety else "on",
+            motors_wait_s=self.safety.report.motors_wait_s if self.safety else 0.0,
+            stalls=self.safety.report.stalls if self.safety else 0,
+            backoffs=self.safety.report.backoffs if self.safety else 0,
         )
 
     def _apply_inputs(self, goal: list[float]) -> None:
@@ -177,6 +186,11 @@ class ControlLoop:
             raise TransportError(f"{self.driver.url}: driver is not connected")
         self._emit("on_connected", None)
         gc.freeze()  # long-lived setup objects out of the collector: shorter pauses in the cycle
+        x0, y0, _ = to_world(st, self.origin)
+        enable = self._send_enable if self.cfg.link.enable_motors else None
+        timeout_s = mission_timeout_s(self.cfg, (x0, y0), (goal[0], goal[1]))
+        safety = Safety(self.cfg, timeout_s, enable)
+        self.safety = safety
         t_start = self.clock()
         sip_times: deque[float] = deque(maxlen=20)
         next_health = 0.0
@@ -184,6 +198,8 @@ class ControlLoop:
         stale = 0
         holding = False
         reconnects = 0
+        last_vel = 0.0
+        t = 0.0
         result: RunResult | None = None
         try:
             while result is None:
@@ -214,6 +230,11 @@ class ControlLoop:
                         self.driver.drive(0, 0)
                         holding = True
                         stale += 1
+                    if self.time_source == "wall" and self._now(t_start, n_sips) > safety.timeout_s:
+                        x, y, _ = to_world(st, self.origin)
+                        err = math.hypot(goal[0] - x, goal[1] - y)
+                        result = RunResult("timeout", self.cycles, err,
+                                           f"goal not reached in {safety.timeout_s:g} s")
                     continue
                 holding = False
                 t_sip = self.clock()
@@ -224,6 +245,9 @@ class ControlLoop:
                 self._apply_inputs(goal)
                 x, y, th = to_world(st, self.origin)
                 err = math.hypot(goal[0] - x, goal[1] - y)
+                if t >= next_health:
+                    next_health = t + self.cfg.telemetry.health_period_s
+                    self._emit("on_health", self._health(t, "connected", sip_times))
                 if self._stop_requested is not None:
                     self.driver.drive(0, 0)
                     result = RunResult("stopped", self.cycles, err, self._stop_requested)
@@ -232,10 +256,24 @@ class ControlLoop:
                     self.driver.drive(0, 0)
                     result = RunResult("goal", self.cycles, err, "goal reached")
                     break
-                if t > cfg.max_duration_s:
+                verdict = safety.check(t, x, y, err, bool(st.motors_enabled),
+                                       bool(st.stall_left or st.stall_right), last_vel)
+                if verdict.action == "end":
                     self.driver.drive(0, 0)
-                    result = RunResult("timeout", self.cycles, err, f"goal not reached in {cfg.max_duration_s:g} s")
+                    result = RunResult(verdict.outcome, self.cycles, err, verdict.message)
                     break
+                if verdict.action in ("hold", "backoff"):
+                    # No fusion step: zero commands while the motors are off, a straight
+                    # reverse while backing off. Still one command per SIP (watchdog, lockstep).
+                    vel_i = int(round(verdict.vel_mm_s))
+                    self.driver.drive(vel_i, 0)
+                    last_vel = float(vel_i)
+                    self._emit("on_command", CommandSample(t=t, cycle=self.cycles, vel_mm_s=vel_i,
+                                                           rvel_deg_s=0))
+                    continue
+                if verdict.note == "backoff done":
+                    self.core.reset()
+                    self.core.set_goal((goal[0], goal[1]))
                 ranges = st.fresh_ranges(t_sip, cfg.stale_after_s)
                 record = self.core.step(t, x, y, th, st.v_mm_s, st.w_deg_s, ranges, (goal[0], goal[1]))
                 vel, rvel = record.fused_v_mm_s, record.fused_w_deg_s
@@ -247,6 +285,7 @@ class ControlLoop:
                     notes = ("stale sonar: holding",)
                 vel_i, rvel_i = int(round(vel)), int(round(rvel))
                 self.driver.drive(vel_i, rvel_i)
+                last_vel = float(vel_i)
                 compute = self.clock() - t_sip
                 self._compute.append(compute)
                 late = compute > cfg.cycle_deadline_s
@@ -257,19 +296,23 @@ class ControlLoop:
                 self._emit("on_command", CommandSample(t=t, cycle=record.cycle, vel_mm_s=vel_i, rvel_deg_s=rvel_i))
                 if self.progress is not None:
                     self.progress(record, err)
-                if t >= next_health:
-                    next_health = t + self.cfg.telemetry.health_period_s
-                    self._emit("on_health", self._health(t, "connected", sip_times))
         except KeyboardInterrupt:
             # Ctrl-C / SIGTERM: hand back what we have; the caller stops and closes the robot.
             x, y, _ = to_world(st, self.origin)
             result = RunResult("interrupted", self.cycles, math.hypot(goal[0] - x, goal[1] - y), "interrupted")
+        result.elapsed_s = t
+        result.safety = safety.report.as_dict()
+        self._emit("on_health", self._health(t, "closed", sip_times))
         result.compute_us = [c * 1e6 for c in self._compute]
         result.late_cycles = self.late
         result.stale_cycles = stale
         result.reconnects = reconnects
         self._emit("on_disconnected", None)
         return result
+
+    def _send_enable(self) -> None:
+        """ENABLE 1 (the motors watchdog's retry)."""
+        self.driver.send(Command.ENABLE, 1)
 
     def _now(self, t_start: float, n_sips: int) -> float:
         if self.time_source == "sip":

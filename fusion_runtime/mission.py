@@ -18,8 +18,9 @@ from fusion_runtime.core import FusionCore
 from fusion_runtime.loop import ControlLoop, LoopListener, RunResult
 from fusion_runtime.records import CycleRecord
 from fusion_runtime.run_folder import MetricsListener, RunFolderWriter
+from fusion_runtime.safety import exit_code
 
-__all__ = ["MissionOptions", "MissionOutcome", "run_mission", "driver_settings"]
+__all__ = ["MissionOptions", "MissionOutcome", "run_mission", "driver_settings", "write_failed_run"]
 
 _SWITCH_INTERVAL_S = 0.0005
 
@@ -71,7 +72,12 @@ def driver_settings(cfg: Config) -> DriverSettings:
         trans_decel_mm_s2=link.trans_decel_mm_s2,
         rot_accel_deg_s2=link.rot_accel_deg_s2,
         rot_decel_deg_s2=link.rot_decel_deg_s2,
+        trans_vel_max_mm_s=link.trans_vel_max_mm_s,
+        rot_vel_max_deg_s=link.rot_vel_max_deg_s,
         params_overrides=dict(cfg.robot.params),
+        connect_timeout_s=link.connect_timeout_s,
+        open_timeout_s=link.open_timeout_s,
+        verify_retries=link.verify_retries,
     )
 
 
@@ -121,7 +127,12 @@ def run_mission(opts: MissionOptions) -> MissionOutcome:
         # a SIP is waiting: hand it back to the control loop within half a millisecond.
         sys.setswitchinterval(min(sys.getswitchinterval(), _SWITCH_INTERVAL_S))
     try:
-        info = driver.connect()
+        try:
+            info = driver.connect()
+        except ConnectError as exc:
+            if opts.out_dir is not None:
+                write_failed_run(opts.out_dir, opts, "connect_failed", str(exc))
+            raise
         poses = [(p.x_mm, p.y_mm, p.th_deg) for p in info.params.sonar_poses]
         core = FusionCore(cfg, poses)
         listeners: list[Any] = [metrics, *tel_listeners, *opts.extra_listeners]
@@ -155,11 +166,28 @@ def run_mission(opts: MissionOptions) -> MissionOutcome:
     snap["goal_reached"] = result.outcome == "goal"
     snap["final_error_m"] = result.final_error_mm / 1000.0
     snap["outcome"] = result.outcome
+    snap["message"] = result.message
+    snap["exit_code"] = exit_code(result.outcome)
+    snap["mission_elapsed_s"] = result.elapsed_s
+    snap["reconnects"] = result.reconnects
+    snap["safety"] = dict(result.safety)
+    if driver.info is not None:
+        snap["connect"] = {"tries": driver.info.tries, "sync_packets": driver.info.attempts,
+                           "resent": driver.info.resent, "unverified": list(driver.info.unverified)}
     rejected = int(getattr(tel, "rejected_total", 0) or 0) if tel is not None else 0
     dec = driver.decoder
     return MissionOutcome(result, snap, int(getattr(tel, "dropped", 0) or 0), rejected,
                           sips=driver.sips_total, bad_checksum=driver.bad_checksum_total,
                           bad_count=driver.bad_count_total, resyncs=dec.resyncs)
+
+
+def write_failed_run(out_dir: Path, opts: MissionOptions, outcome: str, message: str) -> None:
+    """A complete run folder for a mission that never started (connect failed): run.json, the
+    empty streams, and metrics.json with the outcome, message and exit code 1."""
+    run_info = {"goal": list(opts.goal_mm), "config": config_to_dict(opts.cfg), **opts.run_info}
+    writer = RunFolderWriter(out_dir, run_info)
+    writer.finish({"outcome": outcome, "message": message, "exit_code": 1,
+                   "goal_reached": False})
 
 
 def _reconnect(driver: Driver, cfg: Config) -> bool:

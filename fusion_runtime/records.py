@@ -98,3 +98,7 @@ class HealthSample:
     cycles: int
     telemetry_dropped: int
     rejected_inputs: int
+    motors: str = "on"  # "on" | "off" (ENABLE being re-sent) | "waiting" (--on-motors-off wait)
+    motors_wait_s: float = 0.0  # total time with the motors off while the mission wanted motion
+    stalls: int = 0
+    backoffs: int = 0

@@ -243,6 +243,10 @@ class HealthPayload(_Payload):
     cycles: int
     telemetry_dropped: int
     rejected_inputs: int
+    motors: str = "on"
+    motors_wait_s: float = 0.0
+    stalls: int = 0
+    backoffs: int = 0
 
     @classmethod
     def from_record(cls, h: HealthSample, robot: str) -> HealthPayload:
@@ -252,7 +256,8 @@ class HealthPayload(_Payload):
             checksum_errors=h.checksum_errors, resyncs=h.resyncs, skipped_bytes=h.skipped_bytes,
             cycle_p50_us=_finite(h.cycle_p50_us), cycle_p99_us=_finite(h.cycle_p99_us),
             late_cycles=h.late_cycles, cycles=h.cycles, telemetry_dropped=h.telemetry_dropped,
-            rejected_inputs=h.rejected_inputs,
+            rejected_inputs=h.rejected_inputs, motors=h.motors, motors_wait_s=h.motors_wait_s,
+            stalls=h.stalls, backoffs=h.backoffs,
         )
 
 

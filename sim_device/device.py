@@ -70,6 +70,7 @@ class DeviceCounters:
     sips: int = 0
     watchdog_trips: int = 0
     sessions: int = 0
+    enable_refused: int = 0  # ENABLE 1 while the motors were held off (button, e-stop)
     by_command: dict[int, int] = field(default_factory=dict)
 
 
@@ -102,6 +103,7 @@ class ArcosDevice:
         self._last_rotation: ClientCommand | None = None
         self._digout = 0xFF
         self.cycle_commands: list[int] = []  # command numbers seen since the last SIP
+        self.motors_locked_out = False  # motors held off (e-stop, MOTORS button): ENABLE ignored
 
     # ------------------------------------------------------------------ input
     def receive(self, data: bytes, now: float) -> None:
@@ -184,6 +186,14 @@ class ArcosDevice:
         self._watchdog_tripped = False
         self._last_translation = None
         self._last_rotation = None
+
+    def motors_button(self, on: bool) -> None:
+        """The user's MOTORS button (or an e-stop and its release): off stops the wheels and
+        keeps ENABLE from working; on enables the motors again."""
+        self.motors_locked_out = not on
+        self.robot.motors_enabled = on
+        if not on:
+            self.robot.stop()
 
     def close(self) -> None:
         """CLOSE: stop motion and sonar, back to the wait state (ARCOS.md §2.2 step 5)."""
@@ -368,6 +378,9 @@ def _e_stop(dev: ArcosDevice, cmd: ClientCommand) -> None:
 
 def _enable(dev: ArcosDevice, cmd: ClientCommand) -> None:
     on = _value(cmd) != 0
+    if on and dev.motors_locked_out:
+        dev.counters.enable_refused += 1
+        return
     dev.robot.motors_enabled = on
     if not on:
         dev.robot.stop()

@@ -89,6 +89,10 @@ class Emulator:
         self._next_sip = 0.0
         self._truth = truth
         self._collisions_seen = 0
+        self._motors_off_done = False  # button faults happen once per run, like close/reset
+        self._motors_on_done = False
+        self._jam_done = False
+        self._jam_until: float | None = None  # session time the jam ends (inf = never)
 
     def step(self) -> None:
         """Advance physics and sonar by one physics step."""
@@ -98,7 +102,31 @@ class Emulator:
         if self.device.is_open:
             self.session_t += dt
             self.sonar.advance(self.t, self.robot.true_pose, self.world)
+            self._body_faults()
         self.device.check_watchdog(self.t)
+
+    def _body_faults(self) -> None:
+        """MOTORS button and wheel jam faults, by session time (s after OPEN), once per run."""
+        f = self.faults.settings
+        st = self.session_t
+        c = self.faults.counters
+        if f.motors_off_at_s > 0 and not self._motors_off_done and st >= f.motors_off_at_s:
+            self._motors_off_done = True
+            c.motors_off += 1
+            self.device.motors_button(False)
+        if (f.motors_on_at_s > 0 and self._motors_off_done and not self._motors_on_done
+                and st >= f.motors_on_at_s):
+            self._motors_on_done = True
+            c.motors_on += 1
+            self.device.motors_button(True)
+        if f.jam_at_s > 0 and not self._jam_done and st >= f.jam_at_s:
+            self._jam_done = True
+            c.jams += 1
+            self._jam_until = st + f.jam_for_s if f.jam_for_s > 0 else math.inf
+            self.robot.jam_forward = True
+        if self._jam_until is not None and st >= self._jam_until:
+            self._jam_until = None
+            self.robot.jam_forward = False
 
     def sip_due(self) -> bool:
         """True when the SIP cycle elapsed (call after :meth:`step`)."""

@@ -21,15 +21,30 @@ class FaultSettings:
     close_after_s: float = 0.0  # close the link this long after a session opened (0 = never)
     reopen_after_s: float = 0.0  # accept again this long after closing (0 = immediately)
     reset_after_s: float = 0.0  # send the 0xFF reset notice this long after OPEN (0 = never)
+    # The MOTORS button / an e-stop: motors off this long after OPEN, and ENABLE has no effect
+    # until motors_on_at_s (0 = never), when they come back on by themselves (the button).
+    motors_off_at_s: float = 0.0
+    motors_on_at_s: float = 0.0
+    # Wheels jammed for forward motion (pinned against a box below the sonar) from jam_at_s
+    # after OPEN for jam_for_s (0 = for good); reversing and turning still work.
+    jam_at_s: float = 0.0
+    jam_for_s: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("corrupt_rate", "drop_rate"):
             value = getattr(self, name)
             if not 0.0 <= value <= 1.0:
                 raise ValueError(f"{name} must be within 0..1, got {value}")
-        for name in ("stall_ms", "stall_every_s", "close_after_s", "reopen_after_s", "reset_after_s"):
+        for name in ("stall_ms", "stall_every_s", "close_after_s", "reopen_after_s",
+                     "reset_after_s", "motors_off_at_s", "motors_on_at_s", "jam_at_s", "jam_for_s"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must not be negative")
+        if self.motors_on_at_s and not self.motors_off_at_s:
+            raise ValueError("motors_on_at_s needs motors_off_at_s")
+        if self.motors_on_at_s and self.motors_on_at_s <= self.motors_off_at_s:
+            raise ValueError("motors_on_at_s must be later than motors_off_at_s")
+        if self.jam_for_s and not self.jam_at_s:
+            raise ValueError("jam_for_s needs jam_at_s")
 
 
 @dataclass(slots=True)
@@ -44,6 +59,9 @@ class FaultCounters:
     stalled_sips: int = 0
     closes: int = 0
     resets: int = 0
+    motors_off: int = 0  # MOTORS button presses that turned the motors off
+    motors_on: int = 0
+    jams: int = 0
     extra: dict[str, int] = field(default_factory=dict)
 
 
@@ -58,7 +76,8 @@ class FaultInjector:
     @property
     def active(self) -> bool:
         s = self.settings
-        return bool(s.corrupt_rate or s.drop_rate or s.stall_ms or s.close_after_s or s.reset_after_s)
+        return bool(s.corrupt_rate or s.drop_rate or s.stall_ms or s.close_after_s
+                    or s.reset_after_s or s.motors_off_at_s or s.jam_at_s)
 
     def corrupt(self, data: bytes, outgoing: bool) -> bytes:
         """Flip each byte with probability ``corrupt_rate`` (XOR with a non-zero mask)."""

@@ -140,6 +140,7 @@ class DiffDriveRobot:
         self._phi_cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self._motors_enabled = False
         self.hold = False
+        self.jam_forward = False  # forward motion blocked (a box below the sonar): stall bits
         self.collisions = 0
         self.in_contact = False
         self.stall_left = self.stall_right = False
@@ -440,11 +441,14 @@ class DiffDriveRobot:
         else:
             self._w_out = self._w_r
         ds, dth, blocked = self._realise(world, self._v * dt_s, self._w_out * dt_s)
+        jammed = self.jam_forward and ds > 0.0
+        if jammed:
+            ds = 0.0
         track = self.geometry.track_mm
         dl, dr = ds - 0.5 * dth * track, ds + 0.5 * dth * track
         self._pose = _integrate(self._pose, dl, dr, track)
         pushing = blocked and (abs(self._v) > 1e-9 or abs(self._w_out) > 1e-9)
-        self.stall_left = self.stall_right = pushing
+        self.stall_left = self.stall_right = pushing or jammed
         if pushing and not self.in_contact:
             self.collisions += 1
         self.in_contact = pushing

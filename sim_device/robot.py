@@ -444,6 +444,7 @@ class DiffDriveRobot:
         jammed = self.jam_forward and ds > 0.0
         if jammed:
             ds = 0.0
+            self._v = 0.0  # the wheels do not turn: a reverse command starts from rest
         track = self.geometry.track_mm
         dl, dr = ds - 0.5 * dth * track, ds + 0.5 * dth * track
         self._pose = _integrate(self._pose, dl, dr, track)

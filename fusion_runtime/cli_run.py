@@ -64,8 +64,8 @@ def _load_cfg(args: argparse.Namespace) -> Config:
             link={"connect_timeout_s": getattr(args, "connect_timeout", None)},
         )
     except ConfigError as exc:
-        raise UsageError(str(exc).replace("option: loop.max_duration_s", "--timeout")
-                         .replace("option: link.connect_timeout_s", "--connect-timeout")) from None
+        raise UsageError(str(exc).replace("loop.max_duration_s", "--timeout")
+                         .replace("link.connect_timeout_s", "--connect-timeout")) from None
     return cfg
 
 

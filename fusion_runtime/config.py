@@ -396,7 +396,9 @@ def with_overrides(cfg: Config, **sections: dict[str, Any]) -> Config:
         try:
             update[name] = type(section).model_validate({**section.model_dump(), **given})
         except ValidationError as exc:
-            raise ConfigError(_format_errors("option", exc)) from exc
+            lines = [f"{name}.{'.'.join(str(p) for p in e['loc'])}: {e['msg']}"
+                     for e in exc.errors()]
+            raise ConfigError("\n".join(lines)) from exc
     return cfg.model_copy(update=update) if update else cfg
 
 

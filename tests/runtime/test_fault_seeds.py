@@ -1,0 +1,24 @@
+"""A handful of seeded runs of the fault suite (benchmarks/faults.py): the office mission in
+lockstep over a real pty, each ending with the outcome its fault calls for. The long sweep is
+the benchmark (`python -m benchmarks.faults --seeds 50`), not a test."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from benchmarks.faults import MIXES, run_one
+
+_MIX = {m.name: m for m in MIXES}
+
+
+@pytest.mark.parametrize(("mix", "seed"), [
+    ("corrupt", 0), ("corrupt", 1), ("corrupt", 2),  # the issue's three seeds
+    ("close_reopen", 4), ("motors_wait", 5), ("jam_backoff", 6),
+])
+def test_seeded_fault_run_ends_as_the_fault_calls_for(tmp_path: Path, mix: str, seed: int) -> None:
+    r = run_one(_MIX[mix], seed, tmp_path)
+    assert r.expected, (r.outcome, r.message)
+    assert r.outcome == "goal" and r.collisions == 0
+    assert r.elapsed_s < 120.0

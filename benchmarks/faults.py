@@ -208,8 +208,12 @@ def run_one(mix: Mix, seed: int, out_root: Path) -> SuiteRun:
 
 
 def run_suite(seeds: Sequence[int], mixes: Sequence[Mix] = MIXES,
-              report: Callable[[SuiteRun], None] | None = None) -> list[dict[str, Any]]:
-    """Every mix for every seed; one summary row per mix."""
+              report: Callable[[SuiteRun], None] | None = None,
+              keep: Path | None = None) -> list[dict[str, Any]]:
+    """Every mix for every seed; one summary row per mix. ``keep``: copy the run folder of
+    every run that did not end as expected there (``<mix>-<seed>``)."""
+    import shutil
+
     rows = []
     with tempfile.TemporaryDirectory(prefix="p2dx-faults-") as tmp:
         for mix in mixes:
@@ -217,6 +221,9 @@ def run_suite(seeds: Sequence[int], mixes: Sequence[Mix] = MIXES,
             for seed in seeds:
                 r = run_one(mix, seed, Path(tmp))
                 runs.append(r)
+                if keep is not None and not r.expected:
+                    name = f"{mix.name}-{seed}"
+                    shutil.copytree(Path(tmp) / name, keep / name, dirs_exist_ok=True)
                 if report is not None:
                     report(r)
             el = [r.elapsed_s for r in runs if math.isfinite(r.elapsed_s)]
@@ -265,6 +272,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--seeds", type=int, default=0, help="fault suite: seeds per mix")
     p.add_argument("--first-seed", type=int, default=0)
     p.add_argument("--mix", help="fault suite: comma-separated mix names (default all)")
+    p.add_argument("--keep", metavar="DIR", help="fault suite: keep run folders of unexpected ends")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     args = p.parse_args(argv)
     if args.connects <= 0 and args.seeds <= 0:
@@ -300,7 +308,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                   f"{r.wall_s:.1f} s wall)", file=sys.stderr)
 
         seeds = range(args.first_seed, args.first_seed + args.seeds)
-        rows = run_suite(seeds, mixes, report=_r)
+        rows = run_suite(seeds, mixes, report=_r, keep=Path(args.keep) if args.keep else None)
         out["suite"] = rows
         if not args.json:
             print(format_suite(rows))

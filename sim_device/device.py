@@ -46,6 +46,7 @@ __all__ = ["DeviceState", "DeviceSettings", "ArcosDevice", "RESET_NOTICE"]
 RESET_NOTICE = encode_frame(0xFF)
 _SONAR_ARRAY_FLAGS = 0x0006  # two arrays on a DX: FLAGS bits 1 and 2
 _MAX_SONAR_PER_SIP = 32
+_INTRA_PACKET_GAP_S = 0.05  # a partial packet older than this (device clock) is abandoned
 
 
 class DeviceState(enum.Enum):
@@ -83,6 +84,7 @@ class DeviceCounters:
     sips: int = 0
     watchdog_trips: int = 0
     sessions: int = 0
+    enable_refused: int = 0  # ENABLE 1 while the motors were held off (button, e-stop)
     by_command: dict[int, int] = field(default_factory=dict)
 
 
@@ -110,6 +112,7 @@ class ArcosDevice:
         self.counters = DeviceCounters()
         self._out = bytearray()
         self._last_packet_t = 0.0
+        self._last_rx_t = 0.0
         self._watchdog_tripped = False
         self.watchdog_trip_after_s = math.nan
         # Last motion setpoints, re-applied when the watchdog revives (ARCOS.md §2.5).
@@ -117,10 +120,23 @@ class ArcosDevice:
         self._last_rotation: ClientCommand | None = None
         self._digout = 0xFF
         self.cycle_commands: list[int] = []  # command numbers seen since the last SIP
+        self.motors_locked_out = False  # motors held off (e-stop, MOTORS button): ENABLE ignored
 
     # ------------------------------------------------------------------ input
     def receive(self, data: bytes, now: float) -> None:
-        """Feed raw client bytes received at time ``now`` (s, device clock)."""
+        """Feed raw client bytes received at time ``now`` (s, device clock).
+
+        A half-received packet older than ``_INTRA_PACKET_GAP_S`` is abandoned first (as a
+        host does, ARCOS.md 1.6): a corrupted count byte would otherwise swallow the client's
+        next packets until the bogus count was filled."""
+        if self.decoder.pending and now - self._last_rx_t >= _INTRA_PACKET_GAP_S:
+            while self.decoder.pending:
+                if not self.decoder.discard_partial():
+                    break
+                for event in self.decoder.feed(b""):
+                    if isinstance(event, Frame):
+                        self._on_frame(event, now)
+        self._last_rx_t = now
         for event in self.decoder.feed(data):
             if isinstance(event, Frame):
                 self._on_frame(event, now)
@@ -188,6 +204,14 @@ class ArcosDevice:
         self._watchdog_tripped = False
         self._last_translation = None
         self._last_rotation = None
+
+    def motors_button(self, on: bool) -> None:
+        """The user's MOTORS button (or an e-stop and its release): off stops the wheels and
+        keeps ENABLE from working; on enables the motors again."""
+        self.motors_locked_out = not on
+        self.robot.motors_enabled = on
+        if not on:
+            self.robot.stop()
 
     def close(self) -> None:
         """CLOSE: stop motion and sonar, back to the wait state (ARCOS.md §2.2 step 5)."""
@@ -376,6 +400,9 @@ def _e_stop(dev: ArcosDevice, cmd: ClientCommand) -> None:
 
 def _enable(dev: ArcosDevice, cmd: ClientCommand) -> None:
     on = _value(cmd) != 0
+    if on and dev.motors_locked_out:
+        dev.counters.enable_refused += 1
+        return
     dev.robot.motors_enabled = on
     if not on:
         dev.robot.stop()

@@ -12,9 +12,10 @@ from pathlib import Path
 from typing import Any
 
 from fusion_runtime.cli.errors import UsageError
-from fusion_runtime.config import Config, ConfigError, load_config
+from fusion_runtime.config import Config, ConfigError, load_config, with_overrides
 
 __all__ = [
+    "add_safety_args",
     "add_telemetry_args",
     "install_sigterm",
     "join_negative_values",
@@ -86,6 +87,17 @@ def load_cfg(args: argparse.Namespace) -> Config:
     if getattr(args, "on_link_loss", None):
         loop = cfg.loop.model_copy(update={"on_link_loss": args.on_link_loss})
         cfg = cfg.model_copy(update={"loop": loop})
+    try:
+        cfg = with_overrides(
+            cfg,
+            loop={"on_motors_off": getattr(args, "on_motors_off", None),
+                  "on_stall": getattr(args, "on_stall", None),
+                  "max_duration_s": getattr(args, "timeout", None)},
+            link={"connect_timeout_s": getattr(args, "connect_timeout", None)},
+        )
+    except ConfigError as exc:
+        raise UsageError(str(exc).replace("loop.max_duration_s", "--timeout")
+                         .replace("link.connect_timeout_s", "--connect-timeout")) from None
     return cfg
 
 
@@ -101,6 +113,19 @@ def install_sigterm() -> None:
 def timestamp_dir() -> Path:
     """``runs/YYYYmmdd-HHMMSS``: the default run folder."""
     return Path("runs") / time.strftime("%Y%m%d-%H%M%S")
+
+
+def add_safety_args(p: argparse.ArgumentParser) -> None:
+    """Watchdog options of `run` and `demo`; unset = the configuration's values."""
+    p.add_argument("--on-motors-off", choices=("stop", "wait"),
+                   help="motors stay off after ENABLE retries: end (default) or hold until back")
+    p.add_argument("--on-stall", choices=("stop", "backoff"),
+                   help="wheels stalled while driving forward: end (default) or reverse and retry")
+    p.add_argument("--timeout", type=float, metavar="S",
+                   help="mission time limit (default: 4 x straight-line distance at v_max, "
+                        ">= 120 s)")
+    p.add_argument("--connect-timeout", type=float, metavar="S",
+                   help="give up connecting after S s of retries (default 8)")
 
 
 def add_telemetry_args(p: argparse.ArgumentParser) -> None:

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from fusion_runtime.cli.common import (
+    add_safety_args,
     add_telemetry_args,
     install_sigterm,
     load_cfg,
@@ -103,5 +104,6 @@ def add_demo_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[ty
                    help="emulator sonar noise std (mm)")
     add_sonar_model_arguments(d)
     d.add_argument("--quiet", action="store_true")
+    add_safety_args(d)
     add_telemetry_args(d)
     d.set_defaults(func=cmd_demo)

@@ -7,10 +7,17 @@ import json
 import sys
 from pathlib import Path
 
-from fusion_runtime.cli.common import add_telemetry_args, install_sigterm, load_cfg, parse_xy
+from fusion_runtime.cli.common import (
+    add_safety_args,
+    add_telemetry_args,
+    install_sigterm,
+    load_cfg,
+    parse_xy,
+)
 from fusion_runtime.cli.progress import ProgressLine
 from fusion_runtime.mission import MissionOptions, run_mission
 from fusion_runtime.report.jsonl import to_jsonable
+from fusion_runtime.safety import exit_code
 
 __all__ = ["add_run_parser", "cmd_run"]
 
@@ -42,8 +49,7 @@ def cmd_run(args: argparse.Namespace) -> int:
           f"after {res.cycles} cycles")
     if res.outcome == "interrupted":
         print("p2dx run: robot stopped (VEL 0, RVEL 0, ENABLE 0, CLOSE sent)", file=sys.stderr)
-        return 130
-    return 0 if res.outcome == "goal" else 1
+    return exit_code(res.outcome)
 
 
 def add_run_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -56,5 +62,6 @@ def add_run_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
     r.add_argument("--on-link-loss", choices=("stop", "resume"),
                    help="after a lost link (default from config)")
     r.add_argument("--quiet", action="store_true", help="no live status line")
+    add_safety_args(r)
     add_telemetry_args(r)
     r.set_defaults(func=cmd_run)

@@ -1,4 +1,5 @@
 # p2dx-fusion: `make test` and `make demo` work on a fresh clone (they create .venv first).
+# The viz and ros extras are installed for the tests; `p2dx demo` itself runs without them.
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
@@ -9,7 +10,7 @@ STAMP  := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[test,bench]'
+	$(PY) -m pip install --quiet -e '.[test,bench,viz,ros]'
 	touch $(STAMP)
 
 install: $(STAMP)

@@ -37,6 +37,9 @@ class MissionOptions:
     run_info: dict[str, Any] = field(default_factory=dict)
     progress: Callable[[CycleRecord, float], None] | None = None
     extra_listeners: list[LoopListener] = field(default_factory=list)
+    # A telemetry sink that records the JSON channels instead of McapRecorder(record), e.g. the
+    # Foxglove view's MCAP writer; its owner closes it after the mission.
+    record_sink: Any = None
 
 
 @dataclass(slots=True)
@@ -74,11 +77,14 @@ def driver_settings(cfg: Config) -> DriverSettings:
     )
 
 
-def _telemetry(cfg: Config, metrics: MetricsListener, record: Path | None) -> tuple[Any, list[Any]]:
+def _telemetry(cfg: Config, metrics: MetricsListener, record: Path | None,
+               record_sink: Any = None) -> tuple[Any, list[Any]]:
     """(inputs-capable telemetry or None, listeners) as configured; zenoh imported only here."""
     listeners: list[Any] = []
     sinks: list[Any] = []
-    if record is not None:
+    if record_sink is not None:
+        sinks.append(record_sink)
+    elif record is not None:
         from fusion_runtime.telemetry.recorder import McapRecorder
 
         sinks.append(McapRecorder(record))
@@ -114,7 +120,7 @@ def run_mission(opts: MissionOptions) -> MissionOutcome:
     writer: RunFolderWriter | None = None
     tel: Any = None
     # Telemetry first: a busy port or bad Zenoh file is reported before the robot is touched.
-    tel, tel_listeners = _telemetry(cfg, metrics, opts.record)
+    tel, tel_listeners = _telemetry(cfg, metrics, opts.record, opts.record_sink)
     if tel is not None:
         # The publisher thread must not hold the GIL for CPython's default 5 ms slices while
         # a SIP is waiting: hand it back to the control loop within half a millisecond.

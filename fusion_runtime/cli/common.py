@@ -16,6 +16,7 @@ from fusion_runtime.config import Config, ConfigError, load_config
 
 __all__ = [
     "add_telemetry_args",
+    "foxglove_address",
     "install_sigterm",
     "join_negative_values",
     "load_cfg",
@@ -113,4 +114,24 @@ def add_telemetry_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-telemetry", action="store_true", help="do not open a Zenoh session")
     p.add_argument("--accept-commands", action="store_true",
                    help="accept goal/stop inputs over Zenoh")
-    p.add_argument("--record", metavar="FILE.mcap", help="record every published sample as MCAP")
+    p.add_argument("--record", metavar="FILE.mcap",
+                   help="record every published sample as MCAP (with the viz extra: and the "
+                        "Foxglove channels)")
+    p.add_argument("--foxglove", nargs="?", const="", default=None, metavar="[HOST:]PORT",
+                   help="live Foxglove view on a WebSocket server (default 127.0.0.1:8765; "
+                        "needs the viz extra)")
+
+
+def foxglove_address(args: argparse.Namespace) -> tuple[str, int] | None:
+    """``--foxglove [HOST:]PORT`` as (host, port), None when not asked; checks the SDK is there."""
+    text = getattr(args, "foxglove", None)
+    if text is None:
+        return None
+    from fusion_runtime.telemetry.foxglove import parse_foxglove_address, require_sdk
+
+    try:
+        address = parse_foxglove_address(text)
+    except ValueError as exc:
+        raise UsageError(f"--foxglove: {exc}") from None
+    require_sdk("--foxglove")
+    return address

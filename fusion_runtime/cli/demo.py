@@ -8,6 +8,7 @@ from pathlib import Path
 
 from fusion_runtime.cli.common import (
     add_telemetry_args,
+    foxglove_address,
     install_sigterm,
     load_cfg,
     parse_xy,
@@ -62,6 +63,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         quiet=args.quiet,
         corrupt=args.corrupt,
         drop=args.drop,
+        foxglove=foxglove_address(args),
     )
     return run_demo(opts)
 

@@ -7,10 +7,18 @@ import json
 import sys
 from pathlib import Path
 
-from fusion_runtime.cli.common import add_telemetry_args, install_sigterm, load_cfg, parse_xy
+from fusion_runtime.cli.common import (
+    add_telemetry_args,
+    foxglove_address,
+    install_sigterm,
+    load_cfg,
+    parse_xy,
+)
 from fusion_runtime.cli.progress import ProgressLine
 from fusion_runtime.mission import MissionOptions, run_mission
 from fusion_runtime.report.jsonl import to_jsonable
+from fusion_runtime.telemetry.foxglove import VIZ_EXTRA_HINT, open_view
+from p2dx_bridge.params import params_for
 
 __all__ = ["add_run_parser", "cmd_run"]
 
@@ -22,8 +30,17 @@ def cmd_run(args: argparse.Namespace) -> int:
     install_sigterm()
     progress = ProgressLine(enabled=not args.quiet)
     out = Path(args.out) if args.out else None
-    opts = MissionOptions(port=args.port, goal_mm=goal, cfg=cfg, out_dir=out,
-                          record=Path(args.record) if args.record else None, progress=progress)
+    record = Path(args.record) if args.record else None
+    sonar = [(p.x_mm, p.y_mm, p.th_deg) for p in params_for(cfg.robot.subtype or "p2dx").sonar_poses]
+    view = open_view(cfg.robot.name, live=foxglove_address(args), record=record, sonar_poses=sonar)
+    if view is None and record is not None:
+        print(f"p2dx run: {record} gets the JSON channels only; for Foxglove channels: "
+              f"{VIZ_EXTRA_HINT}", file=sys.stderr)
+    if view is not None and view.url is not None:
+        print(f"foxglove: live view on {view.url}", file=sys.stderr, flush=True)
+    opts = MissionOptions(port=args.port, goal_mm=goal, cfg=cfg, out_dir=out, record=record,
+                          progress=progress, extra_listeners=[view] if view is not None else [],
+                          record_sink=view.json_sink() if view is not None and record else None)
     try:
         outcome = run_mission(opts)
     except KeyboardInterrupt:
@@ -31,6 +48,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         print("p2dx run: interrupted; robot stopped (VEL 0, ENABLE 0, CLOSE sent)",
               file=sys.stderr)
         return 130
+    finally:
+        if view is not None:
+            view.close()
     progress.done()
     res = outcome.result
     if out is not None:

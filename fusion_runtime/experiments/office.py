@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from fusion_runtime.config import Config
+from fusion_runtime.experiments.foxglove_view import emulated_view
 from fusion_runtime.mission import MissionOptions, run_mission
 from fusion_runtime.records import CycleRecord
 from fusion_runtime.report.document import write_report
@@ -53,6 +54,7 @@ class DemoOptions:
     corrupt: float = 0.0
     drop: float = 0.0
     faults: FaultSettings | None = None  # overrides corrupt/drop when given
+    foxglove: tuple[str, int] | None = None  # live Foxglove view (host, port)
 
 
 @dataclass(slots=True)
@@ -121,13 +123,19 @@ def run_office_mission(opts: DemoOptions,
         "seed": opts.seed,
         "clock": "realtime" if opts.realtime else "lockstep",
     }
+    view = None
     try:
+        view = emulated_view(cfg.robot.name, emu, world, start, live=opts.foxglove,
+                             record=opts.record, quiet=opts.quiet)
         mission = run_mission(MissionOptions(
             port=link, goal_mm=goal, cfg=cfg, out_dir=out, record=opts.record,
             time_source="wall" if opts.realtime else "sip", run_info=run_info, progress=progress,
-            origin=start,
+            origin=start, extra_listeners=[view] if view is not None else [],
+            record_sink=view.json_sink() if view is not None and opts.record else None,
         ))
     finally:
+        if view is not None:
+            view.close()
         server.stop()
         th.join(timeout=5)
         server.close()

@@ -48,6 +48,8 @@ def run_folder_from_mcap(path: Path, dest: Path, smoothness_period_s: float = 0.
     cycles: list[dict[str, Any]] = []
     robot = "p2dx"
     for topic, _t, payload in read_recording(path):
+        if not topic.startswith("p2dx/"):
+            continue  # the Foxglove view's own JSON channels (/fusion/fused, ...)
         suffix = topic.rsplit("/", 1)[-1]
         if suffix == "state":
             states.append(payload)

@@ -118,7 +118,7 @@ class McapRecorder:
 
 
 def read_recording(path: str | Path) -> Iterator[tuple[str, float, dict[str, Any]]]:
-    """Yield (topic, t seconds, payload dict) in file order from an MCAP recording.
+    """Yield (topic, t seconds, payload dict) of the JSON channels, in file order.
 
     A file whose writer died (no footer) is read up to its last complete chunk.
     Raises RecordingError if the file cannot be opened or is not MCAP.
@@ -141,9 +141,12 @@ def read_recording(path: str | Path) -> Iterator[tuple[str, float, dict[str, Any
             except (McapError, struct.error, EOFError):
                 return  # truncated tail of a crashed recording
             if isinstance(record, Channel):
-                topics[record.id] = record.topic
+                if record.message_encoding == "json":
+                    topics[record.id] = record.topic
             elif isinstance(record, Message):
-                yield topics[record.channel_id], record.log_time / 1e9, json.loads(record.data)
+                topic = topics.get(record.channel_id)
+                if topic is not None:  # Foxglove channels (protobuf) are not telemetry payloads
+                    yield topic, record.log_time / 1e9, json.loads(record.data)
             elif isinstance(record, Schema):
                 continue
     finally:

@@ -318,7 +318,7 @@ class FoxgloveView:
                 try:
                     self._server = fg.start_server(
                         name=server_name, host=live[0], port=live[1], context=ctx,
-                        server_listener=_Resender(self),
+                        server_listener=_resender(self),
                     )
                 except Exception as exc:  # noqa: BLE001
                     raise TelemetryError(
@@ -601,15 +601,16 @@ class FoxgloveView:
         self.close()
 
 
-class _Resender:
+def _resender(view: FoxgloveView) -> Any:
     """WebSocket server listener: a client subscribing to the map gets it again."""
+    from foxglove.websocket import ServerListener
 
-    def __init__(self, view: FoxgloveView) -> None:
-        self._view = view
+    class Resender(ServerListener):
+        def on_subscribe(self, client: Any, channel: Any) -> None:
+            if getattr(channel, "topic", None) == TOPICS["map"]:
+                view.resend_scene()
 
-    def on_subscribe(self, client: Any, channel: Any) -> None:
-        if getattr(channel, "topic", None) == TOPICS["map"]:
-            self._view.resend_scene()
+    return Resender()
 
 
 def open_view(robot: str, *, live: tuple[str, int] | None, record: Path | None,

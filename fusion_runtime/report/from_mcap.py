@@ -43,9 +43,10 @@ def metrics_from_states(states: list[dict[str, Any]], smoothness_period_s: float
 
 
 def run_folder_from_mcap(path: Path, dest: Path, smoothness_period_s: float = 0.2) -> Path:
-    """Write cycles.jsonl, states.jsonl, metrics.json and run.json into ``dest``."""
+    """Write cycles.jsonl, states.jsonl, commands.jsonl, metrics.json and run.json into ``dest``."""
     states: list[dict[str, Any]] = []
     cycles: list[dict[str, Any]] = []
+    commands: list[dict[str, Any]] = []
     robot = "p2dx"
     for topic, _t, payload in read_recording(path):
         if not topic.startswith("p2dx/"):
@@ -56,9 +57,12 @@ def run_folder_from_mcap(path: Path, dest: Path, smoothness_period_s: float = 0.
             robot = str(payload.get("robot", robot))
         elif suffix == "fusion":
             cycles.append({k: v for k, v in payload.items() if k not in _DROP})
+        elif suffix == "command":
+            commands.append({k: v for k, v in payload.items() if k not in _DROP})
     dest.mkdir(parents=True, exist_ok=True)
     write_jsonl(dest / "states.jsonl", ({k: v for k, v in s.items() if k not in _DROP} for s in states))
     write_jsonl(dest / "cycles.jsonl", cycles)
+    write_jsonl(dest / "commands.jsonl", commands)
     metrics = metrics_from_states(states, smoothness_period_s)
     if cycles:
         last = cycles[-1]

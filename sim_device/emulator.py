@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
@@ -22,7 +23,10 @@ from sim_device.faults import FaultInjector, FaultSettings
 from sim_device.robot import DiffDriveRobot
 from sim_device.sonar import SonarArray
 
-__all__ = ["EmulatorSettings", "Emulator"]
+__all__ = ["EmulatorSettings", "Emulator", "SonarObserver"]
+
+#: (t s, true pose (mm, mm, rad), [(disc, range mm), ...]) of each sonar firing, as cast
+SonarObserver = Callable[[float, tuple[float, float, float], list[tuple[int, float]]], None]
 
 # Commands that end a client's cycle: in lockstep the emulator advances once one has arrived.
 LOCKSTEP_TERMINATORS = frozenset({21, 32, 9, 12, 13, 0})  # RVEL VEL2 ROTATE HEAD DHEAD PULSE
@@ -89,6 +93,8 @@ class Emulator:
         self._next_sip = 0.0
         self._truth = truth
         self._collisions_seen = 0
+        # Observer of the sonar as cast: (t, true pose, [(disc, range mm), ...]); must be quick.
+        self.on_sonar: SonarObserver | None = None
 
     def step(self) -> None:
         """Advance physics and sonar by one physics step."""
@@ -97,7 +103,9 @@ class Emulator:
         self.t += dt
         if self.device.is_open:
             self.session_t += dt
-            self.sonar.advance(self.t, self.robot.true_pose, self.world)
+            readings = self.sonar.advance(self.t, self.robot.true_pose, self.world)
+            if readings and self.on_sonar is not None:
+                self.on_sonar(self.t, self.robot.true_pose, readings)
         self.device.check_watchdog(self.t)
 
     def sip_due(self) -> bool:

@@ -5,8 +5,10 @@ from __future__ import annotations
 import argparse
 import signal
 import threading
+from typing import Any
 
 from fusion_runtime.cli.errors import UsageError
+from fusion_runtime.telemetry.schema import TelemetryError
 from p2dx_bridge.errors import UnknownRobotType
 from p2dx_maps.worlds import list_worlds
 from sim_device.emulator import Emulator, EmulatorSettings, open_truth
@@ -115,6 +117,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
         max_sim_s=args.seconds,
     )
     server = build_server(emulator_settings(args), opts, args.truth)
+    view = _sim_view(server, args.foxglove)
     stop = threading.Event()
 
     def _on_signal(signum: int, frame: object) -> None:
@@ -130,14 +133,40 @@ def cmd_sim(args: argparse.Namespace) -> int:
         print(f"serial device: {server.pty_path}" + (f" (link {args.link})" if args.link else ""), flush=True)
     if server.tcp_port is not None and tcp is not None:
         print(f"tcp: {tcp[0]}:{server.tcp_port}", flush=True)
+    if view is not None:
+        print(f"foxglove: live view on {view.url}", flush=True)
     try:
         server.run()
     finally:
+        if view is not None:
+            view.close()
         server.close()
         c = server.emu.device.counters
         print(f"p2dx sim: stopped after {server.emu.t:.1f} s simulated; sessions {c.sessions}, "
               f"SIPs {c.sips}, commands {c.commands}, collisions {server.emu.robot.collisions}", flush=True)
     return 0
+
+
+def _sim_view(server: Server, text: str | None) -> Any:
+    """The emulator's Foxglove view when ``--foxglove`` is given (SDK imported only then)."""
+    if text is None:
+        return None
+    from fusion_runtime.telemetry.foxglove import parse_foxglove_address, require_sdk
+    from sim_device.foxglove_view import SimFoxgloveView
+
+    try:
+        host, port = parse_foxglove_address(text)
+    except ValueError as exc:
+        server.close()
+        raise UsageError(f"--foxglove: {exc}") from None
+    try:
+        require_sdk("--foxglove")
+        return SimFoxgloveView(server.emu, host, port)
+    except Exception as exc:
+        server.close()
+        if isinstance(exc, UsageError | TelemetryError):
+            raise
+        raise UsageError(f"--foxglove: cannot serve on {host}:{port}: {exc}") from None
 
 
 def cmd_worlds(args: argparse.Namespace) -> int:
@@ -160,6 +189,9 @@ def add_sim_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
     p.add_argument("--lockstep-timeout", type=float, default=0.1, metavar="S",
                    help="wall time to wait for the client's cycle in lockstep (default 0.1)")
     p.add_argument("--seconds", type=float, default=None, help="stop after this much simulated time")
+    p.add_argument("--foxglove", nargs="?", const="", default=None, metavar="[HOST:]PORT",
+                   help="live Foxglove view of the truth: pose, walls, sonar rays "
+                        "(default 127.0.0.1:8765; needs the viz extra)")
     p.set_defaults(func=cmd_sim)
     w = sub.add_parser("worlds", help="list the built-in worlds")
     w.set_defaults(func=cmd_worlds)

@@ -81,6 +81,13 @@ def _emulator(plan: BenchPlan) -> dict[str, Any]:
     return run_emulator_bench(opts)
 
 
+def _foxglove(plan: BenchPlan) -> dict[str, Any]:
+    from benchmarks.foxglove_bench import FoxgloveBenchOptions, run_foxglove_bench
+
+    return run_foxglove_bench(FoxgloveBenchOptions(rounds=2, cycles=300) if plan.quick
+                              else FoxgloveBenchOptions())
+
+
 def _suite(plan: BenchPlan) -> dict[str, Any]:
     from benchmarks.suite import METHODS, SuiteOptions, suite_results
 
@@ -101,6 +108,7 @@ BENCHES: dict[str, Callable[[BenchPlan], dict[str, Any]]] = {
     "emulator": _emulator,
     "fleet": _fleet,
     "memory": _memory,
+    "foxglove": _foxglove,
     "suite": _suite,
 }
 
@@ -185,6 +193,12 @@ _ROWS: dict[str, Callable[[dict[str, Any]], list[tuple[str, str]]]] = {
     "memory": lambda d: [
         ("peak RSS p2dx run (target < 120 MB)", f"{_num(d.get('run_peak_mb'), '.1f')} MB"),
         ("peak RSS p2dx sim", f"{_num(d.get('sim_peak_mb'), '.1f')} MB"),
+    ],
+    "foxglove": lambda d: [
+        ("foxglove view: loop thread p50 per cycle", f"{_num(d.get('loop_p50_us'))} us"),
+        ("foxglove view: loop p99 (target < 100 us)",
+         f"{_num(d.get('loop_p99_us'))} us over {d.get('cycles')} cycles, dropped {d.get('dropped')}"),
+        ("  worker thread (off the loop) per cycle", _med(d, "worker_us")),
     ],
     "suite": lambda d: [
         (f"suite {m}: success / runs w/ collisions",

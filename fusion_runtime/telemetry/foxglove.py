@@ -70,6 +70,7 @@ _STOP = object()
 _RESEND_SCENE = object()
 _PATH_STEP_M = 0.05  # a path point every 5 cm of travel
 _PATH_MAX = 4000
+_PATH_PERIOD_S = 0.5  # the paths are sent at most twice a (record-clock) second
 _GOAL_PERIOD_S = 1.0
 
 _FUSED_SCHEMA: dict[str, Any] = {
@@ -293,8 +294,10 @@ class FoxgloveView:
         self._writer: Any = None
         self._live: _Channels | None = None
         self._rec: _Channels | None = None
-        self._path: list[tuple[float, float, float]] = []
-        self._truth_path: list[tuple[float, float, float]] = []
+        # path points (x m, y m) and their Pose messages, built once each
+        self._path: list[tuple[float, float, Any]] = []
+        self._truth_path: list[tuple[float, float, Any]] = []
+        self._last_path_t = -math.inf
         self._last_goal: tuple[float, float] | None = None
         self._last_goal_t = -math.inf
         self._last_t = 0.0
@@ -471,28 +474,41 @@ class FoxgloveView:
         ])
         pose = fg.PoseInFrame(timestamp=stamp, frame_id="map", pose=self._pose(x, y, s.th_rad))
         self._extend(self._path, x, y, s.th_rad)
-        path = fg.PosesInFrame(timestamp=stamp, frame_id="map",
-                               poses=[self._pose(px, py, pth) for px, py, pth in self._path])
+        path = truth_path = None
+        if s.t - self._last_path_t >= _PATH_PERIOD_S or s.t < self._last_path_t:
+            self._last_path_t = s.t
+            path = self._poses(self._path, stamp)
         cloud = self._sonar_cloud(s.sonar_mm, stamp)
-        truth_msgs = self._truth_messages(stamp)
+        truth = self._truth() if self._truth is not None else None
+        truth_pose = None
+        if truth is not None:
+            tx, ty, tth = truth[0] / 1000.0, truth[1] / 1000.0, truth[2]
+            self._extend(self._truth_path, tx, ty, tth)
+            truth_pose = fg.PoseInFrame(timestamp=stamp, frame_id="map", pose=self._pose(tx, ty, tth))
+            if path is not None:
+                truth_path = self._poses(self._truth_path, stamp)
         with self._lock:
             for c in self._targets():
                 c.tf.log(tf, log_time=ns)
                 c.pose.log(pose, log_time=ns)
-                c.path.log(path, log_time=ns)
+                if path is not None:
+                    c.path.log(path, log_time=ns)
                 if cloud is not None:
                     c.sonar.log(cloud, log_time=ns)
-                if truth_msgs is not None:
-                    c.truth_pose.log(truth_msgs[0], log_time=ns)
-                    c.truth_path.log(truth_msgs[1], log_time=ns)
+                if truth_pose is not None:
+                    c.truth_pose.log(truth_pose, log_time=ns)
+                if truth_path is not None:
+                    c.truth_path.log(truth_path, log_time=ns)
 
-    @staticmethod
-    def _extend(path: list[tuple[float, float, float]], x: float, y: float, th: float) -> None:
+    def _extend(self, path: list[tuple[float, float, Any]], x: float, y: float, th: float) -> None:
         if path and math.hypot(x - path[-1][0], y - path[-1][1]) < _PATH_STEP_M:
             return
-        path.append((x, y, th))
+        path.append((x, y, self._pose(x, y, th)))
         if len(path) > _PATH_MAX:
             del path[: len(path) - _PATH_MAX]
+
+    def _poses(self, path: list[tuple[float, float, Any]], stamp: Any) -> Any:
+        return self._fg.PosesInFrame(timestamp=stamp, frame_id="map", poses=[p for _x, _y, p in path])
 
     def _sonar_cloud(self, ranges: Sequence[float], stamp: Any) -> Any:
         if not self._sonar:
@@ -508,20 +524,6 @@ class FoxgloveView:
         fields = [fg.PackedElementField(name=n, offset=4 * i, type=f32) for i, n in enumerate("xyz")]
         return fg.PointCloud(timestamp=stamp, frame_id="base_link", pose=self._pose(0.0, 0.0, 0.0),
                              point_stride=12, fields=fields, data=bytes(data))
-
-    def _truth_messages(self, stamp: Any) -> tuple[Any, Any] | None:
-        if self._truth is None:
-            return None
-        true_pose = self._truth()
-        if true_pose is None:
-            return None
-        fg = self._fg
-        x, y, th = true_pose[0] / 1000.0, true_pose[1] / 1000.0, true_pose[2]
-        self._extend(self._truth_path, x, y, th)
-        pose = fg.PoseInFrame(timestamp=stamp, frame_id="map", pose=self._pose(x, y, th))
-        path = fg.PosesInFrame(timestamp=stamp, frame_id="map",
-                               poses=[self._pose(px, py, pth) for px, py, pth in self._truth_path])
-        return pose, path
 
     def _emit_cycle(self, r: CycleRecord) -> None:
         fg = self._fg

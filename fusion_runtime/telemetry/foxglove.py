@@ -24,6 +24,7 @@ import logging
 import math
 import queue
 import struct
+import sys
 import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -72,6 +73,7 @@ _PATH_STEP_M = 0.05  # a path point every 5 cm of travel
 _PATH_MAX = 4000
 _PATH_PERIOD_S = 0.5  # the paths are sent at most twice a (record-clock) second
 _GOAL_PERIOD_S = 1.0
+_SWITCH_INTERVAL_S = 0.0005
 
 _FUSED_SCHEMA: dict[str, Any] = {
     "type": "object",
@@ -330,6 +332,9 @@ class FoxgloveView:
         except Exception:
             self._shutdown_sdk()
             raise
+        # The worker builds messages in Python: it must hand the GIL back to the control loop
+        # within half a millisecond when a SIP is waiting, not after CPython's default 5 ms.
+        sys.setswitchinterval(min(sys.getswitchinterval(), _SWITCH_INTERVAL_S))
         self._thread = threading.Thread(target=self._run, name="foxglove-view", daemon=True)
         self._thread.start()
         if scene is not None:

@@ -65,8 +65,10 @@ def test_foxglove_and_json_channels_with_their_schemas_and_counts(recorded: tupl
     states = len(read_jsonl(run / "states.jsonl"))
     cycles = len(read_jsonl(run / "cycles.jsonl"))
     assert counts["/map"] == 1
-    for topic in ("/tf", "/pose", "/path", "/sonar", "/truth/pose", "p2dx/p2dx/state"):
+    for topic in ("/tf", "/pose", "/sonar", "/truth/pose", "p2dx/p2dx/state"):
         assert counts[topic] == states, topic
+    for topic in ("/path", "/truth/path"):  # twice a second of the run's 10 Hz
+        assert states // 6 <= counts[topic] <= states // 5 + 2, topic
     for topic in ("/fusion/fused", "/fusion/controllers/goal", "p2dx/p2dx/fusion", "/command"):
         assert counts[topic] == cycles, topic
     assert 1 <= counts["/goal"] <= cycles

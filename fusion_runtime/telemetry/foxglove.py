@@ -302,7 +302,8 @@ class FoxgloveView:
         self._last_path_t = -math.inf
         self._last_goal: tuple[float, float] | None = None
         self._last_goal_t = -math.inf
-        self._last_t = 0.0
+        self._last_t: float | None = None  # clock of the latest record; None before the first
+        self._scene_wanted = False  # the map was asked for before any record gave it a stamp
         self._lock = threading.Lock()  # guards the recording context against the JSON sink
         self.port: int | None = None
         self._host = live[0] if live is not None else DEFAULT_HOST
@@ -412,7 +413,7 @@ class FoxgloveView:
                 break
             try:
                 if item is _RESEND_SCENE:
-                    self._emit_scene(initial=not self._scene_sent)
+                    self._emit_scene()
                 elif isinstance(item, StateSample):
                     self._emit_state(item)
                 elif isinstance(item, CycleRecord):
@@ -436,10 +437,15 @@ class FoxgloveView:
         fg = self._fg
         return fg.Pose(position=fg.Vector3(x=x_m, y=y_m, z=0.0), orientation=_yaw_quaternion(fg, th))
 
-    def _emit_scene(self, initial: bool) -> None:
+    def _emit_scene(self) -> None:
         if self.scene is None:
             return
         fg = self._fg
+        if self._last_t is None:
+            self._scene_wanted = True  # stamped with the first record's time, not 0
+            return
+        self._scene_wanted = False
+        initial = not self._scene_sent
         stamp, ns = self._stamp(self._last_t)
         entities = []
         for ident, segments, color, height in (
@@ -465,6 +471,8 @@ class FoxgloveView:
     def _emit_state(self, s: StateSample) -> None:
         fg = self._fg
         self._last_t = s.t
+        if self._scene_wanted:
+            self._emit_scene()
         stamp, ns = self._stamp(s.t)
         x, y = s.x_mm / 1000.0, s.y_mm / 1000.0
         ox, oy, oth = _compose_inverse(self.origin, s.x_mm, s.y_mm, s.th_rad)

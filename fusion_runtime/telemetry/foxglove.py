@@ -286,6 +286,14 @@ class FoxgloveView:
         self.scene = scene
         self.origin = origin
         self._sonar = [(x / 1000.0, y / 1000.0, math.radians(th)) for x, y, th in sonar_poses]
+        m = self._fg
+        # built once: the constant parts of every state's messages
+        self._odom_translation = m.Vector3(x=origin[0] / 1000.0, y=origin[1] / 1000.0, z=0.0)
+        self._odom_rotation = _yaw_quaternion(m, origin[2])
+        f32 = m.PackedElementFieldNumericType.Float32
+        self._cloud_fields = [m.PackedElementField(name=n, offset=4 * i, type=f32)
+                              for i, n in enumerate("xyz")]
+        self._identity = self._pose(0.0, 0.0, 0.0)
         self._truth = truth
         self._queue: queue.Queue[object] = queue.Queue(maxsize=queue_size)
         self._dropped = 0
@@ -478,9 +486,7 @@ class FoxgloveView:
         ox, oy, oth = _compose_inverse(self.origin, s.x_mm, s.y_mm, s.th_rad)
         tf = fg.FrameTransforms(transforms=[
             fg.FrameTransform(timestamp=stamp, parent_frame_id="map", child_frame_id="odom",
-                              translation=fg.Vector3(x=self.origin[0] / 1000.0,
-                                                     y=self.origin[1] / 1000.0, z=0.0),
-                              rotation=_yaw_quaternion(fg, self.origin[2])),
+                              translation=self._odom_translation, rotation=self._odom_rotation),
             fg.FrameTransform(timestamp=stamp, parent_frame_id="odom", child_frame_id="base_link",
                               translation=fg.Vector3(x=ox / 1000.0, y=oy / 1000.0, z=0.0),
                               rotation=_yaw_quaternion(fg, oth)),
@@ -533,10 +539,8 @@ class FoxgloveView:
                 continue  # no echo (inf) or no fresh reading (nan)
             rm = r / 1000.0
             data += struct.pack("<fff", sx + rm * math.cos(sth), sy + rm * math.sin(sth), 0.0)
-        f32 = fg.PackedElementFieldNumericType.Float32
-        fields = [fg.PackedElementField(name=n, offset=4 * i, type=f32) for i, n in enumerate("xyz")]
-        return fg.PointCloud(timestamp=stamp, frame_id="base_link", pose=self._pose(0.0, 0.0, 0.0),
-                             point_stride=12, fields=fields, data=bytes(data))
+        return fg.PointCloud(timestamp=stamp, frame_id="base_link", pose=self._identity,
+                             point_stride=12, fields=self._cloud_fields, data=bytes(data))
 
     def _emit_cycle(self, r: CycleRecord) -> None:
         fg = self._fg
@@ -591,6 +595,8 @@ class FoxgloveView:
             _log.warning("foxglove view queue still full at close; stopping anyway")
         self._thread.join(timeout_s)
         self._shutdown_sdk()
+        if self._dropped:
+            _log.warning("foxglove view dropped %d records (its queue was full)", self._dropped)
 
     def _shutdown_sdk(self) -> None:
         with self._lock:

@@ -74,6 +74,7 @@ _PATH_MAX = 4000
 _PATH_PERIOD_S = 0.5  # the paths are sent at most twice a (record-clock) second
 _GOAL_PERIOD_S = 1.0
 _SWITCH_INTERVAL_S = 0.0005
+_HOLD_S = 0.02  # longest wait for the cycle that follows a state
 
 _FUSED_SCHEMA: dict[str, Any] = {
     "type": "object",
@@ -415,24 +416,44 @@ class FoxgloveView:
             self._rec.json_channel(key).log(data, log_time=max(0, int(round(t * 1e9))))
 
     def _run(self) -> None:
+        # A state arrives before the loop computes and sends its command: holding it until the
+        # cycle record (sent after the command) keeps this thread off the GIL while the loop
+        # works. A state with no cycle after it (a held or stale cycle) waits _HOLD_S at most.
+        held: StateSample | None = None
         while True:
-            item = self._queue.get()
+            try:
+                item = self._queue.get(timeout=_HOLD_S if held is not None else None)
+            except queue.Empty:
+                item = None
+            if isinstance(item, StateSample) and held is None:
+                held = item
+                continue
+            if held is not None:
+                self._handle(held)
+                held = None
+                if isinstance(item, StateSample):
+                    held = item
+                    continue
             if item is _STOP:
                 break
-            try:
-                if item is _RESEND_SCENE:
-                    self._emit_scene()
-                elif isinstance(item, StateSample):
-                    self._emit_state(item)
-                elif isinstance(item, CycleRecord):
-                    self._emit_cycle(item)
-                elif isinstance(item, CommandSample):
-                    self._emit_command(item)
-                self._logged += 1
-            except Exception:  # noqa: BLE001 - a bad record must not kill the worker
-                self._errors += 1
-                if self._errors == 1:
-                    _log.exception("foxglove view could not log %r (logged once)", type(item).__name__)
+            if item is not None:
+                self._handle(item)
+
+    def _handle(self, item: object) -> None:
+        try:
+            if item is _RESEND_SCENE:
+                self._emit_scene()
+            elif isinstance(item, StateSample):
+                self._emit_state(item)
+            elif isinstance(item, CycleRecord):
+                self._emit_cycle(item)
+            elif isinstance(item, CommandSample):
+                self._emit_command(item)
+            self._logged += 1
+        except Exception:  # noqa: BLE001 - a bad record must not kill the worker
+            self._errors += 1
+            if self._errors == 1:
+                _log.exception("foxglove view could not log %r (logged once)", type(item).__name__)
 
     def _targets(self) -> list[_Channels]:
         return [c for c in (self._live, self._rec) if c is not None]

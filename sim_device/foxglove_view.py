@@ -40,13 +40,16 @@ _SCENE = object()
 class SimFoxgloveView:
     """Serve an emulator's truth on a Foxglove WebSocket server until close().
 
-    Raises ImportError without the SDK, OSError-like RuntimeError if the port is taken.
+    Raises ImportError without the SDK; the SDK's own error if the port is taken.
     """
 
     def __init__(self, emu: Emulator, host: str = "127.0.0.1", port: int = 8765, *,
                  pose_period_s: float = 0.05, queue_size: int = 256) -> None:
         fg = importlib.import_module("foxglove")
-        self._m: Any = importlib.import_module("foxglove.messages")
+        try:
+            self._m: Any = importlib.import_module("foxglove.messages")
+        except ImportError:  # older SDKs called the well-known messages schemas
+            self._m = importlib.import_module("foxglove.schemas")
         ch: Any = importlib.import_module("foxglove.channels")
         ws: Any = importlib.import_module("foxglove.websocket")
         self.emu = emu

@@ -110,3 +110,18 @@ def test_recording_without_the_sdk_stays_json_only(tmp_path: Path) -> None:
         f"print(open_view('p2dx', live=None, record=Path({str(tmp_path / 'x.mcap')!r})))")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert res.stdout.strip() == "None", res.stderr
+
+
+def test_a_busy_port_or_a_bad_address_is_exit_2(tmp_path: Path) -> None:
+    import socket
+
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        res = _p2dx("demo", "--quiet", "--no-telemetry", "--out", str(tmp_path / "r"),
+                    "--foxglove", str(port))
+    assert res.returncode == 2
+    assert f"cannot listen on 127.0.0.1:{port}" in res.stderr and "Traceback" not in res.stderr
+    res = _p2dx("demo", "--quiet", "--foxglove", "host:port")
+    assert res.returncode == 2 and "--foxglove: expected [HOST:]PORT" in res.stderr

@@ -40,6 +40,9 @@ class MissionOptions:
     run_info: dict[str, Any] = field(default_factory=dict)
     progress: Callable[[CycleRecord, float], None] | None = None
     extra_listeners: list[LoopListener] = field(default_factory=list)
+    # A telemetry sink that records the JSON channels instead of McapRecorder(record), e.g. the
+    # Foxglove view's MCAP writer; its owner closes it after the mission.
+    record_sink: Any = None
 
 
 @dataclass(slots=True)
@@ -118,8 +121,8 @@ def run_mission(opts: MissionOptions) -> MissionOutcome:
     writer: RunFolderWriter | None = None
     tel: Any = None
     # Telemetry first: a busy port or bad Zenoh file is reported before the robot is touched.
-    recorder: Any = None
-    if opts.record is not None:
+    recorder: Any = opts.record_sink
+    if recorder is None and opts.record is not None:
         from fusion_runtime.telemetry.recorder import McapRecorder
 
         recorder = McapRecorder(opts.record)

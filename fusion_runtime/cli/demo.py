@@ -9,6 +9,7 @@ from pathlib import Path
 from fusion_runtime.cli.common import (
     add_safety_args,
     add_telemetry_args,
+    foxglove_address,
     install_sigterm,
     load_cfg,
     parse_xy,
@@ -81,6 +82,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         drop=args.drop,
         sonar_noise_mm=args.sonar_noise,
         **sonar_model_settings(args),  # type: ignore[arg-type]
+        foxglove=foxglove_address(args),
     )
     return run_demo(opts)
 

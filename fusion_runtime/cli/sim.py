@@ -5,8 +5,10 @@ from __future__ import annotations
 import argparse
 import signal
 import threading
+from typing import Any
 
 from fusion_runtime.cli.errors import UsageError
+from fusion_runtime.telemetry.schema import TelemetryError
 from p2dx_bridge.errors import UnknownRobotType
 from p2dx_maps.worlds import list_worlds
 from sim_device.emulator import Emulator, EmulatorSettings, open_truth
@@ -176,6 +178,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
         baud=args.baud,
     )
     server = build_server(emulator_settings(args), opts, args.truth)
+    view = _sim_view(server, args.foxglove)
     stop = threading.Event()
 
     def _on_signal(signum: int, frame: object) -> None:
@@ -194,14 +197,40 @@ def cmd_sim(args: argparse.Namespace) -> int:
               + line, flush=True)
     if server.tcp_port is not None and tcp is not None:
         print(f"tcp: {tcp[0]}:{server.tcp_port}", flush=True)
+    if view is not None:
+        print(f"foxglove: live view on {view.url}", flush=True)
     try:
         server.run()
     finally:
+        if view is not None:
+            view.close()
         server.close()
         c = server.emu.device.counters
         print(f"p2dx sim: stopped after {server.emu.t:.1f} s simulated; sessions {c.sessions}, "
               f"SIPs {c.sips}, commands {c.commands}, collisions {server.emu.robot.collisions}", flush=True)
     return 0
+
+
+def _sim_view(server: Server, text: str | None) -> Any:
+    """The emulator's Foxglove view when ``--foxglove`` is given (SDK imported only then)."""
+    if text is None:
+        return None
+    from fusion_runtime.telemetry.foxglove import parse_foxglove_address, require_sdk
+    from sim_device.foxglove_view import SimFoxgloveView
+
+    try:
+        host, port = parse_foxglove_address(text)
+    except ValueError as exc:
+        server.close()
+        raise UsageError(f"--foxglove: {exc}") from None
+    try:
+        require_sdk("--foxglove")
+        return SimFoxgloveView(server.emu, host, port)
+    except Exception as exc:
+        server.close()
+        if isinstance(exc, UsageError | TelemetryError):
+            raise
+        raise UsageError(f"--foxglove: cannot serve on {host}:{port}: {exc}") from None
 
 
 def cmd_worlds(args: argparse.Namespace) -> int:
@@ -227,6 +256,9 @@ def add_sim_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
     p.add_argument("--baud", type=int, choices=BAUD_RATES, default=None, metavar="N",
                    help="pace what the pty sends as a serial line at N baud, 10 bits per byte "
                         f"({', '.join(map(str, BAUD_RATES))}); default: unpaced")
+    p.add_argument("--foxglove", nargs="?", const="", default=None, metavar="[HOST:]PORT",
+                   help="live Foxglove view of the truth: pose, walls, sonar rays "
+                        "(default 127.0.0.1:8765; needs the viz extra)")
     p.set_defaults(func=cmd_sim)
     w = sub.add_parser("worlds", help="list the built-in worlds")
     w.set_defaults(func=cmd_worlds)

@@ -44,7 +44,7 @@ def metrics_from_states(states: list[dict[str, Any]], smoothness_period_s: float
 
 
 def run_folder_from_mcap(path: Path, dest: Path) -> Path:
-    """Write cycles.jsonl, states.jsonl, metrics.json and run.json into ``dest``.
+    """Write cycles.jsonl, states.jsonl, commands.jsonl, metrics.json and run.json into ``dest``.
 
     The run's description (sonar poses, world, smoothness period, ideals) comes from the
     recording's ``p2dx.run`` metadata; a recording without it gets the p2dx sonar ring, the
@@ -52,14 +52,19 @@ def run_folder_from_mcap(path: Path, dest: Path) -> Path:
     """
     states: list[dict[str, Any]] = []
     cycles: list[dict[str, Any]] = []
+    commands: list[dict[str, Any]] = []
     robot = "p2dx"
     for topic, _t, payload in read_recording(path):
+        if not topic.startswith("p2dx/"):
+            continue  # the Foxglove view's own JSON channels (/fusion/fused, ...)
         suffix = topic.rsplit("/", 1)[-1]
         if suffix == "state":
             states.append(payload)
             robot = str(payload.get("robot", robot))
         elif suffix == "fusion":
             cycles.append({k: v for k, v in payload.items() if k not in _DROP})
+        elif suffix == "command":
+            commands.append({k: v for k, v in payload.items() if k not in _DROP})
     recorded = read_metadata(path).get("p2dx.run", {}).get("json")
     run: dict[str, Any] = json.loads(recorded) if recorded else {}
     period = float(run.get("config", {}).get("metrics", {}).get("smoothness_period_s",
@@ -74,6 +79,7 @@ def run_folder_from_mcap(path: Path, dest: Path) -> Path:
     dest.mkdir(parents=True, exist_ok=True)
     write_jsonl(dest / "states.jsonl", ({k: v for k, v in s.items() if k not in _DROP} for s in states))
     write_jsonl(dest / "cycles.jsonl", cycles)
+    write_jsonl(dest / "commands.jsonl", commands)
     metrics = metrics_from_states(states, period)
     metrics["smoothness_period_s"] = period
     if "ideal" in run:

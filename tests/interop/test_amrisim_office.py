@@ -106,3 +106,46 @@ def test_p2dx_run_reaches_the_office_goal_in_amrisim(tmp_path: Path) -> None:
     assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
     assert err <= 200.0
     assert stalls == 0
+
+
+def _final_pose(stdout: str) -> tuple[float, float, float]:
+    """The last ``Pose=(x,y,th)`` simpleMotionCommands printed (mm, mm, deg)."""
+    import re
+
+    found = re.findall(r"Pose=\((-?[\d.]+),(-?[\d.]+),(-?[\d.]+)\)", stdout)
+    assert found, stdout[-2000:]
+    x, y, th = found[-1]
+    return float(x), float(y), float(th)
+
+
+def test_simple_motion_commands_ends_where_amrisim_does(tmp_path: Path) -> None:
+    """ARIA's motion script on the same map: AMRISim's p3dx-no-error against our p3dx."""
+    from sim_device.emulator import EmulatorSettings
+    from sim_device.serve import ServeOptions
+    from tests.emulated import running_emulator
+    from tests.interop.tools import aria_dir, aria_env, free_port
+
+    example = str(aria_dir() / "examples" / "simpleMotionCommands")
+    office = Path(WORLDS["office"])
+    with amrisim(office, "p3dx-no-error", tmp_path / "amrisim.log") as port:
+        client = ArcosTcp(port)
+        client.connect()
+        client.set_pose(0, 0, 0)
+        client.packets(0.5)
+        client.close()
+        time.sleep(1.0)
+        theirs = subprocess.run([example, "-rh", "127.0.0.1", "-rrtp", str(port)],
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                env=aria_env(), timeout=120)
+    port = free_port()
+    with running_emulator(EmulatorSettings(world="office", model="p3dx"),
+                          ServeOptions(pty=False, tcp=("127.0.0.1", port))):
+        ours = subprocess.run([example, "-rh", "127.0.0.1", "-rrtp", str(port)],
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                              env=aria_env(), timeout=120)
+    a, b = _final_pose(theirs.stdout), _final_pose(ours.stdout)
+    dist = math.hypot(a[0] - b[0], a[1] - b[1])
+    dth = abs((a[2] - b[2] + 180) % 360 - 180)
+    print(f"\nsimpleMotionCommands end: AMRISim {a}, ours {b}: {dist:.1f} mm, {dth:.2f} deg apart")
+    _report({"test": "motion", "amrisim": a, "ours": b, "dist_mm": dist, "dth_deg": dth})
+    assert dist <= 60.0 and dth <= 4.0

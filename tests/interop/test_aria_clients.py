@@ -17,8 +17,9 @@ from tests.interop.tools import aria_dir, aria_env, free_port, stop, tool
 
 
 def _run(argv: list[str], timeout_s: float) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(argv, capture_output=True, text=True, env=aria_env(),
-                          timeout=timeout_s)
+    """Run an ARIA program; stdout carries its log too (ARIA logs to stderr off a tty)."""
+    return subprocess.run(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                          env=aria_env(), timeout=timeout_s)
 
 
 def _example(name: str) -> str:
@@ -52,7 +53,7 @@ def test_simple_motion_commands_over_tcp() -> None:
                    90)
         x, y, _ = srv.emu.robot.true_pose
         assert srv.emu.robot.collisions == 0
-    assert "simpleMotionCommands: Connected." in run.stdout or "Pose=" in run.stdout
+    assert "simpleMotionCommands: Connected." in run.stdout
     assert abs(x) + abs(y) > 1000.0  # the script drives about 1.8 m
 
 

@@ -234,8 +234,8 @@ class AvoidConfig(_Section):
     """R3: pass the obstacle in the robot's path on a circle of pass_clearance_mm (mm, 1/s)."""
 
     influence_mm: float = Field(1800.0, gt=0)  # in context when an obstacle in the path is closer
-    path_half_width_mm: float = Field(450.0, gt=0)  # echoes this far off the heading line count
-    pass_clearance_mm: float = Field(600.0, gt=0)  # centre distance at which to pass an echo
+    path_half_width_mm: float = Field(550.0, gt=0)  # echoes this far off the heading line count
+    pass_clearance_mm: float = Field(650.0, gt=0)  # centre distance at which to pass an echo
     d_slow_mm: float = Field(600.0, gt=0)  # full speed above, linear to 0 at d_stop_mm
     d_stop_mm: float = Field(300.0, gt=0)
     d_safe_mm: float = Field(1000.0, gt=0)  # energy normalisation

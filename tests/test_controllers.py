@@ -25,6 +25,10 @@ from fusion_runtime.perception import (
 from tests.sonar_geometry import P2DX, ray_ranges
 
 CC = ControllersConfig()
+# The R3 formulas below are worked out for a 450 mm path band and a 600 mm pass circle;
+# pinned so that retuning the defaults does not change the arithmetic under test.
+CC_R3 = ControllersConfig(avoid=AvoidConfig(path_half_width_mm=450.0,
+                                           pass_clearance_mm=600.0))
 GEO = SonarGeometry(P2DX)
 PCFG = PerceptionConfig()
 INF = math.inf
@@ -204,7 +208,7 @@ def _avoid_expect(px: float, py: float, side: float, k: float = 1.0, clear: floa
 
 
 def test_avoid_exact() -> None:
-    a = AvoidController(CC)
+    a = AvoidController(CC_R3)
     for pt in ((1000.0, 200.0), (400.0, -150.0), (250.0, 120.0), (1700.0, 440.0)):
         c = a.command(percept(echoes=(pt,)), Pose(0, 0, 0), FAR_AHEAD)
         v, w, e = _avoid_expect(*pt, side=1.0 if pt[1] > 0 else -1.0)
@@ -228,7 +232,7 @@ def test_avoid_exact() -> None:
 
 
 def test_avoid_out_of_context() -> None:
-    a = AvoidController(CC)
+    a = AvoidController(CC_R3)
     o = Pose(0, 0, 0)
     out = ControllerCommand(0.0, 0.0, 0.0, False)
     assert a.command(percept(), o, FAR_AHEAD) == out
@@ -256,7 +260,7 @@ def test_avoid_heading_that_clears_the_circle_goes_straight() -> None:
 
 
 def test_avoid_dead_ahead_turns_to_open_side() -> None:
-    a = AvoidController(CC)
+    a = AvoidController(CC_R3)
     pt = (800.0, 50.0)  # |lateral| < 100 mm: the side comes from the front sonars
     phi = math.atan2(50, 800)
     delta = math.asin(600 / math.hypot(800, 50))
@@ -275,7 +279,7 @@ def test_avoid_dead_ahead_turns_to_open_side() -> None:
 
 
 def test_avoid_energy_grows_as_obstacle_nears() -> None:
-    a = AvoidController(CC)
+    a = AvoidController(CC_R3)
     e = [a.command(percept(echoes=((d * math.cos(0.1), d * math.sin(0.1)),)), Pose(0, 0, 0),
                    FAR_AHEAD).energy for d in (1700.0, 1000.0, 700.0, 400.0)]
     assert e == sorted(e) and e[0] < e[-1]

@@ -99,21 +99,28 @@ _XVFB: subprocess.Popen[bytes] | None = None
 
 
 def display() -> str:
-    """An X display for AMRISim: $DISPLAY, else one Xvfb :99 started for the session."""
+    """An X display for AMRISim: $DISPLAY, else Xvfb :99 (started once for the session, or
+    one already running there is used as it is)."""
     global _XVFB
     if os.environ.get("DISPLAY"):
         return os.environ["DISPLAY"]
-    if _XVFB is None or _XVFB.poll() is not None:
+    if _XVFB is not None and _XVFB.poll() is None:
+        return ":99"
+    if not Path("/tmp/.X99-lock").exists():
         _XVFB = subprocess.Popen(["Xvfb", ":99", "-nolisten", "tcp"], stdout=subprocess.DEVNULL,
                                  stderr=subprocess.DEVNULL)
         time.sleep(1.0)
+        if _XVFB.poll() is not None:  # lost a race for :99: use whoever holds it
+            _XVFB = None
     return ":99"
 
 
 def stop_display() -> None:
     """End the Xvfb this module started, if any."""
+    global _XVFB
     if _XVFB is not None:
         stop(_XVFB)
+        _XVFB = None
 
 
 @contextlib.contextmanager

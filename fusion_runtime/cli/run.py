@@ -10,7 +10,6 @@ from pathlib import Path
 from fusion_runtime.cli.common import (
     add_safety_args,
     add_telemetry_args,
-    add_telemetry_args,
     foxglove_address,
     install_sigterm,
     load_cfg,

@@ -5,7 +5,7 @@ from collections.abc import Iterator
 
 import pytest
 
-from tests.interop.tools import stop_display
+from tests.support.interop import stop_display
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:

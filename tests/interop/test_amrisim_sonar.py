@@ -13,7 +13,7 @@ import pytest
 from p2dx_bridge.params import params_for
 from p2dx_maps.map_format import load_map
 from sim_device.sonar import SonarArray
-from tests.interop.tools import ArcosTcp, amrisim, amrisim_dir
+from tests.support.interop import ArcosTcp, amrisim, amrisim_dir
 
 # (x mm, y mm, th deg): free places of AMROffice.map (>= 0.7 m from any solid, enclosed,
 # >= 8 of 16 discs seeing something), drawn once with numpy seed 7 and fixed here.

@@ -13,7 +13,7 @@ from p2dx_maps.map_format import dump_map, load_map
 from p2dx_maps.world import World, box_segments
 from p2dx_maps.world_gen import random_office
 from p2dx_maps.worlds import WORLDS, load_world
-from tests.interop.tools import aria_env, tool
+from tests.support.interop import aria_env, tool
 
 
 def mapcheck(path: Path) -> tuple[int, int, int, list[tuple[str, float, float, float]]]:

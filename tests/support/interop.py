@@ -20,6 +20,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.support.emulated import free_port
+
 HOW = ("build them with ../shared/interop/build.sh ARIACODA_GIT AMRISIM_GIT OUT and export the "
        "lines it prints (ARIA, AMRISIM, LD_LIBRARY_PATH)")
 
@@ -58,13 +60,6 @@ def amrisim_dir() -> Path:
     return path
 
 
-def free_port() -> int:
-    """A loopback TCP port nobody listens on right now."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def wait_port(port: int, timeout_s: float) -> bool:
     """True once 127.0.0.1:port accepts a connection (the probe is closed at once)."""
     deadline = time.monotonic() + timeout_s
@@ -99,21 +94,28 @@ _XVFB: subprocess.Popen[bytes] | None = None
 
 
 def display() -> str:
-    """An X display for AMRISim: $DISPLAY, else one Xvfb :99 started for the session."""
+    """An X display for AMRISim: $DISPLAY, else Xvfb :99 (started once for the session, or
+    one already running there is used as it is)."""
     global _XVFB
     if os.environ.get("DISPLAY"):
         return os.environ["DISPLAY"]
-    if _XVFB is None or _XVFB.poll() is not None:
+    if _XVFB is not None and _XVFB.poll() is None:
+        return ":99"
+    if not Path("/tmp/.X99-lock").exists():
         _XVFB = subprocess.Popen(["Xvfb", ":99", "-nolisten", "tcp"], stdout=subprocess.DEVNULL,
                                  stderr=subprocess.DEVNULL)
         time.sleep(1.0)
+        if _XVFB.poll() is not None:  # lost a race for :99: use whoever holds it
+            _XVFB = None
     return ":99"
 
 
 def stop_display() -> None:
     """End the Xvfb this module started, if any."""
+    global _XVFB
     if _XVFB is not None:
         stop(_XVFB)
+        _XVFB = None
 
 
 @contextlib.contextmanager

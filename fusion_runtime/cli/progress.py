@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import sys
 
-from fusion_runtime.records import CycleRecord
+from fusion_runtime.records import CycleRecord, HealthSample
 
-__all__ = ["ProgressLine"]
+__all__ = ["LinkRateWarning", "ProgressLine"]
 
 
 class ProgressLine:
@@ -40,3 +40,36 @@ class ProgressLine:
         if self.enabled and self.last:
             sys.stderr.write("\n")
             self.last = ""
+
+
+class LinkRateWarning:
+    """Mission listener: one warning on stderr when the link does not carry the SIP cycle.
+
+    A serial line too slow for the SIPs and commands of a cycle (a low baud rate, a long radio
+    link) shows as SIPs arriving less often than the robot sends them. After ``patience``
+    health samples in a row (about one a second) below ``fraction`` of ``expected_hz`` it says
+    so once, with the rate it sees; it never stops the mission.
+    """
+
+    def __init__(self, expected_hz: float = 10.0, fraction: float = 0.8, patience: int = 3) -> None:
+        self.expected_hz = expected_hz
+        self.fraction = fraction
+        self.patience = patience
+        self._low = 0
+        self.warned = False
+
+    def on_health(self, sample: HealthSample) -> None:
+        if self.warned or sample.link != "connected" or sample.sip_rate_hz <= 0.0:
+            self._low = 0
+            return
+        if sample.sip_rate_hz >= self.fraction * self.expected_hz:
+            self._low = 0
+            return
+        self._low += 1
+        if self._low >= self.patience:
+            self.warned = True
+            sys.stderr.write(
+                f"\np2dx run: warning: the link carries {sample.sip_rate_hz:.1f} SIPs/s of the "
+                f"{self.expected_hz:g} the robot sends; the serial speed (link.baud) or the link "
+                "is too slow for the cycle, so commands act on old data\n")
+            sys.stderr.flush()

@@ -15,7 +15,7 @@ from fusion_runtime.cli.common import (
     load_cfg,
     parse_xy,
 )
-from fusion_runtime.cli.progress import ProgressLine
+from fusion_runtime.cli.progress import LinkRateWarning, ProgressLine
 from fusion_runtime.mission import MissionOptions, run_mission
 from fusion_runtime.report.jsonl import to_jsonable
 from fusion_runtime.safety import exit_code
@@ -41,7 +41,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     if view is not None and view.url is not None:
         print(f"foxglove: live view on {view.url}", file=sys.stderr, flush=True)
     opts = MissionOptions(port=args.port, goal_mm=goal, cfg=cfg, out_dir=out, record=record,
-                          progress=progress, extra_listeners=[view] if view is not None else [],
+                          progress=progress,
+                          extra_listeners=[LinkRateWarning(), *([view] if view is not None else [])],
                           record_sink=view.json_sink() if view is not None and record else None)
     try:
         outcome = run_mission(opts)

@@ -5,6 +5,8 @@ from __future__ import annotations
 import pytest
 
 from fusion_runtime.cli.main import main
+from fusion_runtime.cli.progress import LinkRateWarning
+from fusion_runtime.records import HealthSample
 
 
 @pytest.mark.parametrize(("argv", "named"), [
@@ -23,3 +25,26 @@ def test_option_without_effect_is_refused(argv: list[str], named: str,
     err = capsys.readouterr().err
     assert named in err
     assert len(err.strip().splitlines()) == 1
+
+
+def _health(rate_hz: float, link: str = "connected") -> HealthSample:
+    return HealthSample(t=0.0, link=link, sip_rate_hz=rate_hz, checksum_errors=0, resyncs=0,
+                        skipped_bytes=0, cycle_p50_us=0.0, cycle_p99_us=0.0, late_cycles=0,
+                        cycles=0, telemetry_dropped=0, rejected_inputs=0)
+
+
+def test_link_rate_warning_once_after_a_slow_stretch(capsys: pytest.CaptureFixture[str]) -> None:
+    warn = LinkRateWarning(expected_hz=10.0)
+    for rate in (9.9, 6.0, 6.1, 10.0, 6.0, 6.2):  # a short dip is not a slow link
+        warn.on_health(_health(rate))
+    assert not warn.warned and capsys.readouterr().err == ""
+    warn.on_health(_health(6.0))
+    err = capsys.readouterr().err
+    assert warn.warned and "carries 6.0 SIPs/s of the 10" in err and "link.baud" in err
+    for _ in range(5):
+        warn.on_health(_health(5.0))
+    assert capsys.readouterr().err == ""  # said once
+    quiet = LinkRateWarning()
+    for _ in range(10):
+        quiet.on_health(_health(0.0, link="lost"))  # a lost link has its own message
+    assert not quiet.warned

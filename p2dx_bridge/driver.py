@@ -137,12 +137,23 @@ class Driver:
         self._bad_count_before = 0
         self._attempts = 0
         self._pending_sip: Sip | None = None  # the SIP connect() saw last, for wait_sip
+        self._write_error: TransportError | None = None  # a failed write, raised by wait_sip
 
     # ------------------------------------------------------------ bytes
     def _write(self, data: bytes) -> None:
+        """Write ``data``. While connected a failed write does not raise here: the link is
+        marked lost and the next :meth:`wait_sip` raises the error, so a caller's cycle
+        (read, compute, write) sees every link failure in one place."""
         if self.link is None:
             raise TransportError(f"{self.url}: not open")
-        self.link.write(data)
+        try:
+            self.link.write(data)
+        except TransportError as exc:
+            if not self.connected:
+                raise
+            self.connected = False
+            self._write_error = exc
+            return
         self.counters.bytes_out += len(data)
         self._last_write = self.clock()
 
@@ -202,6 +213,7 @@ class Driver:
 
     def open(self) -> None:
         """Open the link only (no handshake)."""
+        self._write_error = None
         self.link = self._link_factory(self.url, self.settings.baud)
         self._bad_checksum_before += self.decoder.bad_checksum
         self._bad_count_before += self.decoder.bad_count
@@ -510,6 +522,9 @@ class Driver:
         ``sip_timeout_s`` or the robot reset, :class:`TransportError` if the port failed.
         """
         st = self.settings
+        if self._write_error is not None:
+            exc, self._write_error = self._write_error, None
+            raise exc
         if self._pending_sip is not None:
             sip, self._pending_sip = self._pending_sip, None
             return sip

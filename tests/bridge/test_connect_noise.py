@@ -143,3 +143,23 @@ def test_seeded_connect_under_corruption_drops_and_a_stale_session(seed: int) ->
     # 2 % of bytes flipped both ways, 10 % of SIPs dropped, a session a dead client left open
     res = connect_once(seed, corrupt=0.02, drop=0.10, stale=True)
     assert res.ok, res.error
+
+
+def test_a_failed_write_in_the_cycle_is_raised_by_the_next_wait_sip() -> None:
+    from p2dx_bridge.errors import TransportError
+
+    with _lockstep() as srv:
+        with Driver(srv.pty_path) as drv:
+            drv.connect()
+            assert drv.wait_sip(1.0) is not None
+            link = drv.link
+            assert link is not None
+
+            def broken(data: bytes) -> None:
+                raise TransportError("pty: write failed: [Errno 5] Input/output error")
+
+            link.write = broken  # type: ignore[method-assign]
+            drv.drive(100, 0)  # the port died between the SIP and the command: no raise here
+            assert not drv.connected
+            with pytest.raises(TransportError, match="write failed"):
+                drv.wait_sip(1.0)

@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import Any
 
 from fusion_runtime.cli.common import (
     add_safety_args,
@@ -40,9 +41,11 @@ def cmd_run(args: argparse.Namespace) -> int:
               f"{VIZ_EXTRA_HINT}", file=sys.stderr)
     if view is not None and view.url is not None:
         print(f"foxglove: live view on {view.url}", file=sys.stderr, flush=True)
+    # the loop calls only the methods a listener has (LinkRateWarning hears health alone)
+    listeners: list[Any] = [LinkRateWarning(), *([view] if view is not None else [])]
     opts = MissionOptions(port=args.port, goal_mm=goal, cfg=cfg, out_dir=out, record=record,
                           progress=progress,
-                          extra_listeners=[LinkRateWarning(), *([view] if view is not None else [])],
+                          extra_listeners=listeners,
                           record_sink=view.json_sink() if view is not None and record else None)
     try:
         outcome = run_mission(opts)

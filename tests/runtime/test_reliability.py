@@ -47,7 +47,8 @@ def test_corrupted_bytes_and_dropped_sips_mission_completes(tmp_path: Path) -> N
     # every SIP the emulator built is either decoded, dropped, or lost to a corrupted frame
     lost = emu.device.counters.sips - mis.sips
     assert abs(lost - (fc.dropped_sips + fc.corrupted_sips)) <= 3
-    assert mis.bad_checksum + mis.bad_count >= fc.corrupted_sips - 3
+    # a corrupted SIP shows as a checksum error, a bad count, or a resync on a damaged header
+    assert mis.bad_checksum + mis.bad_count + mis.resyncs >= fc.corrupted_sips - 3
     health = [json.loads(line) for line in (tmp_path / "health.jsonl").read_text().splitlines()]
     assert health[-1]["checksum_errors"] > 0
 

@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any
 
 from fusion_runtime.records import CommandSample, CycleRecord, HealthSample, StateSample
+from fusion_runtime.telemetry.inbox import QueuedListener
 from fusion_runtime.telemetry.schema import SCHEMAS, TelemetryError, key_suffix
 
 __all__ = [
@@ -253,7 +254,7 @@ class _JsonRecordingSink:
         """The view owns the file: closing it is the view's job."""
 
 
-class FoxgloveView:
+class FoxgloveView(QueuedListener):
     """Loop listener publishing a run in Foxglove's well-known schemas, live and/or to MCAP.
 
     Args:
@@ -300,11 +301,9 @@ class FoxgloveView:
                               for i, n in enumerate("xyz")]
         self._identity = self._pose(0.0, 0.0, 0.0)
         self._truth = truth
-        self._queue: queue.Queue[object] = queue.Queue(maxsize=queue_size)
-        self._dropped = 0
+        super().__init__(queue_size)
         self._logged = 0
         self._errors = 0
-        self._closed = False
         self._server: Any = None
         self._writer: Any = None
         self._live: _Channels | None = None
@@ -356,11 +355,6 @@ class FoxgloveView:
 
     # --- loop side ---------------------------------------------------------------------------
     @property
-    def dropped(self) -> int:
-        """Records dropped because the queue was full."""
-        return self._dropped
-
-    @property
     def logged(self) -> int:
         """Records turned into messages."""
         return self._logged
@@ -371,26 +365,6 @@ class FoxgloveView:
         if self._server is None or self.port is None:
             return None
         return f"ws://{self._host}:{self.port}"
-
-    def _put(self, item: object) -> None:
-        if self._closed:
-            return
-        try:
-            self._queue.put_nowait(item)
-        except queue.Full:
-            self._dropped += 1
-
-    def on_state(self, sample: StateSample) -> None:
-        """Queue a state sample (pose, transforms, sonar, truth)."""
-        self._put(sample)
-
-    def on_cycle(self, record: CycleRecord) -> None:
-        """Queue a cycle record (goal, fused and per-controller outputs)."""
-        self._put(record)
-
-    def on_command(self, sample: CommandSample) -> None:
-        """Queue the command sent this cycle."""
-        self._put(sample)
 
     def on_health(self, sample: HealthSample) -> None:
         """Health goes to the JSON channels only."""

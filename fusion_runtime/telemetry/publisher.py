@@ -22,6 +22,7 @@ from typing import Any, Protocol
 import zenoh
 
 from fusion_runtime.records import CommandSample, CycleRecord, HealthSample, StateSample
+from fusion_runtime.telemetry.inbox import QueuedListener
 from fusion_runtime.telemetry.schema import (
     INPUT_SUFFIXES,
     OUTPUT_SUFFIXES,
@@ -52,7 +53,7 @@ class Sink(Protocol):
     def close(self) -> None: ...
 
 
-class TelemetryFanout:
+class TelemetryFanout(QueuedListener):
     """Loop listener: queue records without blocking, serialize them on one thread, fan out.
 
     Args:
@@ -75,23 +76,16 @@ class TelemetryFanout:
         idle_s: float = 0.05,
     ) -> None:
         self.robot = validate_robot_name(robot)
+        super().__init__(queue_size)
         self._sinks = list(sinks)
-        self._queue: queue.Queue[object] = queue.Queue(maxsize=queue_size)
         self._health_period_s = health_period_s
         self._last_health_t = -math.inf
         self._housekeeping = housekeeping
         self._idle_s = idle_s
-        self._dropped = 0
         self._published = 0
         self._sink_errors = 0
-        self._closed = False
         self._thread = threading.Thread(target=self._run, name=f"telemetry-{robot}", daemon=True)
         self._thread.start()
-
-    @property
-    def dropped(self) -> int:
-        """Samples dropped because the queue was full."""
-        return self._dropped
 
     @property
     def published(self) -> int:
@@ -102,32 +96,12 @@ class TelemetryFanout:
         """Attach one more sink (before samples flow, ideally)."""
         self._sinks.append(sink)
 
-    def _push(self, item: object) -> None:
-        if self._closed:
-            return
-        try:
-            self._queue.put_nowait(item)
-        except queue.Full:
-            self._dropped += 1
-
-    def on_state(self, sample: StateSample) -> None:
-        """Queue a state sample (every SIP)."""
-        self._push(sample)
-
-    def on_cycle(self, record: CycleRecord) -> None:
-        """Queue a cycle record (published on /fusion)."""
-        self._push(record)
-
-    def on_command(self, sample: CommandSample) -> None:
-        """Queue the command sent this cycle."""
-        self._push(sample)
-
     def on_health(self, sample: HealthSample) -> None:
         """Queue a health sample unless one was queued less than health_period_s ago."""
         if sample.t - self._last_health_t < self._health_period_s:
             return
         self._last_health_t = sample.t
-        self._push(sample)
+        self._put(sample)
 
     def wake(self) -> None:
         """Make the worker run housekeeping soon (best effort, never blocks)."""

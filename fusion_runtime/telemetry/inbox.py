@@ -1,0 +1,48 @@
+"""The loop side of a listener that works on its own thread: enqueue, never block, count drops."""
+
+from __future__ import annotations
+
+import queue
+
+from fusion_runtime.records import CommandSample, CycleRecord, StateSample
+
+__all__ = ["QueuedListener"]
+
+
+class QueuedListener:
+    """Puts each state, cycle and command record on a bounded queue for a worker thread.
+
+    A full queue drops the record and counts it in :attr:`dropped`, so the control loop never
+    waits for the listener. Subclasses create ``_queue`` and the worker that drains it, and set
+    ``_closed`` when they stop taking records.
+    """
+
+    def __init__(self, queue_size: int) -> None:
+        self._queue: queue.Queue[object] = queue.Queue(maxsize=queue_size)
+        self._dropped = 0
+        self._closed = False
+
+    @property
+    def dropped(self) -> int:
+        """Records dropped because the queue was full."""
+        return self._dropped
+
+    def _put(self, item: object) -> None:
+        if self._closed:
+            return
+        try:
+            self._queue.put_nowait(item)
+        except queue.Full:
+            self._dropped += 1
+
+    def on_state(self, sample: StateSample) -> None:
+        """Queue a state sample (every SIP)."""
+        self._put(sample)
+
+    def on_cycle(self, record: CycleRecord) -> None:
+        """Queue a cycle record."""
+        self._put(record)
+
+    def on_command(self, sample: CommandSample) -> None:
+        """Queue the command sent this cycle."""
+        self._put(sample)

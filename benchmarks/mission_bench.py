@@ -63,7 +63,7 @@ def _loop_only(world: str, goal_mm: tuple[float, float] | None, cfg: Config,
     try:
         t0 = time.perf_counter()
         run_mission(MissionOptions(port=server.pty_path or "", goal_mm=goal, cfg=cfg,
-                                   out_dir=out, time_source="sip", origin=w.start))
+                                   out_dir=out, origin=w.start))
         wall = time.perf_counter() - t0
     finally:
         server.stop()
@@ -99,7 +99,7 @@ def _two_processes(world: str, goal_mm: tuple[float, float] | None, cfg: Config,
         while not os.path.exists(link) and time.monotonic() < deadline:
             time.sleep(0.02)
         t0 = time.perf_counter()
-        run_mission(MissionOptions(port=link, goal_mm=goal, cfg=cfg, time_source="sip",
+        run_mission(MissionOptions(port=link, goal_mm=goal, cfg=cfg,
                                    origin=w.start))
         wall = time.perf_counter() - t0
     finally:

@@ -89,13 +89,19 @@ class LinkConfig(Section):
     connect_timeout_s: float = Field(8.0, gt=0)
     open_timeout_s: float = Field(1.0, gt=0)
     verify_retries: int = Field(3, ge=0)
+    # Mission time: "auto" runs on the robot's uC TIME when its SIPs carry it (this project's
+    # emulator, newer ARCOS firmware) and on the wall clock otherwise (docs/clock.md).
+    clock: Literal["auto", "wall", "robot"] = "auto"
 
 
 class LoopConfig(Section):
     """Real-time loop and its watchdogs (mm, mm/s, seconds)."""
 
     goal_tolerance_mm: float = Field(100.0, gt=0)
-    stale_after_s: float = Field(0.35, gt=0)
+    stale_after_s: float = Field(0.35, gt=0)  # no SIP for this long (wall s): hold still
+    # A sonar reading older than this on the robot clock is not used. The 16-disc ring
+    # refreshes a disc about every 0.3 s: 1 s rides out a few lost SIPs (docs/clock.md).
+    sonar_max_age_s: float = Field(1.0, gt=0)
     hold_on_stale: bool = True
     cycle_deadline_s: float = Field(0.1, gt=0)
     # Mission time limit; unset = max(timeout_min_s, timeout_factor x straight-line distance

@@ -101,8 +101,9 @@ def state_sample(st: RobotState, t: float,
 class ControlLoop:
     """Runs the fusion core against a connected driver until goal, stop, loss or timeout.
 
-    ``time_source``: "wall" stamps records with the clock; "sip" with SIP count × SIP cycle,
-    which equals simulated time when the emulator runs in lockstep (no sleeping anywhere).
+    Mission time is the driver's robot clock (``driver.robot_clock``): every record stamp,
+    sonar freshness, the watchdogs, the mission timeout and the core's cycle period come from
+    it. ``clock`` is the host's clock, used only to measure compute time (s).
     """
 
     def __init__(
@@ -111,10 +112,8 @@ class ControlLoop:
         core: FusionCore,
         cfg: Config,
         listeners: Sequence[LoopListener] = (),
-        clock: Callable[[], float] = time.monotonic,
-        time_source: str = "wall",
+        clock: Callable[[], float] = time.perf_counter,
         inputs: Callable[[], list[GoalRequest | StopRequest]] | None = None,
-        sip_cycle_s: float = 0.1,
         reconnect: Callable[[], bool] | None = None,
         progress: Callable[[CycleRecord, float], None] | None = None,
         origin: tuple[float, float, float] = (0.0, 0.0, 0.0),
@@ -125,9 +124,7 @@ class ControlLoop:
         self.cfg = cfg
         self.listeners = list(listeners)
         self.clock = clock
-        self.time_source = time_source
         self.inputs = inputs
-        self.sip_cycle_s = sip_cycle_s
         self.reconnect = reconnect
         self.progress = progress
         self._stop_requested: str | None = None
@@ -197,10 +194,10 @@ class ControlLoop:
         timeout_s = mission_timeout_s(self.cfg, (x0, y0), (goal[0], goal[1]))
         safety = Safety(self.cfg, timeout_s, enable)
         self.safety = safety
-        t_start = self.clock()
+        robot_clock = self.driver.robot_clock
+        t_start = robot_clock.sip_s  # the SIP connect() ended with is time zero
         sip_times: deque[float] = deque(maxlen=20)
         next_health = 0.0
-        n_sips = 0
         stale = 0
         holding = False
         reconnects = 0
@@ -213,7 +210,7 @@ class ControlLoop:
                     sip = self.driver.wait_sip(cfg.stale_after_s)
                 except (LinkLost, TransportError) as exc:
                     self._emit("on_disconnected", None)
-                    t = self._now(t_start, n_sips)
+                    t = robot_clock.now() - t_start
                     self._emit("on_health", replace(self._health(t, "lost", sip_times)))
                     if cfg.on_link_loss == "resume" and self.reconnect is not None and self.reconnect():
                         reconnects += 1
@@ -236,7 +233,8 @@ class ControlLoop:
                         self.driver.drive(0, 0)
                         holding = True
                         stale += 1
-                    if self.time_source == "wall" and self._now(t_start, n_sips) > safety.timeout_s:
+                    # Without SIPs only a wall clock moves; a robot clock waits for the link.
+                    if robot_clock.mode == "wall" and robot_clock.now() - t_start > safety.timeout_s:
                         x, y, _ = to_world(st, self.origin)
                         err = math.hypot(goal[0] - x, goal[1] - y)
                         result = RunResult("timeout", self.cycles, err,
@@ -244,9 +242,9 @@ class ControlLoop:
                     continue
                 holding = False
                 t_sip = self.clock()
-                n_sips += 1
-                t = self._now(t_start, n_sips)
-                sip_times.append(t if self.time_source == "sip" else t_sip)
+                t_robot = robot_clock.sip_s
+                t = t_robot - t_start
+                sip_times.append(t)
                 # The command goes out first; listeners (files, telemetry) hear of the SIP after.
                 sample = state_sample(st, t, self.origin)
                 self._apply_inputs(goal)
@@ -285,11 +283,11 @@ class ControlLoop:
                 if verdict.note == "backoff done":
                     self.core.reset()
                     self.core.set_goal((goal[0], goal[1]))
-                ranges = st.fresh_ranges(t_sip, cfg.stale_after_s)
+                ranges = st.fresh_ranges(t_robot, cfg.sonar_max_age_s)
                 record = self.core.step(t, x, y, th, st.v_mm_s, st.w_deg_s, ranges, (goal[0], goal[1]))
                 vel, rvel = record.fused_v_mm_s, record.fused_w_deg_s
                 notes: tuple[str, ...] = ()
-                if cfg.hold_on_stale and n_sips > 5 and bool(np.isnan(ranges).all()):
+                if cfg.hold_on_stale and st.sips > 5 and bool(np.isnan(ranges).all()):
                     # No fresh sonar at all (stalled stream): do not act on stale data.
                     vel, rvel = 0.0, 0.0
                     stale += 1
@@ -328,8 +326,3 @@ class ControlLoop:
     def _send_enable(self) -> None:
         """ENABLE 1 (the motors watchdog's retry)."""
         self.driver.send(Command.ENABLE, 1)
-
-    def _now(self, t_start: float, n_sips: int) -> float:
-        if self.time_source == "sip":
-            return n_sips * self.sip_cycle_s
-        return self.clock() - t_start

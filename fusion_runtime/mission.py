@@ -21,7 +21,8 @@ from fusion_runtime.safety import exit_code
 from p2dx_bridge.driver import Driver, DriverSettings
 from p2dx_bridge.errors import ConnectError, TransportError
 
-__all__ = ["MissionOptions", "MissionOutcome", "run_mission", "driver_settings", "write_failed_run"]
+__all__ = ["MissionOptions", "MissionOutcome", "run_mission", "driver_settings", "write_failed_run",
+           "clock_info"]
 
 _SWITCH_INTERVAL_S = 0.0005
 
@@ -35,7 +36,6 @@ class MissionOptions:
     cfg: Config
     out_dir: Path | None = None
     record: Path | None = None
-    time_source: str = "wall"
     origin: tuple[float, float, float] = (0.0, 0.0, 0.0)  # world pose of the odometry origin
     run_info: dict[str, Any] = field(default_factory=dict)
     progress: Callable[[CycleRecord, float], None] | None = None
@@ -43,6 +43,8 @@ class MissionOptions:
     # A telemetry sink that records the JSON channels instead of McapRecorder(record), e.g. the
     # Foxglove view's MCAP writer; its owner closes it after the mission.
     record_sink: Any = None
+    # Called once connected, before the first cycle (e.g. to tell the user which clock runs).
+    on_connected: Callable[[Driver], None] | None = None
 
 
 @dataclass(slots=True)
@@ -82,6 +84,7 @@ def driver_settings(cfg: Config) -> DriverSettings:
         connect_timeout_s=link.connect_timeout_s,
         open_timeout_s=link.open_timeout_s,
         verify_retries=link.verify_retries,
+        clock=link.clock,
     )
 
 
@@ -143,21 +146,22 @@ def run_mission(opts: MissionOptions) -> MissionOutcome:
         listeners: list[Any] = [metrics, *tel_listeners, *opts.extra_listeners]
         run_info = {"robot": {"name": info.name, "class": info.robot_class, "subclass": info.subclass},
                     "sonar_poses": poses, "goal": list(opts.goal_mm), "config": config_to_dict(cfg),
-                    **opts.run_info}
+                    "clock": clock_info(driver), **opts.run_info}
+        if opts.on_connected is not None:
+            opts.on_connected(driver)
         if recorder is not None:
             # the run's description travels in the recording: `p2dx report X.mcap` needs no more
             recorder.write_metadata("p2dx.run", {"json": json.dumps(to_jsonable(run_info))})
         if opts.out_dir is not None:
             writer = RunFolderWriter(opts.out_dir, run_info)
             listeners.insert(0, writer)
-        sip_cycle = (info.config.sip_cycle / 1000.0) if info.config and info.config.sip_cycle else 0.1
 
         def reconnect() -> bool:
             return _reconnect(driver, cfg)
 
         loop = ControlLoop(
-            driver, core, cfg, listeners, time_source=opts.time_source,
-            inputs=getattr(tel, "poll_inputs", None), sip_cycle_s=sip_cycle,
+            driver, core, cfg, listeners,
+            inputs=getattr(tel, "poll_inputs", None),
             reconnect=reconnect, progress=opts.progress, origin=opts.origin,
         )
         if tel is not None:
@@ -179,6 +183,7 @@ def run_mission(opts: MissionOptions) -> MissionOutcome:
     snap["mission_elapsed_s"] = result.elapsed_s
     snap["reconnects"] = result.reconnects
     snap["safety"] = dict(result.safety)
+    snap["clock"] = clock_info(driver)
     if driver.info is not None:
         snap["connect"] = {"tries": driver.info.tries, "sync_packets": driver.info.attempts,
                            "resent": driver.info.resent, "unverified": list(driver.info.unverified)}
@@ -187,6 +192,13 @@ def run_mission(opts: MissionOptions) -> MissionOutcome:
     return MissionOutcome(result, snap, int(getattr(tel, "dropped", 0) or 0), rejected,
                           sips=driver.sips_total, bad_checksum=driver.bad_checksum_total,
                           bad_count=driver.bad_count_total, resyncs=dec.resyncs)
+
+
+def clock_info(driver: Driver) -> dict[str, Any]:
+    """Which clock ran the mission, for run.json and metrics.json."""
+    rc = driver.robot_clock
+    return {"requested": rc.requested, "mode": rc.mode, "source": rc.source,
+            "restarts": rc.restarts}
 
 
 def write_failed_run(out_dir: Path, opts: MissionOptions, outcome: str, message: str) -> None:

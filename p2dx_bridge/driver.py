@@ -11,6 +11,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from p2dx_bridge.clock import RobotClock
 from p2dx_bridge.commands import Command, Sync, encode_command
 from p2dx_bridge.config_packet import ConfigPacket
 from p2dx_bridge.errors import ConnectError, LinkLost, TransportError
@@ -58,6 +59,7 @@ class DriverSettings:
     connect_backoff_min_s: float = 0.1  # first pause between connect tries, doubling
     connect_backoff_max_s: float = 1.0
     verify_retries: int = 3  # re-sends of a command the robot did not take
+    clock: str = "auto"  # mission time: "auto" | "wall" | "robot" (p2dx_bridge.clock)
 
 
 @dataclass(frozen=True, slots=True)
@@ -117,10 +119,14 @@ class Driver:
         settings: DriverSettings | None = None,
         clock: Callable[[], float] = time.monotonic,
         link_factory: Callable[[str, int], Link] = open_link,
+        sleep: Callable[[float], None] = time.sleep,
     ) -> None:
         self.url = url
         self.settings = settings or DriverSettings()
-        self.clock = clock
+        self.clock = clock  # the host's clock for link deadlines (s)
+        self.sleep = sleep
+        # Mission time, from the SIPs (uC TIME) or the wall clock; it outlives reconnects.
+        self.robot_clock = RobotClock(self.settings.clock, wall=clock)
         self._link_factory = link_factory
         self.link: Link | None = None
         self.decoder = FrameDecoder()
@@ -130,6 +136,7 @@ class Driver:
         self.config: ConfigPacket | None = None
         self._frames: list[Frame] = []
         self._last_write = 0.0
+        self._last_write_robot = 0.0  # robot time of the last write (s)
         self._last_rx = 0.0
         self.last_sip_t = 0.0
         self.connected = False
@@ -156,6 +163,7 @@ class Driver:
             return
         self.counters.bytes_out += len(data)
         self._last_write = self.clock()
+        self._last_write_robot = self.robot_clock.sip_s
 
     def send(self, command: int, value: int | None = None) -> None:
         """Send one command (int argument optional)."""
@@ -253,7 +261,7 @@ class Driver:
                         f"{self.url}: no connection within {st.connect_timeout_s:g} s "
                         f"after {tries} tries (last: {exc})"
                     ) from None
-                time.sleep(delay)
+                self.sleep(delay)
                 delay = min(st.connect_backoff_max_s, delay * 2)
                 continue
             return info
@@ -268,7 +276,7 @@ class Driver:
         params = params_for(st.subtype or reply.subclass, st.params_overrides or None)
         self.state = RobotState(params)
         self.config = None
-        time.sleep(0.01)
+        self.sleep(0.01)
         self._open(deadline)
         for command, value, _ in self._wanted_settings():
             self.send(command, value)
@@ -498,13 +506,16 @@ class Driver:
     def _dispatch(self, frame: Frame) -> object:
         packet = decode_server_packet(frame, handshake=False)
         if isinstance(packet, Sip):
+            t_robot = self.robot_clock.on_sip(packet)
             if self.state is not None:
-                self.state.update(packet, self.clock())
+                self.state.update(packet, t_robot)
             self.counters.sips += 1
             self.last_sip_t = self.clock()
         elif isinstance(packet, ConfigPacket):
             self.counters.configs += 1
             self.config = packet
+            if packet.sip_cycle:
+                self.robot_clock.sip_cycle_s = packet.sip_cycle / 1000.0
         elif isinstance(packet, ResetNotice):
             self.counters.resets += 1
             self.connected = False
@@ -539,6 +550,11 @@ class Driver:
             if frame is not None:
                 packet = self._dispatch(frame)
                 if isinstance(packet, Sip):
+                    if self.robot_clock.sip_s - self._last_write_robot >= st.pulse_interval_s:
+                        # Nothing written for a pulse interval of robot time: an emulator run
+                        # faster than real time would otherwise trip its watchdog first.
+                        self.send(Command.PULSE)
+                        self.counters.pulses += 1
                     return packet
                 continue
             now = self.clock()
@@ -563,7 +579,7 @@ class Driver:
                 self.drive(0, 0)
                 self.send(Command.ENABLE, 0)
                 self.send(Command.CLOSE, 1)
-                time.sleep(0.05)
+                self.sleep(0.05)
         except (TransportError, OSError):
             pass
         finally:

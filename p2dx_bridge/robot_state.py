@@ -44,7 +44,7 @@ class RobotState:
     The pose starts at (0, 0, 0) at the first SIP; later position deltas are rotated by
     the first SIP's raw heading so that x points along the heading at connect (ARIA's
     encoder transform). ``ranges_mm[i]`` is the latest range of disc i (inf = no echo,
-    raw range >= sonar_max_range_mm; nan = never read), ``range_t[i]`` its SIP time.
+    raw range >= sonar_max_range_mm; nan = never read), ``range_t[i]`` the robot-clock time (s) of its SIP.
     """
 
     def __init__(self, params: RobotParams) -> None:
@@ -84,7 +84,7 @@ class RobotState:
         return self.heading_rad
 
     def update(self, sip: Sip, t: float) -> None:
-        """Fold in one SIP received at monotonic time ``t`` (s)."""
+        """Fold in one SIP whose time on the robot clock is ``t`` (s, p2dx_bridge.clock)."""
         p = self.params
         prev = self._prev
         if prev is None:

@@ -45,6 +45,8 @@ _READING = struct.Struct("<BH")
 _P2OS_TAIL = struct.Struct("<BBBBB")
 # ... BATTERYX10 CHARGESTATE ROTVEL FAULTFLAGS LATVEL TEMPERATURE SOC
 _ARCOS_TAIL = struct.Struct("<BBBBBHBhHhbb")
+# uC TIME, newer ARCOS firmware: the controller's millisecond clock (u32, wraps after 49.7 days)
+_UC_TIME = struct.Struct("<I")
 _READINGS = tuple(struct.Struct("<" + "BH" * n) for n in range(MAX_SONAR_READINGS + 1))
 
 
@@ -144,6 +146,7 @@ class Sip:
     latvel: int = 0
     temperature: int = -127
     soc: int = 0
+    uc_time_ms: int | None = None  # ARCOS uC TIME (ms), sent after STATE OF CHARGE; None = absent
 
     def __post_init__(self) -> None:
         for name, (lo, hi) in _RANGES:
@@ -154,6 +157,11 @@ class Sip:
             raise ProtocolError(
                 f"SIP carries {len(self.sonar)} sonar readings, more than {MAX_SONAR_READINGS}"
             )
+        if self.uc_time_ms is not None:
+            if self.tail is not SipTail.ARCOS:
+                raise ProtocolError("SIP field uc_time_ms needs the ARCOS tail")
+            if not 0 <= self.uc_time_ms <= 0xFFFFFFFF:
+                raise ProtocolError(f"SIP field uc_time_ms = {self.uc_time_ms} is outside 0..4294967295")
         if self.tail is SipTail.P2OS:
             for name, default in _ARCOS_DEFAULTS:
                 if getattr(self, name) != default:
@@ -189,6 +197,8 @@ def _sip_payload(sip: Sip) -> bytes:
                 sip.temperature, sip.soc,
             )
         )
+        if sip.uc_time_ms is not None:
+            parts.append(_UC_TIME.pack(sip.uc_time_ms))
     else:
         parts.append(
             _P2OS_TAIL.pack(sip.grip_state, sip.anport, sip.analog, sip.digin, sip.digout)
@@ -204,10 +214,10 @@ def encode_sip(sip: Sip) -> bytes:
 def decode_sip_payload(packet_type: int, payload: bytes) -> Sip:
     """Parse a SIP body (the bytes after the id).
 
-    Tail detection: >= 16 bytes after the sonar list -> ARCOS tail (extra bytes such as
-    uC TIME / FLAGS3 are ignored); >= 5 -> P2OS tail; fewer -> ProtocolError. Also raises
-    ProtocolError for a type outside 0x30..0x3F, a truncated fixed part or sonar list, or a
-    sonar count above 127.
+    Tail detection: >= 16 bytes after the sonar list -> ARCOS tail, and 4 more bytes are
+    uC TIME (anything after it, such as FLAGS3, is ignored); >= 5 -> P2OS tail; fewer ->
+    ProtocolError. Also raises ProtocolError for a type outside 0x30..0x3F, a truncated fixed
+    part or sonar list, or a sonar count above 127.
     """
     if not SIP_TYPE_MIN <= packet_type <= SIP_TYPE_MAX:
         raise ProtocolError(f"packet type 0x{packet_type:02X} is not a SIP (0x30..0x3F)")
@@ -229,10 +239,12 @@ def decode_sip_payload(packet_type: int, payload: bytes) -> Sip:
     if rest >= _ARCOS_TAIL.size:
         (grip, anport, analog, digin, digout, bx10, charge, rotvel, fault, latvel, temp,
          soc) = _ARCOS_TAIL.unpack_from(payload, at)
+        uc_at = at + _ARCOS_TAIL.size
+        uc_time = _UC_TIME.unpack_from(payload, uc_at)[0] if size - uc_at >= _UC_TIME.size else None
         return Sip(
             packet_type, xpos, ypos, thpos, lvel, rvel, battery, stall, control, flags,
             compass, sonar, grip, anport, analog, digin, digout, SipTail.ARCOS, bx10, charge,
-            rotvel, fault, latvel, temp, soc,
+            rotvel, fault, latvel, temp, soc, uc_time,
         )
     if rest >= _P2OS_TAIL.size:
         grip, anport, analog, digin, digout = _P2OS_TAIL.unpack_from(payload, at)

@@ -72,6 +72,8 @@ class DeviceSettings:
     battery_dv: int = 130  # 0.1 V units
     firmware: str = "p2dx-fusion"
     tail: SipTail = SipTail.ARCOS
+    # Send uC TIME (newer ARCOS firmware; AMRISim does not): the host's robot clock reads it.
+    uc_time: bool = True
 
 
 @dataclass(slots=True)
@@ -251,8 +253,9 @@ class ArcosDevice:
                 handler(self, cmd)
 
     # -------------------------------------------------------------- SIP output
-    def sip(self) -> bytes:
-        """The SIP of this cycle, with the sonar readings taken since the previous one."""
+    def sip(self, t_s: float = 0.0) -> bytes:
+        """The SIP of this cycle, with the sonar readings taken since the previous one;
+        ``t_s`` is the controller's clock (s since power-up), sent as uC TIME in ms."""
         p = self.params
         x, y, th = self.robot.odometry_pose
         left, right = self.robot.wheel_speeds
@@ -293,6 +296,7 @@ class ArcosDevice:
             battery_x10=self.settings.battery_dv if arcos else 0,
             rotvel=_clamp16(round(w_deg * 10)) if arcos else 0,
             temperature=-127 if arcos else -127,
+            uc_time_ms=(int(round(t_s * 1000.0)) & 0xFFFFFFFF) if arcos and self.settings.uc_time else None,
         )
         self.counters.sips += 1
         self.cycle_commands.clear()

@@ -51,6 +51,7 @@ class EmulatorSettings:
     angular_dynamics: bool = True
     faults: FaultSettings = field(default_factory=FaultSettings)
     name: str = "p2dx-sim"
+    uc_time: bool = True  # SIPs carry uC TIME (the simulated clock, ms): the host's robot clock
 
 
 class Emulator:
@@ -91,12 +92,13 @@ class Emulator:
             self.params,
             self.robot,
             self.sonar,
-            DeviceSettings(name=settings.name, subclass=self.params.subtype),
+            DeviceSettings(name=settings.name, subclass=self.params.subtype, uc_time=settings.uc_time),
         )
         self.faults = FaultInjector(settings.faults, settings.seed)
         self.t = 0.0
         self.session_t = 0.0
         self._next_sip = 0.0
+        self._first_open_t: float | None = None  # simulated time (s) of the first OPEN
         self._truth = truth
         self._collisions_seen = 0
         self._motors_off_done = False  # button faults happen once per run, like close/reset
@@ -153,7 +155,9 @@ class Emulator:
         """The SIP to send now (possibly faulted), or None while closed/dropped/stalled."""
         if not self.device.is_open:
             return None
-        sip = self.device.sip()
+        # uC TIME counts from the first OPEN: before it the emulator idles on the wall clock,
+        # and starting there keeps a lockstep run's bytes the same from one run to the next.
+        sip = self.device.sip(self.t - (self._first_open_t or 0.0))
         self.write_truth()
         if self.faults.stalled(self.session_t) or self.faults.drop_sip():
             return None
@@ -163,6 +167,8 @@ class Emulator:
         """Called when a session opens: session clock restarts, SIPs phase from now."""
         self.session_t = 0.0
         self._next_sip = self.t + self.settings.sip_period_s
+        if self._first_open_t is None:
+            self._first_open_t = self.t
 
     def write_truth(self) -> None:
         """One JSON line of ground truth per SIP cycle, if a truth file was given."""

@@ -94,7 +94,8 @@ def load_cfg(args: argparse.Namespace) -> Config:
             loop={"on_motors_off": getattr(args, "on_motors_off", None),
                   "on_stall": getattr(args, "on_stall", None),
                   "max_duration_s": getattr(args, "timeout", None)},
-            link={"connect_timeout_s": getattr(args, "connect_timeout", None)},
+            link={"connect_timeout_s": getattr(args, "connect_timeout", None),
+                  "clock": getattr(args, "clock", None)},
         )
     except ConfigError as exc:
         raise UsageError(str(exc).replace("loop.max_duration_s", "--timeout")
@@ -127,6 +128,9 @@ def add_safety_args(p: argparse.ArgumentParser) -> None:
                         ">= 120 s)")
     p.add_argument("--connect-timeout", type=float, metavar="S",
                    help="give up connecting after S s of retries (default 8)")
+    p.add_argument("--clock", choices=("auto", "wall", "robot"),
+                   help="mission time: the robot's uC TIME (robot), the host's (wall), or robot "
+                        "when the SIPs carry uC TIME (auto, the default)")
 
 
 def add_telemetry_args(p: argparse.ArgumentParser) -> None:

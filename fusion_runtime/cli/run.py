@@ -46,6 +46,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     opts = MissionOptions(port=args.port, goal_mm=goal, cfg=cfg, out_dir=out, record=record,
                           progress=progress,
                           extra_listeners=listeners,
+                          on_connected=lambda d: print(f"clock: {d.robot_clock.describe()}",
+                                                       file=sys.stderr, flush=True),
                           record_sink=view.json_sink() if view is not None and record else None)
     try:
         outcome = run_mission(opts)

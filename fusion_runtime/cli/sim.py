@@ -62,6 +62,8 @@ def add_sim_arguments(p: argparse.ArgumentParser) -> None:
     add_sonar_model_arguments(p)
     p.add_argument("--odometry-error", type=float, default=0.0, metavar="REL", help="random wheel error")
     p.add_argument("--no-dynamics", action="store_true", help="turn off the eq. (1) angular dynamics")
+    p.add_argument("--no-uc-time", action="store_true",
+                   help="SIPs without uC TIME, as AMRISim and older firmware (hosts then use the wall clock)")
     p.add_argument("--corrupt", type=float, default=0.0, metavar="RATE", help="fraction of bytes flipped")
     p.add_argument("--drop", type=float, default=0.0, metavar="RATE", help="fraction of SIPs not sent")
     p.add_argument("--stall-ms", type=float, default=0.0, help="SIP stream pause (ms)")
@@ -137,6 +139,7 @@ def emulator_settings(args: argparse.Namespace) -> EmulatorSettings:
         odometry_error=args.odometry_error,
         angular_dynamics=not args.no_dynamics,
         faults=faults,
+        uc_time=not args.no_uc_time,
     )
 
 

@@ -142,7 +142,7 @@ def run_office_mission(opts: DemoOptions,
                              record=opts.record, quiet=opts.quiet)
         mission = run_mission(MissionOptions(
             port=link, goal_mm=goal, cfg=cfg, out_dir=out, record=opts.record,
-            time_source="wall" if opts.realtime else "sip", run_info=run_info, progress=progress,
+            run_info=run_info, progress=progress,
             origin=start, extra_listeners=[view] if view is not None else [],
             record_sink=view.json_sink() if view is not None and opts.record else None,
         ))

@@ -220,10 +220,24 @@ def test_sonar_off_gives_zero_count(client: RawClient) -> None:
     assert frames
     for f in frames:
         wire = f.wire
-        assert wire[2] == 38
+        assert wire[2] == 42  # ARCOS tail through STATE OF CHARGE, then uC TIME (4 bytes)
         assert wire[22] == 0  # COUNT
         # GRIP_STATE at offset 23, then ANPORT, ANALOG, DIGIN (0xFF)
         assert wire[26] == 0xFF
+
+
+def test_uc_time_counts_the_sip_cycle(client: RawClient) -> None:
+    """uC TIME (ARCOS.md §4.1, bytes k+16..k+19, u32 little-endian ms) advances by the 100 ms
+    SIP cycle: the host's robot clock reads it."""
+    _open(client)
+    frames = [f for f in client.pump(1.0) if f.packet_id in (0x32, 0x33)]
+    times = []
+    for f in frames:
+        wire = f.wire
+        k = 23 + 3 * wire[22]
+        times.append(int.from_bytes(wire[k + 16:k + 20], "little"))
+    assert len(times) >= 3
+    assert all(b - a == 100 for a, b in zip(times, times[1:], strict=False))
 
 
 def test_sonar_readings_layout(client: RawClient) -> None:
@@ -234,7 +248,7 @@ def test_sonar_readings_layout(client: RawClient) -> None:
         wire = f.wire
         n = wire[22]
         total += n
-        assert wire[2] == 38 + 3 * n
+        assert wire[2] == 42 + 3 * n
         discs = [wire[23 + 3 * i] for i in range(n)]
         assert all(0 <= d <= 15 for d in discs)
         assert len(set(discs)) == len(discs)

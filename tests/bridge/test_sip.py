@@ -61,10 +61,21 @@ def test_n_sonar_layout(n: int) -> None:
     assert decode_sip(Frame(wire[3], wire[4:-2])).sonar == readings
 
 
-def test_extra_tail_bytes_ignored() -> None:
+def test_uc_time_read_and_flags3_ignored() -> None:
     payload = encode_sip(_sip())[4:-2]
-    extended = payload + bytes(8)  # uC TIME + FLAGS3
-    assert decode_sip_payload(0x32, extended) == _sip()
+    # uC TIME 0x12345678 ms (u32 little-endian, ARCOS.md §4.1) + FLAGS3
+    extended = payload + bytes.fromhex("78 56 34 12") + bytes(4)
+    sip = decode_sip_payload(0x32, extended)
+    assert sip.uc_time_ms == 0x12345678
+    assert sip == _sip(uc_time_ms=0x12345678)
+    assert decode_sip_payload(0x32, payload).uc_time_ms is None
+
+
+def test_uc_time_encoded_after_state_of_charge() -> None:
+    wire = encode_sip(_sip(uc_time_ms=1000))
+    plain = encode_sip(_sip())
+    assert wire[2] == plain[2] + 4
+    assert wire[-6:-2] == bytes.fromhex("E8 03 00 00")
 
 
 def test_p2os_with_partial_arcos_tail_is_p2os() -> None:

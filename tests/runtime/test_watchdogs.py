@@ -39,7 +39,7 @@ def _mission(tmp_path: Path, faults: FaultSettings, goal_mm: tuple[float, float]
     with running_emulator(settings, ServeOptions(lockstep=True, lockstep_timeout_s=0.5)) as srv:
         assert srv.pty_path is not None
         return run_mission(MissionOptions(port=srv.pty_path, goal_mm=goal_mm, cfg=_cfg(**loop),
-                                          out_dir=tmp_path, time_source="sip"))
+                                          out_dir=tmp_path))
 
 
 def _metrics(tmp_path: Path) -> dict[str, Any]:
@@ -94,7 +94,9 @@ def test_stalled_wheels_end_the_mission_with_stop(tmp_path: Path) -> None:
     res = out.result
     assert res.outcome == "stalled" and exit_code("stalled") == 1
     assert "--on-stall backoff" in res.message
-    assert 2.9 < res.elapsed_s < 4.5  # stall_time_s 1 s after the jam
+    # stall_time_s 1 s after the jam at 2 s after OPEN; mission time starts when connect ends,
+    # a few SIP cycles (< 0.6 s of the emulator's clock) after OPEN
+    assert 2.0 - 0.6 + 1.0 < res.elapsed_s < 4.5
     assert _finish(tmp_path, out)["safety"]["stalls"] == 1
 
 

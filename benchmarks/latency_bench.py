@@ -52,12 +52,10 @@ class TimedServer(Server):
         self._cmd_decoder = FrameDecoder()
         self._sip_ns = 0  # 0 = no SIP waiting for its command
         self._lock = threading.Lock()
+        self.session.on_sip_sent = self._sip_sent
+        self.session.on_bytes_in = self._bytes_in
 
-    def _emit_sip(self) -> None:
-        sip = self.emu.sip_bytes()
-        if sip is None:
-            return
-        self._send(sip)
+    def _sip_sent(self) -> None:
         now = time.perf_counter_ns()
         with self._lock:
             if self._sip_ns and self.log.first_command_ns:
@@ -66,7 +64,7 @@ class TimedServer(Server):
             if self.log.first_command_ns:
                 self.log.sips += 1
 
-    def _feed(self, data: bytes) -> None:
+    def _bytes_in(self, data: bytes) -> None:
         now = time.perf_counter_ns()
         for ev in self._cmd_decoder.feed(data):
             if type(ev) is Frame and ev.packet_id in _MOTION:
@@ -77,7 +75,6 @@ class TimedServer(Server):
                         self.log.latencies_ns.append(now - self._sip_ns)
                     self._sip_ns = 0
                 break
-        super()._feed(data)
 
     def snapshot(self) -> LatencyLog:
         """A copy of the log so far."""
@@ -105,9 +102,9 @@ def client_loop(port: str, seconds: float, goal_mm: tuple[float, float]) -> None
             sip = drv.wait_sip()
             if sip is None:
                 continue
-            now = time.monotonic()
+            now = drv.robot_clock.sip_s
             rec = core.step(now, st.x_mm, st.y_mm, st.heading_rad, st.v_mm_s, st.w_deg_s,
-                            st.fresh_ranges(now, 0.35))
+                            st.fresh_ranges(now, Config().loop.sonar_max_age_s))
             drv.drive(int(round(rec.fused_v_mm_s)), int(round(rec.fused_w_deg_s)))
 
 

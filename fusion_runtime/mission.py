@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import sys
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -43,6 +42,8 @@ class MissionOptions:
     # A telemetry sink that records the JSON channels instead of McapRecorder(record), e.g. the
     # Foxglove view's MCAP writer; its owner closes it after the mission.
     record_sink: Any = None
+    # Builds the driver (default: Driver over the port); a batch run joins it to an emulator.
+    make_driver: Callable[[str, DriverSettings], Driver] | None = None
     # Called once connected, before the first cycle (e.g. to tell the user which clock runs).
     on_connected: Callable[[Driver], None] | None = None
 
@@ -119,7 +120,7 @@ def _telemetry(cfg: Config, metrics: MetricsListener, recorder: Any) -> tuple[An
 def run_mission(opts: MissionOptions) -> MissionOutcome:
     """Connect, navigate to the goal, always stop the robot; raises on connect failures."""
     cfg = opts.cfg
-    driver = Driver(opts.port, driver_settings(cfg))
+    driver = (opts.make_driver or Driver)(opts.port, driver_settings(cfg))
     metrics = MetricsListener(cfg.metrics.smoothness_period_s)
     writer: RunFolderWriter | None = None
     tel: Any = None
@@ -211,12 +212,13 @@ def write_failed_run(out_dir: Path, opts: MissionOptions, outcome: str, message:
 
 
 def _reconnect(driver: Driver, cfg: Config) -> bool:
-    """Re-open and re-handshake with bounded exponential backoff; True once connected."""
+    """Re-open and re-handshake with bounded exponential backoff; True once connected. Waits
+    on the driver's clock (the wall clock, or simulated time on a batch link)."""
     delay = cfg.loop.reconnect_backoff_min_s
-    deadline = time.monotonic() + max(10.0, cfg.link.sip_timeout_s * 20)
+    deadline = driver.clock() + max(10.0, cfg.link.sip_timeout_s * 20)
     driver.close()
-    while time.monotonic() < deadline:
-        time.sleep(delay)
+    while driver.clock() < deadline:
+        driver.sleep(delay)
         try:
             driver.open()
             driver.connect()

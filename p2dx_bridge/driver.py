@@ -21,13 +21,13 @@ from p2dx_bridge.params import RobotParams, params_for
 from p2dx_bridge.robot_state import RobotState
 from p2dx_bridge.sip import FLAG_MOTORS, FLAG_SONAR_MASK, Sip
 from p2dx_bridge.sync import ResetNotice, Sync2Reply, SyncEcho
-from p2dx_bridge.transport import Link, open_link
+from p2dx_bridge.transport import ByteLink, open_link
 
 __all__ = ["DriverSettings", "ConnectInfo", "Driver", "LinkCounters"]
 
 _SIP_IDS = frozenset({0x32, 0x33})
 _INTRA_PACKET_GAP_S = 0.1  # ARIA abandons a half-received packet after 100 ms
-_VERIFY_LAG_S = 0.15  # a SIP this long after a command was built after it arrived (real time)
+_VERIFY_LAG_S = 0.15  # a SIP this long after a command was built after it arrived (robot s)
 _NOISE_QUIET_S = 0.03  # quiet after a damaged frame: the reply it was is lost
 _POLL_S = 0.02  # read slice while waiting for a frame (a read returns as soon as bytes arrive)
 
@@ -118,7 +118,7 @@ class Driver:
         url: str,
         settings: DriverSettings | None = None,
         clock: Callable[[], float] = time.monotonic,
-        link_factory: Callable[[str, int], Link] = open_link,
+        link_factory: Callable[[str, int], ByteLink] = open_link,
         sleep: Callable[[float], None] = time.sleep,
     ) -> None:
         self.url = url
@@ -128,7 +128,7 @@ class Driver:
         # Mission time, from the SIPs (uC TIME) or the wall clock; it outlives reconnects.
         self.robot_clock = RobotClock(self.settings.clock, wall=clock)
         self._link_factory = link_factory
-        self.link: Link | None = None
+        self.link: ByteLink | None = None
         self.decoder = FrameDecoder()
         self.counters = LinkCounters()
         self.info: ConnectInfo | None = None
@@ -452,9 +452,9 @@ class Driver:
         return None
 
     def _sip_after(self, sent_at: float, deadline: float) -> Sip | None:
-        """The first SIP that surely reflects what was written at ``sent_at``: the second SIP
-        after it, or the first one that arrived ``_VERIFY_LAG_S`` later. A PULSE follows each
-        SIP so a lockstep robot keeps cycling. None when SIPs stopped."""
+        """The first SIP that surely reflects what was written at robot time ``sent_at``: the
+        second SIP after it, or the first one ``_VERIFY_LAG_S`` later on the robot clock. A
+        PULSE follows each SIP so a lockstep robot keeps cycling. None when SIPs stopped."""
         st = self.settings
         end = min(self.clock() + max(st.open_timeout_s, 2 * st.pulse_interval_s), deadline)
         seen = 0
@@ -464,7 +464,7 @@ class Driver:
                 return None
             if isinstance(packet, Sip):
                 seen += 1
-                if seen >= 2 or self.clock() - sent_at >= _VERIFY_LAG_S:
+                if seen >= 2 or self.robot_clock.sip_s - sent_at >= _VERIFY_LAG_S:
                     return packet
                 self.send(Command.PULSE)
 
@@ -474,7 +474,7 @@ class Driver:
         still not confirmed). Raises _TryFailed when the SIPs stopped altogether."""
         st = self.settings
         self.send(Command.PULSE)
-        sip = self._sip_after(self._last_write, deadline)
+        sip = self._sip_after(self._last_write_robot, deadline)
         if sip is None:
             raise _TryFailed("SIPs stopped right after OPEN")
         resent = 0
@@ -486,7 +486,7 @@ class Driver:
                 self.send(command, 1)
             self.send(Command.PULSE)
             resent += len(missing)
-            nxt = self._sip_after(self._last_write, deadline)
+            nxt = self._sip_after(self._last_write_robot, deadline)
             if nxt is None:
                 break  # SIPs stopped: report what is known; the caller's loop will notice
             sip = nxt

@@ -9,12 +9,13 @@ import errno
 import os
 import socket
 from dataclasses import dataclass
+from typing import Protocol
 
 import serial
 
 from p2dx_bridge.errors import PortOpenError, TransportError
 
-__all__ = ["Link", "open_link", "LINK_BAUDS"]
+__all__ = ["ByteLink", "Link", "open_link", "LINK_BAUDS"]
 
 LINK_BAUDS = (9600, 19200, 38400, 57600, 115200)
 
@@ -33,6 +34,22 @@ def _describe(url: str) -> _Described:
     if "://" in url:
         return _Described(url, "other")
     return _Described(url, "serial")
+
+
+class ByteLink(Protocol):
+    """What the driver needs of a link: :class:`Link`, or an in-process one for batch runs."""
+
+    url: str
+    kind: str
+    baud: int
+
+    @property
+    def is_serial(self) -> bool: ...
+    def read(self, timeout_s: float = 0.05) -> bytes: ...
+    def write(self, data: bytes) -> None: ...
+    def set_baud(self, baud: int) -> None: ...
+    def flush_input(self) -> None: ...
+    def close(self) -> None: ...
 
 
 class Link:

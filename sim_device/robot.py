@@ -468,7 +468,9 @@ class DiffDriveRobot:
         self.in_contact = pushing
         oe = self.odometry_error
         ml, mr = dl * oe.left_scale, dr * oe.right_scale
-        if oe.noise_std > 0.0:
+        if oe.noise_std > 0.0 and (dl != 0.0 or dr != 0.0):
+            # drawn only while the wheels turn (the error scales the travel): an idle robot
+            # leaves the generator alone, so a run does not depend on how long it idled
             nl, nr = self._rng.normal(0.0, oe.noise_std, 2)
             ml, mr = ml * (1.0 + nl), mr * (1.0 + nr)
         self._odom = _integrate(self._odom, ml, mr, track * oe.track_scale)

@@ -18,7 +18,8 @@ import time
 import tty
 from dataclasses import dataclass
 
-from sim_device.emulator import LOCKSTEP_TERMINATORS, Emulator
+from sim_device.emulator import Emulator
+from sim_device.session import EmulatorSession, LinkEvents
 
 __all__ = ["ServeOptions", "Server", "PtyEndpoint", "TcpEndpoint", "parse_hostport", "BAUD_RATES",
            "BITS_PER_BYTE"]
@@ -250,7 +251,7 @@ class TcpEndpoint:
             self.listener = None
 
 
-class Server:
+class Server(LinkEvents):
     """Runs an emulator against its links until stopped."""
 
     def __init__(self, emulator: Emulator, options: ServeOptions) -> None:
@@ -261,11 +262,7 @@ class Server:
         self.tcp = TcpEndpoint(*options.tcp) if options.tcp else None
         self._active: object | None = None  # the endpoint that last sent us bytes
         self._stop = threading.Event()
-        self._closed_at: float | None = None  # simulated time the link was closed by a fault
-        self._fault_done_close = False  # close and reset faults happen once per run
-        self._fault_done_reset = False
-        self._awaiting_reply = True
-        self._bad_at_sip = 0
+        self.session = EmulatorSession(emulator, self._write_active, self)
         self.sel = selectors.DefaultSelector()
         self._register()
 
@@ -299,19 +296,28 @@ class Server:
             self.tcp.close()
         self.emu.close_truth()
 
+    def link_closed(self) -> None:
+        """A close fault: both front ends go away until the reopen."""
+        if self.pty is not None:
+            self.pty.close()
+        if self.tcp is not None:
+            self.tcp.close()
+        self._register()
+
+    def link_reopened(self) -> None:
+        if self.pty is not None:
+            self.pty.open()
+        if self.tcp is not None:
+            self.tcp.listen()
+        self._register()
+
     # ----------------------------------------------------------------- I/O
-    def _send(self, data: bytes) -> bool:
-        """Send to the active link; False when a fault corrupted the bytes on the way."""
-        if not data:
-            return True
-        sent = self.emu.faults.corrupt(data, outgoing=True)
-        intact = sent == data
-        data = sent
+    def _write_active(self, data: bytes) -> None:
+        """Bytes for the client, on the link that last spoke to us."""
         if self._active is self.tcp and self.tcp is not None:
             self.tcp.write(data)
         elif self.pty is not None and self.pty.is_open:
             self.pty.write(data)
-        return intact
 
     def _poll(self, timeout: float) -> None:
         """Wait up to ``timeout`` s for input and feed everything that arrived; a paced pty
@@ -345,52 +351,7 @@ class Server:
                 continue
             if data:
                 self._active = src
-                self._feed(data)
-
-    def _feed(self, data: bytes) -> None:
-        was_open = self.emu.device.is_open
-        self.emu.device.receive(self.emu.faults.corrupt(data, outgoing=False), self.emu.t)
-        if self.emu.device.is_open and not was_open:
-            self.emu.on_open()
-            # The first SIP of a session waits for the client's connect burst to end (a cycle
-            # terminator such as the driver's closing PULSE) so its contents are deterministic.
-            self._awaiting_reply = True
-        self._send(self.emu.device.take_output())
-
-    def _emit_sip(self) -> None:
-        sip = self.emu.sip_bytes()
-        # In lockstep the client is only waited for when it really got this cycle's SIP.
-        self._awaiting_reply = sip is not None and self._send(sip)
-        if sip is not None and not self._awaiting_reply:
-            self.emu.faults.counters.corrupted_sips += 1
-        self._bad_at_sip = self.emu.device.decoder.bad_checksum + self.emu.device.decoder.bad_count
-
-    # -------------------------------------------------------------- faults
-    def _apply_faults(self) -> None:
-        f = self.emu.faults.settings
-        dev = self.emu.device
-        st = self.emu.session_t
-        if f.reset_after_s > 0 and dev.is_open and not self._fault_done_reset and st >= f.reset_after_s:
-            self._fault_done_reset = True
-            self.emu.faults.counters.resets += 1
-            self._send(dev.reset())
-        if f.close_after_s > 0 and dev.is_open and not self._fault_done_close and st >= f.close_after_s:
-            self._fault_done_close = True
-            self.emu.faults.counters.closes += 1
-            dev.close()
-            self._closed_at = self.emu.t
-            if self.pty is not None:
-                self.pty.close()
-            if self.tcp is not None:
-                self.tcp.close()
-            self._register()
-        if self._closed_at is not None and self.emu.t - self._closed_at >= f.reopen_after_s:
-            self._closed_at = None
-            if self.pty is not None:
-                self.pty.open()
-            if self.tcp is not None:
-                self.tcp.listen()
-            self._register()
+                self.session.feed(data)
 
     # ---------------------------------------------------------------- run
     def run(self) -> None:
@@ -408,10 +369,7 @@ class Server:
         return self._stop.is_set() or (limit is not None and self.emu.t >= limit)
 
     def _physics_step(self) -> None:
-        self.emu.step()
-        if self.emu.sip_due():
-            self._emit_sip()
-        self._apply_faults()
+        self.session.physics_step()
 
     def _run_realtime(self) -> None:
         dt_wall = self.emu.settings.physics_dt_s / max(self.opts.speed, 1e-6)
@@ -428,21 +386,23 @@ class Server:
                 next_t = now + dt_wall
 
     def _run_lockstep(self) -> None:
-        per_sip = max(1, round(self.emu.settings.sip_period_s / self.emu.settings.physics_dt_s))
+        session = self.session
+        per_sip = session.per_sip_steps
         while not self._done():
             dev = self.emu.device
             if not dev.is_open:
                 # No session: the world runs in real time (a robot coasting, a link reopening).
                 self._poll(self.emu.settings.physics_dt_s)
-                self._physics_step()
+                if not self.emu.device.is_open:  # an OPEN starts the cycles from this instant
+                    self._physics_step()
                 continue
             # Wait for the client's command for the previous SIP (or time out). A cycle whose
             # command arrived corrupted ends after a short quiet gap instead of the timeout.
             deadline = time.monotonic() + self.opts.lockstep_timeout_s
-            while self._awaiting_reply and not self._done() and dev.is_open:
-                if any(c in LOCKSTEP_TERMINATORS for c in dev.cycle_commands):
+            while session.awaiting_reply and not self._done() and dev.is_open:
+                if session.client_cycle_done():
                     break
-                if dev.decoder.bad_checksum + dev.decoder.bad_count > self._bad_at_sip:
+                if session.command_damaged():
                     self._poll(0.005)
                     break
                 left = deadline - time.monotonic()

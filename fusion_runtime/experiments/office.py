@@ -6,15 +6,17 @@ Experiments are the only runtime code that imports the emulator (``sim_device``)
 
 from __future__ import annotations
 
+import io
 import json
 import math
 import shutil
 import tempfile
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 from fusion_runtime.config import Config
 from fusion_runtime.experiments.foxglove_view import emulated_view
@@ -24,8 +26,10 @@ from fusion_runtime.report.document import write_report
 from fusion_runtime.report.jsonl import read_jsonl, to_jsonable
 from fusion_runtime.report.metrics import ideal_metrics
 from fusion_runtime.report.run_folder import truth_metrics
+from p2dx_bridge.driver import Driver, DriverSettings
 from p2dx_maps.route import NoRouteError, ideal_route, route_smoothness_deg
 from p2dx_maps.worlds import WORLDS, load_world
+from sim_device.batch import BatchLink
 from sim_device.emulator import Emulator, EmulatorSettings
 from sim_device.faults import FaultSettings
 from sim_device.serve import ServeOptions, Server
@@ -58,6 +62,10 @@ class DemoOptions:
     sonar_noise_mm: float = 0.0  # emulator sonar noise std, mm
     sonar_throwaway_prob: float = 0.0  # closest only: dropout probability
     foxglove: tuple[str, int] | None = None  # live Foxglove view (host, port)
+    # "pty": the emulator serves a real pty from a thread, as `p2dx sim`; "batch": the driver
+    # and the emulator joined in this thread (sim_device.batch), for studies.
+    link: str = "pty"
+    files: bool = True  # write the run folder and report (False: metrics in memory only)
 
 
 @dataclass(slots=True)
@@ -109,20 +117,15 @@ def run_office_mission(opts: DemoOptions,
                           route.min_clearance_mm, cfg.metrics.v_max_mm_s,
                           cfg.metrics.smoothness_period_s)
     out = opts.out_dir
-    out.mkdir(parents=True, exist_ok=True)
-    truth_path = out / "truth.jsonl"
+    if opts.files:
+        out.mkdir(parents=True, exist_ok=True)
     faults = opts.faults or FaultSettings(corrupt_rate=opts.corrupt, drop_rate=opts.drop)
     settings = EmulatorSettings(world=opts.world, pose=(start[0], start[1], math.degrees(start[2])),
                                 seed=opts.seed, faults=faults, sonar_model=opts.sonar_model,
                                 sonar_noise_mm=opts.sonar_noise_mm,
                                 sonar_throwaway_prob=opts.sonar_throwaway_prob)
-    truth_fh = truth_path.open("w", encoding="utf-8")
+    truth_fh: IO[str] = (out / "truth.jsonl").open("w", encoding="utf-8") if opts.files else io.StringIO()
     emu = Emulator(settings, truth=truth_fh)
-    link_dir = tempfile.mkdtemp(prefix="p2dx-demo-")
-    link = str(Path(link_dir) / "robot")  # stable path: survives the device reopening its pty
-    server = Server(emu, ServeOptions(link=link, lockstep=not opts.realtime, lockstep_timeout_s=0.5))
-    th = threading.Thread(target=server.run, name="emulator", daemon=True)
-    th.start()
     map_path = WORLDS.get(opts.world)
     run_info = {
         "world": world.name,
@@ -131,34 +134,34 @@ def run_office_mission(opts: DemoOptions,
         "start": [start[0], start[1], math.degrees(start[2])],
         "goal": list(goal),
         "seed": opts.seed,
-        "clock": "realtime" if opts.realtime else "lockstep",
+        "emulator": "realtime" if opts.realtime else f"lockstep ({opts.link})",
         "ideal": ideal,
         "sonar_model": opts.sonar_model,
         "sonar_noise_mm": opts.sonar_noise_mm,
     }
     view = None
     try:
-        view = emulated_view(cfg.robot.name, emu, world, start, live=opts.foxglove,
-                             record=opts.record, quiet=opts.quiet)
-        mission = run_mission(MissionOptions(
-            port=link, goal_mm=goal, cfg=cfg, out_dir=out, record=opts.record,
-            run_info=run_info, progress=progress,
-            origin=start, extra_listeners=[view] if view is not None else [],
-            record_sink=view.json_sink() if view is not None and opts.record else None,
-        ))
+        with _emulator_link(emu, opts) as (port, make_driver):
+            view = emulated_view(cfg.robot.name, emu, world, start, live=opts.foxglove,
+                                 record=opts.record, quiet=opts.quiet)
+            mission = run_mission(MissionOptions(
+                port=port, goal_mm=goal, cfg=cfg, out_dir=out if opts.files else None,
+                record=opts.record, run_info=run_info, progress=progress, origin=start,
+                extra_listeners=[view] if view is not None else [],
+                record_sink=view.json_sink() if view is not None and opts.record else None,
+                make_driver=make_driver,
+            ))
     finally:
         if view is not None:
             view.close()
-        server.stop()
-        th.join(timeout=5)
-        server.close()
+        truth_text = truth_fh.getvalue() if isinstance(truth_fh, io.StringIO) else None
         truth_fh.close()
-        shutil.rmtree(link_dir, ignore_errors=True)
     m = dict(mission.metrics)
     collisions = int(emu.robot.collisions)
     m["collisions"] = collisions
     m["ideal"] = ideal
-    truth_rows = read_jsonl(truth_path)
+    truth_rows = (read_jsonl(out / "truth.jsonl") if truth_text is None
+                  else [json.loads(line) for line in truth_text.splitlines() if line])
     if truth_rows:
         tm, _ = truth_metrics(truth_rows, cfg.metrics.smoothness_period_s)
         m["truth"] = tm
@@ -170,12 +173,46 @@ def run_office_mission(opts: DemoOptions,
     m["emulator"] = {"sips": emu.device.counters.sips, "dropped_sips": emu.faults.counters.dropped_sips,
                      "corrupted_bytes_out": emu.faults.counters.corrupted_bytes_out,
                      "corrupted_bytes_in": emu.faults.counters.corrupted_bytes_in}
-    (out / "metrics.json").write_text(json.dumps(to_jsonable(m), indent=2, sort_keys=True) + "\n",
-                                      encoding="utf-8")
-    write_report(out, world.segments)
+    if opts.files:
+        (out / "metrics.json").write_text(json.dumps(to_jsonable(m), indent=2, sort_keys=True) + "\n",
+                                          encoding="utf-8")
+        write_report(out, world.segments)
     ok = m["goal_reached"] and collisions == 0
     code = 130 if mission.result.outcome == "interrupted" else (0 if ok else 1)
     return DemoResult(m, code, out, mission, emu)
+
+
+@contextmanager
+def _emulator_link(emu: Emulator, opts: DemoOptions
+                   ) -> Iterator[tuple[str, Callable[[str, DriverSettings], Driver] | None]]:
+    """(port, driver factory) for ``emu``: a pty served from a thread, or the batch link."""
+    if opts.link == "batch":
+        if opts.realtime:
+            raise ScenarioError("--realtime needs the pty link; the batch link runs in lockstep")
+        link = BatchLink(emu, Path(opts.world).stem)
+
+        def make_driver(url: str, settings: DriverSettings) -> Driver:
+            return Driver(url, settings, clock=link.clock, link_factory=link.open, sleep=link.sleep)
+
+        try:
+            yield link.url, make_driver
+        finally:
+            emu.close_truth()
+        return
+    if opts.link != "pty":
+        raise ScenarioError(f"link must be pty or batch, got {opts.link!r}")
+    link_dir = tempfile.mkdtemp(prefix="p2dx-demo-")
+    path = str(Path(link_dir) / "robot")  # stable path: survives the device reopening its pty
+    server = Server(emu, ServeOptions(link=path, lockstep=not opts.realtime, lockstep_timeout_s=0.5))
+    th = threading.Thread(target=server.run, name="emulator", daemon=True)
+    th.start()
+    try:
+        yield path, None
+    finally:
+        server.stop()
+        th.join(timeout=5)
+        server.close()
+        shutil.rmtree(link_dir, ignore_errors=True)
 
 
 def _pct(values: list[float], q: float) -> float | None:

@@ -24,9 +24,11 @@ def free_port() -> int:
 def running_emulator(
     settings: EmulatorSettings | None = None,
     options: ServeOptions | None = None,
+    emulator: Emulator | None = None,
 ) -> Iterator[Server]:
-    """Serve an emulator until the block ends; the server object gives pty path / TCP port."""
-    emu = Emulator(settings or EmulatorSettings(world="open_room"))
+    """Serve an emulator (``emulator``, or one built from ``settings``) until the block ends;
+    the server object gives pty path / TCP port."""
+    emu = emulator or Emulator(settings or EmulatorSettings(world="open_room"))
     server = Server(emu, options or ServeOptions())
     th = threading.Thread(target=server.run, name="emulator", daemon=True)
     th.start()

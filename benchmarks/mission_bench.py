@@ -1,7 +1,9 @@
 """Lockstep mission speed — robot-seconds simulated per wall-second for the
 office experiment through the real pty: ``run_office_mission`` end to end (telemetry off), and
 ``run_mission`` alone (connect + loop, no report) as ``loop_speedup``, and the emulator in its
-own ``p2dx sim --lockstep`` process as ``two_process_speedup``."""
+own ``p2dx sim --lockstep`` process as ``two_process_speedup``; and the batch path (driver and
+emulator in one thread, no pty, no files: what studies use) as ``batch_speedup``, with
+``batch_vs_two_process`` the ratio of the two measured side by side in each repetition."""
 
 from __future__ import annotations
 
@@ -111,6 +113,18 @@ def _two_processes(world: str, goal_mm: tuple[float, float] | None, cfg: Config,
     return robot_s, wall
 
 
+def _batch(world: str, goal_mm: tuple[float, float] | None, cfg: Config) -> tuple[float, float, bool]:
+    """(simulated s, wall s, goal reached) of the office mission on the batch link, in memory."""
+    from fusion_runtime.experiments.office import DemoOptions, run_office_mission
+
+    t0 = time.perf_counter()
+    res = run_office_mission(DemoOptions(world=world, goal=goal_mm, cfg=cfg, quiet=True,
+                                         link="batch", files=False))
+    wall = time.perf_counter() - t0
+    sim = float(res.emulator.session_t) if res.emulator is not None else 0.0
+    return sim, wall, bool(res.metrics.get("goal_reached"))
+
+
 def run_mission_bench(opts: MissionBenchOptions) -> dict[str, Any]:
     """Run the mission ``repeats`` times; speed-up = simulated s / wall s per run."""
     from fusion_runtime.experiments.office import DemoOptions, run_office_mission
@@ -121,7 +135,11 @@ def run_mission_bench(opts: MissionBenchOptions) -> dict[str, Any]:
     reached: list[bool] = []
     loop_speedups: list[float] = []
     two_speedups: list[float] = []
+    batch_speedups: list[float] = []
+    batch_walls: list[float] = []
+    ratios: list[float] = []
     cfg = _bench_config(opts.max_robot_s)
+    _batch(opts.world, opts.goal_mm, cfg)  # imports and first-call costs out of the figures
     for _ in range(opts.repeats):
         with tempfile.TemporaryDirectory(prefix="p2dx-bench-") as tmp:
             t0 = time.perf_counter()
@@ -141,13 +159,22 @@ def run_mission_bench(opts: MissionBenchOptions) -> dict[str, Any]:
         with tempfile.TemporaryDirectory(prefix="p2dx-bench-") as tmp:
             sim_p, wall_p = _two_processes(opts.world, opts.goal_mm, cfg, Path(tmp))
         two_speedups.append(sim_p / wall_p if wall_p > 0 else 0.0)
+        sim_b, wall_b, ok_b = _batch(opts.world, opts.goal_mm, cfg)
+        reached.append(ok_b)
+        batch_walls.append(wall_b)
+        batch_speedups.append(sim_b / wall_b if wall_b > 0 else 0.0)
+        ratios.append(batch_speedups[-1] / two_speedups[-1] if two_speedups[-1] > 0 else 0.0)
     return {
         "speedup": summarize(speedups, "x real time").as_dict(),
         "loop_speedup": summarize(loop_speedups, "x real time").as_dict(),
         "two_process_speedup": summarize(two_speedups, "x real time").as_dict(),
+        "batch_speedup": summarize(batch_speedups, "x real time").as_dict(),
+        "batch_missions_per_core_s": summarize([1.0 / w for w in batch_walls if w > 0],
+                                               "missions/core-s").as_dict(),
+        "batch_vs_two_process": summarize(ratios, "x").as_dict(),
         "robot_s": summarize(robot_s, "s").as_dict(),
         "wall_s": summarize(wall_s, "s").as_dict(),
         "world": opts.world,
         "goal_reached": all(reached),
-        "targets": {"speedup": 100.0},
+        "targets": {"speedup": 100.0, "batch_speedup": 500.0},
     }

@@ -27,7 +27,8 @@ from fusion_runtime.report.jsonl import read_jsonl, to_jsonable
 from fusion_runtime.report.metrics import ideal_metrics
 from fusion_runtime.report.run_folder import truth_metrics
 from p2dx_bridge.driver import Driver, DriverSettings
-from p2dx_maps.route import NoRouteError, ideal_route, route_smoothness_deg
+from p2dx_maps.route import NoRouteError, Route, ideal_route, route_smoothness_deg
+from p2dx_maps.world import World
 from p2dx_maps.worlds import WORLDS, load_world
 from sim_device.batch import BatchLink
 from sim_device.emulator import Emulator, EmulatorSettings
@@ -52,6 +53,7 @@ class DemoOptions:
     cfg: Config | None = None
     out_dir: Path = Path("runs/demo")
     realtime: bool = False
+    speed: float = 1.0  # with realtime: the emulator runs this many times faster than the wall clock
     record: Path | None = None
     scenario: str = "office"
     quiet: bool = False
@@ -108,7 +110,7 @@ def run_office_mission(opts: DemoOptions,
     if goal is None:
         raise ScenarioError(f"--goal: world {world.name} has no goal; give one")
     try:
-        route = ideal_route(world, start[:2], goal, 250.0)
+        route = _route(world, start[:2], goal)
     except NoRouteError as exc:
         raise ScenarioError(f"--goal: {exc}") from None
     ideal = ideal_metrics(route.length_mm,
@@ -134,7 +136,7 @@ def run_office_mission(opts: DemoOptions,
         "start": [start[0], start[1], math.degrees(start[2])],
         "goal": list(goal),
         "seed": opts.seed,
-        "emulator": "realtime" if opts.realtime else f"lockstep ({opts.link})",
+        "emulator": f"realtime x{opts.speed:g}" if opts.realtime else f"lockstep ({opts.link})",
         "ideal": ideal,
         "sonar_model": opts.sonar_model,
         "sonar_noise_mm": opts.sonar_noise_mm,
@@ -182,6 +184,20 @@ def run_office_mission(opts: DemoOptions,
     return DemoResult(m, code, out, mission, emu)
 
 
+_ROUTES: dict[tuple[bytes, tuple[float, float], tuple[float, float]], Route] = {}
+
+
+def _route(world: World, start_xy: tuple[float, float], goal_xy: tuple[float, float]) -> Route:
+    """The ideal route, planned once per world geometry, start and goal: a study runs the same
+    world with every fusion method, and planning costs more than a short mission."""
+    key = (world.walls.tobytes() + b"|" + world.obstacles.tobytes(), start_xy, goal_xy)
+    if key not in _ROUTES:
+        if len(_ROUTES) > 256:
+            _ROUTES.clear()
+        _ROUTES[key] = ideal_route(world, start_xy, goal_xy, 250.0)
+    return _ROUTES[key]
+
+
 @contextmanager
 def _emulator_link(emu: Emulator, opts: DemoOptions
                    ) -> Iterator[tuple[str, Callable[[str, DriverSettings], Driver] | None]]:
@@ -203,7 +219,8 @@ def _emulator_link(emu: Emulator, opts: DemoOptions
         raise ScenarioError(f"link must be pty or batch, got {opts.link!r}")
     link_dir = tempfile.mkdtemp(prefix="p2dx-demo-")
     path = str(Path(link_dir) / "robot")  # stable path: survives the device reopening its pty
-    server = Server(emu, ServeOptions(link=path, lockstep=not opts.realtime, lockstep_timeout_s=0.5))
+    server = Server(emu, ServeOptions(link=path, lockstep=not opts.realtime, lockstep_timeout_s=0.5,
+                                      speed=opts.speed))
     th = threading.Thread(target=server.run, name="emulator", daemon=True)
     th.start()
     try:

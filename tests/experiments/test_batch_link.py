@@ -111,13 +111,10 @@ def _table(m: dict[str, Any]) -> tuple[float, ...]:
 def test_table3_is_the_same_on_the_pty_and_the_batch_path_and_matches_truth(
         tmp_path: Path, drop: float) -> None:
     """Lost SIPs do not shrink mission time: it follows the emulator's clock (uC TIME)."""
-    base = DemoOptions(world="open_room", goal=_GOAL, seed=3, cfg=_cfg(), quiet=True,
-                       faults=FaultSettings(drop_rate=drop))
-    results = {}
-    for link in ("pty", "batch"):
-        opts = DemoOptions(**{**{f: getattr(base, f) for f in base.__slots__},  # type: ignore[attr-defined]
-                              "link": link, "out_dir": tmp_path / link})
-        results[link] = run_office_mission(opts).metrics
+    common = {"world": "open_room", "goal": _GOAL, "seed": 3, "cfg": _cfg(), "quiet": True,
+              "faults": FaultSettings(drop_rate=drop)}
+    results = {link: run_office_mission(DemoOptions(**common, link=link, out_dir=tmp_path / link)).metrics
+               for link in ("pty", "batch")}
     for m in results.values():
         assert m["outcome"] == "goal" and m["collisions"] == 0
         assert m["clock"]["mode"] == "robot"
@@ -129,3 +126,17 @@ def test_table3_is_the_same_on_the_pty_and_the_batch_path_and_matches_truth(
     # hold (see _HOLD_WIDE), which moves a figure by a fraction of a per cent
     for a, b in zip(_table(results["pty"]), _table(results["batch"]), strict=True):
         assert math.isclose(a, b, rel_tol=0.03)
+
+
+@pytest.mark.parametrize("speed", [1.0, 4.0])
+def test_table3_in_real_time_and_sped_up_matches_the_batch_path(tmp_path: Path, speed: float) -> None:
+    """On the wall clock the command lands a physics step or two after its SIP rather than on
+    the cycle boundary, so the figures agree within a few per cent, not exactly."""
+    common = {"world": "open_room", "goal": _GOAL, "seed": 3, "cfg": _cfg(), "quiet": True}
+    batch = run_office_mission(DemoOptions(**common, link="batch", out_dir=tmp_path / "b")).metrics
+    timed = run_office_mission(DemoOptions(**common, realtime=True, speed=speed,
+                                           out_dir=tmp_path / "rt")).metrics
+    assert timed["outcome"] == batch["outcome"] == "goal"
+    assert timed["clock"]["mode"] == "robot" and timed["collisions"] == 0
+    for a, b in zip(_table(timed), _table(batch), strict=True):
+        assert math.isclose(a, b, rel_tol=0.05), (_table(timed), _table(batch))

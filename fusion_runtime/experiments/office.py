@@ -33,6 +33,7 @@ from p2dx_maps.worlds import WORLDS, load_world
 from sim_device.batch import BatchLink
 from sim_device.emulator import Emulator, EmulatorSettings
 from sim_device.faults import FaultSettings
+from sim_device.process import EmulatorProcess
 from sim_device.serve import ServeOptions, Server
 
 __all__ = ["DemoOptions", "DemoResult", "ScenarioError", "run_office_mission"]
@@ -64,7 +65,8 @@ class DemoOptions:
     sonar_noise_mm: float = 0.0  # emulator sonar noise std, mm
     sonar_throwaway_prob: float = 0.0  # closest only: dropout probability
     foxglove: tuple[str, int] | None = None  # live Foxglove view (host, port)
-    # "pty": the emulator serves a real pty from a thread, as `p2dx sim`; "batch": the driver
+    # "pty": the emulator serves a real pty from a thread, as `p2dx sim`; "process": the same
+    # from a process of its own (no GIL shared with the loop; the demo); "batch": the driver
     # and the emulator joined in this thread (sim_device.batch), for studies.
     link: str = "pty"
     files: bool = True  # write the run folder and report (False: metrics in memory only)
@@ -126,8 +128,16 @@ def run_office_mission(opts: DemoOptions,
                                 seed=opts.seed, faults=faults, sonar_model=opts.sonar_model,
                                 sonar_noise_mm=opts.sonar_noise_mm,
                                 sonar_throwaway_prob=opts.sonar_throwaway_prob)
-    truth_fh: IO[str] = (out / "truth.jsonl").open("w", encoding="utf-8") if opts.files else io.StringIO()
-    emu = Emulator(settings, truth=truth_fh)
+    if opts.link == "process" and opts.foxglove is not None:
+        raise ScenarioError("--foxglove shows the emulator's truth live: it needs the emulator "
+                            "in this process (link pty), not in a process of its own")
+    tmp_dir = Path(tempfile.mkdtemp(prefix="p2dx-demo-"))
+    truth_path = out / "truth.jsonl" if opts.files else tmp_dir / "truth.jsonl"
+    truth_fh: IO[str] | None = None
+    emu: Emulator | None = None
+    if opts.link != "process":
+        truth_fh = truth_path.open("w", encoding="utf-8") if opts.files else io.StringIO()
+        emu = Emulator(settings, truth=truth_fh)
     map_path = WORLDS.get(opts.world)
     run_info = {
         "world": world.name,
@@ -142,10 +152,12 @@ def run_office_mission(opts: DemoOptions,
         "sonar_noise_mm": opts.sonar_noise_mm,
     }
     view = None
+    counters: dict[str, Any] = {}
     try:
-        with _emulator_link(emu, opts) as (port, make_driver):
-            view = emulated_view(cfg.robot.name, emu, world, start, live=opts.foxglove,
-                                 record=opts.record, quiet=opts.quiet)
+        with _emulator_link(emu, settings, opts, tmp_dir, truth_path, counters) as (port, make_driver):
+            if emu is not None:
+                view = emulated_view(cfg.robot.name, emu, world, start, live=opts.foxglove,
+                                     record=opts.record, quiet=opts.quiet)
             mission = run_mission(MissionOptions(
                 port=port, goal_mm=goal, cfg=cfg, out_dir=out if opts.files else None,
                 record=opts.record, run_info=run_info, progress=progress, origin=start,
@@ -157,13 +169,21 @@ def run_office_mission(opts: DemoOptions,
         if view is not None:
             view.close()
         truth_text = truth_fh.getvalue() if isinstance(truth_fh, io.StringIO) else None
-        truth_fh.close()
+        if truth_fh is not None:
+            truth_fh.close()
+    truth_rows = (read_jsonl(truth_path) if truth_text is None
+                  else [json.loads(line) for line in truth_text.splitlines() if line])
+    shutil.rmtree(tmp_dir, ignore_errors=True)
+    if emu is not None:
+        c, f = emu.device.counters, emu.faults.counters
+        counters.update({"sips": c.sips, "collisions": emu.robot.collisions,
+                         "dropped_sips": f.dropped_sips, "corrupted_bytes_out": f.corrupted_bytes_out,
+                         "corrupted_bytes_in": f.corrupted_bytes_in})
     m = dict(mission.metrics)
-    collisions = int(emu.robot.collisions)
+    last_truth = int(truth_rows[-1].get("collisions") or 0) if truth_rows else 0
+    collisions = int(counters.get("collisions", last_truth))
     m["collisions"] = collisions
     m["ideal"] = ideal
-    truth_rows = (read_jsonl(out / "truth.jsonl") if truth_text is None
-                  else [json.loads(line) for line in truth_text.splitlines() if line])
     if truth_rows:
         tm, _ = truth_metrics(truth_rows, cfg.metrics.smoothness_period_s)
         m["truth"] = tm
@@ -172,9 +192,8 @@ def run_office_mission(opts: DemoOptions,
     m["smoothness_period_s"] = cfg.metrics.smoothness_period_s
     m["cycle_compute_us_p50"] = _pct(mission.result.compute_us, 50)
     m["cycle_compute_us_p99"] = _pct(mission.result.compute_us, 99)
-    m["emulator"] = {"sips": emu.device.counters.sips, "dropped_sips": emu.faults.counters.dropped_sips,
-                     "corrupted_bytes_out": emu.faults.counters.corrupted_bytes_out,
-                     "corrupted_bytes_in": emu.faults.counters.corrupted_bytes_in}
+    m["emulator"] = {k: counters.get(k) for k in ("sips", "dropped_sips", "corrupted_bytes_out",
+                                                  "corrupted_bytes_in")}
     if opts.files:
         (out / "metrics.json").write_text(json.dumps(to_jsonable(m), indent=2, sort_keys=True) + "\n",
                                           encoding="utf-8")
@@ -199,28 +218,39 @@ def _route(world: World, start_xy: tuple[float, float], goal_xy: tuple[float, fl
 
 
 @contextmanager
-def _emulator_link(emu: Emulator, opts: DemoOptions
+def _emulator_link(emu: Emulator | None, settings: EmulatorSettings, opts: DemoOptions, tmp: Path,
+                   truth: Path, counters: dict[str, Any]
                    ) -> Iterator[tuple[str, Callable[[str, DriverSettings], Driver] | None]]:
-    """(port, driver factory) for ``emu``: a pty served from a thread, or the batch link."""
+    """(port, driver factory) for the emulated robot: a pty served from a thread (``emu``), the
+    batch link (``emu``), or a pty served by a process of its own (built from ``settings``,
+    writing ``truth``; its counters land in ``counters`` when it stops)."""
     if opts.link == "batch":
-        if opts.realtime:
-            raise ScenarioError("--realtime needs the pty link; the batch link runs in lockstep")
+        if opts.realtime or emu is None:
+            raise ScenarioError("--realtime needs a pty link; the batch link runs in lockstep")
         link = BatchLink(emu, Path(opts.world).stem)
 
-        def make_driver(url: str, settings: DriverSettings) -> Driver:
-            return Driver(url, settings, clock=link.clock, link_factory=link.open, sleep=link.sleep)
+        def make_driver(url: str, st: DriverSettings) -> Driver:
+            return Driver(url, st, clock=link.clock, link_factory=link.open, sleep=link.sleep)
 
         try:
             yield link.url, make_driver
         finally:
             emu.close_truth()
         return
-    if opts.link != "pty":
-        raise ScenarioError(f"link must be pty or batch, got {opts.link!r}")
-    link_dir = tempfile.mkdtemp(prefix="p2dx-demo-")
-    path = str(Path(link_dir) / "robot")  # stable path: survives the device reopening its pty
-    server = Server(emu, ServeOptions(link=path, lockstep=not opts.realtime, lockstep_timeout_s=0.5,
-                                      speed=opts.speed))
+    if opts.link not in ("pty", "process"):
+        raise ScenarioError(f"link must be pty, process or batch, got {opts.link!r}")
+    path = str(tmp / "robot")  # stable path: survives the device reopening its pty
+    serve = ServeOptions(link=path, lockstep=not opts.realtime, lockstep_timeout_s=0.5,
+                         speed=opts.speed)
+    if emu is None:
+        proc = EmulatorProcess(settings, serve, truth, tmp / "emulator.json")
+        try:
+            with proc:
+                yield path, None
+        finally:
+            counters.update(proc.summary)
+        return
+    server = Server(emu, serve)
     th = threading.Thread(target=server.run, name="emulator", daemon=True)
     th.start()
     try:
@@ -229,7 +259,6 @@ def _emulator_link(emu: Emulator, opts: DemoOptions
         server.stop()
         th.join(timeout=5)
         server.close()
-        shutil.rmtree(link_dir, ignore_errors=True)
 
 
 def _pct(values: list[float], q: float) -> float | None:

@@ -189,15 +189,16 @@ def _suite_config(loop: dict[str, Any]) -> Any:
     return cfg
 
 
-def run_one(mix: Mix, seed: int, out_root: Path) -> SuiteRun:
-    """The office mission in lockstep with ``mix``'s faults for ``seed``."""
+def run_one(mix: Mix, seed: int, out_root: Path, link: str = "pty", files: bool = True) -> SuiteRun:
+    """The office mission in lockstep with ``mix``'s faults for ``seed``, over ``link`` (pty, or
+    batch: the same bytes in one process, and deterministic); ``files``: keep a run folder."""
     from fusion_runtime.experiments.office import DemoOptions, run_office_mission
     from sim_device.faults import FaultSettings
 
     out = out_root / f"{mix.name}-{seed}"
     t0 = time.monotonic()
     opts = DemoOptions(world="office", seed=seed, cfg=_suite_config(mix.loop), out_dir=out,
-                       quiet=True, faults=FaultSettings(**mix.faults))
+                       quiet=True, faults=FaultSettings(**mix.faults), link=link, files=files)
     res = run_office_mission(opts)
     wall = time.monotonic() - t0
     m = res.metrics
@@ -209,9 +210,10 @@ def run_one(mix: Mix, seed: int, out_root: Path) -> SuiteRun:
 
 def run_suite(seeds: Sequence[int], mixes: Sequence[Mix] = MIXES,
               report: Callable[[SuiteRun], None] | None = None,
-              keep: Path | None = None) -> list[dict[str, Any]]:
-    """Every mix for every seed; one summary row per mix. ``keep``: copy the run folder of
-    every run that did not end as expected there (``<mix>-<seed>``)."""
+              keep: Path | None = None, link: str = "batch") -> list[dict[str, Any]]:
+    """Every mix for every seed; one summary row per mix. ``keep``: the run folder of every run
+    that did not end as expected goes there (``<mix>-<seed>``). ``link``: batch (default: in
+    memory, and an unexpected run is run again with files, which gives the same run) or pty."""
     import shutil
 
     rows = []
@@ -219,10 +221,12 @@ def run_suite(seeds: Sequence[int], mixes: Sequence[Mix] = MIXES,
         for mix in mixes:
             runs = []
             for seed in seeds:
-                r = run_one(mix, seed, Path(tmp))
+                r = run_one(mix, seed, Path(tmp), link=link, files=link != "batch")
                 runs.append(r)
                 if keep is not None and not r.expected:
                     name = f"{mix.name}-{seed}"
+                    if link == "batch":
+                        run_one(mix, seed, Path(tmp), link=link, files=True)
                     shutil.copytree(Path(tmp) / name, keep / name, dirs_exist_ok=True)
                 if report is not None:
                     report(r)
@@ -273,6 +277,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--first-seed", type=int, default=0)
     p.add_argument("--mix", help="fault suite: comma-separated mix names (default all)")
     p.add_argument("--keep", metavar="DIR", help="fault suite: keep run folders of unexpected ends")
+    p.add_argument("--link", choices=("batch", "pty"), default="batch",
+                   help="fault suite: the emulator in this process (batch, default) or on a pty")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     args = p.parse_args(argv)
     if args.connects <= 0 and args.seeds <= 0:
@@ -308,7 +314,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                   f"{r.wall_s:.1f} s wall)", file=sys.stderr)
 
         seeds = range(args.first_seed, args.first_seed + args.seeds)
-        rows = run_suite(seeds, mixes, report=_r, keep=Path(args.keep) if args.keep else None)
+        rows = run_suite(seeds, mixes, report=_r, keep=Path(args.keep) if args.keep else None,
+                         link=args.link)
         out["suite"] = rows
         if not args.json:
             print(format_suite(rows))

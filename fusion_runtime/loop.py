@@ -94,7 +94,7 @@ def state_sample(st: RobotState, t: float,
         stall_left=bool(st.stall_left),
         stall_right=bool(st.stall_right),
         motors_enabled=bool(st.motors_enabled),
-        sonar_mm=tuple(float(r) for r in st.ranges_mm),
+        sonar_mm=tuple(st.ranges_mm.tolist()),
     )
 
 

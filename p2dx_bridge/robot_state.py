@@ -132,8 +132,5 @@ class RobotState:
     def fresh_ranges(self, now: float, max_age_s: float) -> FloatArray:
         """Copy of ``ranges_mm`` with nan where the reading is older than ``max_age_s``
         seconds at time ``now`` (or was never taken)."""
-        out = self.ranges_mm.copy()
-        with np.errstate(invalid="ignore"):
-            stale = ~((now - self.range_t) <= max_age_s)
-        out[stale] = np.nan
-        return out
+        # a never-read disc has range_t nan, and nan <= x is False: it comes out nan too
+        return np.where(now - self.range_t <= max_age_s, self.ranges_mm, np.nan)

@@ -4,6 +4,7 @@
 
 from __future__ import annotations
 
+import operator
 import struct
 from dataclasses import dataclass
 from enum import Enum
@@ -102,6 +103,9 @@ _RANGES: tuple[tuple[str, tuple[int, int]], ...] = (
     ("temperature", _S8),
     ("soc", _S8),
 )
+# every checked field in one call: validation runs for each SIP built or decoded
+_RANGE_VALUES = operator.attrgetter(*(name for name, _ in _RANGES))
+_RANGE_BOUNDS = tuple(bounds for _, bounds in _RANGES)
 # ARCOS-only fields and the value they must keep in a P2OS-tailed SIP.
 _ARCOS_DEFAULTS: tuple[tuple[str, int], ...] = (
     ("battery_x10", 0),
@@ -149,9 +153,9 @@ class Sip:
     uc_time_ms: int | None = None  # ARCOS uC TIME (ms), sent after STATE OF CHARGE; None = absent
 
     def __post_init__(self) -> None:
-        for name, (lo, hi) in _RANGES:
-            value = getattr(self, name)
+        for value, (lo, hi) in zip(_RANGE_VALUES(self), _RANGE_BOUNDS, strict=True):
             if not lo <= value <= hi:
+                name = next(n for n, b in _RANGES if b == (lo, hi) and getattr(self, n) == value)
                 raise ProtocolError(f"SIP field {name} = {value} is outside {lo}..{hi}")
         if len(self.sonar) > MAX_SONAR_READINGS:
             raise ProtocolError(

@@ -1,9 +1,11 @@
 """The fusion methods against each other on a scenario suite: the office experiment plus N
 seeded random offices, each run through the real emulator (lockstep, own pty) for every method.
 
-``python -m benchmarks.suite [--offices N] [--methods dif,winner,...] [--jobs 2] [--out FILE]
-[--markdown FILE]``. Success = goal reached and zero collisions; the Table 3 indexes are
-summarized (mean, p5, p95) over the successful runs of each method.
+``python -m benchmarks.suite [--offices N] [--methods dif,winner,...] [--jobs N]
+[--dask ADDRESS|local] [--out FILE] [--markdown FILE]``. Success = goal reached and zero
+collisions; the Table 3 indexes are summarized (mean, p5, p95) over the successful runs of each
+method. The missions run serially, on local processes or on a Dask cluster, and give the same
+results on each; only the ``wall_clock`` part of the JSON differs.
 """
 
 from __future__ import annotations
@@ -11,53 +13,49 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import multiprocessing
-import shutil
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from benchmarks.executors import ExecutorError, add_executor_arguments, open_executor
+from benchmarks.progress_bar import ProgressBar
 from benchmarks.stats import percentile
+from benchmarks.suite_mission import (
+    BUDGET_FACTOR,
+    BUDGET_MIN_S,
+    INDEXES,
+    MissionSpec,
+    Scenario,
+    run_one,
+)
 
-__all__ = ["SuiteOptions", "Scenario", "scenarios", "run_suite", "summarize_runs",
-           "format_table", "format_markdown", "main"]
+__all__ = ["METHODS", "SuiteOptions", "Scenario", "MissionSpec", "SuiteRun", "scenarios",
+           "mission_specs", "run_suite", "summarize_runs", "parse_methods", "wall_clock",
+           "suite_results", "WALL_CLOCK_KEY", "format_table", "format_markdown", "main"]
 
 METHODS: tuple[str, ...] = ("dif", "weighted", "winner", "mean", "priority")
 
-#: Table 3 index -> (label, unit, format) as the tables print them.
-INDEXES: dict[str, tuple[str, str, str]] = {
-    "safety_mm": ("safety", "mm", ".0f"),
-    "average_velocity_mm_s": ("avg velocity", "mm/s", ".0f"),
-    "smoothness_deg": ("smoothness", "deg", ".2f"),
-    "travelled_distance_m": ("travelled", "m", ".1f"),
-    "elapsed_time_s": ("elapsed", "s", ".1f"),
-}
+#: the one sub-object of the results that depends on the machine, not on the seeds.
+WALL_CLOCK_KEY = "wall_clock"
 
 
 @dataclass(frozen=True, slots=True)
 class SuiteOptions:
     """What the suite runs: ``offices`` random offices (seeds 0..offices-1) plus the office
-    experiment, for each of ``methods``, on ``jobs`` worker processes."""
+    experiment, for each of ``methods``; and where: ``dask`` (a scheduler address, or ``local``
+    for a LocalCluster of ``jobs`` workers), else ``jobs`` local processes (None: one per core;
+    1: serially in this process)."""
 
     offices: int = 50
     methods: tuple[str, ...] = METHODS
-    jobs: int = 2
+    jobs: int | None = None
     include_office: bool = True
     sonar_model: str = "single"  # emulator sonar projection: single | closest
     sonar_noise_mm: float = 0.0  # emulator sonar noise std, mm
-
-
-@dataclass(frozen=True, slots=True)
-class Scenario:
-    """One world: a bundled world name (``office``) or a random office seed."""
-
-    name: str
-    seed: int
-    random_office: bool
+    dask: str | None = None
 
 
 def scenarios(opts: SuiteOptions) -> list[Scenario]:
@@ -67,102 +65,47 @@ def scenarios(opts: SuiteOptions) -> list[Scenario]:
     return out
 
 
-#: a mission's robot-time budget: ``max(BUDGET_MIN_S, BUDGET_FACTOR * ideal time)``, the ideal
-#: time being the ideal route at v_max. A stuck baseline then costs seconds, not 600 robot-s.
-BUDGET_FACTOR = 2.0
-BUDGET_MIN_S = 60.0
-
-
-def _config(method: str, max_duration_s: float) -> Any:
-    from fusion_runtime.config import Config
-
-    base = Config()
-    return base.model_copy(update={
-        "telemetry": base.telemetry.model_copy(update={"enabled": False}),
-        "fusion": base.fusion.model_copy(update={"method": method}),
-        "loop": base.loop.model_copy(update={"max_duration_s": max_duration_s}),
-    })
-
-
-def _budget_s(world: str) -> float:
-    """Robot-time budget (s) for the world's own start and goal."""
-    from fusion_runtime.config import Config
-    from p2dx_maps.route import ideal_route
-    from p2dx_maps.worlds import load_world
-
-    w = load_world(world)
-    if w.goal is None:
-        raise ValueError(f"world {w.name} has no goal")
-    route = ideal_route(w, w.start[:2], w.goal, 250.0)
-    return max(BUDGET_MIN_S, BUDGET_FACTOR * route.length_mm / Config().metrics.v_max_mm_s)
-
-
-def run_one(job: tuple[Scenario, str] | tuple[Scenario, str, str, float]) -> dict[str, Any]:
-    """One mission (worker entry point): its metrics, or ``error`` if it could not run.
-    job = (scenario, method[, sonar model, sonar noise mm]); default sonar: single, 0 mm."""
-    from fusion_runtime.experiments.office import DemoOptions, run_office_mission
-
-    scenario, method = job[0], job[1]
-    sonar_model, sonar_noise = (job[2], job[3]) if len(job) == 4 else ("single", 0.0)
-    tmp = Path(tempfile.mkdtemp(prefix="p2dx-suite-"))
-    row: dict[str, Any] = {"scenario": scenario.name, "seed": scenario.seed, "method": method}
-    t0 = time.perf_counter()
-    try:
-        world = scenario.name
-        if scenario.random_office:
-            from p2dx_maps.map_format import dump_map
-            from p2dx_maps.world_gen import random_office
-
-            map_path = tmp / f"{scenario.name}.map"
-            map_path.write_text(dump_map(random_office(scenario.seed)), encoding="utf-8")
-            world = str(map_path)
-        budget = _budget_s(world)
-        row["budget_s"] = budget
-        res = run_office_mission(DemoOptions(world=world, goal=None, cfg=_config(method, budget),
-                                             out_dir=tmp / "out", quiet=True, seed=scenario.seed,
-                                             sonar_model=sonar_model,
-                                             sonar_noise_mm=sonar_noise))
-        m = res.metrics
-        row.update({k: m[k] for k in INDEXES})
-        row.update({"goal_reached": bool(m["goal_reached"]), "collisions": int(m["collisions"]),
-                    "final_error_m": m["final_error_m"], "outcome": m.get("outcome"),
-                    "ideal": m.get("ideal")})
-    except Exception as exc:  # one broken mission must not hide the rest of the suite
-        row["error"] = f"{type(exc).__name__}: {exc}"
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-    row["wall_s"] = time.perf_counter() - t0
-    return row
-
-
-def _bar(done: int, total: int, width: int = 30) -> None:
-    fill = width * done // total if total else width
-    print(f"\r[{'#' * fill}{' ' * (width - fill)}] {done}/{total}", end="", file=sys.stderr,
-          flush=True)
-
-
-def run_suite(opts: SuiteOptions, progress: bool = True) -> list[dict[str, Any]]:
-    """Run every (scenario, method) pair; rows in scenario-then-method order."""
-    jobs = [(s, m, opts.sonar_model, opts.sonar_noise_mm)
+def mission_specs(opts: SuiteOptions) -> list[MissionSpec]:
+    """Every (scenario, method) mission, in scenario-then-method order."""
+    return [MissionSpec(s, m, opts.sonar_model, opts.sonar_noise_mm)
             for s in scenarios(opts) for m in opts.methods]
-    tick: Callable[[int, int], None] = _bar if progress else (lambda done, total: None)
-    rows: list[dict[str, Any]] = []
-    tick(0, len(jobs))
-    if opts.jobs <= 1:
-        for job in jobs:
-            rows.append(run_one(job))
-            tick(len(rows), len(jobs))
-    else:
-        ctx = multiprocessing.get_context("spawn")
-        with ctx.Pool(opts.jobs, maxtasksperchild=20) as pool:
-            for row in pool.imap_unordered(run_one, jobs):
-                rows.append(row)
-                tick(len(rows), len(jobs))
-    if progress:
-        print(file=sys.stderr)
-    order = {(job[0].name, job[1]): i for i, job in enumerate(jobs)}
-    rows.sort(key=lambda r: order[(r["scenario"], r["method"])])
-    return rows
+
+
+@dataclass(slots=True)
+class SuiteRun:
+    """The rows of a suite in mission order, and how long it took where: ``mission_wall_s``
+    (s per mission, measured on its worker, same order), ``wall_s`` for the whole suite."""
+
+    rows: list[dict[str, Any]]
+    mission_wall_s: list[float]
+    wall_s: float
+    executor: str
+    workers: int
+    address: str | None = None
+
+
+def run_suite(opts: SuiteOptions, progress: bool = True,
+              runner: Callable[[MissionSpec], dict[str, Any]] = run_one) -> SuiteRun:
+    """Run every mission of ``opts`` with ``runner`` (a picklable module-level function) on the
+    executor ``opts`` names; raises ``ExecutorError`` if that executor cannot be opened."""
+    specs = mission_specs(opts)
+    rows: list[dict[str, Any] | None] = [None] * len(specs)
+    walls = [math.nan] * len(specs)
+    bar = ProgressBar(len(specs)) if progress else None
+    t0 = time.perf_counter()
+    with open_executor(opts.jobs, opts.dask) as ex:
+        if bar is not None:
+            bar.update(0)
+        for n, done in enumerate(ex.map_unordered(runner, specs), start=1):
+            rows[done.index] = done.result
+            walls[done.index] = done.wall_s
+            if bar is not None:
+                bar.update(n)
+        wall_s = time.perf_counter() - t0
+    if bar is not None:
+        bar.close()
+    return SuiteRun([r for r in rows if r is not None], walls, wall_s, ex.name, ex.workers,
+                    ex.address)
 
 
 def _stats(values: Sequence[float]) -> dict[str, float | int]:
@@ -226,36 +169,59 @@ def format_markdown(summary: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _parse_methods(text: str) -> tuple[str, ...]:
+def parse_methods(text: str) -> tuple[str, ...]:
+    """``dif,mean`` -> ``("dif", "mean")``; raises ``ValueError`` naming an unknown method."""
     names = tuple(n.strip() for n in text.split(",") if n.strip())
     bad = [n for n in names if n not in METHODS]
     if bad or not names:
-        raise SystemExit(f"--methods: unknown method {', '.join(bad) or repr(text)}; "
+        raise ValueError(f"--methods: unknown method {', '.join(bad) or repr(text)}; "
                          f"known: {', '.join(METHODS)}")
     return names
 
 
-def suite_results(opts: SuiteOptions, progress: bool = True) -> dict[str, Any]:
-    """Run the suite and return the JSON-ready results (options, summary, every run)."""
-    t0 = time.perf_counter()
-    rows = run_suite(opts, progress)
+def wall_clock(run: SuiteRun) -> dict[str, Any]:
+    """The machine-dependent figures of a run: where it ran and the wall times (s)."""
+    n = len(run.rows)
+    walls = [w for w in run.mission_wall_s if not math.isnan(w)]
     return {
-        "options": {"offices": opts.offices, "methods": list(opts.methods), "jobs": opts.jobs,
+        "executor": run.executor,
+        "workers": run.workers,
+        "address": run.address,
+        "wall_s": run.wall_s,
+        "missions": n,
+        "wall_per_mission_s": run.wall_s / n if n else math.nan,
+        "worker_s_per_mission": run.wall_s * run.workers / n if n else math.nan,
+        "mission_wall_s": {"median": percentile(walls, 50.0), "p5": percentile(walls, 5.0),
+                           "p95": percentile(walls, 95.0), "sum": sum(walls)},
+        "per_run_wall_s": run.mission_wall_s,
+    }
+
+
+def suite_results(opts: SuiteOptions, progress: bool = True,
+                  runner: Callable[[MissionSpec], dict[str, Any]] = run_one) -> dict[str, Any]:
+    """Run the suite and return the JSON-ready results: ``options``, ``summary`` and every
+    run (``runs``), which the seeds determine, and under ``wall_clock`` the executor and the
+    wall times, which they do not (``per_run_wall_s`` follows the order of ``runs``)."""
+    run = run_suite(opts, progress, runner)
+    return {
+        "options": {"offices": opts.offices, "methods": list(opts.methods),
                     "include_office": opts.include_office, "sonar_model": opts.sonar_model,
                     "sonar_noise_mm": opts.sonar_noise_mm, "budget_factor": BUDGET_FACTOR,
                     "budget_min_s": BUDGET_MIN_S},
-        "wall_s": time.perf_counter() - t0,
-        "summary": summarize_runs(rows, opts.methods),
-        "runs": rows,
+        "summary": summarize_runs(run.rows, opts.methods),
+        "runs": run.rows,
+        WALL_CLOCK_KEY: wall_clock(run),
     }
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """CLI entry point; exit 0 once the figures are written (the suite passes or fails nothing)."""
-    ap = argparse.ArgumentParser(prog="python -m benchmarks.suite", description=__doc__)
+    """CLI entry point; exit 0 once the figures are written (the suite passes or fails nothing),
+    2 on bad options or an executor that cannot be opened."""
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.suite", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--offices", type=int, default=50, help="random offices, seeds 0..N-1")
     ap.add_argument("--methods", default=",".join(METHODS), help="comma-separated methods")
-    ap.add_argument("--jobs", type=int, default=2, help="worker processes")
+    add_executor_arguments(ap)
     ap.add_argument("--no-office", action="store_true", help="skip the office experiment")
     ap.add_argument("--sonar-model", choices=("single", "closest"), default="single",
                     help="emulator sonar projection (default single)")
@@ -264,17 +230,32 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=Path("/tmp/p2dx-suite.json"),
                     help="results JSON (default /tmp/p2dx-suite.json)")
     ap.add_argument("--markdown", type=Path, default=None, help="also write the table as Markdown")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     args = ap.parse_args(argv)
-    if args.offices < 0 or args.jobs < 1:
-        raise SystemExit("--offices must be >= 0 and --jobs >= 1")
-    opts = SuiteOptions(offices=args.offices, methods=_parse_methods(args.methods),
-                        jobs=args.jobs, include_office=not args.no_office,
-                        sonar_model=args.sonar_model, sonar_noise_mm=args.sonar_noise)
-    results = suite_results(opts)
+    if args.offices < 0:
+        ap.error(f"--offices: must be >= 0, got {args.offices}")
+    if args.jobs is not None and args.jobs < 1:
+        ap.error(f"--jobs: must be >= 1, got {args.jobs}")
+    if args.dask is not None and not args.dask.strip():
+        ap.error("--dask: give a scheduler address (tcp://host:8786) or 'local'")
+    try:
+        methods = parse_methods(args.methods)
+    except ValueError as exc:
+        ap.error(str(exc))
+    opts = SuiteOptions(offices=args.offices, methods=methods, jobs=args.jobs,
+                        include_office=not args.no_office, sonar_model=args.sonar_model,
+                        sonar_noise_mm=args.sonar_noise, dask=args.dask)
+    try:
+        results = suite_results(opts, progress=not args.no_progress)
+    except ExecutorError as exc:
+        ap.exit(2, f"{ap.prog}: error: {exc}\n")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(results, indent=1), encoding="utf-8")
     print(format_table(results["summary"]))
-    print(f"{len(results['runs'])} missions in {results['wall_s']:.0f} s; results in {args.out}")
+    wc = results[WALL_CLOCK_KEY]
+    where = wc["executor"] + (f" {wc['address']}" if wc["address"] else "")
+    print(f"{wc['missions']} missions in {wc['wall_s']:.0f} s on {wc['workers']} worker(s), {where} "
+          f"({wc['wall_per_mission_s']:.2f} s per mission); results in {args.out}")
     if args.markdown is not None:
         args.markdown.parent.mkdir(parents=True, exist_ok=True)
         args.markdown.write_text(format_markdown(results["summary"]), encoding="utf-8")

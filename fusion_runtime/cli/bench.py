@@ -1,9 +1,11 @@
-"""`p2dx bench [--quick] [--json] [--only NAME[,NAME]] [--fleet-max N] [--suite]`: runs the
-issue-7 benchmarks side by side in one process and prints a table or one JSON object."""
+"""`p2dx bench [--quick] [--json] [--only NAME[,NAME]] [--fleet-max N] [--suite [--jobs N]
+[--dask ADDRESS|local]]`: runs the benchmarks side by side in one process and prints a table or
+one JSON object."""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -25,6 +27,8 @@ class BenchPlan:
 
     quick: bool
     fleet_max: int
+    suite_jobs: int | None = None  # the suite's local processes (None: one per core)
+    suite_dask: str | None = None  # the suite's Dask scheduler address, or "local"
 
 
 def _fuzzy(plan: BenchPlan) -> dict[str, Any]:
@@ -95,12 +99,19 @@ def _foxglove(plan: BenchPlan) -> dict[str, Any]:
 
 
 def _suite(plan: BenchPlan) -> dict[str, Any]:
-    from benchmarks.suite import METHODS, SuiteOptions, suite_results
+    from benchmarks.executors import ExecutorError
+    from benchmarks.suite import METHODS, WALL_CLOCK_KEY, SuiteOptions, suite_results
 
-    opts = (SuiteOptions(offices=3, methods=("dif", "mean")) if plan.quick
-            else SuiteOptions(methods=METHODS))
-    res = suite_results(opts, progress=False)
-    del res["runs"]  # the per-mission rows belong in `python -m benchmarks.suite --out`
+    opts = SuiteOptions(methods=METHODS, jobs=plan.suite_jobs, dask=plan.suite_dask)
+    if plan.quick:
+        opts = dataclasses.replace(opts, offices=3, methods=("dif", "mean"))
+    try:
+        res = suite_results(opts, progress=False)
+    except ExecutorError as exc:
+        raise UsageError(str(exc)) from None
+    # the per-mission rows belong in `python -m benchmarks.suite --out`
+    del res["runs"]
+    del res[WALL_CLOCK_KEY]["per_run_wall_s"]
     return res
 
 
@@ -137,6 +148,8 @@ def run_benches(names: list[str], plan: BenchPlan,
         t0 = time.perf_counter()
         try:
             fig = BENCHES[name](plan)
+        except UsageError:
+            raise
         except Exception as exc:  # a broken benchmark must not hide the other figures
             fig = {"error": f"{type(exc).__name__}: {exc}"}
         fig["bench_wall_s"] = time.perf_counter() - t0
@@ -155,6 +168,17 @@ def _num(value: Any, fmt: str = ".3g") -> str:
     if isinstance(value, (int, float)) and not (isinstance(value, float) and math.isnan(value)):
         return format(value, fmt)
     return "n/a"
+
+
+def _suite_rows(d: dict[str, Any]) -> list[tuple[str, str]]:
+    rows = [(f"suite {m}: success / runs w/ collisions",
+             f"{s['success']}/{s['runs']} / {s['runs_with_collisions']}")
+            for m, s in d.get("summary", {}).items()]
+    wc = d.get("wall_clock", {})
+    rows.append(("suite wall time (executor, workers)",
+                 f"{_num(wc.get('wall_s'))} s ({wc.get('executor')}, {wc.get('workers')}), "
+                 f"{_num(wc.get('wall_per_mission_s'))} s per mission"))
+    return rows
 
 
 _ROWS: dict[str, Callable[[dict[str, Any]], list[tuple[str, str]]]] = {
@@ -215,11 +239,7 @@ _ROWS: dict[str, Callable[[dict[str, Any]], list[tuple[str, str]]]] = {
          f"{_num(d.get('loop_p99_us'))} us over {d.get('cycles')} cycles, dropped {d.get('dropped')}"),
         ("  worker thread (off the loop) per cycle", _med(d, "worker_us")),
     ],
-    "suite": lambda d: [
-        (f"suite {m}: success / runs w/ collisions",
-         f"{s['success']}/{s['runs']} / {s['runs_with_collisions']}")
-        for m, s in d.get("summary", {}).items()
-    ],
+    "suite": _suite_rows,
 }
 
 
@@ -256,7 +276,12 @@ def cmd_bench(args: argparse.Namespace) -> int:
         names.append("suite")
     if args.fleet_max < 1:
         raise UsageError(f"--fleet-max: must be >= 1, got {args.fleet_max}")
-    plan = BenchPlan(quick=args.quick, fleet_max=args.fleet_max)
+    if args.jobs is not None and args.jobs < 1:
+        raise UsageError(f"--jobs: must be >= 1, got {args.jobs}")
+    if (args.jobs is not None or args.dask is not None) and "suite" not in names:
+        raise UsageError("--jobs and --dask apply to the suite: add --suite (or --only suite)")
+    plan = BenchPlan(quick=args.quick, fleet_max=args.fleet_max, suite_jobs=args.jobs,
+                     suite_dask=args.dask)
 
     def _progress(name: str) -> None:
         print(f"p2dx bench: {name} ...", file=sys.stderr, flush=True)
@@ -279,4 +304,7 @@ def add_bench_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[t
                    help="largest fleet size tried (default 60)")
     p.add_argument("--suite", action="store_true",
                    help="also run the fusion-method scenario suite (minutes; quick: 3 offices)")
+    from benchmarks.executors import add_executor_arguments
+
+    add_executor_arguments(p, "suite: ")
     p.set_defaults(func=cmd_bench)

@@ -74,11 +74,13 @@ def mission_specs(opts: SuiteOptions) -> list[MissionSpec]:
 @dataclass(slots=True)
 class SuiteRun:
     """The rows of a suite in mission order, and how long it took where: ``mission_wall_s``
-    (s per mission, measured on its worker, same order), ``wall_s`` for the whole suite."""
+    (s per mission, measured on its worker, same order), ``wall_s`` for the whole suite, of
+    which ``startup_s`` opening the executor (starting a LocalCluster, connecting)."""
 
     rows: list[dict[str, Any]]
     mission_wall_s: list[float]
     wall_s: float
+    startup_s: float
     executor: str
     workers: int
     address: str | None = None
@@ -91,21 +93,24 @@ def run_suite(opts: SuiteOptions, progress: bool = True,
     specs = mission_specs(opts)
     rows: list[dict[str, Any] | None] = [None] * len(specs)
     walls = [math.nan] * len(specs)
-    bar = ProgressBar(len(specs)) if progress else None
     t0 = time.perf_counter()
     with open_executor(opts.jobs, opts.dask) as ex:
-        if bar is not None:
-            bar.update(0)
-        for n, done in enumerate(ex.map_unordered(runner, specs), start=1):
-            rows[done.index] = done.result
-            walls[done.index] = done.wall_s
+        startup_s = time.perf_counter() - t0
+        bar = ProgressBar(len(specs)) if progress else None
+        try:
             if bar is not None:
-                bar.update(n)
+                bar.update(0)
+            for n, done in enumerate(ex.map_unordered(runner, specs), start=1):
+                rows[done.index] = done.result
+                walls[done.index] = done.wall_s
+                if bar is not None:
+                    bar.update(n)
+        finally:
+            if bar is not None:
+                bar.close()
         wall_s = time.perf_counter() - t0
-    if bar is not None:
-        bar.close()
-    return SuiteRun([r for r in rows if r is not None], walls, wall_s, ex.name, ex.workers,
-                    ex.address)
+    return SuiteRun([r for r in rows if r is not None], walls, wall_s, startup_s, ex.name,
+                    ex.workers, ex.address)
 
 
 def _stats(values: Sequence[float]) -> dict[str, float | int]:
@@ -188,6 +193,7 @@ def wall_clock(run: SuiteRun) -> dict[str, Any]:
         "workers": run.workers,
         "address": run.address,
         "wall_s": run.wall_s,
+        "startup_s": run.startup_s,
         "missions": n,
         "wall_per_mission_s": run.wall_s / n if n else math.nan,
         "worker_s_per_mission": run.wall_s * run.workers / n if n else math.nan,

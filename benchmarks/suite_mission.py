@@ -1,10 +1,11 @@
 """One mission of the scenario suite: what it is (:class:`MissionSpec`) and how it runs
 (:func:`run_one`, the one function every executor maps).
 
-``run_one`` is the seam between the suite and the way a mission is driven: today the real
-emulator on its own pty, in lockstep. Another path (an in-process link, say) replaces it by
-being a function with the same contract: a picklable ``MissionSpec -> dict`` whose dict holds
-only what the spec determines (no wall times: the executors time the call themselves).
+``run_one`` is the seam between the suite and the way a mission is driven: the batch link
+(driver and emulator in one process, the pty's bytes and lockstep rule, simulated time as the
+host's clock), so a mission's row depends on nothing but its spec. Its contract: a picklable
+``MissionSpec -> dict`` whose dict holds only what the spec determines (no wall times: the
+executors time the call themselves).
 """
 
 from __future__ import annotations
@@ -69,18 +70,18 @@ def mission_config(method: str, max_duration_s: float) -> Any:
 def budget_s(world: str) -> float:
     """Robot-time budget (s) for the world's own start and goal."""
     from fusion_runtime.config import Config
-    from p2dx_maps.route import ideal_route
+    from fusion_runtime.experiments.office import route_for
     from p2dx_maps.worlds import load_world
 
     w = load_world(world)
     if w.goal is None:
         raise ValueError(f"world {w.name} has no goal")
-    route = ideal_route(w, w.start[:2], w.goal, 250.0)
+    route = route_for(w, w.start[:2], w.goal)
     return max(BUDGET_MIN_S, BUDGET_FACTOR * route.length_mm / Config().metrics.v_max_mm_s)
 
 
 def run_one(spec: MissionSpec) -> dict[str, Any]:
-    """Run one mission through the emulator (lockstep, own pty) and return its row: scenario,
+    """Run one mission through the emulator (batch link, in memory) and return its row: scenario,
     seed, method, budget (robot-s), the Table 3 indexes, goal/collisions/outcome, or ``error``
     if it could not run. Every value is determined by ``spec``."""
     from fusion_runtime.experiments.office import DemoOptions, run_office_mission
@@ -103,7 +104,8 @@ def run_one(spec: MissionSpec) -> dict[str, Any]:
                                              cfg=mission_config(spec.method, budget),
                                              out_dir=tmp / "out", quiet=True, seed=scenario.seed,
                                              sonar_model=spec.sonar_model,
-                                             sonar_noise_mm=spec.sonar_noise_mm))
+                                             sonar_noise_mm=spec.sonar_noise_mm,
+                                             link="batch", files=False))
         m = res.metrics
         row.update({k: m[k] for k in INDEXES})
         row.update({"goal_reached": bool(m["goal_reached"]), "collisions": int(m["collisions"]),

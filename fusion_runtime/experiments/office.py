@@ -36,7 +36,7 @@ from sim_device.faults import FaultSettings
 from sim_device.process import EmulatorProcess
 from sim_device.serve import ServeOptions, Server
 
-__all__ = ["DemoOptions", "DemoResult", "ScenarioError", "run_office_mission"]
+__all__ = ["DemoOptions", "DemoResult", "ScenarioError", "run_office_mission", "route_for"]
 
 
 class ScenarioError(ValueError):
@@ -112,7 +112,7 @@ def run_office_mission(opts: DemoOptions,
     if goal is None:
         raise ScenarioError(f"--goal: world {world.name} has no goal; give one")
     try:
-        route = _route(world, start[:2], goal)
+        route = route_for(world, start[:2], goal)
     except NoRouteError as exc:
         raise ScenarioError(f"--goal: {exc}") from None
     ideal = ideal_metrics(route.length_mm,
@@ -206,7 +206,7 @@ def run_office_mission(opts: DemoOptions,
 _ROUTES: dict[tuple[bytes, tuple[float, float], tuple[float, float]], Route] = {}
 
 
-def _route(world: World, start_xy: tuple[float, float], goal_xy: tuple[float, float]) -> Route:
+def route_for(world: World, start_xy: tuple[float, float], goal_xy: tuple[float, float]) -> Route:
     """The ideal route, planned once per world geometry, start and goal: a study runs the same
     world with every fusion method, and planning costs more than a short mission."""
     key = (world.walls.tobytes() + b"|" + world.obstacles.tobytes(), start_xy, goal_xy)

@@ -1,5 +1,5 @@
 """The same seeds give the same suite results serially, on two local processes and on a
-2-worker Dask LocalCluster: real missions, through the emulator in lockstep. Only the
+2-worker Dask LocalCluster: real missions, through the emulator on the batch link. Only the
 ``wall_clock`` part of the results may differ."""
 
 from __future__ import annotations
@@ -17,14 +17,6 @@ def _seeded(results: dict[str, Any]) -> str:
     return json.dumps({k: v for k, v in results.items() if k != WALL_CLOCK_KEY}, sort_keys=True)
 
 
-# Known to fail while the runtime judges sonar freshness on the wall clock: the driver stamps
-# readings with time.monotonic and the loop drops those older than loop.stale_after_s (0.35 s)
-# of wall time, so a lockstep cycle that takes longer on a loaded machine (or a cold process's
-# first cycle) changes which discs the core sees. A cycle over the emulator's lockstep timeout
-# (0.5 wall-s) also lets the world advance without the command. Remove the mark once freshness
-# and the lockstep wait run on robot time.
-@pytest.mark.xfail(reason="sonar freshness and the lockstep timeout run on the wall clock",
-                   strict=False)
 @pytest.mark.timeout(300)  # 12 lockstep missions and a LocalCluster, on a loaded 2-core machine
 def test_serial_processes_and_dask_give_the_same_table() -> None:
     # the office and one random office, a method that reaches the goal and one that stalls

@@ -1,6 +1,7 @@
 """ARIA / MobileSim / AMRISim ``.map`` files <-> World: ``load_map``, ``parse_map``,
 ``dump_map`` and ``MapFormatError``. Walls come from LINES (and DATA points as small squares);
-start and goal from RobotHome / Dock and Goal cairns; obstacles from sector cairns of the types
+start and goal from RobotHome / Dock and Goal cairns (every such cairn is kept as a named
+``Place``, its name being the cairn's label); obstacles from sector cairns of the types
 ``Sim.BoxObstacle``, ``BoxObstacle`` and any type a ``MapInfo:`` line marks
 ``Sim.Obstacle=yes``. Sector corners follow ARIA: map coordinates in a frame rotated by the
 cairn's heading about the map origin (see docs/world.md). Lengths in mm, angles in degrees
@@ -15,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from p2dx_maps.world import FloatArray, World, box_segments
+from p2dx_maps.world import FloatArray, Place, World, box_segments
 
 __all__ = ["MapFormatError", "load_map", "parse_map", "dump_map", "OBSTACLE_CAIRN_TYPE",
            "BUILTIN_OBSTACLE_TYPES", "sector_box"]
@@ -30,6 +31,7 @@ _HEADER_PREFIX = "2D-Map"
 _DEFAULT_RESOLUTION_MM = 50.0
 _START_CAIRNS = ("RobotHome", "Dock")
 _GOAL_CAIRNS = ("Goal", "GoalWithHeading")
+_PLACE_INFO_TYPES = ("DockType", "GoalType")  # MapInfo kinds that declare more place types
 _YES = ("yes", "true")
 _NO = ("no", "false")
 
@@ -71,6 +73,8 @@ class _Parser:
         self.obstacle_flags: dict[str, bool] = {}  # type -> MapInfo Sim.Obstacle
         self.start: tuple[float, float, float] | None = None
         self.goal: tuple[float, float] | None = None
+        self.places: list[Place] = []  # every cairn; filtered to places at the end
+        self.place_types = set(_START_CAIRNS + _GOAL_CAIRNS)  # + MapInfo DockType/GoalType names
         self.resolution = _DEFAULT_RESOLUTION_MM
 
     def fail(self, line_no: int, problem: str) -> MapFormatError:
@@ -118,17 +122,21 @@ class _Parser:
             self.start = (x, y, math.radians(th))
         elif kind in _GOAL_CAIRNS and self.goal is None:
             self.goal = (x, y)
+        self.places.append(Place(kind, tokens[6], x, y, th))
         self.cairns.append((kind, th, tokens[7:], line_no))
 
     def key_mapinfo(self, rest: str, line_no: int) -> None:
         """``MapInfo: SectorType Name=T ... Sim.Obstacle=yes|no``: whether type T is solid.
-        Lines without a ``Name=`` or an obstacle attribute are kept for nothing."""
+        ``MapInfo: DockType Name=T`` / ``GoalType Name=T``: cairns of type T are named places too.
+        Other lines are kept for nothing."""
         try:
             tokens = shlex.split(rest)
         except ValueError as exc:
             raise self.fail(line_no, f"MapInfo: {exc}") from None
         attrs = dict(tok.split("=", 1) for tok in tokens[1:] if "=" in tok)
         name = attrs.get("Name")
+        if name and tokens and tokens[0] in _PLACE_INFO_TYPES:
+            self.place_types.add(name)
         flag = attrs.get("Sim.Obstacle", "").lower()
         if name and flag in _YES + _NO:
             self.obstacle_flags[name] = flag in _YES
@@ -184,7 +192,8 @@ class _Parser:
         obstacles = (np.concatenate(boxes) if boxes else np.zeros((0, 4), dtype=np.float64))
         return World(name=name, walls=np.concatenate(walls), obstacles=obstacles,
                      start=self.start or (0.0, 0.0, 0.0), goal=self.goal,
-                     description=description)
+                     description=description,
+                     places=tuple(p for p in self.places if p.kind in self.place_types))
 
 
 _KeyHandler = Callable[[_Parser, list[str], int, str], None]

@@ -1,6 +1,8 @@
-"""The ideal route of a world: the shortest among the safest routes (maximin clearance on a
-grid, then a shortest path inside the safest band, string-pulled), plus the paper's ideal
-time and smoothness figures for a route. Units: mm, mm/s, s, degrees."""
+"""Routes on a clearance grid. ``ideal_route``: the shortest among the safest routes (maximin
+clearance, then a shortest path inside the safest band, string-pulled), for the Ideal column;
+``RoutePlanner``: a map's grid built once, then the shortest route keeping a given clearance
+between any two points, simplified into waypoints (for missions). Plus the paper's ideal time
+and smoothness figures for a route. Units: mm, mm/s, s, degrees."""
 
 from __future__ import annotations
 
@@ -15,11 +17,12 @@ from scipy.sparse.csgraph import dijkstra
 
 from p2dx_maps.world import FloatArray, World
 
-__all__ = ["Route", "NoRouteError", "ideal_route", "route_time_s", "route_smoothness_deg",
-           "resample_route"]
+__all__ = ["Route", "NoRouteError", "RoutePlanner", "ideal_route", "route_time_s",
+           "route_smoothness_deg", "resample_route"]
 
 _METRICS = ("chessboard", "euclidean")
 _NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1))
+_NEAR_WALL_PENALTY = 2.0  # extra cost per mm driven where the clearance is at its minimum
 
 
 class NoRouteError(ValueError):
@@ -102,33 +105,57 @@ def _bottleneck(clear: FloatArray, a: tuple[int, int], b: tuple[int, int]) -> fl
     return float(values[lo])
 
 
+class _CellGraph:
+    """The 8-connected graph of a grid mask's cells, edges weighted by length (mm) times the
+    mean of the two cells' costs (1 = no penalty); built once, searched many times."""
+
+    def __init__(self, mask: NDArray[np.bool_], res: float,
+                 cost: FloatArray | None = None) -> None:
+        rows, cols = np.nonzero(mask)
+        index = -np.ones(mask.shape, dtype=np.int64)
+        index[rows, cols] = np.arange(rows.size)
+        src, dst, wts = [], [], []
+        nr, nc = mask.shape
+        for dr, dc in _NEIGHBOURS:
+            r2, c2 = rows + dr, cols + dc
+            ok = (r2 >= 0) & (r2 < nr) & (c2 >= 0) & (c2 < nc)
+            ok[ok] = mask[r2[ok], c2[ok]]
+            step = res * math.hypot(dr, dc)
+            if cost is None:
+                w = np.full(int(ok.sum()), step)
+            else:
+                w = step * 0.5 * (cost[rows[ok], cols[ok]] + cost[r2[ok], c2[ok]])
+            src.append(index[rows[ok], cols[ok]])
+            dst.append(index[r2[ok], c2[ok]])
+            wts.append(w)
+        n = rows.size
+        self.rows, self.cols, self.index = rows, cols, index
+        self.graph = coo_matrix((np.concatenate(wts), (np.concatenate(src), np.concatenate(dst))),
+                                shape=(n, n)).tocsr()
+
+    def path(self, a: tuple[int, int], b: tuple[int, int]) -> NDArray[np.intp] | None:
+        """Cheapest cell path (P, 2) [row, col] from cell a to cell b; None if unconnected."""
+        start, goal = int(self.index[a]), int(self.index[b])
+        if start < 0 or goal < 0:
+            return None
+        dist, pred = dijkstra(self.graph, directed=False, indices=start,
+                              return_predecessors=True)
+        if not math.isfinite(float(dist[goal])):
+            return None
+        chain = [goal]
+        while chain[-1] != start:
+            chain.append(int(pred[chain[-1]]))
+        chain.reverse()
+        return np.stack([self.rows[chain], self.cols[chain]], axis=1)
+
+
 def _grid_path(region: NDArray[np.bool_], a: tuple[int, int], b: tuple[int, int],
                res: float) -> NDArray[np.intp]:
-    """Shortest 8-connected cell path (P, 2) [row, col] inside region from a to b."""
+    """Shortest 8-connected cell path (P, 2) [row, col] inside region from a to b (connected)."""
     labels, _ = ndimage.label(region, structure=np.ones((3, 3)))
-    comp = labels == labels[a]
-    rows, cols = np.nonzero(comp)
-    index = -np.ones(region.shape, dtype=np.int64)
-    index[rows, cols] = np.arange(rows.size)
-    src, dst, wts = [], [], []
-    nr, nc = region.shape
-    for dr, dc in _NEIGHBOURS:
-        r2, c2 = rows + dr, cols + dc
-        ok = (r2 >= 0) & (r2 < nr) & (c2 >= 0) & (c2 < nc)
-        ok[ok] = comp[r2[ok], c2[ok]]
-        src.append(index[rows[ok], cols[ok]])
-        dst.append(index[r2[ok], c2[ok]])
-        wts.append(np.full(int(ok.sum()), res * math.hypot(dr, dc)))
-    n = rows.size
-    graph = coo_matrix((np.concatenate(wts), (np.concatenate(src), np.concatenate(dst))),
-                       shape=(n, n)).tocsr()
-    start, goal = int(index[a]), int(index[b])
-    _, pred = dijkstra(graph, directed=False, indices=start, return_predecessors=True)
-    chain = [goal]
-    while chain[-1] != start:
-        chain.append(int(pred[chain[-1]]))
-    chain.reverse()
-    return np.stack([rows[chain], cols[chain]], axis=1)
+    path = _CellGraph(labels == labels[a], res).path(a, b)
+    assert path is not None  # the caller checked a and b are connected
+    return path
 
 
 def _visible(region: NDArray[np.bool_], grid: _Grid, p: FloatArray, q: FloatArray) -> bool:
@@ -211,6 +238,124 @@ def ideal_route(world: World, start_xy: tuple[float, float], goal_xy: tuple[floa
     dense = resample_route(points, resolution_mm / 2.0)
     body_gap = float(np.min(solid.clearance(dense))) - robot_radius_mm
     return Route(points=points, length_mm=_polyline_length(points), min_clearance_mm=body_gap)
+
+
+class RoutePlanner:
+    """A map's clearance grid and cell graph, built once; :meth:`plan` answers routes on it.
+
+    A route keeps ``robot_radius_mm + margin_mm`` (the required clearance) from every line,
+    point and (``include_obstacles``) box of the map, to within a grid cell. Where the
+    clearance is below required + ``comfort_mm`` each mm costs up to 1 + 2 mm, so routes
+    keep to the middle of doorways and narrow corridors when that costs little; comfort_mm = 0
+    gives the plain shortest route. ``extra_solids`` (N, 4) mm are planned around too (e.g. a
+    map's forbidden lines) without being part of the world. Raises ValueError for bad sizes.
+    """
+
+    def __init__(self, world: World, robot_radius_mm: float, margin_mm: float = 150.0, *,
+                 comfort_mm: float = 300.0, resolution_mm: float = 50.0,
+                 include_obstacles: bool = True, extra_solids: FloatArray | None = None) -> None:
+        if robot_radius_mm <= 0 or margin_mm < 0 or comfort_mm < 0 or resolution_mm <= 0:
+            raise ValueError("robot_radius_mm and resolution_mm must be > 0, margin_mm and "
+                             "comfort_mm >= 0")
+        solid = world.with_obstacles(include_obstacles)
+        if extra_solids is not None and len(extra_solids):
+            solid = World(world.name, np.concatenate([solid.walls, extra_solids]),
+                          solid.obstacles, world.start, world.goal)
+        self.world = world
+        self.robot_radius_mm = robot_radius_mm
+        self.clearance_mm = robot_radius_mm + margin_mm
+        self.comfort_mm = comfort_mm
+        self.resolution_mm = resolution_mm
+        self._grid = _rasterise(solid, resolution_mm, margin=2 * resolution_mm + self.clearance_mm)
+        self._clear = _clearance_grid(self._grid, "euclidean")
+        self._free = self._clear >= self.clearance_mm
+        shortfall = np.clip((self.clearance_mm + comfort_mm - self._clear) / max(comfort_mm, 1.0),
+                            0.0, 1.0)
+        self._graph = _CellGraph(self._free, resolution_mm, 1.0 + _NEAR_WALL_PENALTY * shortfall)
+
+    def clearance_at(self, points: FloatArray) -> FloatArray:
+        """Grid clearance (K,) mm at points (K, 2) mm: distance from the nearest cell centre to
+        the nearest solid cell (0 outside the grid)."""
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        g = self._grid
+        r = np.rint((p[:, 1] - g.y0) / g.res).astype(int)
+        c = np.rint((p[:, 0] - g.x0) / g.res).astype(int)
+        inside = (r >= 0) & (r < self._clear.shape[0]) & (c >= 0) & (c < self._clear.shape[1])
+        out = np.zeros(len(p))
+        out[inside] = self._clear[r[inside], c[inside]]
+        return out
+
+    def _snap(self, xy: tuple[float, float], what: str) -> tuple[int, int]:
+        """The free cell of xy, or the nearest free cell within 2 x the required clearance (a
+        dock or a goal close to a wall); NoRouteError naming ``what`` if there is none."""
+        g = self._grid
+        r, c = g.cell(*xy)
+        nr, nc = self._free.shape
+        if not (0 <= r < nr and 0 <= c < nc):
+            raise NoRouteError(f"{what} ({xy[0] / 1000:.2f}, {xy[1] / 1000:.2f}) m lies outside "
+                               f"map {self.world.name!r}")
+        if self._free[r, c]:
+            return r, c
+        k = int(math.ceil(2 * self.clearance_mm / g.res))
+        r0, c0 = max(0, r - k), max(0, c - k)
+        rows, cols = np.nonzero(self._free[r0:r + k + 1, c0:c + k + 1])
+        if rows.size == 0:
+            raise NoRouteError(f"{what} ({xy[0] / 1000:.2f}, {xy[1] / 1000:.2f}) m has no free "
+                               f"space within {2 * self.clearance_mm:.0f} mm in map "
+                               f"{self.world.name!r} (clearance {self.clearance_mm:.0f} mm)")
+        best = int(np.argmin((rows + r0 - r) ** 2 + (cols + c0 - c) ** 2))
+        return int(rows[best] + r0), int(cols[best] + c0)
+
+    def _line_clear(self, p: FloatArray, q: FloatArray, threshold: float) -> bool:
+        n = max(2, int(math.ceil(float(np.hypot(*(q - p))) / (self.resolution_mm / 2.0))) + 1)
+        t = np.linspace(0.0, 1.0, n)[:, None]
+        return bool(np.all(self.clearance_at(p + t * (q - p)) >= threshold))
+
+    def _pull(self, pts: FloatArray, cells: NDArray[np.intp]) -> FloatArray:
+        """Greedy string pulling that never trades clearance: a shortcut must keep the least
+        clearance of the cell path it replaces (capped at required + comfort, less one cell,
+        never below required). Corners and doorways stay as vertices."""
+        along = self._clear[cells[:, 0], cells[:, 1]]
+        cap = self.clearance_mm + self.comfort_mm
+        keep = [0]
+        i, last = 0, len(pts) - 1
+        while i < last:
+            j = i + 1
+            floor = min(along[i], along[j])
+            while j < last:
+                f = min(floor, along[j + 1])
+                need = max(self.clearance_mm, min(f, cap) - self.resolution_mm)
+                if not self._line_clear(pts[i], pts[j + 1], need):
+                    break
+                j += 1
+                floor = f
+            keep.append(j)
+            i = j
+        return pts[keep]
+
+    def plan(self, start_xy: tuple[float, float], goal_xy: tuple[float, float],
+             goal_name: str = "goal") -> Route:
+        """The route from start_xy to goal_xy (mm): points = start, the waypoints at corners and
+        doorways, goal. Raises NoRouteError naming ``goal_name`` when there is none."""
+        a = self._snap(start_xy, "start")
+        b = self._snap(goal_xy, goal_name)
+        cells = self._graph.path(a, b)
+        if cells is None:
+            raise NoRouteError(f"no route to {goal_name} ({goal_xy[0] / 1000:.2f}, "
+                               f"{goal_xy[1] / 1000:.2f}) m in map {self.world.name!r} keeping "
+                               f"{self.clearance_mm:.0f} mm from walls")
+        centres = self._grid.centres(cells[:, 0], cells[:, 1])
+        pulled = self._pull(centres, cells)
+        pts = [np.asarray(start_xy, dtype=np.float64), *pulled[1:-1],
+               np.asarray(goal_xy, dtype=np.float64)]
+        if len(pulled) > 1 and float(np.hypot(*(pulled[0] - pts[0]))) > self.resolution_mm:
+            pts.insert(1, pulled[0])  # the start was snapped: first leave the wall
+        if len(pulled) > 1 and float(np.hypot(*(pulled[-1] - pts[-1]))) > self.resolution_mm:
+            pts.insert(len(pts) - 1, pulled[-1])
+        points = np.array(pts)
+        dense = resample_route(points, self.resolution_mm / 2.0)
+        gap = float(np.min(self.clearance_at(dense))) - self.robot_radius_mm
+        return Route(points=points, length_mm=_polyline_length(points), min_clearance_mm=gap)
 
 
 def route_time_s(length_mm: float, v_max_mm_s: float) -> float:

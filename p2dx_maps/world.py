@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["World", "box_segments", "FloatArray"]
+__all__ = ["World", "Place", "box_segments", "FloatArray"]
 
 _PARALLEL_EPS = 1e-12
 
@@ -39,13 +39,26 @@ def box_segments(cx: float, cy: float, size_x: float, size_y: float,
     return np.array([[*pts[i], *pts[(i + 1) % 4]] for i in range(4)], dtype=np.float64)
 
 
+@dataclass(frozen=True, slots=True)
+class Place:
+    """A named place of a map (an ARIA cairn): kind ("Goal", "GoalWithHeading", "Dock",
+    "RobotHome"), name (the cairn's label, may be empty), x_mm, y_mm, th_deg (heading)."""
+
+    kind: str
+    name: str
+    x_mm: float
+    y_mm: float
+    th_deg: float = 0.0
+
+
 @dataclass(frozen=True, slots=True, eq=False)
 class World:
     """A world of solid segments.
 
     walls: (N, 4) mm building structure; obstacles: (K, 4) mm boxes/furniture as segments;
     segments = walls followed by obstacles. start = (x mm, y mm, heading rad);
-    goal = (x mm, y mm) or None; bounds = (xmin, ymin, xmax, ymax) mm over everything.
+    goal = (x mm, y mm) or None; bounds = (xmin, ymin, xmax, ymax) mm over everything;
+    places = the named goals, docks and homes of the map file, in file order.
     """
 
     name: str
@@ -54,6 +67,7 @@ class World:
     start: tuple[float, float, float] = (0.0, 0.0, 0.0)
     goal: tuple[float, float] | None = None
     description: str = ""
+    places: tuple[Place, ...] = ()
     segments: FloatArray = field(init=False, repr=False)
     bounds: tuple[float, float, float, float] = field(init=False)
     _a: FloatArray = field(init=False, repr=False)
@@ -87,7 +101,7 @@ class World:
         if include:
             return self
         return World(self.name, self.walls, np.zeros((0, 4)), self.start, self.goal,
-                     self.description)
+                     self.description, self.places)
 
     # ----------------------------------------------------------------- ray casting
     def raycast_hits(self, origins: FloatArray, directions: FloatArray,

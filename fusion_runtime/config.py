@@ -51,6 +51,7 @@ __all__ = [
     "DifConfig",
     "SupervisorConfig",
     "MetricsConfig",
+    "RouteConfig",
 ]
 
 class ConfigError(Exception):
@@ -154,6 +155,24 @@ class MetricsConfig(Section):
     smoothness_period_s: float = Field(0.2, gt=0)
 
 
+class RouteConfig(Section):
+    """Map missions (``p2dx run --map``): the global route and its waypoints (mm).
+
+    The route keeps robot_radius_mm + margin_mm from the map's lines, points and boxes;
+    robot_radius_mm is the body's reach sideways while it drives along the route (half the
+    Pioneer's 425 mm width). Below that clearance + comfort_mm the planner prefers the middle.
+    A waypoint is reached within waypoint_reach_mm, or passed within 3 x that. The expected
+    odometry error of a mission is odometry_error_ratio x the route length.
+    """
+
+    robot_radius_mm: float = Field(215.0, gt=0)
+    margin_mm: float = Field(100.0, ge=0)
+    comfort_mm: float = Field(300.0, ge=0)
+    resolution_mm: float = Field(50.0, ge=10, le=500)
+    waypoint_reach_mm: float = Field(300.0, gt=0)
+    odometry_error_ratio: float = Field(0.02, ge=0, le=1)
+
+
 class Config(Section):
     """The whole configuration; every section has defaults."""
 
@@ -169,6 +188,7 @@ class Config(Section):
     dif: DifConfig = DifConfig()
     supervisor: SupervisorConfig = SupervisorConfig()
     metrics: MetricsConfig = MetricsConfig()
+    route: RouteConfig = RouteConfig()
 
 
 def _format_errors(where: str, exc: ValidationError) -> str:

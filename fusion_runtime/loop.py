@@ -27,6 +27,7 @@ from fusion_runtime.records import (
     StopRequest,
 )
 from fusion_runtime.safety import Safety, mission_timeout_s
+from fusion_runtime.waypoints import WaypointFollower
 from p2dx_bridge.commands import Command
 from p2dx_bridge.driver import Driver
 from p2dx_bridge.errors import LinkLost, TransportError
@@ -103,6 +104,9 @@ class ControlLoop:
 
     ``time_source``: "wall" stamps records with the clock; "sip" with SIP count × SIP cycle,
     which equals simulated time when the emulator runs in lockstep (no sleeping anywhere).
+    ``route``: a map mission's waypoints; the fusion then steers to the active waypoint, the
+    watchdogs and ``progress`` see the distance left along the route, and the goal tolerance
+    still applies to the final goal. A goal input drops the route.
     """
 
     def __init__(
@@ -118,8 +122,10 @@ class ControlLoop:
         reconnect: Callable[[], bool] | None = None,
         progress: Callable[[CycleRecord, float], None] | None = None,
         origin: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        route: WaypointFollower | None = None,
     ) -> None:
         self.origin = origin
+        self.route = route
         self.driver = driver
         self.core = core
         self.cfg = cfg
@@ -179,6 +185,7 @@ class ControlLoop:
             if isinstance(req, GoalRequest):
                 goal[0], goal[1] = req.x_mm, req.y_mm
                 self.core.set_goal((req.x_mm, req.y_mm))
+                self.route = None  # a new goal from outside: straight to it, as without a map
             elif isinstance(req, StopRequest):
                 self._stop_requested = req.reason or "stop input"
 
@@ -187,6 +194,8 @@ class ControlLoop:
         cfg = self.cfg.loop
         goal = [float(goal_xy_mm[0]), float(goal_xy_mm[1])]
         self.core.set_goal((goal[0], goal[1]))
+        if self.route is not None:
+            self.core.start_leg(self.route.index, new_phase=False)
         st = self.driver.state
         if st is None:
             raise TransportError(f"{self.driver.url}: driver is not connected")
@@ -194,7 +203,8 @@ class ControlLoop:
         gc.freeze()  # long-lived setup objects out of the collector: shorter pauses in the cycle
         x0, y0, _ = to_world(st, self.origin)
         enable = self._send_enable if self.cfg.link.enable_motors else None
-        timeout_s = mission_timeout_s(self.cfg, (x0, y0), (goal[0], goal[1]))
+        route_mm = self.route.length_mm if self.route is not None else None
+        timeout_s = mission_timeout_s(self.cfg, (x0, y0), (goal[0], goal[1]), route_mm)
         safety = Safety(self.cfg, timeout_s, enable)
         self.safety = safety
         t_start = self.clock()
@@ -265,7 +275,8 @@ class ControlLoop:
                     self._emit("on_state", sample)
                     result = RunResult("goal", self.cycles, err, "goal reached")
                     break
-                verdict = safety.check(t, x, y, err, bool(st.motors_enabled),
+                target, left = self._follow(x, y, goal, err)
+                verdict = safety.check(t, x, y, left, bool(st.motors_enabled),
                                        bool(st.stall_left or st.stall_right), last_vel)
                 if verdict.action == "end":
                     self.driver.drive(0, 0)
@@ -286,7 +297,7 @@ class ControlLoop:
                     self.core.reset()
                     self.core.set_goal((goal[0], goal[1]))
                 ranges = st.fresh_ranges(t_sip, cfg.stale_after_s)
-                record = self.core.step(t, x, y, th, st.v_mm_s, st.w_deg_s, ranges, (goal[0], goal[1]))
+                record = self.core.step(t, x, y, th, st.v_mm_s, st.w_deg_s, ranges, target)
                 vel, rvel = record.fused_v_mm_s, record.fused_w_deg_s
                 notes: tuple[str, ...] = ()
                 if cfg.hold_on_stale and n_sips > 5 and bool(np.isnan(ranges).all()):
@@ -308,7 +319,7 @@ class ControlLoop:
                 self._emit("on_command", CommandSample(t=t, cycle=record.cycle, vel_mm_s=vel_i,
                                                        rvel_deg_s=rvel_i))
                 if self.progress is not None:
-                    self.progress(record, err)
+                    self.progress(record, left)
         except KeyboardInterrupt:
             # Ctrl-C / SIGTERM: hand back what we have; the caller stops and closes the robot.
             # before the first SIP the robot is still where it started: at the origin
@@ -324,6 +335,18 @@ class ControlLoop:
         result.reconnects = reconnects
         self._emit("on_disconnected", None)
         return result
+
+    def _follow(self, x: float, y: float, goal: list[float],
+                err: float) -> tuple[tuple[float, float], float]:
+        """(where R2 steers, distance left in mm): the active waypoint and the distance along
+        the route with a route (a new waypoint starts a new supervisor phase), else the goal
+        and the straight-line error."""
+        route = self.route
+        if route is None:
+            return (goal[0], goal[1]), err
+        if route.update(x, y):
+            self.core.start_leg(route.index)
+        return route.target, route.remaining_mm(x, y)
 
     def _send_enable(self) -> None:
         """ENABLE 1 (the motors watchdog's retry)."""

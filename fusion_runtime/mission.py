@@ -18,6 +18,7 @@ from fusion_runtime.records import CycleRecord
 from fusion_runtime.report.jsonl import to_jsonable
 from fusion_runtime.report.run_folder import MetricsListener, RunFolderWriter
 from fusion_runtime.safety import exit_code
+from fusion_runtime.waypoints import WaypointFollower
 from p2dx_bridge.driver import Driver, DriverSettings
 from p2dx_bridge.errors import ConnectError, TransportError
 
@@ -37,6 +38,7 @@ class MissionOptions:
     record: Path | None = None
     time_source: str = "wall"
     origin: tuple[float, float, float] = (0.0, 0.0, 0.0)  # world pose of the odometry origin
+    route: WaypointFollower | None = None  # a map mission's waypoints (world frame)
     run_info: dict[str, Any] = field(default_factory=dict)
     progress: Callable[[CycleRecord, float], None] | None = None
     extra_listeners: list[LoopListener] = field(default_factory=list)
@@ -158,7 +160,7 @@ def run_mission(opts: MissionOptions) -> MissionOutcome:
         loop = ControlLoop(
             driver, core, cfg, listeners, time_source=opts.time_source,
             inputs=getattr(tel, "poll_inputs", None), sip_cycle_s=sip_cycle,
-            reconnect=reconnect, progress=opts.progress, origin=opts.origin,
+            reconnect=reconnect, progress=opts.progress, origin=opts.origin, route=opts.route,
         )
         if tel is not None:
             loop.telemetry_dropped = lambda: int(getattr(tel, "dropped", 0))

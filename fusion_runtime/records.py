@@ -78,6 +78,7 @@ class CycleRecord:
     compute_s: float  # wall time spent on this cycle
     late: bool  # missed its deadline
     notes: tuple[str, ...] = field(default=())
+    waypoint: int = -1  # active waypoint of a map mission's route (0-based); -1 = no route
 
 
 @dataclass(frozen=True, slots=True)

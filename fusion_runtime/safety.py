@@ -37,13 +37,15 @@ def exit_code(outcome: str) -> int:
 
 
 def mission_timeout_s(cfg: Config, start_xy_mm: tuple[float, float],
-                      goal_xy_mm: tuple[float, float]) -> float:
+                      goal_xy_mm: tuple[float, float], route_mm: float | None = None) -> float:
     """``loop.max_duration_s`` if set, else max(``timeout_min_s``, ``timeout_factor`` x the
-    straight-line distance start -> goal / ``controllers.v_max_mm_s``), in s."""
+    distance start -> goal / ``controllers.v_max_mm_s``), in s. The distance is the route's
+    length ``route_mm`` when there is a route, else the straight line."""
     loop = cfg.loop
     if loop.max_duration_s is not None:
         return float(loop.max_duration_s)
-    dist = math.hypot(goal_xy_mm[0] - start_xy_mm[0], goal_xy_mm[1] - start_xy_mm[1])
+    dist = (route_mm if route_mm is not None
+            else math.hypot(goal_xy_mm[0] - start_xy_mm[0], goal_xy_mm[1] - start_xy_mm[1]))
     return max(loop.timeout_min_s, loop.timeout_factor * dist / cfg.controllers.v_max_mm_s)
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 
 from fusion_runtime.records import CycleRecord, HealthSample
+from fusion_runtime.waypoints import WaypointFollower
 
 __all__ = ["LinkRateWarning", "ProgressLine"]
 
@@ -13,13 +14,17 @@ class ProgressLine:
     """Callable mission listener that redraws one status line on stderr every ``every`` cycles.
 
     The first distance it is given (mm) is taken as the whole way, so the bar needs no route.
+    With a ``route`` (a map mission) the distance is the one left along the route, the whole
+    way is the route's length, and the line names the active waypoint (``wp 2/5 wp2``).
     It draws only on a terminal unless ``force`` is set.
     """
 
-    def __init__(self, enabled: bool, every: int = 5, force: bool = False) -> None:
+    def __init__(self, enabled: bool, every: int = 5, force: bool = False,
+                 route: WaypointFollower | None = None) -> None:
         self.enabled = force or (enabled and sys.stderr.isatty())
         self.every = every
-        self.total_mm: float | None = None
+        self.route = route
+        self.total_mm: float | None = route.length_mm if route is not None else None
         self.last = ""
 
     def __call__(self, rec: CycleRecord, dist_mm: float) -> None:
@@ -30,8 +35,12 @@ class ProgressLine:
         frac = min(1.0, max(0.0, 1.0 - dist_mm / self.total_mm))
         bar = "#" * int(frac * 30)
         active = ",".join(c.name for c in rec.controllers if c.active)
+        where = "to goal"
+        if self.route is not None:
+            r = self.route
+            where = f"wp {r.index + 1}/{r.count} {r.name}  left"
         self.last = (f"\r[{bar:<30s}] {frac * 100:5.1f}%  t={rec.t:6.1f}s  "
-                     f"to goal {dist_mm / 1000:5.2f} m  phase {rec.phase}  active {active:<28s}")
+                     f"{where} {dist_mm / 1000:5.2f} m  phase {rec.phase}  active {active:<28s}")
         sys.stderr.write(self.last)
         sys.stderr.flush()
 

@@ -16,7 +16,10 @@ from fusion_runtime.cli.common import (
     load_cfg,
     parse_xy,
 )
+from fusion_runtime.cli.errors import UsageError
 from fusion_runtime.cli.progress import LinkRateWarning, ProgressLine
+from fusion_runtime.config import Config
+from fusion_runtime.map_mission import MapMission, MapMissionError, plan_map_mission
 from fusion_runtime.mission import MissionOptions, run_mission
 from fusion_runtime.report.jsonl import to_jsonable
 from fusion_runtime.safety import exit_code
@@ -26,12 +29,34 @@ from p2dx_bridge.params import params_for
 __all__ = ["add_run_parser", "cmd_run"]
 
 
+def _map_mission(args: argparse.Namespace, cfg: Config) -> MapMission | None:
+    """The planned map mission of --map (None without it); UsageError (exit 2) when the map,
+    a name or the route fails, before anything moves."""
+    if args.map is None:
+        if args.start is not None:
+            raise UsageError("--start needs --map (without a map the start is the odometry "
+                             "origin)")
+        return None
+    try:
+        mission = plan_map_mission(args.map, args.goal, args.start, cfg)
+    except MapMissionError as exc:
+        raise UsageError(str(exc)) from None
+    r = mission.route
+    print(f"p2dx run: route {mission.start_name} -> {mission.goal_name}: "
+          f"{r.length_mm / 1000:.2f} m, {len(mission.names)} waypoints "
+          f"({', '.join(mission.names)}), clearance {mission.clearance_mm:.0f} mm; expected "
+          f"odometry error {mission.expected_drift_mm / 1000:.2f} m", file=sys.stderr)
+    return mission
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     """Connect to a robot and navigate to --goal; 0 when reached, 1 otherwise, 130 on Ctrl-C."""
-    goal = parse_xy(args.goal, "--goal")
     cfg = load_cfg(args)
+    mission = _map_mission(args, cfg)
+    goal = mission.goal if mission is not None else parse_xy(args.goal, "--goal")
     install_sigterm()
-    progress = ProgressLine(enabled=not args.quiet)
+    follower = mission.follower(cfg) if mission is not None else None
+    progress = ProgressLine(enabled=not args.quiet, route=follower)
     out = Path(args.out) if args.out else None
     record = Path(args.record) if args.record else None
     sonar = [(p.x_mm, p.y_mm, p.th_deg) for p in params_for(cfg.robot.subtype or "p2dx").sonar_poses]
@@ -44,7 +69,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     # the loop calls only the methods a listener has (LinkRateWarning hears health alone)
     listeners: list[Any] = [LinkRateWarning(), *([view] if view is not None else [])]
     opts = MissionOptions(port=args.port, goal_mm=goal, cfg=cfg, out_dir=out, record=record,
-                          progress=progress,
+                          progress=progress, route=follower,
+                          origin=mission.start if mission is not None else (0.0, 0.0, 0.0),
+                          run_info=mission.run_info(cfg) if mission is not None else {},
                           extra_listeners=listeners,
                           record_sink=view.json_sink() if view is not None and record else None)
     try:
@@ -60,8 +87,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     progress.done()
     res = outcome.result
     if out is not None:
-        # Without a map the route's ideals are unknown: only the robot's top speed is.
-        outcome.metrics["ideal"] = {"average_velocity_mm_s": cfg.metrics.v_max_mm_s}
+        if mission is not None:
+            outcome.metrics["ideal"] = mission.ideal(cfg)
+            outcome.metrics["odometry_drift_expected_m"] = mission.expected_drift_mm / 1000.0
+        else:
+            # Without a map the route's ideals are unknown: only the robot's top speed is.
+            outcome.metrics["ideal"] = {"average_velocity_mm_s": cfg.metrics.v_max_mm_s}
         text = json.dumps(to_jsonable(outcome.metrics), indent=2, sort_keys=True) + "\n"
         (out / "metrics.json").write_text(text, encoding="utf-8")
     print(f"p2dx run: {res.outcome}: {res.message}; final error {res.final_error_mm / 1000:.3f} m "
@@ -75,7 +106,15 @@ def add_run_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
     """Register `p2dx run`."""
     r = sub.add_parser("run", help="navigate a robot to a goal with the fused controllers")
     r.add_argument("--port", required=True, help="serial device, pty path or socket://HOST:PORT")
-    r.add_argument("--goal", required=True, help="X,Y in metres (odometry frame at connect)")
+    r.add_argument("--goal", required=True,
+                   help="X,Y in metres (odometry frame at connect); with --map: map frame, or "
+                        "the name of a Goal/GoalWithHeading/Dock cairn")
+    r.add_argument("--map", metavar="FILE.map",
+                   help="ARIA/Mapper3 map (or a built-in world): plan a route to the goal and "
+                        "follow its waypoints; poses are reported in the map frame")
+    r.add_argument("--start", metavar="NAME|X,Y,TH",
+                   help="with --map: where the robot stands (m, m, deg, or a cairn name); "
+                        "default the map's RobotHome, else its Dock")
     r.add_argument("--config", help="TOML configuration (see config/default.toml)")
     r.add_argument("--out", help="write a run folder here (cycles, states, metrics)")
     r.add_argument("--on-link-loss", choices=("stop", "resume"),

@@ -90,14 +90,24 @@ class FusionCore:
         self._inv = InverseDynamics(cfg.inverse_dynamics) if cfg.inverse_dynamics.enabled else None
         self._goal: tuple[float, float] = (0.0, 0.0)
         self._cycle = 0
+        self._waypoint = -1
         self.last_percept: Percept | None = None
+
+    def start_leg(self, waypoint: int, new_phase: bool = True) -> None:
+        """A route's waypoint becomes R2's objective and records carry ``waypoint`` (0-based);
+        with ``new_phase`` the supervisor starts a new phase (no energy history, no
+        eliminations). The first leg of a mission needs none: the supervisor is fresh."""
+        self._waypoint = int(waypoint)
+        if new_phase:
+            self._supervisor.new_phase()
 
     def set_goal(self, xy_mm: tuple[float, float]) -> None:
         """Set the goal (mm, odometry frame) used when ``step`` gets no goal."""
         self._goal = (float(xy_mm[0]), float(xy_mm[1]))
 
     def reset(self) -> None:
-        """Clear supervisor, fuser, inverse-dynamics history and the cycle counter."""
+        """Clear supervisor, fuser, inverse-dynamics history and the cycle counter (the active
+        waypoint stays)."""
         self._supervisor.reset()
         self._fuser.reset()
         if self._inv is not None:
@@ -174,6 +184,7 @@ class FusionCore:
             compute_s=0.0,
             late=False,
             notes=decision.reasons,
+            waypoint=self._waypoint,
         )
         self._cycle += 1
         return record

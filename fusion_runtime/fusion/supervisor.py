@@ -15,6 +15,9 @@ Theory of operation, once per cycle with each controller's energy V_i and in-con
   gradually, each controller that grows gradually is eliminated until the next phase.
 * Out-of-context controllers are eliminated for the cycle only (not sticky).
 * Controllers listed in ``never_eliminate`` (default: goal) are never eliminated.
+* ``new_phase()`` starts a phase from outside (a mission's next waypoint, a new objective for
+  R2): phase += 1, no history, no sticky eliminations; the next cycle only records energies
+  and reports the phase change.
 """
 
 from __future__ import annotations
@@ -62,7 +65,7 @@ class Supervisor:
 
     __slots__ = (
         "_cfg", "_names", "_protected", "_prev", "_growth", "_total", "_sticky", "_started",
-        "phase",
+        "_pending", "phase",
     )
 
     def __init__(self, cfg: SupervisorConfig, names: Sequence[str]) -> None:
@@ -74,17 +77,28 @@ class Supervisor:
         self._total = _Growth()
         self._sticky: set[str] = set()
         self._started = False
+        self._pending = False
         self.phase = 0
 
-    def reset(self) -> None:
-        """Back to phase 0 with no history."""
+    def _forget(self) -> None:
         self._prev = [None] * len(self._names)
         for g in self._growth:
             g.reset()
         self._total.reset()
         self._sticky.clear()
         self._started = False
+
+    def reset(self) -> None:
+        """Back to phase 0 with no history."""
+        self._forget()
+        self._pending = False
         self.phase = 0
+
+    def new_phase(self) -> None:
+        """Start the next phase with no history (energies of the next cycle are only recorded)."""
+        self._forget()
+        self._pending = True
+        self.phase += 1
 
     def _abrupt(self, dv: float, prev: float) -> bool:
         cfg = self._cfg
@@ -151,6 +165,10 @@ class Supervisor:
         for k, name in enumerate(names):
             if name not in eliminated and in_context[k]:
                 total += energies[k]
+        changed = abrupt_any or self._pending
+        if self._pending:
+            reasons.append("new_phase")
+            self._pending = False
         return SupervisorDecision(
-            self.phase, abrupt_any, frozenset(eliminated), tuple(reasons), total
+            self.phase, changed, frozenset(eliminated), tuple(reasons), total
         )

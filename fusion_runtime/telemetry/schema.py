@@ -192,6 +192,7 @@ class FusionPayload(_Payload):
     compute_s: float
     late: bool
     notes: list[str]
+    waypoint: int = -1  # active waypoint of the route (0-based); -1 = no route
 
     @classmethod
     def from_record(cls, r: CycleRecord, robot: str) -> FusionPayload:
@@ -206,7 +207,7 @@ class FusionPayload(_Payload):
             fused_v_mm_s=_finite(r.fused_v_mm_s), fused_w_deg_s=_finite(r.fused_w_deg_s),
             total_energy=_finite(r.total_energy), phase=r.phase, phase_changed=r.phase_changed,
             eliminated=list(r.eliminated), compute_s=r.compute_s, late=r.late,
-            notes=list(r.notes),
+            notes=list(r.notes), waypoint=r.waypoint,
         )
 
 

@@ -1,0 +1,155 @@
+"""A mission on a map (``p2dx run --map``): named or numeric goal and start in the map frame,
+the global route keeping the configured clearance, its waypoints, the ideal Table 3 column
+and the expected odometry error. Everything here happens before the robot is touched.
+
+Coordinates: the map frame of the .map file, mm and degrees inside, metres and degrees on
+the command line. The robot's odometry origin is the start pose, so the loop reports poses in
+the map frame.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from fusion_runtime.config import Config
+from fusion_runtime.report.metrics import ideal_metrics
+from fusion_runtime.waypoints import WaypointFollower
+from p2dx_maps.map_format import MapFormatError
+from p2dx_maps.route import NoRouteError, Route, RoutePlanner, route_smoothness_deg
+from p2dx_maps.world import Place, World
+from p2dx_maps.worlds import UnknownWorldError, load_world
+
+__all__ = ["MapMissionError", "MapMission", "plan_map_mission", "resolve_place"]
+
+# A goal NAME is any Goal / GoalWithHeading / Dock cairn (or a kind a MapInfo DockType or
+# GoalType line declares): every place but the robot's home.
+_NOT_GOALS = ("RobotHome",)
+_START_ORDER = ("RobotHome", "Dock")
+
+
+class MapMissionError(ValueError):
+    """The map, goal or start cannot be used, or there is no route; the message names which."""
+
+
+@dataclass(frozen=True, slots=True)
+class MapMission:
+    """A planned map mission. start (x mm, y mm, th rad) and goal (x mm, y mm) in the map frame;
+    route.points start -> waypoints -> goal; names label the waypoints (the goal's name last)."""
+
+    map_path: Path
+    world: World
+    start: tuple[float, float, float]
+    start_name: str
+    goal: tuple[float, float]
+    goal_name: str
+    route: Route
+    names: tuple[str, ...]
+    clearance_mm: float
+    expected_drift_mm: float
+
+    def follower(self, cfg: Config) -> WaypointFollower:
+        """The waypoint follower the loop consults each cycle."""
+        return WaypointFollower(self.route.points.tolist(), cfg.route.waypoint_reach_mm,
+                                self.names)
+
+    def ideal(self, cfg: Config) -> dict[str, float]:
+        """The ideal column of Table 3 for the planned route."""
+        m = cfg.metrics
+        smooth = route_smoothness_deg(self.route.points, m.v_max_mm_s, m.smoothness_period_s)
+        return ideal_metrics(self.route.length_mm, smooth, self.route.min_clearance_mm,
+                             m.v_max_mm_s, m.smoothness_period_s)
+
+    def run_info(self, cfg: Config) -> dict[str, Any]:
+        """run.json entries: map, frame, start, goal, the route and the expected drift."""
+        return {
+            "world": self.world.name,
+            "map": str(self.map_path.resolve()),
+            "frame": "map",
+            "start": [self.start[0], self.start[1], math.degrees(self.start[2])],
+            "start_name": self.start_name,
+            "goal": list(self.goal),
+            "goal_name": self.goal_name,
+            "route": {"points": self.route.points.tolist(), "names": list(self.names),
+                      "length_mm": self.route.length_mm, "clearance_mm": self.clearance_mm,
+                      "min_clearance_mm": self.route.min_clearance_mm},
+            "odometry_drift_expected_mm": self.expected_drift_mm,
+            "ideal": self.ideal(cfg),
+        }
+
+
+def _numbers(text: str) -> list[float] | None:
+    try:
+        values = [float(p) for p in text.split(",")]
+    except ValueError:
+        return None
+    return values if all(math.isfinite(v) for v in values) else None
+
+
+def resolve_place(world: World, name: str, exclude: tuple[str, ...] = ()) -> Place:
+    """The place called ``name`` (exact, then case-insensitive) whose kind is not in
+    ``exclude``. Raises MapMissionError listing the names the map has."""
+    places = [p for p in world.places if p.kind not in exclude]
+    for match in (lambda p: p.name == name, lambda p: p.name.lower() == name.lower()):
+        found = [p for p in places if match(p)]
+        if found:
+            return found[0]
+    known = ", ".join(repr(p.name) for p in places if p.name) or "none"
+    raise MapMissionError(f"no place {name!r} in map {world.name!r}; its places: {known}")
+
+
+def _goal(world: World, text: str) -> tuple[tuple[float, float], str]:
+    values = _numbers(text)
+    if values is not None:
+        if len(values) != 2:
+            raise MapMissionError(f"--goal: expected NAME or X,Y in metres, got {text!r}")
+        return (values[0] * 1000.0, values[1] * 1000.0), f"({values[0]:g}, {values[1]:g})"
+    p = resolve_place(world, text, _NOT_GOALS)
+    return (p.x_mm, p.y_mm), p.name
+
+
+def _start(world: World, text: str | None) -> tuple[tuple[float, float, float], str]:
+    if text is None:
+        for kind in _START_ORDER:
+            for p in world.places:
+                if p.kind == kind:
+                    return (p.x_mm, p.y_mm, math.radians(p.th_deg)), p.name or kind
+        raise MapMissionError(f"--start: map {world.name!r} has no RobotHome or Dock; give "
+                              "--start NAME or X,Y,TH")
+    values = _numbers(text)
+    if values is not None:
+        if len(values) != 3:
+            raise MapMissionError(f"--start: expected NAME or X,Y,TH (m, m, deg), got {text!r}")
+        return (values[0] * 1000.0, values[1] * 1000.0, math.radians(values[2])), "start"
+    p = resolve_place(world, text)
+    return (p.x_mm, p.y_mm, math.radians(p.th_deg)), p.name
+
+
+def plan_map_mission(map_path: str | Path, goal: str, start: str | None,
+                     cfg: Config) -> MapMission:
+    """Read the map, resolve ``goal`` (NAME or "X,Y" m) and ``start`` (NAME, "X,Y,TH" in m, m,
+    deg, or None = the map's RobotHome, else its Dock) and plan the route.
+
+    Raises MapMissionError for an unreadable or malformed map, an unknown name, a bad number
+    list, or no route (the message names the goal).
+    """
+    path = Path(map_path)
+    try:
+        world = load_world(str(path))
+    except (OSError, UnknownWorldError, MapFormatError) as exc:
+        raise MapMissionError(f"--map {map_path}: {exc}") from None
+    goal_xy, goal_name = _goal(world, goal)
+    start_pose, start_name = _start(world, start)
+    rc = cfg.route
+    planner = RoutePlanner(world, rc.robot_radius_mm, rc.margin_mm, comfort_mm=rc.comfort_mm,
+                           resolution_mm=rc.resolution_mm)
+    try:
+        route = planner.plan(start_pose[:2], goal_xy, goal_name)
+    except NoRouteError as exc:
+        raise MapMissionError(f"--goal {goal}: {exc}") from None
+    n = len(route.points) - 1
+    names = tuple(f"wp{k}" for k in range(1, n)) + (goal_name,)
+    return MapMission(path, world, start_pose, start_name, goal_xy, goal_name, route, names,
+                      planner.clearance_mm, rc.odometry_error_ratio * route.length_mm)

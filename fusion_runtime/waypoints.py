@@ -1,0 +1,98 @@
+"""The waypoint follower of a map mission: which point of the planned route R2 steers to now.
+
+A route is a polyline from the start to the goal (mm, map frame); its vertices after the start
+are the waypoints, the last one being the goal. The loop calls :meth:`WaypointFollower.update`
+with the pose of every cycle; the follower moves on when the active waypoint is reached (within
+``reach_mm``) or passed (beyond the line through it square to the leg that leads to it, within
+``pass_mm`` of it). The goal is never passed: the loop's goal tolerance ends the mission.
+Pure: no I/O, no clock.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+__all__ = ["WaypointFollower"]
+
+
+class WaypointFollower:
+    """Walks the waypoints of ``points`` ((x, y) mm, start first, goal last, >= 2 points).
+
+    ``names``: a label per waypoint (len(points) - 1), e.g. ``("wp1", "wp2", "room4")``;
+    default ``wpK`` and ``goal``. ``reach_mm`` > 0; ``pass_mm`` >= reach_mm (default 3 x reach).
+    Raises ValueError for fewer than two points or bad radii.
+    """
+
+    __slots__ = ("points", "names", "reach_mm", "pass_mm", "index", "_tail_mm")
+
+    def __init__(self, points: Sequence[Sequence[float]], reach_mm: float,
+                 names: Sequence[str] | None = None, pass_mm: float | None = None) -> None:
+        pts = [(float(p[0]), float(p[1])) for p in points]
+        if len(pts) < 2:
+            raise ValueError(f"a route needs a start and a goal, got {len(pts)} point(s)")
+        if reach_mm <= 0:
+            raise ValueError(f"reach_mm must be > 0, got {reach_mm}")
+        pass_mm = 3.0 * reach_mm if pass_mm is None else pass_mm
+        if pass_mm < reach_mm:
+            raise ValueError(f"pass_mm ({pass_mm}) must be >= reach_mm ({reach_mm})")
+        n = len(pts) - 1
+        labels = list(names) if names is not None else [f"wp{k}" for k in range(1, n)] + ["goal"]
+        if len(labels) != n:
+            raise ValueError(f"{n} waypoints but {len(labels)} names")
+        self.points = tuple(pts)
+        self.names = tuple(labels)
+        self.reach_mm = float(reach_mm)
+        self.pass_mm = float(pass_mm)
+        self.index = 0  # active waypoint: points[index + 1]
+        # route length from waypoint k to the goal, k = 0 .. n-1
+        tail = [0.0] * n
+        for k in range(n - 2, -1, -1):
+            tail[k] = tail[k + 1] + math.dist(pts[k + 1], pts[k + 2])
+        self._tail_mm = tuple(tail)
+
+    @property
+    def target(self) -> tuple[float, float]:
+        """The active waypoint (mm)."""
+        return self.points[self.index + 1]
+
+    @property
+    def name(self) -> str:
+        """The active waypoint's label."""
+        return self.names[self.index]
+
+    @property
+    def count(self) -> int:
+        """Number of waypoints, the goal included."""
+        return len(self.names)
+
+    @property
+    def length_mm(self) -> float:
+        """Length of the whole route (mm)."""
+        return math.dist(self.points[0], self.points[1]) + self._tail_mm[0]
+
+    @property
+    def at_goal_leg(self) -> bool:
+        """True once the active waypoint is the goal."""
+        return self.index == self.count - 1
+
+    def remaining_mm(self, x_mm: float, y_mm: float) -> float:
+        """Distance left along the route (mm): to the active waypoint, then along the rest."""
+        return math.dist((x_mm, y_mm), self.target) + self._tail_mm[self.index]
+
+    def _done_with_active(self, x_mm: float, y_mm: float) -> bool:
+        tx, ty = self.target
+        d = math.hypot(x_mm - tx, y_mm - ty)
+        if d <= self.reach_mm:
+            return True
+        fx, fy = self.points[self.index]
+        beyond = (x_mm - tx) * (tx - fx) + (y_mm - ty) * (ty - fy) > 0.0
+        return beyond and d <= self.pass_mm
+
+    def update(self, x_mm: float, y_mm: float) -> bool:
+        """Advance past every waypoint reached or passed from pose (x, y) mm; True if the
+        active waypoint changed."""
+        start = self.index
+        while not self.at_goal_leg and self._done_with_active(x_mm, y_mm):
+            self.index += 1
+        return self.index != start

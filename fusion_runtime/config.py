@@ -161,7 +161,9 @@ class RouteConfig(Section):
     The route keeps robot_radius_mm + margin_mm from the map's lines, points and boxes;
     robot_radius_mm is the body's reach sideways while it drives along the route (half the
     Pioneer's 425 mm width). Below that clearance + comfort_mm the planner prefers the middle.
-    A waypoint is reached within waypoint_reach_mm, or passed within 3 x that. The expected
+    A waypoint is reached within waypoint_reach_mm, or passed within 3 x that. A waypoint more
+    than turn_in_place_deg off the heading is faced first by turning on the spot (at up to
+    turn_w_deg_s, until within 20 degrees). The expected
     odometry error of a mission is odometry_error_ratio x the route length.
     """
 
@@ -170,6 +172,8 @@ class RouteConfig(Section):
     comfort_mm: float = Field(300.0, ge=0)
     resolution_mm: float = Field(50.0, ge=10, le=500)
     waypoint_reach_mm: float = Field(300.0, gt=0)
+    turn_in_place_deg: float = Field(100.0, ge=20, le=180)
+    turn_w_deg_s: float = Field(45.0, gt=0)
     odometry_error_ratio: float = Field(0.02, ge=0, le=1)
 
 

@@ -296,6 +296,16 @@ class ControlLoop:
                 if verdict.note == "backoff done":
                     self.core.reset()
                     self.core.set_goal((goal[0], goal[1]))
+                turn = self.route.turn_rate(x, y, th) if self.route is not None else None
+                if turn is not None:
+                    # The active waypoint is behind: turn on the spot, no fusion step.
+                    rvel_i = int(round(turn))
+                    self.driver.drive(0, rvel_i)
+                    last_vel = 0.0
+                    self._emit("on_state", sample)
+                    self._emit("on_command", CommandSample(t=t, cycle=self.cycles, vel_mm_s=0,
+                                                           rvel_deg_s=rvel_i))
+                    continue
                 ranges = st.fresh_ranges(t_sip, cfg.stale_after_s)
                 record = self.core.step(t, x, y, th, st.v_mm_s, st.w_deg_s, ranges, target)
                 vel, rvel = record.fused_v_mm_s, record.fused_w_deg_s

@@ -5,6 +5,11 @@ are the waypoints, the last one being the goal. The loop calls :meth:`WaypointFo
 with the pose of every cycle; the follower moves on when the active waypoint is reached (within
 ``reach_mm``) or passed (beyond the line through it square to the leg that leads to it, within
 ``pass_mm`` of it). The goal is never passed: the loop's goal tolerance ends the mission.
+
+When the active waypoint lies behind the robot (more than ``turn_start_deg`` off its heading,
+e.g. leaving a dock that faces the wall) :meth:`WaypointFollower.turn_rate` asks for a turn on
+the spot until it is within ``turn_stop_deg``: the fused controllers would otherwise drive on
+forward (R3 and R4 command forward speed) while R2 slowly brings the heading round.
 Pure: no I/O, no clock.
 """
 
@@ -21,13 +26,18 @@ class WaypointFollower:
 
     ``names``: a label per waypoint (len(points) - 1), e.g. ``("wp1", "wp2", "room4")``;
     default ``wpK`` and ``goal``. ``reach_mm`` > 0; ``pass_mm`` >= reach_mm (default 3 x reach).
-    Raises ValueError for fewer than two points or bad radii.
+    Turning on the spot: starts beyond ``turn_start_deg``, stops within ``turn_stop_deg``
+    (0 < stop <= start <= 180) at up to ``turn_w_deg_s``. Raises ValueError for fewer than two
+    points or bad radii or angles.
     """
 
-    __slots__ = ("points", "names", "reach_mm", "pass_mm", "index", "_tail_mm")
+    __slots__ = ("points", "names", "reach_mm", "pass_mm", "index", "_tail_mm", "turn_start",
+                 "turn_stop", "turn_w_deg_s", "turning")
 
     def __init__(self, points: Sequence[Sequence[float]], reach_mm: float,
-                 names: Sequence[str] | None = None, pass_mm: float | None = None) -> None:
+                 names: Sequence[str] | None = None, pass_mm: float | None = None, *,
+                 turn_start_deg: float = 100.0, turn_stop_deg: float = 20.0,
+                 turn_w_deg_s: float = 45.0) -> None:
         pts = [(float(p[0]), float(p[1])) for p in points]
         if len(pts) < 2:
             raise ValueError(f"a route needs a start and a goal, got {len(pts)} point(s)")
@@ -36,6 +46,12 @@ class WaypointFollower:
         pass_mm = 3.0 * reach_mm if pass_mm is None else pass_mm
         if pass_mm < reach_mm:
             raise ValueError(f"pass_mm ({pass_mm}) must be >= reach_mm ({reach_mm})")
+        if not 0.0 < turn_stop_deg <= turn_start_deg <= 180.0 or turn_w_deg_s <= 0:
+            raise ValueError("need 0 < turn_stop_deg <= turn_start_deg <= 180, turn_w_deg_s > 0")
+        self.turn_start = math.radians(turn_start_deg)
+        self.turn_stop = math.radians(turn_stop_deg)
+        self.turn_w_deg_s = float(turn_w_deg_s)
+        self.turning = False
         n = len(pts) - 1
         labels = list(names) if names is not None else [f"wp{k}" for k in range(1, n)] + ["goal"]
         if len(labels) != n:
@@ -88,6 +104,20 @@ class WaypointFollower:
         fx, fy = self.points[self.index]
         beyond = (x_mm - tx) * (tx - fx) + (y_mm - ty) * (ty - fy) > 0.0
         return beyond and d <= self.pass_mm
+
+    def turn_rate(self, x_mm: float, y_mm: float, th_rad: float) -> float | None:
+        """Rotation (deg/s, CCW positive) for a turn on the spot toward the active waypoint
+        from pose (x, y mm, th rad), or None when the fused controllers drive."""
+        tx, ty = self.target
+        bearing = math.atan2(ty - y_mm, tx - x_mm) - th_rad
+        alpha = math.atan2(math.sin(bearing), math.cos(bearing))
+        limit = self.turn_stop if self.turning else self.turn_start
+        self.turning = abs(alpha) > limit
+        if not self.turning:
+            return None
+        # proportional, saturated; at least 10 deg/s so the last degrees do not take forever
+        w = max(10.0, min(self.turn_w_deg_s, 2.0 * math.degrees(abs(alpha))))
+        return math.copysign(w, alpha)
 
     def update(self, x_mm: float, y_mm: float) -> bool:
         """Advance past every waypoint reached or passed from pose (x, y) mm; True if the

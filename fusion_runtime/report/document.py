@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from fusion_runtime.report import plots
 from fusion_runtime.report.jsonl import Row, read_jsonl
 from fusion_runtime.report.metrics import PAPER_TABLE3
+from p2dx_maps.map_format import load_map
 
 __all__ = [
     "RunData",
@@ -210,6 +211,22 @@ def _phase_lines(cycles: Sequence[Row]) -> list[str]:
     return lines
 
 
+def _route_lines(run: Mapping[str, Any]) -> list[str]:
+    """A map mission's route and its expected odometry error; nothing without a route."""
+    route = run.get("route")
+    if not route:
+        return []
+    names = route.get("names") or []
+    lines = [f"- route: {run.get('start_name', 'start')} -> {run.get('goal_name', 'goal')}, "
+             f"{float(route['length_mm']) / 1000:.2f} m, {len(names)} waypoints "
+             f"({', '.join(names)}), clearance {float(route['clearance_mm']):.0f} mm"]
+    drift = run.get("odometry_drift_expected_mm")
+    if drift is not None:
+        lines.append(f"- expected odometry error at the goal: {float(drift) / 1000:.2f} m "
+                     "(route.odometry_error_ratio x route length)")
+    return lines
+
+
 def render_report(data: RunData) -> str:
     """report.md text from the folder's data alone (deterministic, no clock reads)."""
     run, metrics = data.run, data.metrics
@@ -226,6 +243,7 @@ def render_report(data: RunData) -> str:
     lines.append(f"- final error: {_MISSING if err is None else f'{float(err):.3f} m'}")
     coll = metrics.get("collisions")
     lines.append(f"- collisions: {_MISSING if coll is None else int(coll)}")
+    lines += _route_lines(run)
     lines += ["", "## Table 3: performance indexes", "", table3_markdown(metrics).rstrip("\n"), ""]
     period = float(metrics.get("smoothness_period_s") or 0.2)
     lines.append(f"Smoothness is the mean |Δθ| between headings resampled every {period:g} s; "
@@ -246,6 +264,8 @@ def _segments_from_run(data: RunData) -> NDArray[np.float64] | None:
     if map_path:
         p = Path(map_path)
         p = p if p.is_absolute() or p.exists() else data.run_dir / p
+        if p.exists() and data.run.get("route"):
+            return load_map(p).segments  # a map mission: its points and boxes too
         if p.exists():
             return load_map_segments(p)
     return None
@@ -274,7 +294,8 @@ def write_report(
     poses = sonar_poses if sonar_poses is not None else data.run.get("sonar_poses")
     out = data.run_dir
     plots.plot_path(out / "path.png", data.cycles, data.states, segs, poses,
-                    data.run.get("start"), data.run.get("goal"), data.truth, dpi)
+                    data.run.get("start"), data.run.get("goal"), data.truth, dpi,
+                    route_mm=(data.run.get("route") or {}).get("points"))
     plots.plot_energy(out / "energy.png", data.cycles, dpi)
     plots.plot_covariances(out / "covariances.png", data.cycles, dpi)
     plots.plot_commands(out / "commands.png", data.cycles, dpi)

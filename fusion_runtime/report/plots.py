@@ -128,8 +128,10 @@ def plot_path(
     goal_mm: Sequence[float] | None,
     truth: Sequence[Row] = (),
     dpi: int = 100,
+    route_mm: Sequence[Sequence[float]] | None = None,
 ) -> Path:
-    """Figure 5: map segments, sonar hit points, odometry path, true path, start and goal (m)."""
+    """Figure 5: map segments, sonar hit points, the planned route and its waypoints (a map
+    mission), odometry path, true path, start and goal (m)."""
     fig = Figure(figsize=(8, 6))
     ax = fig.add_subplot(1, 1, 1)
     if segments is not None and len(segments):
@@ -141,6 +143,12 @@ def plot_path(
         hits = sonar_hit_points(states, sonar_poses) / 1000.0
         if len(hits):
             ax.plot(hits[:, 0], hits[:, 1], ".", color="tab:orange", ms=1.5, label="sonar")
+    if route_mm is not None and len(route_mm) > 1:
+        route = np.asarray(route_mm, dtype=float).reshape(-1, 2) / 1000.0
+        ax.plot(route[:, 0], route[:, 1], color="tab:purple", lw=1.0, ls="--",
+                label="planned route")
+        ax.plot(route[1:-1, 0], route[1:-1, 1], "D", color="tab:purple", ms=4,
+                label="waypoints")
     if cycles:
         x = np.array([_num(r["x_mm"]) for r in cycles]) / 1000.0
         y = np.array([_num(r["y_mm"]) for r in cycles]) / 1000.0

@@ -109,3 +109,20 @@ def test_reset() -> None:
     assert sup.phase == 0
     d = sup.update((1.0, 5.0, 0.5, 9.2), ALL)
     assert not d.phase_changed
+
+
+def test_new_phase_restarts_cleanly_for_the_next_waypoint() -> None:
+    sup = Supervisor(CFG, CONTROLLER_NAMES)
+    rows = [(1.0 - 0.01 * k, 5.0 - 0.001 * k, 0.5, 0.2 + 0.05 * k) for k in range(8)]
+    assert "wall" in run(sup, rows)[-1].eliminated
+    sup.new_phase()
+    # the goal energy jumps (a farther objective): recorded, not taken for abrupt growth
+    d = sup.update((1.0, 9.0, 0.5, 0.6), ALL)
+    assert (d.phase, d.phase_changed, d.eliminated) == (1, True, frozenset())
+    assert d.reasons == ("new_phase",)
+    d = sup.update((1.0, 8.99, 0.5, 0.6), ALL)
+    assert (d.phase, d.phase_changed, d.reasons) == (1, False, ())
+    # growth is counted afresh: five more cycles of wall growth before it goes again
+    ds = run(sup, [(1.0, 8.9 - 0.01 * k, 0.5, 0.65 + 0.05 * k) for k in range(6)])
+    assert all("wall" not in x.eliminated for x in ds[:4])
+    assert "wall" in ds[-1].eliminated

@@ -1,0 +1,109 @@
+"""Missions on a map: goals and start by name or in the map frame, the start at the Dock, no
+route = exit 2 before anything moves, and a lockstep mission through a doorway (the runtime
+drives the emulator over a real pty, as `p2dx run --map` against `p2dx sim --lockstep`)."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from fusion_runtime.cli.main import main
+from fusion_runtime.config import Config
+from fusion_runtime.map_mission import MapMissionError, plan_map_mission
+from sim_device.emulator import EmulatorSettings
+from sim_device.serve import ServeOptions
+from tests.support.emulated import running_emulator
+
+TWO_ROOMS = Path(__file__).resolve().parents[1] / "maps" / "data" / "two_rooms.map"
+P2DX = [sys.executable, "-m", "fusion_runtime.cli.main"]
+
+
+def test_named_goal_and_the_dock_as_default_start() -> None:
+    m = plan_map_mission(TWO_ROOMS, "desk", None, Config())
+    assert (m.goal, m.goal_name) == ((7000.0, 3000.0), "desk")
+    assert (m.start, m.start_name) == ((1000.0, 1000.0, 0.0), "Dock")
+    assert m.names[-1] == "desk" and len(m.names) == len(m.route.points) - 1
+    assert m.expected_drift_mm == pytest.approx(0.02 * m.route.length_mm)
+    info = m.run_info(Config())
+    assert info["frame"] == "map" and info["route"]["names"] == list(m.names)
+    assert plan_map_mission(TWO_ROOMS, "DESK", None, Config()).goal == (7000.0, 3000.0)
+
+
+def test_goal_and_start_in_map_coordinates_and_start_by_name() -> None:
+    m = plan_map_mission(TWO_ROOMS, "7,3", "2,1,90", Config())
+    assert m.goal == (7000.0, 3000.0)
+    assert m.start[:2] == (2000.0, 1000.0) and m.start[2] == pytest.approx(math.pi / 2)
+    w = plan_map_mission(TWO_ROOMS, "Dock", "window", Config())  # a dock is a goal too
+    assert w.start == (3000.0, 3000.0, 0.0) and w.goal == (1000.0, 1000.0)
+
+
+@pytest.mark.parametrize(("goal", "start", "message"), [
+    ("nowhere", None, "no place 'nowhere' in map 'two_rooms'; its places: 'Dock', 'window'"),
+    ("store", None, "--goal store: no route to store (9.80, 2.00) m"),
+    ("1,2,3", None, "--goal: expected NAME or X,Y"),
+    ("desk", "1,1", "--start: expected NAME or X,Y,TH"),
+])
+def test_bad_goals_and_starts_name_the_problem(goal: str, start: str | None, message: str) -> None:
+    with pytest.raises(MapMissionError) as err:
+        plan_map_mission(TWO_ROOMS, goal, start, Config())
+    assert message in str(err.value)
+
+
+@pytest.mark.parametrize(("extra", "message"), [
+    (["--map", str(TWO_ROOMS), "--goal", "store"], "no route to store"),
+    (["--map", "nope.map", "--goal", "desk"], "--map nope.map: map file not found"),
+    (["--goal", "1,0", "--start", "Dock"], "--start needs --map"),
+])
+def test_cli_refuses_before_anything_moves(extra: list[str], message: str,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    # a port that does not exist: had the mission tried to connect, it would exit 1
+    assert main(["run", "--port", "/dev/ttyNOPE0", "--no-telemetry", *extra]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+    assert "ttyNOPE0" not in err
+
+
+def test_lockstep_mission_through_the_doorway_from_the_dock(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    with running_emulator(EmulatorSettings(world=str(TWO_ROOMS)),
+                          ServeOptions(lockstep=True, lockstep_timeout_s=0.5)) as srv:
+        assert srv.pty_path is not None
+        proc = subprocess.run(P2DX + ["run", "--port", srv.pty_path, "--map", str(TWO_ROOMS),
+                                      "--goal", "desk", "--no-telemetry", "--quiet",
+                                      "--out", str(out)],
+                              capture_output=True, text=True, timeout=120)
+        true_x, true_y, _ = srv.emu.robot.true_pose
+        collisions = srv.emu.robot.collisions
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "route Dock -> desk" in proc.stderr
+    assert collisions == 0
+    assert math.hypot(true_x - 7000.0, true_y - 3000.0) < 300.0  # by the emulator's truth
+    run = json.loads((out / "run.json").read_text())
+    assert run["frame"] == "map" and run["start"] == [1000.0, 1000.0, 0.0]
+    cycles = [json.loads(line) for line in (out / "cycles.jsonl").read_text().splitlines()]
+    # poses in the map frame: the first cycle is at the Dock, the last near the desk
+    assert math.hypot(cycles[0]["x_mm"] - 1000.0, cycles[0]["y_mm"] - 1000.0) < 50.0
+    wps = [c["waypoint"] for c in cycles]
+    n = len(run["route"]["names"])
+    assert wps[0] == 0 and wps[-1] == n - 1 and wps == sorted(wps)
+    # R2 steers to the active waypoint, and every new waypoint starts a supervisor phase
+    points = run["route"]["points"]
+    assert all([c["goal_x_mm"], c["goal_y_mm"]] == points[c["waypoint"] + 1] for c in cycles)
+    for prev, cur in zip(cycles, cycles[1:], strict=False):
+        if cur["waypoint"] != prev["waypoint"]:
+            assert cur["phase_changed"] and cur["phase"] > prev["phase"]
+            assert "new_phase" in cur["notes"]
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["odometry_drift_expected_m"] == pytest.approx(
+        0.02 * run["route"]["length_mm"] / 1000.0)
+    assert metrics["ideal"]["travelled_distance_m"] == pytest.approx(
+        run["route"]["length_mm"] / 1000.0)
+    assert main(["report", str(out)]) == 0
+    text = (out / "report.md").read_text()
+    assert "- route: Dock -> desk" in text and "expected odometry error at the goal" in text
+    assert (out / "path.png").stat().st_size > 0

@@ -108,7 +108,10 @@ def _goal(world: World, text: str) -> tuple[tuple[float, float], str]:
         if len(values) != 2:
             raise MapMissionError(f"--goal: expected NAME or X,Y in metres, got {text!r}")
         return (values[0] * 1000.0, values[1] * 1000.0), f"({values[0]:g}, {values[1]:g})"
-    p = resolve_place(world, text, _NOT_GOALS)
+    try:
+        p = resolve_place(world, text, _NOT_GOALS)
+    except MapMissionError as exc:
+        raise MapMissionError(f"--goal: {exc}") from None
     return (p.x_mm, p.y_mm), p.name
 
 
@@ -125,7 +128,10 @@ def _start(world: World, text: str | None) -> tuple[tuple[float, float, float], 
         if len(values) != 3:
             raise MapMissionError(f"--start: expected NAME or X,Y,TH (m, m, deg), got {text!r}")
         return (values[0] * 1000.0, values[1] * 1000.0, math.radians(values[2])), "start"
-    p = resolve_place(world, text)
+    try:
+        p = resolve_place(world, text)
+    except MapMissionError as exc:
+        raise MapMissionError(f"--start: {exc}") from None
     return (p.x_mm, p.y_mm, math.radians(p.th_deg)), p.name
 
 

@@ -43,7 +43,9 @@ def test_goal_and_start_in_map_coordinates_and_start_by_name() -> None:
 
 
 @pytest.mark.parametrize(("goal", "start", "message"), [
-    ("nowhere", None, "no place 'nowhere' in map 'two_rooms'; its places: 'Dock', 'window'"),
+    ("nowhere", None, "--goal: no place 'nowhere' in map 'two_rooms'; its places: 'Dock', "
+                      "'window'"),
+    ("desk", "sofa", "--start: no place 'sofa'"),
     ("store", None, "--goal store: no route to store (9.80, 2.00) m"),
     ("1,2,3", None, "--goal: expected NAME or X,Y"),
     ("desk", "1,1", "--start: expected NAME or X,Y,TH"),

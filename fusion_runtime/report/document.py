@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from fusion_runtime.report import plots
 from fusion_runtime.report.jsonl import Row, read_jsonl
 from fusion_runtime.report.metrics import PAPER_TABLE3
+from fusion_runtime.report.run_folder import moving_span, truth_metrics
 from p2dx_maps.map_format import load_map
 
 __all__ = [
@@ -84,14 +85,33 @@ def load_run(run_dir: Path) -> RunData:
     run_dir = Path(run_dir)
     if not (run_dir / "cycles.jsonl").exists():
         raise FileNotFoundError(f"{run_dir / 'cycles.jsonl'}: no such file (not a run folder?)")
+    run = _read_json(run_dir / "run.json")
+    metrics = _read_json(run_dir / "metrics.json")
+    truth = read_jsonl(run_dir / "truth.jsonl")
+    if truth and "truth" not in metrics and "collisions" not in metrics:
+        # a `p2dx run` folder given the emulator's truth file afterwards
+        metrics = _with_truth(metrics, truth, run.get("goal"))
     return RunData(
         run_dir=run_dir,
-        run=_read_json(run_dir / "run.json"),
-        metrics=_read_json(run_dir / "metrics.json"),
+        run=run,
+        metrics=metrics,
         cycles=read_jsonl(run_dir / "cycles.jsonl"),
         states=read_jsonl(run_dir / "states.jsonl"),
-        truth=read_jsonl(run_dir / "truth.jsonl"),
+        truth=truth,
     )
+
+
+def _with_truth(metrics: Row, truth: list[Row], goal: Any) -> Row:
+    """Metrics plus the Truth column, collisions and the true final error, for a folder that
+    got its truth.jsonl from ``p2dx sim --truth`` (only the moving span counts)."""
+    period = float(metrics.get("smoothness_period_s") or 0.2)
+    tm, collisions = truth_metrics(moving_span(truth), period)
+    out = {**metrics, "truth": tm, "collisions": collisions}
+    if goal is not None:
+        last = truth[-1]
+        out["final_error_true_m"] = math.hypot(float(goal[0]) - float(last["x_mm"]),
+                                               float(goal[1]) - float(last["y_mm"])) / 1000.0
+    return out
 
 
 def load_map_segments(path: Path) -> NDArray[np.float64]:
@@ -241,6 +261,9 @@ def render_report(data: RunData) -> str:
     lines.append(f"- goal reached: {_MISSING if reached is None else ('yes' if reached else 'no')}")
     err = metrics.get("final_error_m")
     lines.append(f"- final error: {_MISSING if err is None else f'{float(err):.3f} m'}")
+    true_err = metrics.get("final_error_true_m")
+    if true_err is not None:
+        lines.append(f"- final error by true pose: {float(true_err):.3f} m")
     coll = metrics.get("collisions")
     lines.append(f"- collisions: {_MISSING if coll is None else int(coll)}")
     lines += _route_lines(run)

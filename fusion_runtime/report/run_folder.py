@@ -15,7 +15,7 @@ from fusion_runtime.records import CommandSample, CycleRecord, HealthSample, Sta
 from fusion_runtime.report.jsonl import to_jsonable
 from fusion_runtime.report.metrics import MetricsAccumulator
 
-__all__ = ["RunFolderWriter", "MetricsListener"]
+__all__ = ["RunFolderWriter", "MetricsListener", "truth_metrics", "moving_span"]
 
 
 class MetricsListener:
@@ -111,6 +111,27 @@ class RunFolderWriter:
         path.write_text(json.dumps(to_jsonable(dict(metrics)), indent=2, sort_keys=True) + "\n",
                         encoding="utf-8")
         return path
+
+
+def moving_span(rows: Sequence[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
+    """The truth rows from the last one at the start pose to the first one at the end pose.
+
+    A truth file written by ``p2dx sim --truth`` also covers the time before the runtime
+    connected and after it stopped, with the robot at rest; those rows are not the mission.
+    """
+    def pose(r: Mapping[str, Any]) -> tuple[float, float, float]:
+        return float(r["x_mm"]), float(r["y_mm"]), float(r["th_rad"])
+
+    if len(rows) < 2:
+        return list(rows)
+    first, last = pose(rows[0]), pose(rows[-1])
+    i = 0
+    while i + 1 < len(rows) and pose(rows[i + 1]) == first:
+        i += 1
+    j = len(rows) - 1
+    while j - 1 > i and pose(rows[j - 1]) == last:
+        j -= 1
+    return list(rows[i:j + 1])
 
 
 def truth_metrics(rows: Sequence[Mapping[str, Any]],

@@ -203,3 +203,27 @@ def test_map_file_segments_are_used_on_rebuild(tmp_path):
     (run_dir / "bad.map").write_text("LINES\n0 0 x 1\n")
     with pytest.raises(ValueError, match=r"bad\.map:2"):
         load_map_segments(run_dir / "bad.map")
+
+
+def test_a_truth_file_added_to_a_run_folder_gives_the_truth_column(tmp_path):
+    run_dir = tmp_path / "run"
+    metrics = _make_run(run_dir, n=100, truth=False)
+    del metrics["collisions"]  # as `p2dx run` writes it: it cannot know
+    (run_dir / "metrics.json").write_text(json.dumps(to_jsonable(metrics)))
+    # as `p2dx sim --truth` writes it: at rest before the connect and after the stop
+    rest0 = [{"t": 0.1 * k, "x_mm": 0.0, "y_mm": 0.0, "th_rad": 0.0, "collisions": 0,
+              "sonar_min_mm": 900.0} for k in range(30)]
+    moving = [{"t": 3.0 + 0.1 * k, "x_mm": 20.0 * k, "y_mm": 0.0, "th_rad": 0.0,
+               "collisions": 0 if k < 50 else 1, "sonar_min_mm": 800.0} for k in range(1, 101)]
+    rest1 = [dict(moving[-1], t=13.0 + 0.1 * k) for k in range(1, 40)]
+    write_jsonl(run_dir / "truth.jsonl", rest0 + moving + rest1)
+    rebuild_report(run_dir)
+    text = (run_dir / "report.md").read_text()
+    assert "| Index | This run | Truth | Paper | Ideal |" in text
+    assert "- collisions: 1" in text
+    err = math.hypot(12000 - 2000, 5000) / 1000
+    assert f"- final error by true pose: {err:.3f} m" in text
+    # only the moving span counts: 2.9 .. 13.0 s, not 0 .. 16.9 s
+    assert "| Elapsed time | " in text
+    row = next(line for line in text.splitlines() if line.startswith("| Elapsed time |"))
+    assert row.split("|")[3].strip() == "10.10 s"

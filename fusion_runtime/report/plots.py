@@ -37,6 +37,7 @@ _COLOURS: dict[str, str] = {
 }
 # PNG metadata left out so that the same data gives the same bytes.
 _PNG_META: dict[str, str | None] = {"Software": None}
+_ROUTE_VIEW_MARGIN_M = 2.0  # around the route and path in a map mission's path plot
 
 
 def _num(v: Any) -> float:
@@ -162,7 +163,18 @@ def plot_path(
     if goal_mm is not None:
         ax.plot(goal_mm[0] / 1000.0, goal_mm[1] / 1000.0, "*", color="tab:red", ms=12,
                 label="goal")
-    ax.set_aspect("equal", adjustable="datalim")
+    if route_mm is not None and len(route_mm) > 1:
+        # a building map is much larger than one mission: show the route and the path only
+        pts = [np.asarray(route_mm, dtype=float).reshape(-1, 2) / 1000.0]
+        if cycles:
+            pts.append(np.column_stack((x, y)))
+        box = np.concatenate(pts)
+        lo, hi = box.min(axis=0) - _ROUTE_VIEW_MARGIN_M, box.max(axis=0) + _ROUTE_VIEW_MARGIN_M
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
+        ax.set_aspect("equal", adjustable="box")
+    else:
+        ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_title("Path followed (Fig. 5)")

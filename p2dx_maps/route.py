@@ -273,6 +273,11 @@ class RoutePlanner:
                             0.0, 1.0)
         self._graph = _CellGraph(self._free, resolution_mm, 1.0 + _NEAR_WALL_PENALTY * shortfall)
 
+    @property
+    def cells(self) -> int:
+        """Number of cells of the planning grid."""
+        return int(self._free.size)
+
     def clearance_at(self, points: FloatArray) -> FloatArray:
         """Grid clearance (K,) mm at points (K, 2) mm: distance from the nearest cell centre to
         the nearest solid cell (0 outside the grid)."""

@@ -94,6 +94,12 @@ def _foxglove(plan: BenchPlan) -> dict[str, Any]:
                               else FoxgloveBenchOptions())
 
 
+def _route(plan: BenchPlan) -> dict[str, Any]:
+    from benchmarks.route_bench import RouteBenchOptions, run_route_bench
+
+    return run_route_bench(RouteBenchOptions(repeats=2 if plan.quick else 7))
+
+
 def _suite(plan: BenchPlan) -> dict[str, Any]:
     from benchmarks.suite import METHODS, SuiteOptions, suite_results
 
@@ -116,6 +122,7 @@ BENCHES: dict[str, Callable[[BenchPlan], dict[str, Any]]] = {
     "fleet": _fleet,
     "memory": _memory,
     "foxglove": _foxglove,
+    "route": _route,
     "suite": _suite,
 }
 
@@ -214,6 +221,11 @@ _ROWS: dict[str, Callable[[dict[str, Any]], list[tuple[str, str]]]] = {
         ("foxglove view: loop p99 (target < 100 us)",
          f"{_num(d.get('loop_p99_us'))} us over {d.get('cycles')} cycles, dropped {d.get('dropped')}"),
         ("  worker thread (off the loop) per cycle", _med(d, "worker_us")),
+    ],
+    "route": lambda d: [
+        (f"route planner build, {d.get('map')} ({d.get('segments')} segments, "
+         f"{d.get('grid_cells')} cells) (target < 1 s)", _med(d, "build_s")),
+        (f"  one route ({d.get('routes')} of {d.get('goals')} goals routed)", _med(d, "plan_s")),
     ],
     "suite": lambda d: [
         (f"suite {m}: success / runs w/ collisions",

@@ -24,6 +24,7 @@ FIGURES = {
     "emulator": ("cost_ms_per_sim_s", "speedup_alone"),
     "fleet": ("largest_passing_n", "stages"),
     "memory": ("run_peak_mb", "sim_peak_mb"),
+    "route": ("segments", "grid_cells", "build_s", "plan_s"),
 }
 
 

@@ -109,3 +109,25 @@ def test_lockstep_mission_through_the_doorway_from_the_dock(tmp_path: Path) -> N
     text = (out / "report.md").read_text()
     assert "- route: Dock -> desk" in text and "expected odometry error at the goal" in text
     assert (out / "path.png").stat().st_size > 0
+
+
+def test_a_first_waypoint_behind_the_robot_is_faced_on_the_spot(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    # facing south: the first waypoint is up and to the right, 160 degrees to the left
+    with running_emulator(EmulatorSettings(world=str(TWO_ROOMS), pose=(1000.0, 1000.0, -90.0)),
+                          ServeOptions(lockstep=True, lockstep_timeout_s=0.5)) as srv:
+        assert srv.pty_path is not None
+        proc = subprocess.run(P2DX + ["run", "--port", srv.pty_path, "--map", str(TWO_ROOMS),
+                                      "--goal", "window", "--start", "1,1,-90",
+                                      "--no-telemetry", "--quiet", "--out", str(out)],
+                              capture_output=True, text=True, timeout=120)
+        true_x, true_y, _ = srv.emu.robot.true_pose
+        collisions = srv.emu.robot.collisions
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert collisions == 0 and math.hypot(true_x - 3000.0, true_y - 3000.0) < 300.0
+    commands = [json.loads(line) for line in (out / "commands.jsonl").read_text().splitlines()]
+    turning = [c for c in commands[:40] if c["vel_mm_s"] == 0 and c["rvel_deg_s"] != 0]
+    assert len(turning) >= 10  # about 140 degrees at up to 45 deg/s: a few seconds
+    assert all(c["rvel_deg_s"] > 0 for c in turning)  # the short way round (CCW)
+    # then the fused controllers drive forward
+    assert any(c["vel_mm_s"] > 100 for c in commands[len(turning):])

@@ -152,7 +152,7 @@ def plan_map_mission(map_path: str | Path, goal: str, start: str | None,
     start_pose, start_name = _start(world, start)
     rc = cfg.route
     planner = RoutePlanner(world, rc.robot_radius_mm, rc.margin_mm, comfort_mm=rc.comfort_mm,
-                           resolution_mm=rc.resolution_mm)
+                           resolution_mm=rc.resolution_mm, extra_solids=world.forbidden)
     try:
         route = planner.plan(start_pose[:2], goal_xy, goal_name)
     except NoRouteError as exc:

@@ -1,7 +1,8 @@
 """ARIA / MobileSim / AMRISim ``.map`` files <-> World: ``load_map``, ``parse_map``,
 ``dump_map`` and ``MapFormatError``. Walls come from LINES (and DATA points as small squares);
 start and goal from RobotHome / Dock and Goal cairns (every such cairn is kept as a named
-``Place``, its name being the cairn's label); obstacles from sector cairns of the types
+``Place``, its name being the cairn's label); forbidden lines from ``ForbiddenLine`` cairns
+(kept apart from the walls: they are not solid); obstacles from sector cairns of the types
 ``Sim.BoxObstacle``, ``BoxObstacle`` and any type a ``MapInfo:`` line marks
 ``Sim.Obstacle=yes``. Sector corners follow ARIA: map coordinates in a frame rotated by the
 cairn's heading about the map origin (see docs/world.md). Lengths in mm, angles in degrees
@@ -31,6 +32,7 @@ _HEADER_PREFIX = "2D-Map"
 _DEFAULT_RESOLUTION_MM = 50.0
 _START_CAIRNS = ("RobotHome", "Dock")
 _GOAL_CAIRNS = ("Goal", "GoalWithHeading")
+_FORBIDDEN_LINE = "ForbiddenLine"
 _PLACE_INFO_TYPES = ("DockType", "GoalType")  # MapInfo kinds that declare more place types
 _YES = ("yes", "true")
 _NO = ("no", "false")
@@ -57,6 +59,14 @@ def sector_box(th_deg: float, x1: float, y1: float, x2: float, y2: float) -> Flo
     th = math.radians(th_deg)
     c, s = math.cos(th), math.sin(th)
     return box_segments(c * uc - s * vc, s * uc + c * vc, abs(x2 - x1), abs(y2 - y1), th)
+
+
+def _rotated_line(th_deg: float, x1: float, y1: float, x2: float, y2: float) -> list[float]:
+    """A line cairn's ends (mm), given like sector corners in a frame rotated by th_deg about
+    the map origin, in map coordinates."""
+    th = math.radians(th_deg)
+    c, s = math.cos(th), math.sin(th)
+    return [c * x1 - s * y1, s * x1 + c * y1, c * x2 - s * y2, s * x2 + c * y2]
 
 
 class _Parser:
@@ -184,16 +194,20 @@ class _Parser:
     def world(self, name: str, description: str) -> World:
         walls: list[FloatArray] = [np.array(self.lines, dtype=np.float64).reshape(-1, 4)]
         walls += [box_segments(x, y, self.resolution, self.resolution) for x, y in self.points]
-        boxes = []
+        boxes, forbidden = [], []
         for kind, th, extra, line_no in self.cairns:
             if self.is_obstacle_type(kind):
                 x1, y1, x2, y2 = self.numbers(extra, 4, line_no, f"Cairn {kind} corners")
                 boxes.append(sector_box(th, x1, y1, x2, y2))
+            elif kind == _FORBIDDEN_LINE:
+                x1, y1, x2, y2 = self.numbers(extra, 4, line_no, f"Cairn {kind} ends")
+                forbidden.append(_rotated_line(th, x1, y1, x2, y2))
         obstacles = (np.concatenate(boxes) if boxes else np.zeros((0, 4), dtype=np.float64))
         return World(name=name, walls=np.concatenate(walls), obstacles=obstacles,
                      start=self.start or (0.0, 0.0, 0.0), goal=self.goal,
                      description=description,
-                     places=tuple(p for p in self.places if p.kind in self.place_types))
+                     places=tuple(p for p in self.places if p.kind in self.place_types),
+                     forbidden=np.array(forbidden, dtype=np.float64).reshape(-1, 4))
 
 
 _KeyHandler = Callable[[_Parser, list[str], int, str], None]

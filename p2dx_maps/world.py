@@ -58,7 +58,9 @@ class World:
     walls: (N, 4) mm building structure; obstacles: (K, 4) mm boxes/furniture as segments;
     segments = walls followed by obstacles. start = (x mm, y mm, heading rad);
     goal = (x mm, y mm) or None; bounds = (xmin, ymin, xmax, ymax) mm over everything;
-    places = the named goals, docks and homes of the map file, in file order.
+    places = the named goals, docks and homes of the map file, in file order; forbidden =
+    (F, 4) mm lines the robot must not cross (ARIA ForbiddenLine cairns): not solid, so the
+    emulator ignores them, but a route planner keeps clear of them.
     """
 
     name: str
@@ -68,6 +70,7 @@ class World:
     goal: tuple[float, float] | None = None
     description: str = ""
     places: tuple[Place, ...] = ()
+    forbidden: FloatArray = field(default_factory=lambda: np.zeros((0, 4)))
     segments: FloatArray = field(init=False, repr=False)
     bounds: tuple[float, float, float, float] = field(init=False)
     _a: FloatArray = field(init=False, repr=False)
@@ -80,6 +83,7 @@ class World:
         segments = np.concatenate([walls, obstacles], axis=0)
         object.__setattr__(self, "walls", walls)
         object.__setattr__(self, "obstacles", obstacles)
+        object.__setattr__(self, "forbidden", _as_segments(self.forbidden, "forbidden"))
         object.__setattr__(self, "segments", segments)
         object.__setattr__(self, "start", tuple(float(v) for v in self.start))
         if self.goal is not None:
@@ -101,7 +105,7 @@ class World:
         if include:
             return self
         return World(self.name, self.walls, np.zeros((0, 4)), self.start, self.goal,
-                     self.description, self.places)
+                     self.description, self.places, self.forbidden)
 
     # ----------------------------------------------------------------- ray casting
     def raycast_hits(self, origins: FloatArray, directions: FloatArray,

@@ -106,3 +106,16 @@ def test_cairns_become_named_places_and_declared_dock_types_count() -> None:
             'Cairn: ForbiddenLine 0 0 0 "" ICON "" 0 0 10 10\nLINES\n0 0 1000 0\nDATA\n')
     places = parse_map(text).places
     assert [(p.kind, p.name, p.th_deg) for p in places] == [("DockPioneer", "charger", 45.0)]
+
+
+def test_a_forbidden_line_is_planned_around_but_is_not_solid() -> None:
+    text = TWO_ROOMS.read_text().replace(
+        'Cairn: Dock', 'Cairn: ForbiddenLine 0 0 0 "" ICON "" 4000 1500 4000 2500\nCairn: Dock')
+    world = parse_map(text, name="two_rooms_closed")
+    assert world.forbidden.tolist() == [[4000.0, 1500.0, 4000.0, 2500.0]]
+    # the emulator's world is unchanged: the doorway is still open to rays
+    assert len(world.segments) == len(load_map(TWO_ROOMS).segments)
+    start, desk = (1000.0, 1000.0), (7000.0, 3000.0)
+    RoutePlanner(world, 215.0, 100.0).plan(start, desk)
+    with pytest.raises(NoRouteError, match="no route to desk"):
+        RoutePlanner(world, 215.0, 100.0, extra_solids=world.forbidden).plan(start, desk, "desk")

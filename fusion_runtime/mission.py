@@ -17,6 +17,7 @@ from fusion_runtime.records import CycleRecord
 from fusion_runtime.report.jsonl import to_jsonable
 from fusion_runtime.report.run_folder import MetricsListener, RunFolderWriter
 from fusion_runtime.safety import exit_code
+from fusion_runtime.waypoints import WaypointFollower
 from p2dx_bridge.driver import Driver, DriverSettings
 from p2dx_bridge.errors import ConnectError, TransportError
 
@@ -36,6 +37,7 @@ class MissionOptions:
     out_dir: Path | None = None
     record: Path | None = None
     origin: tuple[float, float, float] = (0.0, 0.0, 0.0)  # world pose of the odometry origin
+    route: WaypointFollower | None = None  # a map mission's waypoints (world frame)
     run_info: dict[str, Any] = field(default_factory=dict)
     progress: Callable[[CycleRecord, float], None] | None = None
     extra_listeners: list[LoopListener] = field(default_factory=list)
@@ -163,7 +165,7 @@ def run_mission(opts: MissionOptions) -> MissionOutcome:
         loop = ControlLoop(
             driver, core, cfg, listeners,
             inputs=getattr(tel, "poll_inputs", None),
-            reconnect=reconnect, progress=opts.progress, origin=opts.origin,
+            reconnect=reconnect, progress=opts.progress, origin=opts.origin, route=opts.route,
         )
         if tel is not None:
             loop.telemetry_dropped = lambda: int(getattr(tel, "dropped", 0))

@@ -19,6 +19,8 @@ from numpy.typing import NDArray
 from fusion_runtime.report import plots
 from fusion_runtime.report.jsonl import Row, read_jsonl
 from fusion_runtime.report.metrics import PAPER_TABLE3
+from fusion_runtime.report.run_folder import moving_span, truth_metrics
+from p2dx_maps.map_format import load_map
 
 __all__ = [
     "RunData",
@@ -83,14 +85,33 @@ def load_run(run_dir: Path) -> RunData:
     run_dir = Path(run_dir)
     if not (run_dir / "cycles.jsonl").exists():
         raise FileNotFoundError(f"{run_dir / 'cycles.jsonl'}: no such file (not a run folder?)")
+    run = _read_json(run_dir / "run.json")
+    metrics = _read_json(run_dir / "metrics.json")
+    truth = read_jsonl(run_dir / "truth.jsonl")
+    if truth and "truth" not in metrics and "collisions" not in metrics:
+        # a `p2dx run` folder given the emulator's truth file afterwards
+        metrics = _with_truth(metrics, truth, run.get("goal"))
     return RunData(
         run_dir=run_dir,
-        run=_read_json(run_dir / "run.json"),
-        metrics=_read_json(run_dir / "metrics.json"),
+        run=run,
+        metrics=metrics,
         cycles=read_jsonl(run_dir / "cycles.jsonl"),
         states=read_jsonl(run_dir / "states.jsonl"),
-        truth=read_jsonl(run_dir / "truth.jsonl"),
+        truth=truth,
     )
+
+
+def _with_truth(metrics: Row, truth: list[Row], goal: Any) -> Row:
+    """Metrics plus the Truth column, collisions and the true final error, for a folder that
+    got its truth.jsonl from ``p2dx sim --truth`` (only the moving span counts)."""
+    period = float(metrics.get("smoothness_period_s") or 0.2)
+    tm, collisions = truth_metrics(moving_span(truth), period)
+    out = {**metrics, "truth": tm, "collisions": collisions}
+    if goal is not None:
+        last = truth[-1]
+        out["final_error_true_m"] = math.hypot(float(goal[0]) - float(last["x_mm"]),
+                                               float(goal[1]) - float(last["y_mm"])) / 1000.0
+    return out
 
 
 def load_map_segments(path: Path) -> NDArray[np.float64]:
@@ -210,6 +231,22 @@ def _phase_lines(cycles: Sequence[Row]) -> list[str]:
     return lines
 
 
+def _route_lines(run: Mapping[str, Any]) -> list[str]:
+    """A map mission's route and its expected odometry error; nothing without a route."""
+    route = run.get("route")
+    if not route:
+        return []
+    names = route.get("names") or []
+    lines = [f"- route: {run.get('start_name', 'start')} -> {run.get('goal_name', 'goal')}, "
+             f"{float(route['length_mm']) / 1000:.2f} m, {len(names)} waypoints "
+             f"({', '.join(names)}), clearance {float(route['clearance_mm']):.0f} mm"]
+    drift = run.get("odometry_drift_expected_mm")
+    if drift is not None:
+        lines.append(f"- expected odometry error at the goal: {float(drift) / 1000:.2f} m "
+                     "(route.odometry_error_ratio x route length)")
+    return lines
+
+
 def render_report(data: RunData) -> str:
     """report.md text from the folder's data alone (deterministic, no clock reads)."""
     run, metrics = data.run, data.metrics
@@ -224,8 +261,12 @@ def render_report(data: RunData) -> str:
     lines.append(f"- goal reached: {_MISSING if reached is None else ('yes' if reached else 'no')}")
     err = metrics.get("final_error_m")
     lines.append(f"- final error: {_MISSING if err is None else f'{float(err):.3f} m'}")
+    true_err = metrics.get("final_error_true_m")
+    if true_err is not None:
+        lines.append(f"- final error by true pose: {float(true_err):.3f} m")
     coll = metrics.get("collisions")
     lines.append(f"- collisions: {_MISSING if coll is None else int(coll)}")
+    lines += _route_lines(run)
     lines += ["", "## Table 3: performance indexes", "", table3_markdown(metrics).rstrip("\n"), ""]
     period = float(metrics.get("smoothness_period_s") or 0.2)
     lines.append(f"Smoothness is the mean |Δθ| between headings resampled every {period:g} s; "
@@ -246,6 +287,8 @@ def _segments_from_run(data: RunData) -> NDArray[np.float64] | None:
     if map_path:
         p = Path(map_path)
         p = p if p.is_absolute() or p.exists() else data.run_dir / p
+        if p.exists() and data.run.get("route"):
+            return load_map(p).segments  # a map mission: its points and boxes too
         if p.exists():
             return load_map_segments(p)
     return None
@@ -274,7 +317,8 @@ def write_report(
     poses = sonar_poses if sonar_poses is not None else data.run.get("sonar_poses")
     out = data.run_dir
     plots.plot_path(out / "path.png", data.cycles, data.states, segs, poses,
-                    data.run.get("start"), data.run.get("goal"), data.truth, dpi)
+                    data.run.get("start"), data.run.get("goal"), data.truth, dpi,
+                    route_mm=(data.run.get("route") or {}).get("points"))
     plots.plot_energy(out / "energy.png", data.cycles, dpi)
     plots.plot_covariances(out / "covariances.png", data.cycles, dpi)
     plots.plot_commands(out / "commands.png", data.cycles, dpi)

@@ -1,46 +1,136 @@
-"""Emulator cost per simulated second: physics, collisions and sonar of the office world,
-with the device open and the robot driving (no I/O)."""
+"""Emulator cost per simulated second (physics, collisions, sonar, SIP building and the truth
+row), with the device open and the robot wandering as a mission drives it, on the office world
+and on AMRISim's AMROffice.map (23,000 points and 243 lines: about 93,000 segments).
+
+Each world runs twice side by side: with the indexed geometry of :class:`World` ("after") and
+with the brute-force geometry of :class:`ReferenceWorld` ("before"), so one run gives the
+ratio. AMROffice.map is not shipped (it is AMRISim's): it is read from $P2DX_AMROFFICE_MAP, or
+$AMRISIM/AMROffice.map; without either its figures are skipped.
+"""
 
 from __future__ import annotations
 
+import io
+import os
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from benchmarks.stats import summarize
+from p2dx_bridge.commands import Command, encode_command
+from p2dx_bridge.framing import encode_frame
+from p2dx_maps.world_reference import reference_of
 from sim_device.emulator import Emulator, EmulatorSettings
 
-__all__ = ["EmulatorBenchOptions", "run_emulator_bench"]
+__all__ = ["EmulatorBenchOptions", "run_emulator_bench", "amroffice_map", "emulator_cost"]
+
+_CRUISE_MM_S = 400
+_TURN_DEG_S = 40
+_FRONT_DISCS = (2, 3, 4, 5)
+_SIDE_DISCS = ((0, 1), (6, 7))  # left, right
 
 
 @dataclass(frozen=True, slots=True)
 class EmulatorBenchOptions:
-    """How much to simulate: sim_seconds per repeat."""
+    """How much to simulate: sim_seconds per repeat on the office world, amroffice_seconds
+    on AMROffice.map; the brute-force side runs reference_seconds (it is slow on the big map)."""
 
     sim_seconds: float = 20.0
+    amroffice_seconds: float = 20.0
+    reference_seconds: float = 5.0
     repeats: int = 5
 
 
-def _one(opts: EmulatorBenchOptions) -> float:
-    emu = Emulator(EmulatorSettings(world="office"))
-    # Open a session as a client would, then drive along the corridor.
-    for frame in (b"\xfa\xfb\x03\x00\x00\x00", b"\xfa\xfb\x03\x01\x00\x01", b"\xfa\xfb\x03\x02\x00\x02",
-                  b"\xfa\xfb\x03\x01\x00\x01", b"\xfa\xfb\x06\x04\x3b\x01\x00\x05\x3b",
-                  b"\xfa\xfb\x06\x0b\x3b\xc8\x00\xd3\x3b"):
+def amroffice_map() -> Path | None:
+    """AMRISim's AMROffice.map from $P2DX_AMROFFICE_MAP or $AMRISIM, if it is there."""
+    explicit = os.environ.get("P2DX_AMROFFICE_MAP")
+    if explicit:
+        return Path(explicit) if Path(explicit).is_file() else None
+    root = os.environ.get("AMRISIM")
+    if root and (Path(root) / "AMROffice.map").is_file():
+        return Path(root) / "AMROffice.map"
+    return None
+
+
+def _open(emu: Emulator) -> None:
+    """Open a session and enable the motors, as a client would."""
+    for frame in (encode_frame(0), encode_frame(1), encode_frame(2)):
         emu.device.receive(frame, emu.t)
+    emu.device.receive(encode_command(Command.OPEN), emu.t)
     emu.on_open()
-    steps = int(round(opts.sim_seconds / emu.settings.physics_dt_s))
-    t0 = time.perf_counter()
+    emu.device.receive(encode_command(Command.ENABLE, 1), emu.t)
+
+
+def _wander(emu: Emulator) -> None:
+    """One client cycle: cruise, turn away from the nearer side when the front closes in."""
+    r = emu.device.last_ranges_mm
+    front = min(r[d] for d in _FRONT_DISCS)
+    left = min(r[d] for d in _SIDE_DISCS[0])
+    right = min(r[d] for d in _SIDE_DISCS[1])
+    if front < 900.0:
+        v, w = 0, (_TURN_DEG_S if left > right else -_TURN_DEG_S)
+    else:
+        v, w = _CRUISE_MM_S, 0
+    emu.device.receive(encode_command(Command.VEL, v) + encode_command(Command.RVEL, w), emu.t)
+
+
+def emulator_cost(world: str, sim_seconds: float, reference: bool = False) -> float:
+    """ms of CPU per simulated second of one wandering run on ``world`` (a name or a .map
+    path); ``reference``: with the brute-force geometry."""
+    truth = io.StringIO()
+    emu = Emulator(EmulatorSettings(world=world), truth=truth)
+    if reference:
+        emu.world = reference_of(emu.world)
+    _open(emu)
+    steps = int(round(sim_seconds / emu.settings.physics_dt_s))
+    t0 = time.process_time()
     for _ in range(steps):
         emu.step()
         if emu.sip_due():
             emu.sip_bytes()
-    wall = time.perf_counter() - t0
-    return wall / opts.sim_seconds * 1000.0  # ms of CPU per simulated second
+            _wander(emu)
+    cpu = time.process_time() - t0
+    return cpu / sim_seconds * 1000.0
+
+
+def _side_by_side(world: str, seconds: float, ref_seconds: float,
+                  repeats: int) -> dict[str, Any]:
+    after = [emulator_cost(world, seconds) for _ in range(repeats)]
+    before = [emulator_cost(world, ref_seconds, reference=True)
+              for _ in range(max(1, repeats // 2))]
+    fa = summarize(after, "ms per simulated s")
+    fb = summarize(before, "ms per simulated s")
+    return {"cost_ms_per_sim_s": fa.as_dict(), "reference_ms_per_sim_s": fb.as_dict(),
+            "speedup_alone": 1000.0 / fa.median, "ratio_before_after": fb.median / fa.median}
 
 
 def run_emulator_bench(opts: EmulatorBenchOptions) -> dict[str, Any]:
-    """Median and spread of the emulator's cost (ms of wall time per simulated second)."""
-    costs = [_one(opts) for _ in range(opts.repeats)]
-    fig = summarize(costs, "ms per simulated s")
-    return {"cost_ms_per_sim_s": fig.as_dict(), "speedup_alone": 1000.0 / fig.median}
+    """Median and spread of the emulator's CPU cost (ms per simulated second), indexed and
+    brute-force geometry, office and (if found) AMROffice.map."""
+    out = _side_by_side("office", opts.sim_seconds, opts.reference_seconds, opts.repeats)
+    path = amroffice_map()
+    if path is None:
+        out["amroffice"] = {"skipped": "AMROffice.map not found: set AMRISIM or "
+                                       "P2DX_AMROFFICE_MAP"}
+    else:
+        out["amroffice"] = _side_by_side(str(path), opts.amroffice_seconds,
+                                         opts.reference_seconds, opts.repeats)
+    out["amroffice"]["map"] = str(path) if path else None
+    return out
+
+
+def _main() -> None:
+    """Print the figures (python -m benchmarks.emulator_bench)."""
+    res = run_emulator_bench(EmulatorBenchOptions(repeats=3))
+    for name, fig in (("office", res), ("amroffice", res["amroffice"])):
+        if "cost_ms_per_sim_s" in fig:
+            print(f"{name}: {fig['cost_ms_per_sim_s']['median']:.3g} ms/sim s "
+                  f"(brute force {fig['reference_ms_per_sim_s']['median']:.3g}, "
+                  f"x{fig['ratio_before_after']:.1f})")
+        else:
+            print(f"{name}: {fig.get('skipped')}")
+
+
+if __name__ == "__main__":
+    _main()

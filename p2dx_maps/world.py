@@ -1,6 +1,11 @@
-"""The emulated 2-D world: solid line segments (walls and obstacles) in mm, with vectorised
-ray casting, clearance queries and footprint collision tests (numpy broadcasting over all
-segments). World frame: x/y in mm, heading in rad counter-clockwise."""
+"""The emulated 2-D world: solid line segments (walls and obstacles) in mm, with ray casting,
+clearance queries and footprint collision tests. Every query looks only at the segments a
+:class:`~p2dx_maps.segment_grid.SegmentGrid` lists near it (rays walk the grid cell by cell and
+stop at the first cell that holds a hit), so a map of 90,000 segments costs about what a room
+does. The answers are those of the brute-force forms over all segments
+(:mod:`p2dx_maps.world_reference`), bit for bit: the same formulas run on the candidates, and
+the candidates always include every segment that can decide the answer.
+World frame: x/y in mm, heading in rad counter-clockwise."""
 
 from __future__ import annotations
 
@@ -10,11 +15,14 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from p2dx_maps.segment_grid import MARGIN_MM, SegmentGrid
+
 FloatArray = NDArray[np.float64]
 
 __all__ = ["World", "box_segments", "FloatArray"]
 
 _PARALLEL_EPS = 1e-12
+_CellSegments = list[tuple[int, float, float, float, float]]  # (index, ax, ay, ex, ey) mm
 
 
 def _as_segments(array: object, what: str) -> FloatArray:
@@ -59,6 +67,7 @@ class World:
     _a: FloatArray = field(init=False, repr=False)
     _e: FloatArray = field(init=False, repr=False)
     _len2: FloatArray = field(init=False, repr=False)
+    _lazy: dict[str, object] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         walls = _as_segments(self.walls, "walls")
@@ -81,6 +90,36 @@ class World:
         object.__setattr__(self, "_a", a)
         object.__setattr__(self, "_e", e)
         object.__setattr__(self, "_len2", np.maximum(np.einsum("ij,ij->i", e, e), 1e-12))
+        object.__setattr__(self, "_lazy", {})
+
+    # ----------------------------------------------------------------- the index
+    @property
+    def grid(self) -> SegmentGrid:
+        """The segment buckets behind every query (built on first use)."""
+        grid = self._lazy.get("grid")
+        if grid is None:
+            grid = SegmentGrid(self.segments)
+            self._lazy["grid"] = grid
+            self._lazy["cells"] = {}
+            self._lazy["len2"] = self._len2.tolist()
+        assert isinstance(grid, SegmentGrid)
+        return grid
+
+    def _cell_segments(self, key: int) -> _CellSegments:
+        """The segments of one grid cell as Python floats, for the ray walk (cached)."""
+        cells: dict[int, _CellSegments] = self._lazy["cells"]  # type: ignore[assignment]
+        out = cells.get(key)
+        if out is None:
+            idx = self.grid.cell(key)
+            out = list(zip(idx.tolist(), self._a[idx, 0].tolist(), self._a[idx, 1].tolist(),
+                           self._e[idx, 0].tolist(), self._e[idx, 1].tolist(), strict=True))
+            cells[key] = out
+        return out
+
+    def near_box(self, xmin: float, ymin: float, xmax: float, ymax: float) -> np.ndarray:
+        """Ascending indices of candidate segments for the box (mm): a superset of the
+        segments that meet it (a broad phase)."""
+        return self.grid.in_box(xmin, ymin, xmax, ymax)
 
     def with_obstacles(self, include: bool) -> World:
         """This world, or a copy without obstacles (building structure only)."""
@@ -103,22 +142,65 @@ class World:
         m = o.shape[0]
         if len(self.segments) == 0 or m == 0:
             return np.full(m, np.inf), np.zeros(m)
-        dx, dy = np.cos(th)[:, None], np.sin(th)[:, None]
-        ex, ey = self._e[None, :, 0], self._e[None, :, 1]
-        wx = self._a[None, :, 0] - o[:, 0:1]
-        wy = self._a[None, :, 1] - o[:, 1:2]
-        denom = dx * ey - dy * ex
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = (wx * ey - wy * ex) / denom
-            u = (wx * dy - wy * dx) / denom
-        ok = (np.abs(denom) > _PARALLEL_EPS) & (t >= 0.0) & (u >= 0.0) & (u <= 1.0)
-        t = np.where(ok, t, np.inf)
-        idx = np.argmin(t, axis=1)
-        dist = t[np.arange(m), idx]
-        seg_len = np.sqrt(self._len2[idx])
-        cos_inc = np.abs(denom[np.arange(m), idx]) / seg_len
-        hit = dist <= max_range
-        return np.where(hit, dist, np.inf), np.where(hit, cos_inc, 0.0)
+        dist = np.empty(m)
+        cos_inc = np.empty(m)
+        cast = self.cast_ray
+        for k, (ox, oy, dx, dy) in enumerate(zip(o[:, 0].tolist(), o[:, 1].tolist(),
+                                                 np.cos(th).tolist(), np.sin(th).tolist(),
+                                                 strict=True)):
+            dist[k], cos_inc[k] = cast(ox, oy, dx, dy, max_range)
+        return dist, cos_inc
+
+    def cast_ray(self, ox: float, oy: float, dx: float, dy: float,
+                 max_range: float) -> tuple[float, float]:
+        """One ray from (ox, oy) mm along the unit vector (dx, dy): (distance mm, |cos
+        incidence|) as :meth:`raycast_hits` gives them; (inf, 0) when nothing is hit within
+        max_range mm. On equal distances the segment listed first wins."""
+        grid = self.grid
+        cells: dict[int, _CellSegments] = self._lazy["cells"]  # type: ignore[assignment]
+        best, best_i, best_den = math.inf, -1, 0.0
+        walk = grid.ray_walk(ox, oy, dx, dy, max_range)
+        if walk is None:
+            return math.inf, 0.0
+        col, row, next_x, next_y, delta_x, delta_y, t_end = walk
+        step_c = 1 if dx > 0.0 else -1
+        step_r = 1 if dy > 0.0 else -1
+        ncols, nrows = grid.ncols, grid.nrows
+        while True:
+            key = row * ncols + col
+            segs = cells.get(key)
+            if segs is None:
+                segs = self._cell_segments(key)
+            for i, ax, ay, ex, ey in segs:
+                den = dx * ey - dy * ex
+                if not abs(den) > _PARALLEL_EPS:
+                    continue
+                wx = ax - ox
+                wy = ay - oy
+                t = (wx * ey - wy * ex) / den
+                if t < 0.0 or t > best or (t == best and i > best_i):
+                    continue
+                u = (wx * dy - wy * dx) / den
+                if 0.0 <= u <= 1.0:
+                    best, best_i, best_den = t, i, den
+            leave = next_x if next_x < next_y else next_y
+            # every hit nearer than this cell's far side lies in a cell already walked
+            if best < leave - MARGIN_MM or leave >= t_end:
+                break
+            if next_x < next_y:
+                col += step_c
+                next_x += delta_x
+                if not 0 <= col < ncols:
+                    break
+            else:
+                row += step_r
+                next_y += delta_y
+                if not 0 <= row < nrows:
+                    break
+        if best <= max_range:
+            len2: list[float] = self._lazy["len2"]  # type: ignore[assignment]
+            return best, abs(best_den) / math.sqrt(len2[best_i])
+        return math.inf, 0.0
 
     def raycast(self, origins: FloatArray, directions: FloatArray,
                 max_range: float) -> FloatArray:
@@ -132,26 +214,52 @@ class World:
         p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
         if len(self.segments) == 0:
             return np.full(p.shape[0], np.inf)
-        return np.min(self.segment_distances(p), axis=1)
+        return np.array([self._nearest(x, y) for x, y in p.tolist()], dtype=np.float64)
+
+    def _nearest(self, x: float, y: float) -> float:
+        """Distance (mm) from (x, y) to the nearest segment, searching ever wider squares: a
+        segment within r of the point has a point inside the square of half-side r."""
+        grid = self.grid
+        r = 2.0 * grid.cell_mm
+        while True:
+            box = (x - r, y - r, x + r, y + r)
+            everything = grid.covers_all(*box)
+            idx = np.arange(len(self.segments)) if everything else grid.in_box(*box)
+            if len(idx):
+                d = float(self.distances_to(np.array([[x, y]]), idx).min())
+                if d <= r or everything:
+                    return d
+            r *= 3.0
 
     def collides_circle(self, x: float, y: float, r: float) -> bool:
         """True if a disc of radius r mm centred at (x, y) mm touches any segment."""
-        return bool(self.clearance(np.array([[x, y]]))[0] < r)
+        idx = self.near_box(x - r, y - r, x + r, y + r)
+        return bool(len(idx) and self.distances_to(np.array([[x, y]]), idx).min() < r)
 
     def nearby(self, x: float, y: float, radius: float) -> np.ndarray:
-        """Indices of the segments passing within ``radius`` mm of (x, y) (a broad phase)."""
+        """Ascending indices of the segments passing within ``radius`` mm of (x, y)."""
         if len(self.segments) == 0:
             return np.zeros(0, dtype=np.intp)
-        d = self.segment_distances(np.array([[x, y]]))[0]
-        return np.nonzero(d < radius)[0]
+        idx = self.near_box(x - radius, y - radius, x + radius, y + radius)
+        if len(idx) == 0:
+            return idx
+        return idx[self.distances_to(np.array([[x, y]]), idx)[0] < radius]
 
     def segment_distances(self, points: FloatArray) -> FloatArray:
         """Distance (mm) from each point (K, 2) to each segment: shape (K, N)."""
+        return self.distances_to(points, None)
+
+    def distances_to(self, points: FloatArray, idx: np.ndarray | None) -> FloatArray:
+        """Distance (mm) from each point (K, 2) to the segments ``idx`` (all when None):
+        shape (K, len(idx)); column j is column idx[j] of :meth:`segment_distances`."""
         p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-        wx = p[:, 0:1] - self._a[None, :, 0]
-        wy = p[:, 1:2] - self._a[None, :, 1]
-        ex, ey = self._e[None, :, 0], self._e[None, :, 1]
-        t = np.clip((wx * ex + wy * ey) / self._len2[None, :], 0.0, 1.0)
+        a = self._a if idx is None else self._a[idx]
+        e = self._e if idx is None else self._e[idx]
+        len2 = self._len2 if idx is None else self._len2[idx]
+        wx = p[:, 0:1] - a[None, :, 0]
+        wy = p[:, 1:2] - a[None, :, 1]
+        ex, ey = e[None, :, 0], e[None, :, 1]
+        t = np.clip((wx * ex + wy * ey) / len2[None, :], 0.0, 1.0)
         qx, qy = wx - t * ex, wy - t * ey
         return np.sqrt(qx * qx + qy * qy)
 
@@ -163,13 +271,29 @@ class World:
         Only segments within ``radius`` mm of (x, y) plus the body's half diagonal are looked
         at; ``inf`` when there is none. For a segment and a convex body that do not meet, the
         least distance is reached at an endpoint of the segment or at a corner of the body.
+        The segments near the body are tried first: when the least distance among them is
+        below what any farther segment could reach, the farther ones are not looked at.
         """
-        reach = radius + math.hypot(max(front, rear), half_width)
-        idx = self.nearby(x, y, reach)
-        if len(idx) == 0:
-            return math.inf
-        if self.collides_box(x, y, theta, front, rear, half_width, candidates=idx):
-            return 0.0
+        half_diag = math.hypot(max(front, rear), half_width)
+        reach = radius + half_diag
+        first = min(reach, half_diag + 3.0 * self.grid.cell_mm)
+        for r in (first, reach) if first < reach else (reach,):
+            idx = self.nearby(x, y, r)
+            if len(idx) == 0:
+                continue
+            if r == first and self.collides_box(x, y, theta, front, rear, half_width,
+                                                candidates=idx):
+                return 0.0
+            d = self.box_distance(x, y, theta, front, rear, half_width, idx)
+            # a segment farther than r from (x, y) is farther than r - half_diag from the body
+            if r == reach or d < r - half_diag - MARGIN_MM:
+                return d
+        return math.inf
+
+    def box_distance(self, x: float, y: float, theta: float, front: float, rear: float,
+                      half_width: float, idx: np.ndarray) -> float:
+        """Least distance (mm) between the body [-rear, front] x [-half_width, half_width] at
+        pose (x, y mm, theta rad) and the segments ``idx``, assuming none of them meets it."""
         c, s = math.cos(theta), math.sin(theta)
         a = self._a[idx] - (x, y)
         b = a + self._e[idx]
@@ -185,18 +309,22 @@ class World:
                             (-rear, -half_width), (-rear, half_width)])
         wx = x + c * corners[:, 0] - s * corners[:, 1]
         wy = y + s * corners[:, 0] + c * corners[:, 1]
-        d_corners = float(np.min(self.segment_distances(np.column_stack([wx, wy]))[:, idx]))
+        d_corners = float(np.min(self.distances_to(np.column_stack([wx, wy]), idx)))
         return min(d_ends, d_corners)
 
     def collides_box(self, x: float, y: float, theta: float, front: float, rear: float,
                      half_width: float, candidates: np.ndarray | None = None) -> bool:
         """True if the rectangle [-rear, front] x [-half_width, half_width] (mm, body frame)
         placed at pose (x, y mm, theta rad) intersects any segment (slab clipping test).
-        ``candidates``: indices from :meth:`nearby` to test instead of every segment."""
+        ``candidates``: indices (e.g. from :meth:`nearby`) to test instead of the segments the
+        grid lists around the body."""
         if len(self.segments) == 0:
             return False
-        a = self._a if candidates is None else self._a[candidates]
-        e = self._e if candidates is None else self._e[candidates]
+        if candidates is None:
+            hd = math.hypot(max(front, rear), half_width)
+            candidates = self.near_box(x - hd, y - hd, x + hd, y + hd)
+        a = self._a[candidates]
+        e = self._e[candidates]
         if len(a) == 0:
             return False
         c, s = math.cos(theta), math.sin(theta)

@@ -1,0 +1,156 @@
+"""The indexed queries of World (segment grid, ray walk) give the brute-force answers of
+ReferenceWorld over many random poses on several worlds: the office, seeded random offices,
+an AMROffice-style map, a dense point map (every DATA point a 50 mm box, points 10-20 mm
+apart, as AMRISim's AMROffice.map) and, when it is there, AMROffice.map itself."""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from p2dx_maps.map_format import parse_map
+from p2dx_maps.segment_grid import SegmentGrid
+from p2dx_maps.world import World
+from p2dx_maps.world_gen import random_office
+from p2dx_maps.world_reference import ReferenceWorld, reference_of
+from p2dx_maps.worlds import load_world
+
+DATA = Path(__file__).with_name("data")
+BODY = (210.0, 301.0, 212.5)  # front, rear, half width mm (P2DX)
+
+
+def dense_point_map() -> World:
+    """Two walls of overlapping 50 mm point boxes, a free-standing pillar of points and a
+    few lines, in a 12 x 8 m area."""
+    rng = np.random.default_rng(5)
+    pts: list[tuple[float, float]] = []
+    x = -6000.0
+    while x < 6000.0:
+        pts += [(x, -4000.0 + rng.uniform(-8, 8)), (x, 4000.0 + rng.uniform(-8, 8))]
+        x += rng.uniform(10.0, 20.0)
+    for a in np.linspace(0.0, 2 * math.pi, 60, endpoint=False):
+        pts.append((1500.0 + 300.0 * math.cos(a), 500.0 + 300.0 * math.sin(a)))
+    lines = ["-6000 -4000 -6000 4000", "6000 -4000 6000 4000", "-2000 1000 0 2500"]
+    text = "\n".join(["2D-Map", "LINES", *lines, "DATA",
+                      *(f"{round(px)} {round(py)}" for px, py in pts)])
+    return parse_map(text, name="dense_points")
+
+
+def _worlds() -> list[tuple[str, World]]:
+    out = [("office", load_world("office")),
+           ("random_office_0", random_office(0)), ("random_office_7", random_office(7)),
+           ("amroffice_like", load_world(str(DATA / "amroffice_like.map"))),
+           ("dense_points", dense_point_map())]
+    root = os.environ.get("AMRISIM")
+    if root and (Path(root) / "AMROffice.map").is_file():
+        out.append(("AMROffice", load_world(str(Path(root) / "AMROffice.map"))))
+    return out
+
+
+WORLDS = _worlds()
+
+
+def _poses(world: World, n: int, seed: int) -> np.ndarray:
+    """(n, 3) poses: half anywhere around the world, half just beside a random segment
+    (so contacts, grazing rays and near ties are common)."""
+    rng = np.random.default_rng(seed)
+    xmin, ymin, xmax, ymax = world.bounds
+    free = np.column_stack([rng.uniform(xmin - 1000, xmax + 1000, n // 2),
+                            rng.uniform(ymin - 1000, ymax + 1000, n // 2)])
+    seg = world.segments[rng.integers(0, len(world.segments), n - n // 2)]
+    t = rng.uniform(0.0, 1.0, len(seg))[:, None]
+    near = seg[:, 0:2] + t * (seg[:, 2:4] - seg[:, 0:2]) + rng.normal(0.0, 250.0, (len(seg), 2))
+    xy = np.concatenate([free, near])
+    return np.column_stack([xy, rng.uniform(-math.pi, math.pi, n)])
+
+
+def _n(world: World) -> int:
+    return 80 if len(world.segments) > 20000 else 400
+
+
+def _close(a: object, b: object) -> None:
+    np.testing.assert_allclose(np.asarray(a, dtype=float), np.asarray(b, dtype=float),
+                               rtol=1e-12, atol=1e-9)
+
+
+@pytest.fixture(scope="module", params=WORLDS, ids=[name for name, _ in WORLDS])
+def pair(request: pytest.FixtureRequest) -> tuple[World, ReferenceWorld]:
+    world = request.param[1]
+    return world, reference_of(world)
+
+
+def test_ray_casting_matches_brute_force(pair: tuple[World, ReferenceWorld]) -> None:
+    world, ref = pair
+    poses = _poses(world, _n(world), 1)
+    hits = 0
+    for max_range in (5000.0, 1200.0):
+        d, c = world.raycast_hits(poses[:, :2], poses[:, 2], max_range)
+        rd, rc = ref.raycast_hits(poses[:, :2], poses[:, 2], max_range)
+        _close(d, rd)
+        _close(c, rc)
+        hits += int(np.isfinite(d).sum())
+    assert hits > len(poses) // 4  # the rays do meet the walls
+
+
+def test_one_ray_matches_brute_force(pair: tuple[World, ReferenceWorld]) -> None:
+    world, ref = pair
+    for x, y, th in _poses(world, 60, 2).tolist():
+        dx, dy = math.cos(th), math.sin(th)
+        _close(world.cast_ray(x, y, dx, dy, 5000.0), ref.cast_ray(x, y, dx, dy, 5000.0))
+
+
+def test_clearance_and_nearby_match_brute_force(pair: tuple[World, ReferenceWorld]) -> None:
+    world, ref = pair
+    poses = _poses(world, _n(world), 3)
+    _close(world.clearance(poses[:, :2]), ref.clearance(poses[:, :2]))
+    for x, y, _ in poses[:60].tolist():
+        for radius in (300.0, 970.0):
+            assert np.array_equal(world.nearby(x, y, radius), ref.nearby(x, y, radius))
+        assert world.collides_circle(x, y, 250.0) == ref.collides_circle(x, y, 250.0)
+
+
+def test_body_collision_and_clearance_match_brute_force(
+        pair: tuple[World, ReferenceWorld]) -> None:
+    world, ref = pair
+    hits = 0
+    for x, y, th in _poses(world, _n(world) // 2, 4).tolist():
+        got = world.collides_box(x, y, th, *BODY)
+        assert got == ref.collides_box(x, y, th, *BODY), (x, y, th)
+        hits += got
+        for radius in (2000.0, 150.0):
+            _close(world.box_clearance(x, y, th, *BODY, radius=radius),
+                   ref.box_clearance(x, y, th, *BODY, radius=radius))
+    assert hits > 0
+
+
+def test_equal_distances_pick_the_first_segment_listed() -> None:
+    # Two copies of one wall, the second reversed: the reference keeps the first on a tie.
+    wall = np.array([[1000.0, -500.0, 1000.0, 500.0], [1000.0, 500.0, 1000.0, -500.0]])
+    world = World("twin", wall, np.zeros((0, 4)))
+    got = world.raycast_hits(np.array([[0.0, 0.0]]), np.array([0.2]), 5000.0)
+    want = reference_of(world).raycast_hits(np.array([[0.0, 0.0]]), np.array([0.2]), 5000.0)
+    assert got[0][0] == want[0][0] and got[1][0] == want[1][0]
+
+
+def test_every_segment_is_listed_by_the_cells_it_crosses() -> None:
+    world = dense_point_map()
+    grid = SegmentGrid(world.segments, 100.0)
+    rng = np.random.default_rng(9)
+    for i in rng.integers(0, len(world.segments), 300).tolist():
+        x1, y1, x2, y2 = world.segments[i]
+        for t in (0.0, 0.37, 1.0):
+            px, py = x1 + t * (x2 - x1), y1 + t * (y2 - y1)
+            assert i in grid.in_box(px, py, px, py)
+
+
+def test_the_walk_visits_the_cells_along_the_ray() -> None:
+    grid = SegmentGrid(np.array([[0.0, 0.0, 1000.0, 1000.0]]), 100.0)
+    keys = [k for k, _ in grid.ray_cells(50.0, 50.0, 1.0, 0.0, 300.0)]
+    row = (50.0 - grid.y0) // 100.0
+    cols = [(k - row * grid.ncols) for k in keys]
+    assert cols == list(range(int((50.0 - grid.x0) // 100.0), int(cols[0]) + len(cols)))
+    assert len(keys) == 4  # the cell of the origin and three more up to 300 mm

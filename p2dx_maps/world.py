@@ -22,6 +22,8 @@ FloatArray = NDArray[np.float64]
 __all__ = ["World", "box_segments", "FloatArray"]
 
 _PARALLEL_EPS = 1e-12
+_SMALL_WORLD = 64  # segments up to which distance queries skip the grid
+_FEW = 24  # up to this many candidates, a plain loop beats numpy's per-call overhead
 _CellSegments = list[tuple[int, float, float, float, float]]  # (index, ax, ay, ex, ey) mm
 
 
@@ -118,7 +120,14 @@ class World:
 
     def near_box(self, xmin: float, ymin: float, xmax: float, ymax: float) -> np.ndarray:
         """Ascending indices of candidate segments for the box (mm): a superset of the
-        segments that meet it (a broad phase)."""
+        segments that meet it (a broad phase). A small world lists all its segments: looking
+        them all up costs less than asking the grid."""
+        if len(self.segments) <= _SMALL_WORLD:
+            every: np.ndarray | None = self._lazy.get("every")  # type: ignore[assignment]
+            if every is None:
+                every = np.arange(len(self.segments))
+                self._lazy["every"] = every
+            return every
         return self.grid.in_box(xmin, ymin, xmax, ymax)
 
     def with_obstacles(self, include: bool) -> World:
@@ -238,12 +247,21 @@ class World:
 
     def nearby(self, x: float, y: float, radius: float) -> np.ndarray:
         """Ascending indices of the segments passing within ``radius`` mm of (x, y)."""
+        return self._within(x, y, radius)[0]
+
+    def _within(self, x: float, y: float, radius: float) -> tuple[np.ndarray, FloatArray]:
+        """(ascending indices, distances mm) of the segments within ``radius`` mm of (x, y)."""
         if len(self.segments) == 0:
-            return np.zeros(0, dtype=np.intp)
+            return np.zeros(0, dtype=np.intp), np.zeros(0)
         idx = self.near_box(x - radius, y - radius, x + radius, y + radius)
         if len(idx) == 0:
-            return idx
-        return idx[self.distances_to(np.array([[x, y]]), idx)[0] < radius]
+            return idx, np.zeros(0)
+        if len(idx) <= _SMALL_WORLD:
+            d = np.array(self._point_distances_few(x, y, idx))
+        else:
+            d = self.distances_to(np.array([[x, y]]), idx)[0]
+        inside = d < radius
+        return idx[inside], d[inside]
 
     def segment_distances(self, points: FloatArray) -> FloatArray:
         """Distance (mm) from each point (K, 2) to each segment: shape (K, N)."""
@@ -278,13 +296,21 @@ class World:
         reach = radius + half_diag
         first = min(reach, half_diag + 3.0 * self.grid.cell_mm)
         for r in (first, reach) if first < reach else (reach,):
-            idx = self.nearby(x, y, r)
+            idx, d_centre = self._within(x, y, r)
             if len(idx) == 0:
                 continue
-            if r == first and self.collides_box(x, y, theta, front, rear, half_width,
-                                                candidates=idx):
-                return 0.0
-            d = self.box_distance(x, y, theta, front, rear, half_width, idx)
+            if r == first:
+                # a segment that meets the body passes within half_diag of (x, y)
+                touching = idx[d_centre <= half_diag + MARGIN_MM]
+                if len(touching) and self.collides_box(x, y, theta, front, rear, half_width,
+                                                       candidates=touching):
+                    return 0.0
+            # the body is at least d_centre - half_diag from a segment: after the segment
+            # nearest (x, y), only those that could still come closer are measured
+            nearest = idx[int(np.argmin(d_centre))]
+            bound = self.box_distance(x, y, theta, front, rear, half_width, np.array([nearest]))
+            keep = idx[d_centre - half_diag <= bound + MARGIN_MM]
+            d = self.box_distance(x, y, theta, front, rear, half_width, keep)
             # a segment farther than r from (x, y) is farther than r - half_diag from the body
             if r == reach or d < r - half_diag - MARGIN_MM:
                 return d
@@ -294,6 +320,8 @@ class World:
                       half_width: float, idx: np.ndarray) -> float:
         """Least distance (mm) between the body [-rear, front] x [-half_width, half_width] at
         pose (x, y mm, theta rad) and the segments ``idx``, assuming none of them meets it."""
+        if len(idx) <= _FEW:
+            return self._box_distance_few(x, y, theta, front, rear, half_width, idx)
         c, s = math.cos(theta), math.sin(theta)
         a = self._a[idx] - (x, y)
         b = a + self._e[idx]
@@ -323,6 +351,8 @@ class World:
         if candidates is None:
             hd = math.hypot(max(front, rear), half_width)
             candidates = self.near_box(x - hd, y - hd, x + hd, y + hd)
+        if len(candidates) <= _FEW:
+            return self._collides_box_few(x, y, theta, front, rear, half_width, candidates)
         a = self._a[candidates]
         e = self._e[candidates]
         if len(a) == 0:
@@ -347,3 +377,72 @@ class World:
             t0 = np.maximum(t0, tmin)
             t1 = np.where(outside, -1.0, np.minimum(t1, tmax))
         return bool(np.any(t0 <= t1))
+
+    def _collides_box_few(self, x: float, y: float, theta: float, front: float, rear: float,
+                          half_width: float, candidates: np.ndarray) -> bool:
+        """:meth:`collides_box` for a handful of candidates, one segment at a time (the same
+        slab clipping, stopping at the first segment that meets the body)."""
+        ends = self._segment_tuples()
+        c, s = math.cos(theta), math.sin(theta)
+        for i in np.asarray(candidates).tolist():
+            ax0, ay0, ex0, ey0, _ = ends[i]
+            ax, ay = ax0 - x, ay0 - y
+            t0, t1 = 0.0, 1.0
+            for p, d, lo, hi in ((c * ax + s * ay, c * ex0 + s * ey0, -rear, front),
+                                 (-s * ax + c * ay, -s * ex0 + c * ey0, -half_width,
+                                  half_width)):
+                if abs(d) < _PARALLEL_EPS:
+                    if p < lo or p > hi:
+                        t1 = -1.0
+                    continue
+                ta, tb = (lo - p) / d, (hi - p) / d
+                t0 = max(t0, min(ta, tb))
+                t1 = min(t1, max(ta, tb))
+            if t0 <= t1:
+                return True
+        return False
+
+    def _segment_tuples(self) -> list[tuple[float, float, float, float, float]]:
+        """(ax, ay, ex, ey, len2) of every segment as Python floats (built on first use)."""
+        out: list[tuple[float, float, float, float, float]] | None = self._lazy.get(  # type: ignore[assignment]
+            "tuples")
+        if out is None:
+            out = [(ax, ay, ex, ey, n2) for (ax, ay), (ex, ey), n2
+                   in zip(self._a.tolist(), self._e.tolist(), self._len2.tolist(), strict=True)]
+            self._lazy["tuples"] = out
+        return out
+
+    def _point_distances_few(self, x: float, y: float, idx: np.ndarray) -> list[float]:
+        """:meth:`distances_to` of one point (mm) for a handful of segments (same formula)."""
+        tuples = self._segment_tuples()
+        out = []
+        for i in np.asarray(idx).tolist():
+            ax, ay, ex, ey, len2 = tuples[i]
+            rx, ry = x - ax, y - ay
+            t = min(max((rx * ex + ry * ey) / len2, 0.0), 1.0)
+            gx, gy = rx - t * ex, ry - t * ey
+            out.append(math.sqrt(gx * gx + gy * gy))
+        return out
+
+    def _box_distance_few(self, x: float, y: float, theta: float, front: float, rear: float,
+                          half_width: float, idx: np.ndarray) -> float:
+        """:meth:`box_distance` for a handful of segments, one at a time (same formulas)."""
+        c, s = math.cos(theta), math.sin(theta)
+        corners = [(x + c * u - s * v, y + s * u + c * v)
+                   for u, v in ((front, half_width), (front, -half_width),
+                                (-rear, -half_width), (-rear, half_width))]
+        tuples = self._segment_tuples()
+        best = math.inf
+        for i in np.asarray(idx).tolist():
+            ax, ay, ex, ey, len2 = tuples[i]
+            px, py = ax - x, ay - y
+            for qx, qy in ((px, py), (px + ex, py + ey)):
+                bx = c * qx + s * qy
+                by = -s * qx + c * qy
+                dx = max(max(-rear - bx, bx - front), 0.0)
+                dy = max(abs(by) - half_width, 0.0)
+                best = min(best, math.hypot(dx, dy))
+        if len(idx):
+            best = min(best, *(min(self._point_distances_few(wx, wy, idx))
+                               for wx, wy in corners))
+        return best

@@ -18,6 +18,7 @@ __all__ = ["RobotGeometry", "MotionLimits", "AngularDynamics", "OdometryError",
 
 _NEAR_MOVE_MM = 300.0  # collision broad phase: refresh the nearby segments after this travel
 Pose = tuple[float, float, float]
+_Phi = tuple[float, float, float, float, float, float]
 
 
 @dataclass(frozen=True, slots=True)
@@ -137,7 +138,8 @@ class DiffDriveRobot:
         self.restore_default_limits()
         self._pose: Pose = tuple(float(v) for v in pose)  # type: ignore[assignment]
         self._odom: Pose = (0.0, 0.0, 0.0)
-        self._phi_cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self._phi_cache: dict[float, _Phi] = {}
+        self._phi_last: tuple[float, _Phi] | None = None
         self._motors_enabled = False
         self.hold = False
         self.jam_forward = False  # forward motion blocked (a box below the sonar): stall bits
@@ -192,7 +194,7 @@ class DiffDriveRobot:
         self._move_left = 0.0
         self._head_target = 0.0
         self._v = self._w_r = 0.0
-        self._w_state = np.zeros(2)
+        self._w_state = (0.0, 0.0)  # eq. (1) state: (w rad/s, dw/dt rad/s^2)
         self._w_out = 0.0
 
     @property
@@ -375,16 +377,22 @@ class DiffDriveRobot:
             w_t = max(-self.max_rvel, min(self.max_rvel, self._w_set))
         return v_t, w_t
 
-    def _phi(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """Exact zero-order-hold discretisation of eq. (1) for step dt (cached)."""
+    def _phi(self, dt: float) -> _Phi:
+        """Exact zero-order-hold discretisation of eq. (1) for step dt (cached): the state
+        matrix rows and the input column, (p00, p01, p10, p11, g0, g1)."""
+        last = self._phi_last
+        if last is not None and last[0] == dt:
+            return last[1]
         key = round(dt, 12)
         hit = self._phi_cache.get(key)
         if hit is None:
             d = self.dynamics
             m = np.array([[0.0, 1.0, 0.0], [-d.b, -d.a, d.k], [0.0, 0.0, 0.0]]) * dt
             e = expm(m)
-            hit = (e[:2, :2].copy(), e[:2, 2].copy())
+            hit = (float(e[0, 0]), float(e[0, 1]), float(e[1, 0]), float(e[1, 1]),
+                   float(e[0, 2]), float(e[1, 2]))
             self._phi_cache[key] = hit
+        self._phi_last = (dt, hit)
         return hit
 
     def clearance_mm(self, world: World, radius_mm: float = 2000.0) -> float:
@@ -421,13 +429,15 @@ class DiffDriveRobot:
         return world.collides_box(pose[0], pose[1], pose[2], g.front_mm, g.rear_mm,
                                   0.5 * g.width_mm, self._near)
 
-    def _realise(self, world: World, ds: float, dth: float) -> tuple[float, float, bool]:
-        """Largest collision-free part of the motion: (ds, dth, blocked)."""
-        half = 0.5 * dth * self.geometry.track_mm
-        if not self._collides(world, _integrate(self._pose, ds - half, ds + half,
-                                                 self.geometry.track_mm)):
-            return ds, dth, False
+    def _realise(self, world: World, ds: float, dth: float
+                 ) -> tuple[float, float, bool, Pose | None]:
+        """Largest collision-free part of the motion: (ds, dth, blocked, the pose reached
+        when the whole motion is free, else None)."""
         track = self.geometry.track_mm
+        half = 0.5 * dth * track
+        whole = _integrate(self._pose, ds - half, ds + half, track)
+        if not self._collides(world, whole):
+            return ds, dth, False, whole
         if dth != 0.0 and self._collides(world, _integrate(self._pose, -half, half, track)):
             dth, half = 0.0, 0.0
         lo, hi = 0.0, 1.0
@@ -438,7 +448,7 @@ class DiffDriveRobot:
                 hi = mid
             else:
                 lo = mid
-        return lo * ds, dth, True
+        return lo * ds, dth, True, None
 
     def step(self, dt_s: float, world: World) -> None:
         """Advance dt_s (0 < dt_s <= max_step_s) seconds against world."""
@@ -448,19 +458,23 @@ class DiffDriveRobot:
         self._v = _ramp(self._v, v_t, self.trans_accel, self.trans_decel, dt_s)
         self._w_r = _ramp(self._w_r, w_t, self.rot_accel, self.rot_decel, dt_s)
         if self.dynamics.enabled:
-            phi, gam = self._phi(dt_s)
-            self._w_state = phi @ self._w_state + gam * self._w_r
-            self._w_out = float(self._w_state[0])
+            p00, p01, p10, p11, g0, g1 = self._phi(dt_s)
+            w0, w1 = self._w_state
+            wr = self._w_r
+            self._w_state = (p00 * w0 + p01 * w1 + g0 * wr, p10 * w0 + p11 * w1 + g1 * wr)
+            self._w_out = self._w_state[0]
         else:
             self._w_out = self._w_r
-        ds, dth, blocked = self._realise(world, self._v * dt_s, self._w_out * dt_s)
+        ds, dth, blocked, reached = self._realise(world, self._v * dt_s, self._w_out * dt_s)
         jammed = self.jam_forward and ds > 0.0
         if jammed:
             ds = 0.0
             self._v = 0.0  # the wheels do not turn: a reverse command starts from rest
+            reached = None
         track = self.geometry.track_mm
         dl, dr = ds - 0.5 * dth * track, ds + 0.5 * dth * track
-        self._pose = _integrate(self._pose, dl, dr, track)
+        # the same wheel travels as _realise's free motion: its pose is this step's pose
+        self._pose = reached if reached is not None else _integrate(self._pose, dl, dr, track)
         pushing = blocked and (abs(self._v) > 1e-9 or abs(self._w_out) > 1e-9)
         self.stall_left = self.stall_right = pushing or jammed
         if pushing and not self.in_contact:

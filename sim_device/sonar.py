@@ -68,12 +68,16 @@ class SonarArray:
             raise ValueError("need 0 <= throwaway_prob <= 1 and throwaway_thresh_mm >= 0")
         self._pose = np.array(poses, dtype=np.float64).reshape(-1, 3)
         self.n_discs = len(self._pose)
+        # per disc (x mm, y mm, heading rad) as Python floats, for the per-ray loop
+        self._mount = list(zip(self._pose[:, 0].tolist(), self._pose[:, 1].tolist(),
+                               np.radians(self._pose[:, 2]).tolist(), strict=True))
         self.model = model
         self.throwaway_prob = float(throwaway_prob) if model == "closest" else 0.0
         self.throwaway_thresh_mm = float(throwaway_thresh_mm)
         cone = model == "closest" and rays > 1
         self._offsets = np.radians(np.linspace(-half_angle_deg, half_angle_deg, rays)
                                    if cone else np.zeros(1))
+        self._offset_list: list[float] = self._offsets.tolist()
         self.min_range_mm = float(min_range_mm)
         self.max_range_mm = float(max_range_mm)
         self.noise_std_mm = float(noise_std_mm)
@@ -98,6 +102,13 @@ class SonarArray:
         self._k = [0] * self._n_arrays
         self._pos = [0] * self._n_arrays
         self._pending = {}
+        self._quiet_until = -math.inf  # advance() before this time (s) fires nothing
+
+    def _next_firing_bound(self) -> float:
+        """A time (s) a little before the next firing of any array: advance(t) with t below
+        it has nothing due, so it can return at once."""
+        p = self.firing_period_s
+        return min(self._t0 + a * self.stagger_s + (k - 1e-6) * p for a, k in enumerate(self._k))
 
     def set_sequence_lists(self, sequence: list[list[int]]) -> None:
         """Firing order per array, 0-based disc numbers; an empty list silences an array."""
@@ -140,24 +151,38 @@ class SonarArray:
     def measure(self, discs: Sequence[int], pose: tuple[float, float, float],
                 world: World) -> list[float]:
         """Ranges (mm) of the given discs with the robot at pose (x mm, y mm, th rad)."""
-        idx = np.asarray(discs, dtype=np.intp)
-        if idx.size == 0:
+        if len(discs) == 0:
             return []
         x, y, th = pose
         c, s = math.cos(th), math.sin(th)
-        sp = self._pose[idx]
-        ox = x + c * sp[:, 0] - s * sp[:, 1]
-        oy = y + s * sp[:, 0] + c * sp[:, 1]
-        heading = th + np.radians(sp[:, 2])
+        cast = world.cast_ray
+        max_range = self.max_range_mm
+        hits: list[tuple[float, float]] = []
+        for d in discs:
+            px, py, mount_rad = self._mount[d]
+            ox = x + c * px - s * py
+            oy = y + s * px + c * py
+            heading = th + mount_rad
+            for off in self._offset_list:
+                a = heading + off
+                hits.append(cast(ox, oy, math.cos(a), math.sin(a), max_range))
+        if (self.specular_miss_prob <= 0.0 and self.throwaway_prob <= 0.0
+                and self.noise_std_mm <= 0.0 and len(self._offset_list) == 1):
+            lo = self.min_range_mm
+            return [min(max(r, lo), max_range) if r != math.inf else max_range for r, _ in hits]
+        return self._random_readings(len(discs), hits)
+
+    def _random_readings(self, n_discs: int, hits: list[tuple[float, float]]) -> list[float]:
+        """Ranges (mm) of n_discs discs from their rays' (distance, |cos incidence|), with
+        specular loss, cone throwaway and noise drawn in that order."""
+        dist = np.array([h[0] for h in hits])
+        cos_inc = np.array([h[1] for h in hits])
         nr = self._offsets.size
-        origins = np.repeat(np.stack([ox, oy], axis=1), nr, axis=0)
-        dirs = (heading[:, None] + self._offsets[None, :]).reshape(-1)
-        dist, cos_inc = world.raycast_hits(origins, dirs, self.max_range_mm)
         if self.specular_miss_prob > 0.0:
             grazing = (cos_inc < self._cos_specular) & np.isfinite(dist)
             lost = grazing & (self._rng.random(dist.size) < self.specular_miss_prob)
             dist = np.where(lost, np.inf, dist)
-        per_disc = dist.reshape(idx.size, nr)
+        per_disc = dist.reshape(n_discs, nr)
         ranges = per_disc.min(axis=1)
         echo = np.isfinite(ranges)
         if self.throwaway_prob > 0.0 and nr > 1:
@@ -165,7 +190,7 @@ class SonarArray:
             far = np.where(hit, per_disc, -np.inf).max(axis=1)
             spread = np.where(echo, far - ranges, 0.0)
             thrown = (spread >= self.throwaway_thresh_mm) & echo
-            thrown &= self._rng.random(idx.size) < self.throwaway_prob
+            thrown &= self._rng.random(n_discs) < self.throwaway_prob
             echo &= ~thrown
         if self.noise_std_mm > 0.0:
             ranges = ranges + self._rng.normal(0.0, self.noise_std_mm, ranges.size)
@@ -178,6 +203,8 @@ class SonarArray:
         the new readings in firing order; they are also kept for ``take_new``. While
         disabled the schedule runs on silently. A long gap fires at most one round of each
         array's sequence (older firings would be overwritten anyway)."""
+        if t_s < self._quiet_until:
+            return []
         fired: list[tuple[float, int, int]] = []  # (time, array, disc)
         for a in range(self._n_arrays):
             base = self._t0 + a * self.stagger_s
@@ -193,6 +220,7 @@ class SonarArray:
                     fired.append((base + k * self.firing_period_s, a, seq[pos]))
                 self._pos[a] = (self._pos[a] + n_new) % len(seq)
             self._k[a] = due
+        self._quiet_until = self._next_firing_bound()
         if not fired:
             return []
         fired.sort()

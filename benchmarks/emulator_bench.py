@@ -80,8 +80,7 @@ def emulator_cost(world: str, sim_seconds: float, reference: bool = False) -> fl
     path); ``reference``: with the brute-force geometry."""
     truth = io.StringIO()
     emu = Emulator(EmulatorSettings(world=world), truth=truth)
-    if reference:
-        emu.world = reference_of(emu.world)
+    emu.world = reference_of(emu.world) if reference else emu.world.prepare()
     _open(emu)
     steps = int(round(sim_seconds / emu.settings.physics_dt_s))
     t0 = time.process_time()

@@ -102,8 +102,10 @@ class SegmentGrid:
         b = int(math.floor((hi - origin) / self.cell_mm))
         return max(a, 0), min(b, n - 1)
 
-    def in_box(self, xmin: float, ymin: float, xmax: float, ymax: float) -> IntArray:
-        """Ascending indices of the segments listed by any cell the box (mm) touches."""
+    def in_box(self, xmin: float, ymin: float, xmax: float, ymax: float,
+               unique: bool = True) -> IntArray:
+        """Ascending indices of the segments listed by any cell the box (mm) touches; with
+        ``unique`` False, in cell order and with repeats (a segment once per cell)."""
         c0, c1 = self._span(xmin, xmax, self.x0, self.ncols)
         r0, r1 = self._span(ymin, ymax, self.y0, self.nrows)
         if c0 > c1 or r0 > r1:
@@ -111,7 +113,8 @@ class SegmentGrid:
         st = self.starts
         parts = [self.order[st[r * self.ncols + c0]:st[r * self.ncols + c1 + 1]]
                  for r in range(r0, r1 + 1)]
-        return np.unique(np.concatenate(parts))
+        every = np.concatenate(parts)
+        return np.unique(every) if unique else every
 
     def cell(self, key: int) -> IntArray:
         """Ascending segment indices of cell ``key`` (row * ncols + col)."""

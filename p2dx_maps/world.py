@@ -107,6 +107,14 @@ class World:
         assert isinstance(grid, SegmentGrid)
         return grid
 
+    def prepare(self) -> World:
+        """Build the index and the per-segment tables now rather than on the first query
+        (a large map takes a fraction of a second); returns the world."""
+        self._segment_tuples()
+        for key in np.nonzero(np.diff(self.grid.starts))[0].tolist():
+            self._cell_segments(key)
+        return self
+
     def _cell_segments(self, key: int) -> _CellSegments:
         """The segments of one grid cell as Python floats, for the ray walk (cached)."""
         cells: dict[int, _CellSegments] = self._lazy["cells"]  # type: ignore[assignment]
@@ -118,17 +126,18 @@ class World:
             cells[key] = out
         return out
 
-    def near_box(self, xmin: float, ymin: float, xmax: float, ymax: float) -> np.ndarray:
+    def near_box(self, xmin: float, ymin: float, xmax: float, ymax: float,
+                 unique: bool = True) -> np.ndarray:
         """Ascending indices of candidate segments for the box (mm): a superset of the
-        segments that meet it (a broad phase). A small world lists all its segments: looking
-        them all up costs less than asking the grid."""
+        segments that meet it (a broad phase); ``unique`` False allows repeats in any order.
+        A small world lists all its segments: that costs less than asking the grid."""
         if len(self.segments) <= _SMALL_WORLD:
             every: np.ndarray | None = self._lazy.get("every")  # type: ignore[assignment]
             if every is None:
                 every = np.arange(len(self.segments))
                 self._lazy["every"] = every
             return every
-        return self.grid.in_box(xmin, ymin, xmax, ymax)
+        return self.grid.in_box(xmin, ymin, xmax, ymax, unique)
 
     def with_obstacles(self, include: bool) -> World:
         """This world, or a copy without obstacles (building structure only)."""
@@ -249,11 +258,13 @@ class World:
         """Ascending indices of the segments passing within ``radius`` mm of (x, y)."""
         return self._within(x, y, radius)[0]
 
-    def _within(self, x: float, y: float, radius: float) -> tuple[np.ndarray, FloatArray]:
-        """(ascending indices, distances mm) of the segments within ``radius`` mm of (x, y)."""
+    def _within(self, x: float, y: float, radius: float,
+                unique: bool = True) -> tuple[np.ndarray, FloatArray]:
+        """(ascending indices, distances mm) of the segments within ``radius`` mm of (x, y);
+        ``unique`` False: any order, repeats allowed."""
         if len(self.segments) == 0:
             return np.zeros(0, dtype=np.intp), np.zeros(0)
-        idx = self.near_box(x - radius, y - radius, x + radius, y + radius)
+        idx = self.near_box(x - radius, y - radius, x + radius, y + radius, unique)
         if len(idx) == 0:
             return idx, np.zeros(0)
         if len(idx) <= _SMALL_WORLD:
@@ -289,15 +300,19 @@ class World:
         Only segments within ``radius`` mm of (x, y) plus the body's half diagonal are looked
         at; ``inf`` when there is none. For a segment and a convex body that do not meet, the
         least distance is reached at an endpoint of the segment or at a corner of the body.
-        The segments near the body are tried first: when the least distance among them is
-        below what any farther segment could reach, the farther ones are not looked at.
+        The search widens from the body outwards (doubling the ring): once the least distance
+        found is below what any segment outside the ring could reach, it is the answer.
         """
         half_diag = math.hypot(max(front, rear), half_width)
         reach = radius + half_diag
-        first = min(reach, half_diag + 3.0 * self.grid.cell_mm)
-        for r in (first, reach) if first < reach else (reach,):
-            idx, d_centre = self._within(x, y, r)
+        first = min(reach, half_diag + self.grid.cell_mm)
+        r = first
+        while True:
+            idx, d_centre = self._within(x, y, r, unique=False)
             if len(idx) == 0:
+                if r == reach:
+                    return math.inf
+                r = min(reach, half_diag + 2.0 * (r - half_diag))
                 continue
             if r == first:
                 # a segment that meets the body passes within half_diag of (x, y)
@@ -314,7 +329,7 @@ class World:
             # a segment farther than r from (x, y) is farther than r - half_diag from the body
             if r == reach or d < r - half_diag - MARGIN_MM:
                 return d
-        return math.inf
+            r = min(reach, half_diag + 2.0 * (r - half_diag))
 
     def box_distance(self, x: float, y: float, theta: float, front: float, rear: float,
                       half_width: float, idx: np.ndarray) -> float:

@@ -36,7 +36,8 @@ class ReferenceWorld(World):
         object.__setattr__(self, "_re", e)
         object.__setattr__(self, "_rlen2", np.maximum(np.einsum("ij,ij->i", e, e), 1e-12))
 
-    def near_box(self, xmin: float, ymin: float, xmax: float, ymax: float) -> np.ndarray:
+    def near_box(self, xmin: float, ymin: float, xmax: float, ymax: float,
+                 unique: bool = True) -> np.ndarray:
         """Every segment (no broad phase)."""
         return np.arange(len(self.segments))
 

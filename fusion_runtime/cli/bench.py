@@ -83,7 +83,8 @@ def _memory(plan: BenchPlan) -> dict[str, Any]:
 def _emulator(plan: BenchPlan) -> dict[str, Any]:
     from benchmarks.emulator_bench import EmulatorBenchOptions, run_emulator_bench
 
-    opts = EmulatorBenchOptions(sim_seconds=5.0, repeats=2) if plan.quick else EmulatorBenchOptions()
+    opts = (EmulatorBenchOptions(sim_seconds=5.0, amroffice_seconds=5.0, reference_seconds=2.0,
+                                 repeats=2) if plan.quick else EmulatorBenchOptions())
     return run_emulator_bench(opts)
 
 
@@ -157,6 +158,16 @@ def _num(value: Any, fmt: str = ".3g") -> str:
     return "n/a"
 
 
+def _amroffice_rows(d: dict[str, Any]) -> list[tuple[str, str]]:
+    if "skipped" in d:
+        return [("emulator cost AMROffice.map", f"skipped: {d['skipped']}")]
+    return [
+        ("emulator cost AMROffice.map (target <= 2 ms)", _med(d, "cost_ms_per_sim_s")),
+        ("  brute-force geometry, same run / ratio",
+         f"{_med(d, 'reference_ms_per_sim_s')} / {_num(d.get('ratio_before_after'), '.1f')} x"),
+    ]
+
+
 _ROWS: dict[str, Callable[[dict[str, Any]], list[tuple[str, str]]]] = {
     "fuzzy": lambda d: [
         ("fuzzy ours (R1..R4)", _med(d, "ours_us")),
@@ -197,8 +208,11 @@ _ROWS: dict[str, Callable[[dict[str, Any]], list[tuple[str, str]]]] = {
         ("mission robot time / goal reached", f"{_med(d, 'robot_s')} / {d.get('goal_reached')}"),
     ],
     "emulator": lambda d: [
-        ("emulator cost (office, driving)", _med(d, "cost_ms_per_sim_s")),
+        ("emulator cost office (target <= 0.5 ms)", _med(d, "cost_ms_per_sim_s")),
+        ("  brute-force geometry, same run / ratio",
+         f"{_med(d, 'reference_ms_per_sim_s')} / {_num(d.get('ratio_before_after'), '.1f')} x"),
         ("emulator alone x real time", _num(d.get("speedup_alone"), ".0f")),
+        *_amroffice_rows(d.get("amroffice", {})),
     ],
     "fleet": lambda d: [
         ("fleet: largest N with < 0.5 % late", str(d.get("largest_passing_n"))),

@@ -21,7 +21,8 @@ FIGURES = {
     "latency": ("p50_ms", "p99_ms", "context"),
     "loop": ("p50_ms", "p99_ms", "compute_p50_us", "compute_p99_us"),
     "mission": ("speedup", "loop_speedup", "two_process_speedup", "robot_s"),
-    "emulator": ("cost_ms_per_sim_s", "speedup_alone"),
+    "emulator": ("cost_ms_per_sim_s", "reference_ms_per_sim_s", "ratio_before_after",
+                 "speedup_alone"),
     "fleet": ("largest_passing_n", "stages"),
     "memory": ("run_peak_mb", "sim_peak_mb"),
 }

@@ -431,10 +431,11 @@ class World:
         """:meth:`distances_to` of one point (mm) for a handful of segments (same formula)."""
         tuples = self._segment_tuples()
         out = []
-        for i in np.asarray(idx).tolist():
+        for i in idx.tolist():
             ax, ay, ex, ey, len2 = tuples[i]
             rx, ry = x - ax, y - ay
-            t = min(max((rx * ex + ry * ey) / len2, 0.0), 1.0)
+            t = (rx * ex + ry * ey) / len2
+            t = 0.0 if t < 0.0 else 1.0 if t > 1.0 else t
             gx, gy = rx - t * ex, ry - t * ey
             out.append(math.sqrt(gx * gx + gy * gy))
         return out
@@ -448,16 +449,25 @@ class World:
                                 (-rear, -half_width), (-rear, half_width))]
         tuples = self._segment_tuples()
         best = math.inf
-        for i in np.asarray(idx).tolist():
+        for i in idx.tolist():
             ax, ay, ex, ey, len2 = tuples[i]
             px, py = ax - x, ay - y
+            # the segment's ends against the axis-aligned body (body frame)
             for qx, qy in ((px, py), (px + ex, py + ey)):
                 bx = c * qx + s * qy
                 by = -s * qx + c * qy
-                dx = max(max(-rear - bx, bx - front), 0.0)
-                dy = max(abs(by) - half_width, 0.0)
-                best = min(best, math.hypot(dx, dy))
-        if len(idx):
-            best = min(best, *(min(self._point_distances_few(wx, wy, idx))
-                               for wx, wy in corners))
+                dx = -rear - bx if -rear - bx > bx - front else bx - front
+                dy = abs(by) - half_width
+                d = math.hypot(dx if dx > 0.0 else 0.0, dy if dy > 0.0 else 0.0)
+                if d < best:
+                    best = d
+            # the body's corners against the segment
+            for wx, wy in corners:
+                rx, ry = wx - ax, wy - ay
+                t = (rx * ex + ry * ey) / len2
+                t = 0.0 if t < 0.0 else 1.0 if t > 1.0 else t
+                gx, gy = rx - t * ex, ry - t * ey
+                d = math.sqrt(gx * gx + gy * gy)
+                if d < best:
+                    best = d
         return best

@@ -62,17 +62,23 @@ def _open(emu: Emulator) -> None:
     emu.device.receive(encode_command(Command.ENABLE, 1), emu.t)
 
 
+def _command_bytes(v_mm_s: int, w_deg_s: int) -> bytes:
+    return encode_command(Command.VEL, v_mm_s) + encode_command(Command.RVEL, w_deg_s)
+
+
+# the client's two possible cycles, encoded once: only the device's side is timed
+_CRUISE = _command_bytes(_CRUISE_MM_S, 0)
+_TURN = {1: _command_bytes(0, _TURN_DEG_S), -1: _command_bytes(0, -_TURN_DEG_S)}
+
+
 def _wander(emu: Emulator) -> None:
     """One client cycle: cruise, turn away from the nearer side when the front closes in."""
     r = emu.device.last_ranges_mm
     front = min(r[d] for d in _FRONT_DISCS)
     left = min(r[d] for d in _SIDE_DISCS[0])
     right = min(r[d] for d in _SIDE_DISCS[1])
-    if front < 900.0:
-        v, w = 0, (_TURN_DEG_S if left > right else -_TURN_DEG_S)
-    else:
-        v, w = _CRUISE_MM_S, 0
-    emu.device.receive(encode_command(Command.VEL, v) + encode_command(Command.RVEL, w), emu.t)
+    data = _CRUISE if front >= 900.0 else _TURN[1 if left > right else -1]
+    emu.device.receive(data, emu.t)
 
 
 def emulator_cost(world: str, sim_seconds: float, reference: bool = False) -> float:

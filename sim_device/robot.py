@@ -359,7 +359,7 @@ class DiffDriveRobot:
 
     # ------------------------------------------------------------------ simulation
     def _targets(self) -> tuple[float, float]:
-        if not self.motors_enabled or self.hold:
+        if not self._motors_enabled or self.hold:
             return 0.0, 0.0
         if self._trans_mode == "move":
             rem = self._move_left
@@ -493,6 +493,9 @@ class DiffDriveRobot:
     def advance(self, duration_s: float, world: World) -> None:
         """Advance duration_s seconds in equal sub-steps of at most max_step_s."""
         if duration_s <= 0.0:
+            return
+        if duration_s <= self.max_step_s:  # one sub-step: the emulator's every physics step
+            self.step(duration_s, world)
             return
         n = max(1, math.ceil(duration_s / self.max_step_s - 1e-9))
         dt = duration_s / n

@@ -3,8 +3,9 @@ clearance queries and footprint collision tests. Every query looks only at the s
 :class:`~p2dx_maps.segment_grid.SegmentGrid` lists near it (rays walk the grid cell by cell and
 stop at the first cell that holds a hit), so a map of 90,000 segments costs about what a room
 does. The answers are those of the brute-force forms over all segments
-(:mod:`p2dx_maps.world_reference`), bit for bit: the same formulas run on the candidates, and
-the candidates always include every segment that can decide the answer.
+(:mod:`p2dx_maps.world_reference`): the same formulas run on the candidates, and the candidates
+always include every segment that can decide the answer (rays, collisions and point distances
+agree bit for bit; the body clearance to the last bit of a hypot).
 World frame: x/y in mm, heading in rad counter-clockwise."""
 
 from __future__ import annotations
@@ -25,6 +26,19 @@ _PARALLEL_EPS = 1e-12
 _SMALL_WORLD = 64  # segments up to which distance queries skip the grid
 _FEW = 24  # up to this many candidates, a plain loop beats numpy's per-call overhead
 _CellSegments = list[tuple[int, float, float, float, float]]  # (index, ax, ay, ex, ey) mm
+_SegmentTuple = tuple[float, float, float, float, float]  # (ax, ay, ex, ey, len2) mm, mm^2
+
+
+@dataclass(slots=True)
+class _Tables:
+    """What the queries build on first use: the grid, each walked cell's segments as Python
+    floats, every segment's (ax, ay, ex, ey, len2), and the index list of a small world."""
+
+    grid: SegmentGrid | None = None
+    cells: dict[int, _CellSegments] = field(default_factory=dict)
+    len2: list[float] = field(default_factory=list)
+    tuples: list[_SegmentTuple] | None = None
+    every: np.ndarray | None = None
 
 
 def _as_segments(array: object, what: str) -> FloatArray:
@@ -69,7 +83,7 @@ class World:
     _a: FloatArray = field(init=False, repr=False)
     _e: FloatArray = field(init=False, repr=False)
     _len2: FloatArray = field(init=False, repr=False)
-    _lazy: dict[str, object] = field(init=False, repr=False)
+    _tables: _Tables = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         walls = _as_segments(self.walls, "walls")
@@ -92,20 +106,17 @@ class World:
         object.__setattr__(self, "_a", a)
         object.__setattr__(self, "_e", e)
         object.__setattr__(self, "_len2", np.maximum(np.einsum("ij,ij->i", e, e), 1e-12))
-        object.__setattr__(self, "_lazy", {})
+        object.__setattr__(self, "_tables", _Tables())
 
     # ----------------------------------------------------------------- the index
     @property
     def grid(self) -> SegmentGrid:
         """The segment buckets behind every query (built on first use)."""
-        grid = self._lazy.get("grid")
-        if grid is None:
-            grid = SegmentGrid(self.segments)
-            self._lazy["grid"] = grid
-            self._lazy["cells"] = {}
-            self._lazy["len2"] = self._len2.tolist()
-        assert isinstance(grid, SegmentGrid)
-        return grid
+        tables = self._tables
+        if tables.grid is None:
+            tables.grid = SegmentGrid(self.segments)
+            tables.len2 = self._len2.tolist()
+        return tables.grid
 
     def prepare(self) -> World:
         """Build the index and the per-segment tables now rather than on the first query
@@ -117,7 +128,7 @@ class World:
 
     def _cell_segments(self, key: int) -> _CellSegments:
         """The segments of one grid cell as Python floats, for the ray walk (cached)."""
-        cells: dict[int, _CellSegments] = self._lazy["cells"]  # type: ignore[assignment]
+        cells = self._tables.cells
         out = cells.get(key)
         if out is None:
             idx = self.grid.cell(key)
@@ -132,11 +143,9 @@ class World:
         segments that meet it (a broad phase); ``unique`` False allows repeats in any order.
         A small world lists all its segments: that costs less than asking the grid."""
         if len(self.segments) <= _SMALL_WORLD:
-            every: np.ndarray | None = self._lazy.get("every")  # type: ignore[assignment]
-            if every is None:
-                every = np.arange(len(self.segments))
-                self._lazy["every"] = every
-            return every
+            if self._tables.every is None:
+                self._tables.every = np.arange(len(self.segments))
+            return self._tables.every
         return self.grid.in_box(xmin, ymin, xmax, ymax, unique)
 
     def with_obstacles(self, include: bool) -> World:
@@ -175,7 +184,7 @@ class World:
         incidence|) as :meth:`raycast_hits` gives them; (inf, 0) when nothing is hit within
         max_range mm. On equal distances the segment listed first wins."""
         grid = self.grid
-        cells: dict[int, _CellSegments] = self._lazy["cells"]  # type: ignore[assignment]
+        cells = self._tables.cells
         best, best_i, best_den = math.inf, -1, 0.0
         walk = grid.ray_walk(ox, oy, dx, dy, max_range)
         if walk is None:
@@ -216,8 +225,7 @@ class World:
                 if not 0 <= row < nrows:
                     break
         if best <= max_range:
-            len2: list[float] = self._lazy["len2"]  # type: ignore[assignment]
-            return best, abs(best_den) / math.sqrt(len2[best_i])
+            return best, abs(best_den) / math.sqrt(self._tables.len2[best_i])
         return math.inf, 0.0
 
     def raycast(self, origins: FloatArray, directions: FloatArray,
@@ -232,6 +240,8 @@ class World:
         p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
         if len(self.segments) == 0:
             return np.full(p.shape[0], np.inf)
+        if len(self.segments) <= _SMALL_WORLD:  # one numpy pass over every pair
+            return np.min(self.distances_to(p, None), axis=1)
         return np.array([self._nearest(x, y) for x, y in p.tolist()], dtype=np.float64)
 
     def _nearest(self, x: float, y: float) -> float:
@@ -417,14 +427,13 @@ class World:
                 return True
         return False
 
-    def _segment_tuples(self) -> list[tuple[float, float, float, float, float]]:
+    def _segment_tuples(self) -> list[_SegmentTuple]:
         """(ax, ay, ex, ey, len2) of every segment as Python floats (built on first use)."""
-        out: list[tuple[float, float, float, float, float]] | None = self._lazy.get(  # type: ignore[assignment]
-            "tuples")
+        out = self._tables.tuples
         if out is None:
             out = [(ax, ay, ex, ey, n2) for (ax, ay), (ex, ey), n2
                    in zip(self._a.tolist(), self._e.tolist(), self._len2.tolist(), strict=True)]
-            self._lazy["tuples"] = out
+            self._tables.tuples = out
         return out
 
     def _point_distances_few(self, x: float, y: float, idx: np.ndarray) -> list[float]:

@@ -60,6 +60,7 @@ class Emulator:
         self.settings = settings
         self.params: RobotParams = params_for(settings.model)
         self.world: World = load_world(settings.world)
+        self.world.prepare()  # a large map's index now, not in the middle of the first cycle
         rng = np.random.default_rng(settings.seed)
         if settings.pose is not None:
             x, y, th_deg = settings.pose

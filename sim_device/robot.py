@@ -404,7 +404,7 @@ class DiffDriveRobot:
             idx = world.nearby(x, y, radius_mm + g.radius_mm)
             if len(idx) == 0:
                 return math.inf
-            d = float(world.segment_distances(np.array([[x, y]]))[0][idx].min())
+            d = float(world.distances_to(np.array([[x, y]]), idx).min())
             return max(0.0, d - g.radius_mm)
         return world.box_clearance(x, y, th, g.front_mm, g.rear_mm, 0.5 * g.width_mm, radius_mm)
 
@@ -421,7 +421,7 @@ class DiffDriveRobot:
             self._near = world.nearby(pose[0], pose[1], reach + 2.0 * _NEAR_MOVE_MM)
             self._near_xy = (pose[0], pose[1])
             self._near_world = world
-            d = world.segment_distances(np.array([self._near_xy]))[0][self._near]
+            d = world.distances_to(np.array([self._near_xy]), self._near)[0]
             self._free_mm = (float(d.min()) if len(d) else math.inf) - reach
             moved = 0.0
         if moved < self._free_mm:

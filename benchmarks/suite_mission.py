@@ -105,7 +105,7 @@ def run_one(spec: MissionSpec) -> dict[str, Any]:
                                              out_dir=tmp / "out", quiet=True, seed=scenario.seed,
                                              sonar_model=spec.sonar_model,
                                              sonar_noise_mm=spec.sonar_noise_mm,
-                                             link="batch", files=False))
+                                             link="batch", files=False, truth=False))
         m = res.metrics
         row.update({k: m[k] for k in INDEXES})
         row.update({"goal_reached": bool(m["goal_reached"]), "collisions": int(m["collisions"]),

@@ -70,6 +70,10 @@ class DemoOptions:
     # and the emulator joined in this thread (sim_device.batch), for studies.
     link: str = "pty"
     files: bool = True  # write the run folder and report (False: metrics in memory only)
+    # the emulator's ground truth (true pose, clearance, its own sonar minimum per SIP) and the
+    # Truth column it gives; a study that only counts collisions can do without (a quarter of
+    # the emulator's time goes into the truth row's body clearance)
+    truth: bool = True
 
 
 @dataclass(slots=True)
@@ -135,8 +139,11 @@ def run_office_mission(opts: DemoOptions,
     truth_path = out / "truth.jsonl" if opts.files else tmp_dir / "truth.jsonl"
     truth_fh: IO[str] | None = None
     emu: Emulator | None = None
+    if opts.link == "process" and not opts.truth:
+        raise ScenarioError("the emulator process reports collisions through its truth file")
     if opts.link != "process":
-        truth_fh = truth_path.open("w", encoding="utf-8") if opts.files else io.StringIO()
+        if opts.truth:
+            truth_fh = truth_path.open("w", encoding="utf-8") if opts.files else io.StringIO()
         emu = Emulator(settings, truth=truth_fh)
     map_path = WORLDS.get(opts.world)
     run_info = {
@@ -171,8 +178,10 @@ def run_office_mission(opts: DemoOptions,
         truth_text = truth_fh.getvalue() if isinstance(truth_fh, io.StringIO) else None
         if truth_fh is not None:
             truth_fh.close()
-    truth_rows = (read_jsonl(truth_path) if truth_text is None
-                  else [json.loads(line) for line in truth_text.splitlines() if line])
+    if truth_text is not None:
+        truth_rows = [json.loads(line) for line in truth_text.splitlines() if line]
+    else:
+        truth_rows = read_jsonl(truth_path) if opts.truth else []
     shutil.rmtree(tmp_dir, ignore_errors=True)
     if emu is not None:
         c, f = emu.device.counters, emu.faults.counters

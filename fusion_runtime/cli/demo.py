@@ -83,9 +83,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
         sonar_noise_mm=args.sonar_noise,
         **sonar_model_settings(args),  # type: ignore[arg-type]
         foxglove=foxglove_address(args),
-        # the emulator in a process of its own keeps the GIL to the loop; the live Foxglove
-        # view of the truth needs it in this one
-        link="pty" if args.foxglove is not None else "process",
+        # the emulator in a process of its own keeps the GIL to the loop; the Foxglove view of
+        # the truth (live, or in the recording's /truth channels) needs it in this one
+        link="pty" if args.foxglove is not None or args.record else "process",
     )
     return run_demo(opts)
 

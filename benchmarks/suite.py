@@ -1,5 +1,5 @@
 """The fusion methods against each other on a scenario suite: the office experiment plus N
-seeded random offices, each run through the real emulator (lockstep, own pty) for every method.
+seeded random offices, each run through the real emulator (batch link: lockstep, in memory) for every method.
 
 ``python -m benchmarks.suite [--offices N] [--methods dif,winner,...] [--jobs N]
 [--dask ADDRESS|local] [--out FILE] [--markdown FILE]``. Success = goal reached and zero

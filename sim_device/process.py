@@ -58,7 +58,10 @@ class EmulatorProcess:
         deadline = time.monotonic() + self._timeout
         while not os.path.exists(self.link):
             if not self._proc.is_alive():
-                raise RuntimeError(f"emulator process exited with code {self._proc.exitcode}")
+                raise RuntimeError(
+                    f"emulator process exited with code {self._proc.exitcode} (it is started "
+                    "with 'spawn': a script that starts it needs an "
+                    "`if __name__ == \"__main__\":` guard)")
             if time.monotonic() > deadline:
                 self._proc.terminate()
                 raise RuntimeError(f"emulator process did not open its pty within {self._timeout:g} s")

@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import Any
 
 from fusion_runtime.records import CommandSample, CycleRecord, HealthSample, StateSample
-from fusion_runtime.telemetry.inbox import QueuedListener
+from fusion_runtime.telemetry.inbox import STOP, QueuedListener
 from fusion_runtime.telemetry.schema import SCHEMAS, TelemetryError, key_suffix
 
 __all__ = [
@@ -68,7 +68,6 @@ TOPICS = {
     "command": "/command",  # JSON: VEL / RVEL sent
 }
 
-_STOP = object()
 _RESEND_SCENE = object()
 _PATH_STEP_M = 0.05  # a path point every 5 cm of travel
 _PATH_MAX = 4000
@@ -418,7 +417,7 @@ class FoxgloveView(QueuedListener):
                 if isinstance(item, StateSample):
                     held = item
                     continue
-            if item is _STOP:
+            if item is STOP:
                 break
             if item is not None:
                 self._handle(item)
@@ -591,14 +590,8 @@ class FoxgloveView(QueuedListener):
     # --- end ---------------------------------------------------------------------------------
     def close(self, timeout_s: float = 5.0) -> None:
         """Log what is queued, stop the server, finish the MCAP file. Idempotent."""
-        if self._closed:
+        if not self._stop_worker(self._thread, timeout_s, "foxglove view"):
             return
-        self._closed = True
-        try:
-            self._queue.put(_STOP, timeout=timeout_s)
-        except queue.Full:
-            _log.warning("foxglove view queue still full at close; stopping anyway")
-        self._thread.join(timeout_s)
         self._shutdown_sdk()
         if self._dropped:
             _log.warning("foxglove view dropped %d records (its queue was full)", self._dropped)

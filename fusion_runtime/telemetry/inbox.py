@@ -2,11 +2,17 @@
 
 from __future__ import annotations
 
+import logging
 import queue
+import threading
 
 from fusion_runtime.records import CommandSample, CycleRecord, StateSample
 
-__all__ = ["QueuedListener"]
+__all__ = ["QueuedListener", "STOP"]
+
+_log = logging.getLogger(__name__)
+
+STOP = object()  # put on the queue last: the worker ends when it takes it
 
 
 class QueuedListener:
@@ -26,6 +32,19 @@ class QueuedListener:
     def dropped(self) -> int:
         """Records dropped because the queue was full."""
         return self._dropped
+
+    def _stop_worker(self, worker: threading.Thread, timeout_s: float, what: str) -> bool:
+        """Stop taking records, queue :data:`STOP` behind what is queued and wait up to
+        ``timeout_s`` for ``worker``. False when already closed (close is idempotent)."""
+        if self._closed:
+            return False
+        self._closed = True
+        try:
+            self._queue.put(STOP, timeout=timeout_s)
+        except queue.Full:
+            _log.warning("%s queue still full at close; stopping anyway", what)
+        worker.join(timeout_s)
+        return True
 
     def _put(self, item: object) -> None:
         if self._closed:

@@ -22,7 +22,7 @@ from typing import Any, Protocol
 import zenoh
 
 from fusion_runtime.records import CommandSample, CycleRecord, HealthSample, StateSample
-from fusion_runtime.telemetry.inbox import QueuedListener
+from fusion_runtime.telemetry.inbox import STOP, QueuedListener
 from fusion_runtime.telemetry.schema import (
     INPUT_SUFFIXES,
     OUTPUT_SUFFIXES,
@@ -41,7 +41,6 @@ __all__ = ["Sink", "TelemetryFanout", "ZenohTelemetry", "GoalRequest", "StopRequ
 
 _log = logging.getLogger(__name__)
 
-_STOP = object()  # sentinel that ends the worker
 _WAKE = object()  # sentinel that only wakes the worker (liveliness changes)
 
 
@@ -116,7 +115,7 @@ class TelemetryFanout(QueuedListener):
                 item = self._queue.get(timeout=self._idle_s)
             except queue.Empty:
                 item = _WAKE
-            if item is _STOP:
+            if item is STOP:
                 break
             if isinstance(item, StateSample | CycleRecord | CommandSample | HealthSample):
                 try:
@@ -146,14 +145,8 @@ class TelemetryFanout(QueuedListener):
 
     def close(self, timeout_s: float = 2.0) -> None:
         """Publish what is queued, stop the worker, close the sinks. Idempotent."""
-        if self._closed:
+        if not self._stop_worker(self._thread, timeout_s, "telemetry"):
             return
-        self._closed = True
-        try:
-            self._queue.put(_STOP, timeout=timeout_s)
-        except queue.Full:
-            _log.warning("telemetry queue still full at close; stopping anyway")
-        self._thread.join(timeout_s)
         _close_all(self._sinks)
 
 

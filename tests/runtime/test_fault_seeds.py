@@ -1,6 +1,9 @@
 """A handful of seeded runs of the fault suite (benchmarks/faults.py): the office mission in
-lockstep over a real pty, each ending with the outcome its fault calls for. The long sweep is
-the benchmark (`python -m benchmarks.faults --seeds 50`), not a test."""
+lockstep on the batch link (the pty's bytes and fault injection in one process), each ending
+with the outcome its fault calls for. On a pty the same seed can end differently on a loaded
+machine, because the loop's hold when SIPs are late is on the wall clock; on the batch link a
+seed is one run, the one the sweep's figures in docs/reliability.md come from. The long sweep
+is the benchmark (`python -m benchmarks.faults --seeds 50`), not a test."""
 
 from __future__ import annotations
 
@@ -18,7 +21,7 @@ _MIX = {m.name: m for m in MIXES}
     ("close_reopen", 4), ("motors_wait", 5), ("jam_backoff", 6),
 ])
 def test_seeded_fault_run_ends_as_the_fault_calls_for(tmp_path: Path, mix: str, seed: int) -> None:
-    r = run_one(_MIX[mix], seed, tmp_path)
+    r = run_one(_MIX[mix], seed, tmp_path, link="batch", files=False)
     assert r.expected, (r.outcome, r.message)
     assert r.outcome == "goal" and r.collisions == 0
     assert r.elapsed_s < 120.0

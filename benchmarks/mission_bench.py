@@ -114,9 +114,11 @@ def _two_processes(world: str, goal_mm: tuple[float, float] | None, cfg: Config,
 
 
 def _batch(world: str, goal_mm: tuple[float, float] | None, cfg: Config) -> tuple[float, float, bool]:
-    """(simulated s, wall s, goal reached) of the office mission on the batch link, in memory."""
+    """(simulated s, wall s, goal reached) of the office mission on the batch link, in memory,
+    with telemetry off as the suite runs it (no Zenoh session per mission)."""
     from fusion_runtime.experiments.office import DemoOptions, run_office_mission
 
+    cfg = cfg.model_copy(update={"telemetry": cfg.telemetry.model_copy(update={"enabled": False})})
     t0 = time.perf_counter()
     res = run_office_mission(DemoOptions(world=world, goal=goal_mm, cfg=cfg, quiet=True,
                                          link="batch", files=False))

@@ -13,11 +13,12 @@ from __future__ import annotations
 import shutil
 import tempfile
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
 __all__ = ["Scenario", "MissionSpec", "INDEXES", "BUDGET_FACTOR", "BUDGET_MIN_S", "mission_config",
-           "budget_s", "run_one"]
+           "budget_s", "random_office_map", "run_one"]
 
 #: Table 3 index -> (label, unit, format) as the tables print them.
 INDEXES: dict[str, tuple[str, str, str]] = {
@@ -80,6 +81,17 @@ def budget_s(world: str) -> float:
     return max(BUDGET_MIN_S, BUDGET_FACTOR * route.length_mm / Config().metrics.v_max_mm_s)
 
 
+@lru_cache(maxsize=16)
+def random_office_map(seed: int) -> str:
+    """``random_office(seed)`` as .map text, built once per worker process: every fusion method
+    runs the same office, and building one (with its routability check) costs about as much as
+    a tenth of a mission."""
+    from p2dx_maps.map_format import dump_map
+    from p2dx_maps.world_gen import random_office
+
+    return dump_map(random_office(seed))
+
+
 def run_one(spec: MissionSpec) -> dict[str, Any]:
     """Run one mission through the emulator (batch link, in memory) and return its row: scenario,
     seed, method, budget (robot-s), the Table 3 indexes, goal/collisions/outcome, or ``error``
@@ -92,11 +104,8 @@ def run_one(spec: MissionSpec) -> dict[str, Any]:
     try:
         world = scenario.name
         if scenario.random_office:
-            from p2dx_maps.map_format import dump_map
-            from p2dx_maps.world_gen import random_office
-
             map_path = tmp / f"{scenario.name}.map"
-            map_path.write_text(dump_map(random_office(scenario.seed)), encoding="utf-8")
+            map_path.write_text(random_office_map(scenario.seed), encoding="utf-8")
             world = str(map_path)
         budget = budget_s(world)
         row["budget_s"] = budget

@@ -6,7 +6,6 @@ listeners (telemetry, recorder, metrics, tests) and never imports Zenoh.
 
 from __future__ import annotations
 
-import gc
 import math
 import time
 from collections import deque
@@ -18,6 +17,7 @@ import numpy as np
 
 from fusion_runtime.config import Config
 from fusion_runtime.fusion.core import FusionCore
+from fusion_runtime.gc_pacer import CollectorPacer
 from fusion_runtime.records import (
     CommandSample,
     CycleRecord,
@@ -129,6 +129,11 @@ class ControlLoop:
         self.core = core
         self.cfg = cfg
         self.listeners = list(listeners)
+        self._hook_table: dict[str, list[Callable[..., None]]] = {}
+        self._on_state = self._hooks("on_state")
+        self._stale = 0  # cycles held for a late SIP stream or stale sonar
+        self._last_vel = 0.0  # the VEL sent last (mm/s)
+        self._collector = CollectorPacer()
         self.clock = clock
         self.inputs = inputs
         self.reconnect = reconnect
@@ -145,16 +150,31 @@ class ControlLoop:
         """Ask the loop to stop at the next cycle (thread-safe enough: one assignment)."""
         self._stop_requested = reason
 
+    def _hooks(self, method: str) -> list[Callable[..., None]]:
+        """The listeners' bound ``method``s, in listener order (listeners may lack some)."""
+        fns = (getattr(listener, method, None) for listener in self.listeners)
+        return [fn for fn in fns if fn is not None]
+
     def _emit(self, method: str, arg: object) -> None:
-        for listener in self.listeners:
-            fn = getattr(listener, method, None)
-            if fn is not None:
-                fn(arg) if arg is not None else fn()
+        hooks = self._hook_table.get(method)
+        if hooks is None:
+            hooks = self._hook_table[method] = self._hooks(method)
+        for fn in hooks:
+            fn(arg) if arg is not None else fn()
+
+    def _emit_state(self, st: RobotState, t: float) -> None:
+        """The SIP's state to the listeners (after the cycle's command is out)."""
+        if self._on_state:
+            sample = state_sample(st, t, self.origin)
+            for fn in self._on_state:
+                fn(sample)
 
     def _health(self, t: float, link: str, sip_times: deque[float]) -> HealthSample:
         span = sip_times[-1] - sip_times[0] if len(sip_times) > 1 else 0.0
         rate = (len(sip_times) - 1) / span if span > 0 else 0.0
-        comp = list(self._compute)
+        comp = self._compute
+        p50, p99 = (np.percentile(np.fromiter(comp, float, len(comp)), (50.0, 99.0)) * 1e6
+                    if comp else (0.0, 0.0))
         dec = self.driver.decoder
         return HealthSample(
             t=t,
@@ -163,8 +183,8 @@ class ControlLoop:
             checksum_errors=dec.bad_checksum,
             resyncs=dec.resyncs,
             skipped_bytes=dec.skipped_bytes,
-            cycle_p50_us=percentile(comp, 50) * 1e6 if comp else 0.0,
-            cycle_p99_us=percentile(comp, 99) * 1e6 if comp else 0.0,
+            cycle_p50_us=float(p50),
+            cycle_p99_us=float(p99),
             late_cycles=self.late,
             cycles=self.cycles,
             telemetry_dropped=self.telemetry_dropped(),
@@ -197,7 +217,8 @@ class ControlLoop:
         if st is None:
             raise TransportError(f"{self.driver.url}: driver is not connected")
         self._emit("on_connected", None)
-        gc.freeze()  # long-lived setup objects out of the collector: shorter pauses in the cycle
+        # collections only after a command, never between a SIP and its command
+        self._collector.start()
         x0, y0, _ = to_world(st, self.origin)
         enable = self._send_enable if self.cfg.link.enable_motors else None
         route_mm = self.route.length_mm if self.route is not None else None
@@ -208,10 +229,10 @@ class ControlLoop:
         t_start = robot_clock.sip_s  # the SIP connect() ended with is time zero
         sip_times: deque[float] = deque(maxlen=20)
         next_health = 0.0
-        stale = 0
+        self._stale = 0
+        self._last_vel = 0.0
         holding = False
         reconnects = 0
-        last_vel = 0.0
         t = 0.0
         result: RunResult | None = None
         try:
@@ -221,7 +242,7 @@ class ControlLoop:
                 except (LinkLost, TransportError) as exc:
                     self._emit("on_disconnected", None)
                     t = robot_clock.now() - t_start
-                    self._emit("on_health", replace(self._health(t, "lost", sip_times)))
+                    self._emit("on_health", self._health(t, "lost", sip_times))
                     if cfg.on_link_loss == "resume" and self.reconnect is not None and self.reconnect():
                         reconnects += 1
                         # The controller reset odometry on OPEN: continue from the last known pose.
@@ -242,7 +263,7 @@ class ControlLoop:
                     if not holding:
                         self.driver.drive(0, 0)
                         holding = True
-                        stale += 1
+                        self._stale += 1
                     # Without SIPs only a wall clock moves; a robot clock waits for the link.
                     if robot_clock.mode == "wall" and robot_clock.now() - t_start > safety.timeout_s:
                         x, y, _ = to_world(st, self.origin)
@@ -255,94 +276,107 @@ class ControlLoop:
                 t_robot = robot_clock.sip_s
                 t = t_robot - t_start
                 sip_times.append(t)
-                # The command goes out first; listeners (files, telemetry) hear of the SIP after.
-                sample = state_sample(st, t, self.origin)
                 self._apply_inputs(goal)
                 x, y, th = to_world(st, self.origin)
                 err = math.hypot(goal[0] - x, goal[1] - y)
-                if t >= next_health:
+                health_due = t >= next_health
+                if health_due:
                     next_health = t + self.cfg.telemetry.health_period_s
-                    self._emit("on_health", self._health(t, "connected", sip_times))
-                if self._stop_requested is not None:
-                    self.driver.drive(0, 0)
-                    self._emit("on_state", sample)
-                    result = RunResult("stopped", self.cycles, err, self._stop_requested)
-                    break
-                if err <= cfg.goal_tolerance_mm:
-                    self.driver.drive(0, 0)
-                    self._emit("on_state", sample)
-                    result = RunResult("goal", self.cycles, err, "goal reached")
-                    break
-                target, left = self._follow(x, y, goal, err)
-                verdict = safety.check(t, x, y, left, bool(st.motors_enabled),
-                                       bool(st.stall_left or st.stall_right), last_vel)
-                if verdict.action == "end":
-                    self.driver.drive(0, 0)
-                    self._emit("on_state", sample)
-                    result = RunResult(verdict.outcome, self.cycles, err, verdict.message)
-                    break
-                if verdict.action in ("hold", "backoff"):
-                    # No fusion step: zero commands while the motors are off, a straight
-                    # reverse while backing off. Still one command per SIP (watchdog, lockstep).
-                    vel_i = int(round(verdict.vel_mm_s))
-                    self.driver.drive(vel_i, 0)
-                    last_vel = float(vel_i)
-                    self._emit("on_state", sample)
-                    self._emit("on_command", CommandSample(t=t, cycle=self.cycles, vel_mm_s=vel_i,
-                                                           rvel_deg_s=0))
-                    continue
-                if verdict.note == "backoff done":
-                    self.core.reset()
-                    self.core.set_goal((goal[0], goal[1]))
-                turn = self.route.turn_rate(x, y, th) if self.route is not None else None
-                if turn is not None:
-                    # The active waypoint is behind: turn on the spot, no fusion step.
-                    rvel_i = int(round(turn))
-                    self.driver.drive(0, rvel_i)
-                    last_vel = 0.0
-                    self._emit("on_state", sample)
-                    self._emit("on_command", CommandSample(t=t, cycle=self.cycles, vel_mm_s=0,
-                                                           rvel_deg_s=rvel_i))
-                    continue
-                ranges = st.fresh_ranges(t_robot, cfg.sonar_max_age_s)
-                record = self.core.step(t, x, y, th, st.v_mm_s, st.w_deg_s, ranges, target)
-                vel, rvel = record.fused_v_mm_s, record.fused_w_deg_s
-                notes: tuple[str, ...] = ()
-                if cfg.hold_on_stale and st.sips > 5 and bool(np.isnan(ranges).all()):
-                    # No fresh sonar at all (stalled stream): do not act on stale data.
-                    vel, rvel = 0.0, 0.0
-                    stale += 1
-                    notes = ("stale sonar: holding",)
-                vel_i, rvel_i = int(round(vel)), int(round(rvel))
-                self.driver.drive(vel_i, rvel_i)
-                last_vel = float(vel_i)
-                compute = self.clock() - t_sip
-                self._emit("on_state", sample)
-                self._compute.append(compute)
-                late = compute > cfg.cycle_deadline_s
-                self.late += int(late)
-                self.cycles += 1
-                record = replace(record, compute_s=compute, late=late, notes=record.notes + notes)
-                self._emit("on_cycle", record)
-                self._emit("on_command", CommandSample(t=t, cycle=record.cycle, vel_mm_s=vel_i,
-                                                       rvel_deg_s=rvel_i))
-                if self.progress is not None:
-                    self.progress(record, left)
+                try:
+                    result = self._cycle(st, t, t_robot, t_sip, x, y, th, err, goal, safety)
+                finally:
+                    # after this cycle's command, never before it
+                    if health_due:
+                        self._emit("on_health", self._health(t, "connected", sip_times))
+                    self._collector.tick()
         except KeyboardInterrupt:
             # Ctrl-C / SIGTERM: hand back what we have; the caller stops and closes the robot.
             # before the first SIP the robot is still where it started: at the origin
             x, y, _ = to_world(st, self.origin) if st is not None else self.origin
             result = RunResult("interrupted", self.cycles, math.hypot(goal[0] - x, goal[1] - y),
                                "interrupted")
+        finally:
+            self._collector.stop()
         result.elapsed_s = t
         result.safety = safety.report.as_dict()
         self._emit("on_health", self._health(t, "closed", sip_times))
         result.compute_us = [c * 1e6 for c in self._compute]
         result.late_cycles = self.late
-        result.stale_cycles = stale
+        result.stale_cycles = self._stale
         result.reconnects = reconnects
         self._emit("on_disconnected", None)
         return result
+
+    def _cycle(self, st: RobotState, t: float, t_robot: float, t_sip: float,
+               x: float, y: float, th: float, err: float, goal: list[float],
+               safety: Safety) -> RunResult | None:
+        """One cycle on a fresh SIP (mission time ``t`` s, robot time ``t_robot`` s, host time
+        ``t_sip`` s, world pose mm/rad, goal error mm): exactly one command goes out, then the
+        listeners hear of the state, the cycle and the command. A result ends the mission."""
+        cfg = self.cfg.loop
+        if self._stop_requested is not None:
+            self.driver.drive(0, 0)
+            self._emit_state(st, t)
+            return RunResult("stopped", self.cycles, err, self._stop_requested)
+        if err <= cfg.goal_tolerance_mm:
+            self.driver.drive(0, 0)
+            self._emit_state(st, t)
+            return RunResult("goal", self.cycles, err, "goal reached")
+        target, left = self._follow(x, y, goal, err)
+        verdict = safety.check(t, x, y, left, bool(st.motors_enabled),
+                               bool(st.stall_left or st.stall_right), self._last_vel)
+        if verdict.action == "end":
+            self.driver.drive(0, 0)
+            self._emit_state(st, t)
+            return RunResult(verdict.outcome, self.cycles, err, verdict.message)
+        if verdict.action in ("hold", "backoff"):
+            # No fusion step: zero commands while the motors are off, a straight
+            # reverse while backing off. Still one command per SIP (watchdog, lockstep).
+            vel_i = int(round(verdict.vel_mm_s))
+            self.driver.drive(vel_i, 0)
+            self._last_vel = float(vel_i)
+            self._emit_state(st, t)
+            self._emit("on_command", CommandSample(t=t, cycle=self.cycles, vel_mm_s=vel_i,
+                                                   rvel_deg_s=0))
+            return None
+        if verdict.note == "backoff done":
+            self.core.reset()
+            self.core.set_goal((goal[0], goal[1]))
+        turn = self.route.turn_rate(x, y, th) if self.route is not None else None
+        if turn is not None:
+            # The active waypoint is behind: turn on the spot, no fusion step.
+            rvel_i = int(round(turn))
+            self.driver.drive(0, rvel_i)
+            self._last_vel = 0.0
+            self._emit_state(st, t)
+            self._emit("on_command", CommandSample(t=t, cycle=self.cycles, vel_mm_s=0,
+                                                   rvel_deg_s=rvel_i))
+            return None
+        ranges = st.fresh_ranges(t_robot, cfg.sonar_max_age_s)
+        record = self.core.step(t, x, y, th, st.v_mm_s, st.w_deg_s, ranges, target)
+        vel, rvel = record.fused_v_mm_s, record.fused_w_deg_s
+        notes: tuple[str, ...] = ()
+        if cfg.hold_on_stale and st.sips > 5 and bool(np.isnan(ranges).all()):
+            # No fresh sonar at all (stalled stream): do not act on stale data.
+            vel, rvel = 0.0, 0.0
+            self._stale += 1
+            notes = ("stale sonar: holding",)
+        vel_i, rvel_i = int(round(vel)), int(round(rvel))
+        self.driver.drive(vel_i, rvel_i)
+        self._last_vel = float(vel_i)
+        compute = self.clock() - t_sip
+        self._emit_state(st, t)
+        self._compute.append(compute)
+        late = compute > cfg.cycle_deadline_s
+        self.late += int(late)
+        self.cycles += 1
+        record = replace(record, compute_s=compute, late=late, notes=record.notes + notes)
+        self._emit("on_cycle", record)
+        self._emit("on_command", CommandSample(t=t, cycle=record.cycle, vel_mm_s=vel_i,
+                                               rvel_deg_s=rvel_i))
+        if self.progress is not None:
+            self.progress(record, left)
+        return None
 
     def _follow(self, x: float, y: float, goal: list[float],
                 err: float) -> tuple[tuple[float, float], float]:

@@ -236,7 +236,7 @@ _ROWS: dict[str, Callable[[dict[str, Any]], list[tuple[str, str]]]] = {
         (f"lockstep mission {d.get('world')} (target >= 100x)", _med(d, "speedup")),
         ("  runtime loop alone (emulator thread)", _med(d, "loop_speedup")),
         ("  emulator in its own process (p2dx sim)", _med(d, "two_process_speedup")),
-        ("batch path, in memory (target >= 500x)", _med(d, "batch_speedup")),
+        ("batch path, in memory, no telemetry (>= 500x)", _med(d, "batch_speedup")),
         ("  batch missions per core-second", _med(d, "batch_missions_per_core_s")),
         ("  batch / two-process, side by side", _med(d, "batch_vs_two_process")),
         ("mission robot time / goal reached", f"{_med(d, 'robot_s')} / {d.get('goal_reached')}"),

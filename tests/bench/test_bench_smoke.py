@@ -42,11 +42,13 @@ def _numbers(value: object) -> list[float]:
     return []
 
 
-@pytest.mark.timeout(300)  # every benchmark once, on a loaded 2-core machine
+# Every benchmark once: about a minute on a quiet 2-core machine, over 4 minutes with two busy
+# processes beside the test run. The bound only catches a hang; the figures are not judged.
+@pytest.mark.timeout(960)
 def test_quick_json_has_every_figure() -> None:
     proc = subprocess.run(
         [sys.executable, "-m", "fusion_runtime.cli", "bench", "--quick", "--json"],
-        cwd=ROOT, capture_output=True, text=True, timeout=240,
+        cwd=ROOT, capture_output=True, text=True, timeout=900,
     )
     assert proc.returncode == 0, proc.stderr
     data = json.loads(proc.stdout)

@@ -74,7 +74,10 @@ def test_link_close_with_stop_policy_ends_the_mission(tmp_path: Path) -> None:
     res = _mission(tmp_path, FaultSettings(close_after_s=2.0), realtime=True, on_link_loss="stop")
     assert res.mission.result.outcome == "link_lost"
     assert res.exit_code == 1
-    assert time.monotonic() - t0 < 2.0 + 1.5 + 4.0  # connect + 2 s + detection well under a second
+    # Ended by the loss, not by the mission's 120 s limit: the outcome says so. The wall bound
+    # only catches a hang; connect and teardown take several seconds on a loaded machine.
+    assert time.monotonic() - t0 < 60.0
+    assert res.mission.result.elapsed_s < 2.0 + 3.0  # robot time: closed at 2 s, then no SIP
 
 
 def test_reset_notice_reconnects(tmp_path: Path) -> None:

@@ -52,8 +52,7 @@ class BatchLink(LinkEvents):
 
     def _run_for(self, seconds: float) -> None:
         dt = self.emu.settings.physics_dt_s
-        for _ in range(max(1, math.ceil(seconds / dt - 1e-9))):
-            self.session.physics_step()
+        self.session.run_steps(max(1, math.ceil(seconds / dt - 1e-9)), until_closed=False)
 
     # ------------------------------------------------------------ link API
     def open(self, url: str = "", baud: int = 9600) -> BatchLink:
@@ -76,10 +75,8 @@ class BatchLink(LinkEvents):
         self._check()
         if not self._rx:
             if self.emu.device.is_open:
-                for _ in range(self.session.per_sip_steps):
-                    self.session.physics_step()
-                    if not self.emu.device.is_open or self._down:
-                        break
+                # a close fault closes the device too: the cycle stops at the close
+                self.session.run_steps(self.session.per_sip_steps)
             else:
                 self._run_for(timeout_s)
             self._check()

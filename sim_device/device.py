@@ -245,6 +245,16 @@ class ArcosDevice:
     def watchdog_tripped(self) -> bool:
         return self._watchdog_tripped
 
+    @property
+    def watchdog_armed(self) -> bool:
+        """True when silence can still trip the watchdog (enabled and not tripped yet)."""
+        return self.settings.watchdog_ms > 0 and not self._watchdog_tripped
+
+    @property
+    def last_packet_t(self) -> float:
+        """Device time (s) of the last valid packet, from which the watchdog counts."""
+        return self._last_packet_t
+
     def _revive(self) -> None:
         self._watchdog_tripped = False
         for cmd in (self._last_translation, self._last_rotation):

@@ -23,13 +23,16 @@ from sim_device.faults import FaultInjector, FaultSettings
 from sim_device.robot import DiffDriveRobot
 from sim_device.sonar import SonarArray
 
-__all__ = ["EmulatorSettings", "Emulator", "SonarObserver"]
+__all__ = ["EmulatorSettings", "Emulator", "SonarObserver", "STEPPINGS"]
 
 #: (t s, true pose (mm, mm, rad), [(disc, range mm), ...]) of each sonar firing, as cast
 SonarObserver = Callable[[float, tuple[float, float, float], list[tuple[int, float]]], None]
 
 # Commands that end a client's cycle: in lockstep the emulator advances once one has arrived.
 LOCKSTEP_TERMINATORS = frozenset({21, 32, 9, 12, 13, 0})  # RVEL VEL2 ROTATE HEAD DHEAD PULSE
+
+STEPPINGS = ("block", "reference")
+"""How a session advances the physics: in blocks between events, or step by step."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -52,12 +55,18 @@ class EmulatorSettings:
     faults: FaultSettings = field(default_factory=FaultSettings)
     name: str = "p2dx-sim"
     uc_time: bool = True  # SIPs carry uC TIME (the simulated clock, ms): the host's robot clock
+    # "block": the steps between two events in one go (EmulatorSession.run_steps);
+    # "reference": every physics step on its own, as before blocks (tests, the bench's row)
+    stepping: str = "block"
 
 
 class Emulator:
     """World + robot + sonar + ARCOS device, advanced in fixed physics steps."""
 
     def __init__(self, settings: EmulatorSettings, truth: IO[str] | None = None) -> None:
+        if settings.stepping not in STEPPINGS:
+            raise ValueError(f"stepping must be one of {', '.join(STEPPINGS)}, "
+                             f"got {settings.stepping!r}")
         self.settings = settings
         self.params: RobotParams = params_for(settings.model)
         self.world: World = load_world(settings.world)
@@ -121,6 +130,58 @@ class Emulator:
                 self.on_sonar(self.t, self.robot.true_pose, readings)
             self._body_faults()
         self.device.check_watchdog(self.t)
+
+    def advance_block(self, max_steps: int, horizon_session_s: float = math.inf) -> int:
+        """Up to ``max_steps`` physics steps in one go, the same as that many :meth:`step`
+        calls; returns how many ran. The block ends early after the step at which something
+        happens: a SIP falls due (:meth:`sip_due` is then True), the watchdog trips, a body
+        fault acts, or the session clock reaches ``horizon_session_s`` (s after OPEN, the
+        caller's own next fault). The commands are constant within a block, so the robot
+        runs it in one call (:meth:`DiffDriveRobot.advance_steps`) and the sonar casts only
+        the rays that fire, each at the pose of its firing step. Needs an open session."""
+        if not self.device.is_open or max_steps <= 0:
+            return 0
+        dt = self.settings.physics_dt_s
+        horizon = min(horizon_session_s, self._next_body_fault_s())
+        dev = self.device
+        watchdog_s = dev.settings.watchdog_ms / 1000 if dev.watchdog_armed else math.inf
+        quiet_from = dev.last_packet_t
+        # the clocks of every step, accumulated as step() does, up to the first event
+        times: list[tuple[float, float]] = []
+        t, st = self.t, self.session_t
+        next_sip = self._next_sip
+        for _ in range(max_steps):
+            t += dt
+            st += dt
+            times.append((t, st))
+            if t + 1e-9 >= next_sip or st >= horizon or t - quiet_from > watchdog_s:
+                break
+        poses = self.robot.advance_steps(len(times), dt, self.world)
+        sonar = self.sonar
+        for (t_k, _), pose in zip(times, poses, strict=True):
+            if t_k < sonar.quiet_until:
+                continue
+            readings = sonar.advance(t_k, pose, self.world)
+            if readings and self.on_sonar is not None:
+                self.on_sonar(t_k, pose, readings)
+        self.t, self.session_t = times[-1]
+        self._body_faults()
+        dev.check_watchdog(self.t)
+        return len(times)
+
+    def _next_body_fault_s(self) -> float:
+        """Session time (s) of the next MOTORS button or wheel jam event; inf when none."""
+        f = self.faults.settings
+        due = [math.inf]
+        if f.motors_off_at_s > 0 and not self._motors_off_done:
+            due.append(f.motors_off_at_s)
+        if f.motors_on_at_s > 0 and self._motors_off_done and not self._motors_on_done:
+            due.append(f.motors_on_at_s)
+        if f.jam_at_s > 0 and not self._jam_done:
+            due.append(f.jam_at_s)
+        if self._jam_until is not None:
+            due.append(self._jam_until)
+        return min(due)
 
     def _body_faults(self) -> None:
         """MOTORS button and wheel jam faults, by session time (s after OPEN), once per run."""

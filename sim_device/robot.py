@@ -503,3 +503,95 @@ class DiffDriveRobot:
         dt = duration_s / n
         for _ in range(n):
             self.step(dt, world)
+
+    def _block_ready(self) -> bool:
+        """True when a block of steps may run the inlined loop of :meth:`advance_steps`: the
+        targets are constant (no MOVE, no HEAD), no wheel jam, a box footprint."""
+        return (self._trans_mode == "vel" and self._rot_mode != "head" and not self.jam_forward
+                and self.geometry.footprint == "box")
+
+    def advance_steps(self, n: int, dt_s: float, world: World) -> list[Pose]:
+        """n steps of dt_s seconds, as n calls of :meth:`step` would make them (the same
+        float operations in the same order, so the same bits); returns the true pose after
+        each step (x mm, y mm, heading rad).
+
+        With constant targets the loop is inlined: the ramps, eq. (1) and both integrations
+        run on local floats, and a step whose end pose stays inside the broad phase's free
+        disc (so no segment can touch the body, see :meth:`_collides`) needs no collision
+        test. Any other step (near a wall, a refresh of the nearby segments) is handed to
+        :meth:`step` from the state before it."""
+        poses: list[Pose] = []
+        if n <= 0:
+            return poses
+        if not self._block_ready():
+            for _ in range(n):
+                self.step(dt_s, world)
+                poses.append(self._pose)
+            return poses
+        v_t, w_t = self._targets()
+        ta, td, ra, rd = self.trans_accel, self.trans_decel, self.rot_accel, self.rot_decel
+        dyn = self.dynamics.enabled
+        p00, p01, p10, p11, g0, g1 = self._phi(dt_s) if dyn else (0.0,) * 6
+        track = self.geometry.track_mm
+        oe = self.odometry_error
+        ls, rs, otrack, noise = oe.left_scale, oe.right_scale, track * oe.track_scale, oe.noise_std
+        normal = self._rng.normal
+        cos, sin, hypot, tau, pi = math.cos, math.sin, math.hypot, 2.0 * math.pi, math.pi
+        v, w_r, (w0, w1), w_out = self._v, self._w_r, self._w_state, self._w_out
+        x, y, th = self._pose
+        ox, oy, oth = self._odom
+        for _ in range(n):
+            # _ramp, inlined: translation then rotation
+            up = v * v_t >= 0.0 and abs(v_t) > abs(v)
+            step = (ta if up else td) * dt_s
+            nv = v_t if abs(v_t - v) <= step else v + math.copysign(step, v_t - v)
+            up = w_r * w_t >= 0.0 and abs(w_t) > abs(w_r)
+            step = (ra if up else rd) * dt_s
+            nwr = w_t if abs(w_t - w_r) <= step else w_r + math.copysign(step, w_t - w_r)
+            if dyn:
+                nw0, nw1 = p00 * w0 + p01 * w1 + g0 * nwr, p10 * w0 + p11 * w1 + g1 * nwr
+                nwo = nw0
+            else:
+                nw0, nw1, nwo = w0, w1, nwr
+            ds, dth = nv * dt_s, nwo * dt_s
+            half = 0.5 * dth * track
+            dl, dr = ds - half, ds + half
+            ds_mid = 0.5 * (dl + dr)
+            dth_w = (dr - dl) / track
+            mid = th + 0.5 * dth_w
+            nx, ny = x + ds_mid * cos(mid), y + ds_mid * sin(mid)
+            moved = hypot(nx - self._near_xy[0], ny - self._near_xy[1])
+            if (self._near_world is not world or self._near is None or moved > _NEAR_MOVE_MM
+                    or not moved < self._free_mm):
+                # a refresh of the nearby segments or a possible contact: the full step, from
+                # the state before it
+                self._write_block_state(v, w_r, w0, w1, w_out, (x, y, th), (ox, oy, oth))
+                self.step(dt_s, world)
+                poses.append(self._pose)
+                v, w_r, (w0, w1), w_out = self._v, self._w_r, self._w_state, self._w_out
+                x, y, th = self._pose
+                ox, oy, oth = self._odom
+                continue
+            v, w_r, w0, w1, w_out = nv, nwr, nw0, nw1, nwo
+            x, y, th = nx, ny, (th + dth_w + pi) % tau - pi
+            poses.append((x, y, th))
+            ml, mr = dl * ls, dr * rs
+            if noise > 0.0 and (dl != 0.0 or dr != 0.0):
+                nl, nr = normal(0.0, noise, 2)
+                ml, mr = ml * (1.0 + nl), mr * (1.0 + nr)
+            # _integrate of the odometry pose, inlined
+            ods = 0.5 * (ml + mr)
+            odth = (mr - ml) / otrack
+            omid = oth + 0.5 * odth
+            ox, oy, oth = ox + ods * cos(omid), oy + ods * sin(omid), (oth + odth + pi) % tau - pi
+            self.stall_left = self.stall_right = False
+            self.in_contact = False
+            self.wheel_left_mm_s, self.wheel_right_mm_s = ml / dt_s, mr / dt_s
+        self._write_block_state(v, w_r, w0, w1, w_out, (x, y, th), (ox, oy, oth))
+        return poses
+
+    def _write_block_state(self, v: float, w_r: float, w0: float, w1: float, w_out: float,
+                           pose: Pose, odom: Pose) -> None:
+        """Store the loop state of :meth:`advance_steps` back in the robot."""
+        self._v, self._w_r, self._w_state, self._w_out = v, w_r, (w0, w1), w_out
+        self._pose, self._odom = pose, odom

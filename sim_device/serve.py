@@ -412,7 +412,4 @@ class Server(LinkEvents):
             self._poll(0.0)
             if not dev.is_open:
                 continue
-            for _ in range(per_sip):
-                self._physics_step()
-                if not dev.is_open:
-                    break
+            session.run_steps(per_sip)

@@ -8,6 +8,7 @@ the moments the world advances are decided in one place.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 from sim_device.emulator import LOCKSTEP_TERMINATORS, Emulator
@@ -99,6 +100,44 @@ class EmulatorSession:
         if self.emu.sip_due():
             self._emit_sip()
         self._apply_faults()
+
+    def run_steps(self, n: int, until_closed: bool = True) -> int:
+        """``n`` physics steps, the same as ``n`` calls of :meth:`physics_step`; with
+        ``until_closed``, fewer when the session closes (a CLOSE, a close or reset fault).
+        Returns the steps run.
+
+        With the emulator's ``stepping`` "block" (the default), the steps between two events
+        run as one block (:meth:`Emulator.advance_block`): the SIP, the link faults and the
+        close check happen after the block's last step, which is the step they fall on.
+        "reference" runs every step through :meth:`physics_step`, as before blocks."""
+        emu = self.emu
+        block = emu.settings.stepping == "block"
+        done = 0
+        while done < n:
+            k = 0
+            if block and emu.device.is_open and self._closed_at is None:
+                k = emu.advance_block(n - done, self._next_link_fault_s())
+            if k == 0:
+                self.physics_step()
+                done += 1
+            else:
+                done += k
+                if emu.sip_due():
+                    self._emit_sip()
+                self._apply_faults()
+            if until_closed and not emu.device.is_open:
+                break
+        return done
+
+    def _next_link_fault_s(self) -> float:
+        """Session time (s) of the next reset or close fault; inf when none is pending."""
+        f = self.emu.faults.settings
+        due = [math.inf]
+        if f.reset_after_s > 0 and not self._done_reset:
+            due.append(f.reset_after_s)
+        if f.close_after_s > 0 and not self._done_close:
+            due.append(f.close_after_s)
+        return min(due)
 
     def _emit_sip(self) -> None:
         sip = self.emu.sip_bytes()

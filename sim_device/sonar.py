@@ -104,6 +104,11 @@ class SonarArray:
         self._pending = {}
         self._quiet_until = -math.inf  # advance() before this time (s) fires nothing
 
+    @property
+    def quiet_until(self) -> float:
+        """:meth:`advance` at a time (s) before this one fires nothing and returns []."""
+        return self._quiet_until
+
     def _next_firing_bound(self) -> float:
         """A time (s) a little before the next firing of any array: advance(t) with t below
         it has nothing due, so it can return at once."""

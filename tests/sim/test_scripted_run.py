@@ -3,21 +3,20 @@ emulator produced before the fast geometry (tests/sim/data/scripted_run_before.j
 tests/support/scripted_run.py run on the code before that change)."""
 
 import json
-import math
 from pathlib import Path
 
 import pytest
 
-from tests.support.scripted_run import COLUMNS, SCENARIOS, Scenario, scripted_rows
+from tests.support.scripted_run import (
+    COLUMNS,
+    SCENARIOS,
+    Scenario,
+    assert_rows_match,
+    scripted_rows,
+)
 
 BEFORE = json.loads((Path(__file__).with_name("data") / "scripted_run_before.json")
                     .read_text(encoding="utf-8"))
-
-
-def _close(a: object, b: object) -> bool:
-    if isinstance(a, float) and isinstance(b, float):
-        return math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-6)
-    return a == b
 
 
 @pytest.mark.parametrize("scenario", SCENARIOS, ids=[s.name for s in SCENARIOS])
@@ -25,10 +24,7 @@ def test_truth_rows_and_sips_match_the_emulator_before(scenario: Scenario) -> No
     assert BEFORE["columns"] == list(COLUMNS)
     want = BEFORE[scenario.name]
     got = scripted_rows(scenario)
-    assert len(got["rows"]) == len(want["rows"]) > 0
-    for new, old in zip(got["rows"], want["rows"], strict=True):
-        bad = [c for c, a, b in zip(COLUMNS, new, old, strict=True) if not _close(a, b)]
-        assert not bad, f"t={old[0]}: {bad} differ: {new} vs {old}"
+    assert_rows_match(got["rows"], want["rows"], rel_tol=1e-9, abs_tol=1e-6)
     assert got["sips"] == want["sips"]
     assert got["sip_sha256"] == want["sip_sha256"]
 

@@ -1,0 +1,68 @@
+"""Block stepping (the steps between two events in one go) gives what stepping every physics
+step on its own gives: the same truth rows, SIP bytes, sonar firings, collisions and watchdog
+trips, on scripted runs that touch walls, stall, trip the watchdog and meet body faults."""
+
+import math
+
+import pytest
+
+from p2dx_bridge.commands import Command
+from sim_device.faults import FaultSettings
+from tests.support.scripted_run import (
+    COLUMNS,
+    SCENARIOS,
+    Scenario,
+    assert_rows_match,
+    scripted_rows,
+)
+
+# Cruise, go quiet until the watchdog stops the wheels, come back, then drive into a wall.
+_WATCHDOG_SCRIPT: tuple[tuple[float, int, int | None], ...] = (
+    (0.0, Command.ENABLE, 1),
+    (0.0, Command.VEL, 500),
+    (0.0, Command.RVEL, 5),
+    (7.0, Command.VEL, 700),
+    (7.0, Command.RVEL, -8),
+)
+
+_EXTRA = (
+    Scenario("watchdog", {"world": "office"}, 20.0, _WATCHDOG_SCRIPT,
+             silent_from_s=2.0, silent_to_s=7.0),
+    Scenario("body_faults", {"world": "office", "faults": FaultSettings(
+        motors_off_at_s=3.0, motors_on_at_s=4.5, jam_at_s=12.0, jam_for_s=3.0)},
+        24.0, SCENARIOS[0].script),
+    Scenario("reset", {"world": "cluttered", "faults": FaultSettings(reset_after_s=9.0)},
+             12.0, SCENARIOS[0].script),
+)
+
+
+def _close(a: object, b: object) -> bool:
+    if isinstance(a, float) and isinstance(b, float):
+        return math.isclose(a, b, rel_tol=1e-12, abs_tol=1e-9)
+    return a == b
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS + _EXTRA, ids=[s.name for s in SCENARIOS + _EXTRA])
+def test_block_stepping_matches_stepping_each_step(scenario: Scenario) -> None:
+    block = scripted_rows(scenario, "block")
+    ref = scripted_rows(scenario, "reference")
+    assert_rows_match(block["rows"], ref["rows"], rel_tol=1e-12, abs_tol=1e-9)
+    assert block["sip_sha256"] == ref["sip_sha256"]
+    assert block["sips"] == ref["sips"]
+    assert len(block["firings"]) == len(ref["firings"]) > 0
+    for (tb, rb), (tr, rr) in zip(block["firings"], ref["firings"], strict=True):
+        assert _close(tb, tr)
+        assert [d for d, _ in rb] == [d for d, _ in rr]
+        assert all(_close(a, b) for (_, a), (_, b) in zip(rb, rr, strict=True))
+    assert block["collisions"] == ref["collisions"]
+    assert block["watchdog_trips"] == ref["watchdog_trips"]
+
+
+def test_the_extra_scenarios_exercise_what_they_are_named_for() -> None:
+    watchdog, body, reset = (scripted_rows(s, "block") for s in _EXTRA)
+    assert watchdog["watchdog_trips"] == 1
+    col = {c: i for i, c in enumerate(COLUMNS)}
+    assert any(r[col["stall"]] for r in body["rows"])  # the jam
+    assert watchdog["collisions"] + body["collisions"] > 0
+    # the reset closes the session at 9 s: no truth rows after it
+    assert max(r[col["t"]] for r in reset["rows"]) < 9.1

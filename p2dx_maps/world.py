@@ -321,7 +321,8 @@ class World:
         return np.sqrt(qx * qx + qy * qy)
 
     def box_clearance(self, x: float, y: float, theta: float, front: float, rear: float,
-                      half_width: float, radius: float = 2000.0) -> float:
+                      half_width: float, radius: float = 2000.0,
+                      guess_mm: float | None = None) -> float:
         """Least distance (mm) from the rectangle [-rear, front] x [-half_width, half_width]
         (body frame) at pose (x, y mm, theta rad) to any segment; 0 when they touch.
 
@@ -330,10 +331,16 @@ class World:
         least distance is reached at an endpoint of the segment or at a corner of the body.
         The search widens from the body outwards (doubling the ring): once the least distance
         found is below what any segment outside the ring could reach, it is the answer.
+        ``guess_mm``, an upper bound of the answer (e.g. the clearance a moment ago plus how
+        far the body moved since), sizes the first ring so that one ring is enough; the answer
+        does not depend on it, only the work does.
         """
         half_diag = math.hypot(max(front, rear), half_width)
         reach = radius + half_diag
-        first = min(reach, half_diag + self.grid.cell_mm)
+        first = half_diag + self.grid.cell_mm
+        if guess_mm is not None and math.isfinite(guess_mm):
+            first = max(first, half_diag + guess_mm + 2.0 * MARGIN_MM)
+        first = min(reach, first)
         r = first
         while True:
             idx, d_centre = self._within(x, y, r, unique=False)

@@ -96,8 +96,10 @@ class ReferenceWorld(World):
         return np.nonzero(d < radius)[0]
 
     def box_clearance(self, x: float, y: float, theta: float, front: float, rear: float,
-                      half_width: float, radius: float = 2000.0) -> float:
-        """Body-to-segment least distance (mm) over every segment within reach."""
+                      half_width: float, radius: float = 2000.0,
+                      guess_mm: float | None = None) -> float:
+        """Body-to-segment least distance (mm) over every segment within reach (``guess_mm``
+        is not needed here)."""
         reach = radius + math.hypot(max(front, rear), half_width)
         idx = self.nearby(x, y, reach)
         if len(idx) == 0:

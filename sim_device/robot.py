@@ -151,6 +151,8 @@ class DiffDriveRobot:
         self._near_xy = (0.0, 0.0)
         self._near_world: World | None = None
         self._free_mm = -math.inf
+        # (world, radius mm, (x mm, y mm, heading rad, clearance mm)) of the last clearance_mm
+        self._clearance_last: tuple[World, float, tuple[float, float, float, float]] | None = None
         self._clear_motion()
         self.reset_odometry()
 
@@ -406,7 +408,20 @@ class DiffDriveRobot:
                 return math.inf
             d = float(world.distances_to(np.array([[x, y]]), idx).min())
             return max(0.0, d - g.radius_mm)
-        return world.box_clearance(x, y, th, g.front_mm, g.rear_mm, 0.5 * g.width_mm, radius_mm)
+        # The previous answer bounds this one: no point of the body moved farther than the
+        # axle's travel plus the turn times the body's reach. The bound only sizes the search.
+        guess = None
+        last = self._clearance_last
+        if last is not None and last[0] is world and last[1] == radius_mm:
+            lx, ly, lth, d = last[2]
+            if (lx, ly, lth) == (x, y, th):
+                return d
+            reach = math.hypot(max(g.front_mm, g.rear_mm), 0.5 * g.width_mm)
+            guess = d + math.hypot(x - lx, y - ly) + reach * abs(_wrap(th - lth))
+        d = world.box_clearance(x, y, th, g.front_mm, g.rear_mm, 0.5 * g.width_mm, radius_mm,
+                                guess_mm=guess)
+        self._clearance_last = (world, radius_mm, (x, y, th, d))
+        return d
 
     def _collides(self, world: World, pose: Pose) -> bool:
         g = self.geometry

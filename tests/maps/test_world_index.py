@@ -127,6 +127,17 @@ def test_body_collision_and_clearance_match_brute_force(
     assert hits > 0
 
 
+def test_a_guess_of_the_clearance_changes_nothing_but_the_work(
+        pair: tuple[World, ReferenceWorld]) -> None:
+    world, _ = pair
+    rng = np.random.default_rng(8)
+    for x, y, th in _poses(world, 40, 5).tolist():
+        want = world.box_clearance(x, y, th, *BODY)
+        # upper bounds, from tight to loose, and a guess below the answer (a wrong hint)
+        for guess in (want, want + 1.0, want + float(rng.uniform(0, 3000)), 0.5 * want):
+            assert world.box_clearance(x, y, th, *BODY, guess_mm=guess) == want, (x, y, th)
+
+
 def test_equal_distances_pick_the_first_segment_listed() -> None:
     # Two copies of one wall, the second reversed: the reference keeps the first on a tie.
     wall = np.array([[1000.0, -500.0, 1000.0, 500.0], [1000.0, 500.0, 1000.0, -500.0]])

@@ -17,6 +17,12 @@ __all__ = ["RobotGeometry", "MotionLimits", "AngularDynamics", "OdometryError",
            "DiffDriveRobot"]
 
 _NEAR_MOVE_MM = 300.0  # collision broad phase: refresh the nearby segments after this travel
+# The block loop's second free test (DiffDriveRobot._clear_of_walls): the clearance query's
+# radius, the safety margin kept from the clearance (far above rounding), and how far the body
+# must go from a useless anchor before a new clearance is asked for (mm).
+_ANCHOR_RADIUS_MM = 600.0
+_ANCHOR_MARGIN_MM = 1.0
+_ANCHOR_RETRY_MM = 40.0
 Pose = tuple[float, float, float]
 _Phi = tuple[float, float, float, float, float, float]
 
@@ -153,6 +159,8 @@ class DiffDriveRobot:
         self._free_mm = -math.inf
         # (world, radius mm, (x mm, y mm, heading rad, clearance mm)) of the last clearance_mm
         self._clearance_last: tuple[World, float, tuple[float, float, float, float]] | None = None
+        # (world, x mm, y mm, heading rad, body clearance mm) for the block loop's free test
+        self._anchor: tuple[World, float, float, float, float] | None = None
         self._clear_motion()
         self.reset_odometry()
 
@@ -575,9 +583,11 @@ class DiffDriveRobot:
             dth_w = (dr - dl) / track
             mid = th + 0.5 * dth_w
             nx, ny = x + ds_mid * cos(mid), y + ds_mid * sin(mid)
+            nth = (th + dth_w + pi) % tau - pi
             moved = hypot(nx - self._near_xy[0], ny - self._near_xy[1])
-            if (self._near_world is not world or self._near is None or moved > _NEAR_MOVE_MM
-                    or not moved < self._free_mm):
+            if ((self._near_world is not world or self._near is None or moved > _NEAR_MOVE_MM
+                    or not moved < self._free_mm)
+                    and not self._clear_of_walls(world, (x, y, th), (nx, ny, nth))):
                 # a refresh of the nearby segments or a possible contact: the full step, from
                 # the state before it
                 self._write_block_state(v, w_r, w0, w1, w_out, (x, y, th), (ox, oy, oth))
@@ -588,7 +598,7 @@ class DiffDriveRobot:
                 ox, oy, oth = self._odom
                 continue
             v, w_r, w0, w1, w_out = nv, nwr, nw0, nw1, nwo
-            x, y, th = nx, ny, (th + dth_w + pi) % tau - pi
+            x, y, th = nx, ny, nth
             poses.append((x, y, th))
             ml, mr = dl * ls, dr * rs
             if noise > 0.0 and (dl != 0.0 or dr != 0.0):
@@ -604,6 +614,31 @@ class DiffDriveRobot:
             self.wheel_left_mm_s, self.wheel_right_mm_s = ml / dt_s, mr / dt_s
         self._write_block_state(v, w_r, w0, w1, w_out, (x, y, th), (ox, oy, oth))
         return poses
+
+    def _clear_of_walls(self, world: World, before: Pose, after: Pose) -> bool:
+        """True when the body at ``after`` provably touches nothing, from the body's clearance
+        at an anchor pose: no point of the body is farther from where it was at the anchor
+        than the axle's travel plus the turn times the body's reach. The anchor moves to
+        ``before`` (a clearance query) once the body has gone its clearance from it, or
+        ``_ANCHOR_RETRY_MM`` when that is less: close to a wall the steps test instead."""
+        g = self.geometry
+        reach = math.hypot(max(g.front_mm, g.rear_mm), 0.5 * g.width_mm)
+        anchor = self._anchor
+        if anchor is not None and anchor[0] is world:
+            _, ax, ay, ath, clear = anchor
+            went = math.hypot(after[0] - ax, after[1] - ay) + reach * abs(_wrap(after[2] - ath))
+            if went < clear - _ANCHOR_MARGIN_MM:
+                return True
+            if went < max(clear, _ANCHOR_RETRY_MM):
+                return False
+        x, y, th = before
+        clear = world.box_clearance(x, y, th, g.front_mm, g.rear_mm, 0.5 * g.width_mm,
+                                    _ANCHOR_RADIUS_MM)
+        # nothing within the search radius: the body is at least that far from everything
+        clear = min(clear, _ANCHOR_RADIUS_MM)
+        self._anchor = (world, x, y, th, clear)
+        went = math.hypot(after[0] - x, after[1] - y) + reach * abs(_wrap(after[2] - th))
+        return went < clear - _ANCHOR_MARGIN_MM
 
     def _write_block_state(self, v: float, w_r: float, w0: float, w1: float, w_out: float,
                            pose: Pose, odom: Pose) -> None:

@@ -632,10 +632,15 @@ class DiffDriveRobot:
             if went < max(clear, _ANCHOR_RETRY_MM):
                 return False
         x, y, th = before
-        clear = world.box_clearance(x, y, th, g.front_mm, g.rear_mm, 0.5 * g.width_mm,
-                                    _ANCHOR_RADIUS_MM)
-        # nothing within the search radius: the body is at least that far from everything
-        clear = min(clear, _ANCHOR_RADIUS_MM)
+        last = self._clearance_last
+        if last is not None and last[0] is world and last[2][:3] == before:
+            # the truth row's clearance (clearance_mm) was taken at this very pose
+            clear = min(last[2][3], last[1])
+        else:
+            clear = world.box_clearance(x, y, th, g.front_mm, g.rear_mm, 0.5 * g.width_mm,
+                                        _ANCHOR_RADIUS_MM)
+            # nothing within the search radius: the body is at least that far from everything
+            clear = min(clear, _ANCHOR_RADIUS_MM)
         self._anchor = (world, x, y, th, clear)
         went = math.hypot(after[0] - x, after[1] - y) + reach * abs(_wrap(after[2] - th))
         return went < clear - _ANCHOR_MARGIN_MM

@@ -110,10 +110,13 @@ class SonarArray:
         return self._quiet_until
 
     def _next_firing_bound(self) -> float:
-        """A time (s) a little before the next firing of any array: advance(t) with t below
-        it has nothing due, so it can return at once."""
+        """A time (s) up to which the next firing of any array is not due yet: advance(t) with
+        t below it has nothing due, so it can return at once. Firing k of an array is due once
+        (t - base) / period - _TIME_EPS exceeds k, so a step that lands on the firing time
+        itself fires nothing; the bound sits 1e-10 periods after it, well inside that gap."""
         p = self.firing_period_s
-        return min(self._t0 + a * self.stagger_s + (k - 1e-6) * p for a, k in enumerate(self._k))
+        return min(self._t0 + a * self.stagger_s + (k + 0.1 * _TIME_EPS) * p
+                   for a, k in enumerate(self._k))
 
     def set_sequence_lists(self, sequence: list[list[int]]) -> None:
         """Firing order per array, 0-based disc numbers; an empty list silences an array."""

@@ -2,10 +2,13 @@
 row), with the device open and the robot wandering as a mission drives it, on the office world
 and on AMRISim's AMROffice.map (23,000 points and 243 lines: about 93,000 segments).
 
-Each world runs twice side by side: with the indexed geometry of :class:`World` ("after") and
-with the brute-force geometry of :class:`ReferenceWorld` ("before"), so one run gives the
-ratio. AMROffice.map is not shipped (it is AMRISim's): it is read from $P2DX_AMROFFICE_MAP, or
-$AMRISIM/AMROffice.map; without either its figures are skipped.
+The physics runs through an :class:`EmulatorSession` as a link drives it. Each world runs three
+ways side by side: block stepping with the indexed geometry of :class:`World` (the emulator as
+it is), the same world stepped one physics step at a time (``stepping="reference"``, the
+emulator before block stepping), and block stepping with the brute-force geometry of
+:class:`ReferenceWorld`, so one run gives both ratios. AMROffice.map is not shipped (it is
+AMRISim's): it is read from $P2DX_AMROFFICE_MAP, or $AMRISIM/AMROffice.map; without either its
+figures are skipped.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from p2dx_bridge.commands import Command, encode_command
 from p2dx_bridge.framing import encode_frame
 from p2dx_maps.world_reference import reference_of
 from sim_device.emulator import Emulator, EmulatorSettings
+from sim_device.session import EmulatorSession
 
 __all__ = ["EmulatorBenchOptions", "run_emulator_bench", "amroffice_map", "emulator_cost"]
 
@@ -81,32 +85,39 @@ def _wander(emu: Emulator) -> None:
     emu.device.receive(data, emu.t)
 
 
-def emulator_cost(world: str, sim_seconds: float, reference: bool = False) -> float:
+def emulator_cost(world: str, sim_seconds: float, reference: bool = False,
+                  stepping: str = "block") -> float:
     """ms of CPU per simulated second of one wandering run on ``world`` (a name or a .map
-    path); ``reference``: with the brute-force geometry."""
+    path); ``reference``: with the brute-force geometry; ``stepping``: "block" or
+    "reference" (every physics step on its own)."""
     truth = io.StringIO()
-    emu = Emulator(EmulatorSettings(world=world), truth=truth)
+    emu = Emulator(EmulatorSettings(world=world, stepping=stepping), truth=truth)
     emu.world = reference_of(emu.world) if reference else emu.world.prepare()
     _open(emu)
+    session = EmulatorSession(emu, lambda _sip: None)
+    session.on_sip_sent = lambda: _wander(emu)
     steps = int(round(sim_seconds / emu.settings.physics_dt_s))
     t0 = time.process_time()
-    for _ in range(steps):
-        emu.step()
-        if emu.sip_due():
-            emu.sip_bytes()
-            _wander(emu)
+    session.run_steps(steps)
     cpu = time.process_time() - t0
     return cpu / sim_seconds * 1000.0
 
 
 def _side_by_side(world: str, seconds: float, ref_seconds: float,
                   repeats: int) -> dict[str, Any]:
-    after = [emulator_cost(world, seconds) for _ in range(repeats)]
+    after: list[float] = []
+    by_step: list[float] = []
+    for _ in range(repeats):  # alternated, so both see the same load
+        after.append(emulator_cost(world, seconds))
+        by_step.append(emulator_cost(world, seconds, stepping="reference"))
     before = [emulator_cost(world, ref_seconds, reference=True)
               for _ in range(max(1, repeats // 2))]
     fa = summarize(after, "ms per simulated s")
+    fs = summarize(by_step, "ms per simulated s")
     fb = summarize(before, "ms per simulated s")
-    return {"cost_ms_per_sim_s": fa.as_dict(), "reference_ms_per_sim_s": fb.as_dict(),
+    return {"cost_ms_per_sim_s": fa.as_dict(), "step_by_step_ms_per_sim_s": fs.as_dict(),
+            "ratio_steps_blocks": fs.median / fa.median,
+            "reference_ms_per_sim_s": fb.as_dict(),
             "speedup_alone": 1000.0 / fa.median, "ratio_before_after": fb.median / fa.median}
 
 
@@ -131,7 +142,9 @@ def _main() -> None:
     for name, fig in (("office", res), ("amroffice", res["amroffice"])):
         if "cost_ms_per_sim_s" in fig:
             print(f"{name}: {fig['cost_ms_per_sim_s']['median']:.3g} ms/sim s "
-                  f"(brute force {fig['reference_ms_per_sim_s']['median']:.3g}, "
+                  f"(step by step {fig['step_by_step_ms_per_sim_s']['median']:.3g}, "
+                  f"x{fig['ratio_steps_blocks']:.2f}; "
+                  f"brute force {fig['reference_ms_per_sim_s']['median']:.3g}, "
                   f"x{fig['ratio_before_after']:.1f})")
         else:
             print(f"{name}: {fig.get('skipped')}")

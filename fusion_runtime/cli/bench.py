@@ -189,11 +189,19 @@ def _suite_rows(d: dict[str, Any]) -> list[tuple[str, str]]:
     return rows
 
 
+def _stepping_row(d: dict[str, Any]) -> list[tuple[str, str]]:
+    """The emulator stepped one physics step at a time, in the same run, and the ratio."""
+    return [("  step by step, same run / ratio",
+             f"{_med(d, 'step_by_step_ms_per_sim_s')} / "
+             f"{_num(d.get('ratio_steps_blocks'), '.2f')} x")]
+
+
 def _amroffice_rows(d: dict[str, Any]) -> list[tuple[str, str]]:
     if "skipped" in d:
         return [("emulator cost AMROffice.map", f"skipped: {d['skipped']}")]
     return [
         ("emulator cost AMROffice.map (target <= 2 ms)", _med(d, "cost_ms_per_sim_s")),
+        *_stepping_row(d),
         ("  brute-force geometry, same run / ratio",
          f"{_med(d, 'reference_ms_per_sim_s')} / {_num(d.get('ratio_before_after'), '.1f')} x"),
     ]
@@ -243,6 +251,7 @@ _ROWS: dict[str, Callable[[dict[str, Any]], list[tuple[str, str]]]] = {
     ],
     "emulator": lambda d: [
         ("emulator cost office (target <= 0.5 ms)", _med(d, "cost_ms_per_sim_s")),
+        *_stepping_row(d),
         ("  brute-force geometry, same run / ratio",
          f"{_med(d, 'reference_ms_per_sim_s')} / {_num(d.get('ratio_before_after'), '.1f')} x"),
         ("emulator alone x real time", _num(d.get("speedup_alone"), ".0f")),

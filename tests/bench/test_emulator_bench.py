@@ -1,5 +1,5 @@
-"""The emulator benchmark runs both geometries side by side, and skips AMROffice.map with a
-reason when the map is not there (figures, not thresholds)."""
+"""The emulator benchmark runs both steppings and both geometries side by side, and skips
+AMROffice.map with a reason when the map is not there (figures, not thresholds)."""
 
 from __future__ import annotations
 
@@ -22,9 +22,12 @@ def test_office_figures_and_a_skipped_map(monkeypatch: pytest.MonkeyPatch) -> No
     assert res["cost_ms_per_sim_s"]["median"] > 0.0
     assert res["reference_ms_per_sim_s"]["median"] > 0.0
     assert res["ratio_before_after"] > 0.0
+    assert res["step_by_step_ms_per_sim_s"]["median"] > 0.0
+    assert res["ratio_steps_blocks"] > 0.0
     assert "AMRISIM" in res["amroffice"]["skipped"]
     table = format_table({"quick": True, "machine": {"cpus": 2, "python": "3"}, "emulator": res})
     assert "emulator cost office" in table and "skipped" in table
+    assert "step by step" in table
 
 
 def test_a_map_named_by_the_environment_is_measured(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -17,6 +17,12 @@ __all__ = ["RobotGeometry", "MotionLimits", "AngularDynamics", "OdometryError",
            "DiffDriveRobot"]
 
 _NEAR_MOVE_MM = 300.0  # collision broad phase: refresh the nearby segments after this travel
+# The block loop's second free test (DiffDriveRobot._clear_of_walls): the clearance query's
+# radius, the safety margin kept from the clearance (far above rounding), and how far the body
+# must go from a useless anchor before a new clearance is asked for (mm).
+_ANCHOR_RADIUS_MM = 600.0
+_ANCHOR_MARGIN_MM = 1.0
+_ANCHOR_RETRY_MM = 40.0
 Pose = tuple[float, float, float]
 _Phi = tuple[float, float, float, float, float, float]
 
@@ -151,6 +157,10 @@ class DiffDriveRobot:
         self._near_xy = (0.0, 0.0)
         self._near_world: World | None = None
         self._free_mm = -math.inf
+        # (world, radius mm, (x mm, y mm, heading rad, clearance mm)) of the last clearance_mm
+        self._clearance_last: tuple[World, float, tuple[float, float, float, float]] | None = None
+        # (world, x mm, y mm, heading rad, body clearance mm) for the block loop's free test
+        self._anchor: tuple[World, float, float, float, float] | None = None
         self._clear_motion()
         self.reset_odometry()
 
@@ -406,7 +416,20 @@ class DiffDriveRobot:
                 return math.inf
             d = float(world.distances_to(np.array([[x, y]]), idx).min())
             return max(0.0, d - g.radius_mm)
-        return world.box_clearance(x, y, th, g.front_mm, g.rear_mm, 0.5 * g.width_mm, radius_mm)
+        # The previous answer bounds this one: no point of the body moved farther than the
+        # axle's travel plus the turn times the body's reach. The bound only sizes the search.
+        guess = None
+        last = self._clearance_last
+        if last is not None and last[0] is world and last[1] == radius_mm:
+            lx, ly, lth, d = last[2]
+            if (lx, ly, lth) == (x, y, th):
+                return d
+            reach = math.hypot(max(g.front_mm, g.rear_mm), 0.5 * g.width_mm)
+            guess = d + math.hypot(x - lx, y - ly) + reach * abs(_wrap(th - lth))
+        d = world.box_clearance(x, y, th, g.front_mm, g.rear_mm, 0.5 * g.width_mm, radius_mm,
+                                guess_mm=guess)
+        self._clearance_last = (world, radius_mm, (x, y, th, d))
+        return d
 
     def _collides(self, world: World, pose: Pose) -> bool:
         g = self.geometry
@@ -503,3 +526,127 @@ class DiffDriveRobot:
         dt = duration_s / n
         for _ in range(n):
             self.step(dt, world)
+
+    def _block_ready(self) -> bool:
+        """True when a block of steps may run the inlined loop of :meth:`advance_steps`: the
+        targets are constant (no MOVE, no HEAD), no wheel jam, a box footprint."""
+        return (self._trans_mode == "vel" and self._rot_mode != "head" and not self.jam_forward
+                and self.geometry.footprint == "box")
+
+    def advance_steps(self, n: int, dt_s: float, world: World) -> list[Pose]:
+        """n steps of dt_s seconds, as n calls of :meth:`step` would make them (the same
+        float operations in the same order, so the same bits); returns the true pose after
+        each step (x mm, y mm, heading rad).
+
+        With constant targets the loop is inlined: the ramps, eq. (1) and both integrations
+        run on local floats, and a step whose end pose stays inside the broad phase's free
+        disc (so no segment can touch the body, see :meth:`_collides`) needs no collision
+        test. Any other step (near a wall, a refresh of the nearby segments) is handed to
+        :meth:`step` from the state before it."""
+        poses: list[Pose] = []
+        if n <= 0:
+            return poses
+        if not self._block_ready():
+            for _ in range(n):
+                self.step(dt_s, world)
+                poses.append(self._pose)
+            return poses
+        v_t, w_t = self._targets()
+        ta, td, ra, rd = self.trans_accel, self.trans_decel, self.rot_accel, self.rot_decel
+        dyn = self.dynamics.enabled
+        p00, p01, p10, p11, g0, g1 = self._phi(dt_s) if dyn else (0.0,) * 6
+        track = self.geometry.track_mm
+        oe = self.odometry_error
+        ls, rs, otrack, noise = oe.left_scale, oe.right_scale, track * oe.track_scale, oe.noise_std
+        normal = self._rng.normal
+        cos, sin, hypot, tau, pi = math.cos, math.sin, math.hypot, 2.0 * math.pi, math.pi
+        v, w_r, (w0, w1), w_out = self._v, self._w_r, self._w_state, self._w_out
+        x, y, th = self._pose
+        ox, oy, oth = self._odom
+        for _ in range(n):
+            # _ramp, inlined: translation then rotation
+            up = v * v_t >= 0.0 and abs(v_t) > abs(v)
+            step = (ta if up else td) * dt_s
+            nv = v_t if abs(v_t - v) <= step else v + math.copysign(step, v_t - v)
+            up = w_r * w_t >= 0.0 and abs(w_t) > abs(w_r)
+            step = (ra if up else rd) * dt_s
+            nwr = w_t if abs(w_t - w_r) <= step else w_r + math.copysign(step, w_t - w_r)
+            if dyn:
+                nw0, nw1 = p00 * w0 + p01 * w1 + g0 * nwr, p10 * w0 + p11 * w1 + g1 * nwr
+                nwo = nw0
+            else:
+                nw0, nw1, nwo = w0, w1, nwr
+            ds, dth = nv * dt_s, nwo * dt_s
+            half = 0.5 * dth * track
+            dl, dr = ds - half, ds + half
+            ds_mid = 0.5 * (dl + dr)
+            dth_w = (dr - dl) / track
+            mid = th + 0.5 * dth_w
+            nx, ny = x + ds_mid * cos(mid), y + ds_mid * sin(mid)
+            nth = (th + dth_w + pi) % tau - pi
+            moved = hypot(nx - self._near_xy[0], ny - self._near_xy[1])
+            if ((self._near_world is not world or self._near is None or moved > _NEAR_MOVE_MM
+                    or not moved < self._free_mm)
+                    and not self._clear_of_walls(world, (x, y, th), (nx, ny, nth))):
+                # a refresh of the nearby segments or a possible contact: the full step, from
+                # the state before it
+                self._write_block_state(v, w_r, w0, w1, w_out, (x, y, th), (ox, oy, oth))
+                self.step(dt_s, world)
+                poses.append(self._pose)
+                v, w_r, (w0, w1), w_out = self._v, self._w_r, self._w_state, self._w_out
+                x, y, th = self._pose
+                ox, oy, oth = self._odom
+                continue
+            v, w_r, w0, w1, w_out = nv, nwr, nw0, nw1, nwo
+            x, y, th = nx, ny, nth
+            poses.append((x, y, th))
+            ml, mr = dl * ls, dr * rs
+            if noise > 0.0 and (dl != 0.0 or dr != 0.0):
+                nl, nr = normal(0.0, noise, 2)
+                ml, mr = ml * (1.0 + nl), mr * (1.0 + nr)
+            # _integrate of the odometry pose, inlined
+            ods = 0.5 * (ml + mr)
+            odth = (mr - ml) / otrack
+            omid = oth + 0.5 * odth
+            ox, oy, oth = ox + ods * cos(omid), oy + ods * sin(omid), (oth + odth + pi) % tau - pi
+            self.stall_left = self.stall_right = False
+            self.in_contact = False
+            self.wheel_left_mm_s, self.wheel_right_mm_s = ml / dt_s, mr / dt_s
+        self._write_block_state(v, w_r, w0, w1, w_out, (x, y, th), (ox, oy, oth))
+        return poses
+
+    def _clear_of_walls(self, world: World, before: Pose, after: Pose) -> bool:
+        """True when the body at ``after`` provably touches nothing, from the body's clearance
+        at an anchor pose: no point of the body is farther from where it was at the anchor
+        than the axle's travel plus the turn times the body's reach. The anchor moves to
+        ``before`` (a clearance query) once the body has gone its clearance from it, or
+        ``_ANCHOR_RETRY_MM`` when that is less: close to a wall the steps test instead."""
+        g = self.geometry
+        reach = math.hypot(max(g.front_mm, g.rear_mm), 0.5 * g.width_mm)
+        anchor = self._anchor
+        if anchor is not None and anchor[0] is world:
+            _, ax, ay, ath, clear = anchor
+            went = math.hypot(after[0] - ax, after[1] - ay) + reach * abs(_wrap(after[2] - ath))
+            if went < clear - _ANCHOR_MARGIN_MM:
+                return True
+            if went < max(clear, _ANCHOR_RETRY_MM):
+                return False
+        x, y, th = before
+        last = self._clearance_last
+        if last is not None and last[0] is world and last[2][:3] == before:
+            # the truth row's clearance (clearance_mm) was taken at this very pose
+            clear = min(last[2][3], last[1])
+        else:
+            clear = world.box_clearance(x, y, th, g.front_mm, g.rear_mm, 0.5 * g.width_mm,
+                                        _ANCHOR_RADIUS_MM)
+            # nothing within the search radius: the body is at least that far from everything
+            clear = min(clear, _ANCHOR_RADIUS_MM)
+        self._anchor = (world, x, y, th, clear)
+        went = math.hypot(after[0] - x, after[1] - y) + reach * abs(_wrap(after[2] - th))
+        return went < clear - _ANCHOR_MARGIN_MM
+
+    def _write_block_state(self, v: float, w_r: float, w0: float, w1: float, w_out: float,
+                           pose: Pose, odom: Pose) -> None:
+        """Store the loop state of :meth:`advance_steps` back in the robot."""
+        self._v, self._w_r, self._w_state, self._w_out = v, w_r, (w0, w1), w_out
+        self._pose, self._odom = pose, odom

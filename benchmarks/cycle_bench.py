@@ -28,6 +28,8 @@ class CycleBenchOptions:
     max_range_mm: float = 5000.0
     noise_mm: float = 15.0
     seed: int = 11
+    paced_cycles: int = 100  # cycles run at the robot's period after the back-to-back rounds
+    period_s: float = 0.1  # the SIP cycle (s) the paced cycles wait between steps
 
 
 @dataclass(frozen=True, slots=True)
@@ -112,10 +114,30 @@ def run_cycle_bench(opts: CycleBenchOptions, cfg: Config | None = None) -> dict[
         p50s.append(percentile(samples, 50.0))
         p99s.append(percentile(samples, 99.0))
         maxes.append(max(samples))
+    paced = _paced_samples(opts, cfg, inputs, poses)
     return {
         "p50_us": summarize(p50s, "us").as_dict(),
         "p99_us": summarize(p99s, "us").as_dict(),
         "max_us": summarize(maxes, "us").as_dict(),
         "cycles_per_round": opts.cycles,
+        "paced_p50_us": percentile(paced, 50.0),
+        "paced_p99_us": percentile(paced, 99.0),
+        "paced_cycles": len(paced),
         "targets": {"p99_us": 300.0},
     }
+
+
+def _paced_samples(opts: CycleBenchOptions, cfg: Config, inputs: Sequence[CycleInput],
+                   poses: Sequence[SonarPose]) -> list[float]:
+    """The same steps one per ``period_s`` (µs each), as the loop runs them against a robot:
+    between two SIPs the caches cool, so a step costs more than back to back."""
+    core = FusionCore(cfg, poses)
+    core.set_goal((inputs[-1].x_mm + 2000.0, 0.0))
+    samples: list[float] = []
+    clock = time.perf_counter_ns
+    for c in inputs[:opts.paced_cycles]:
+        time.sleep(opts.period_s)
+        t0 = clock()
+        core.step(c.t, c.x_mm, c.y_mm, c.th_rad, c.v_mm_s, c.w_deg_s, c.ranges_mm)
+        samples.append((clock() - t0) / 1000.0)
+    return samples

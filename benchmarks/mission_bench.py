@@ -115,13 +115,14 @@ def _two_processes(world: str, goal_mm: tuple[float, float] | None, cfg: Config,
 
 def _batch(world: str, goal_mm: tuple[float, float] | None, cfg: Config) -> tuple[float, float, bool]:
     """(simulated s, wall s, goal reached) of the office mission on the batch link, in memory,
-    with telemetry off as the suite runs it (no Zenoh session per mission)."""
+    as the suite runs it: telemetry off (no Zenoh session per mission) and no truth rows
+    (collisions come from the emulator itself)."""
     from fusion_runtime.experiments.office import DemoOptions, run_office_mission
 
     cfg = cfg.model_copy(update={"telemetry": cfg.telemetry.model_copy(update={"enabled": False})})
     t0 = time.perf_counter()
     res = run_office_mission(DemoOptions(world=world, goal=goal_mm, cfg=cfg, quiet=True,
-                                         link="batch", files=False))
+                                         link="batch", files=False, truth=False))
     wall = time.perf_counter() - t0
     sim = float(res.emulator.session_t) if res.emulator is not None else 0.0
     return sim, wall, bool(res.metrics.get("goal_reached"))

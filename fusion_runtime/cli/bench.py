@@ -40,7 +40,8 @@ def _fuzzy(plan: BenchPlan) -> dict[str, Any]:
 def _cycle(plan: BenchPlan) -> dict[str, Any]:
     from benchmarks.cycle_bench import CycleBenchOptions, run_cycle_bench
 
-    return run_cycle_bench(CycleBenchOptions(rounds=3) if plan.quick else CycleBenchOptions())
+    return run_cycle_bench(CycleBenchOptions(rounds=3, paced_cycles=20) if plan.quick
+                           else CycleBenchOptions())
 
 
 def _codec(plan: BenchPlan) -> dict[str, Any]:
@@ -221,6 +222,9 @@ _ROWS: dict[str, Callable[[dict[str, Any]], list[tuple[str, str]]]] = {
     "cycle": lambda d: [
         ("control cycle p50", _med(d, "p50_us")),
         ("control cycle p99 (target <= 300 us)", _med(d, "p99_us")),
+        ("  one step per 100 ms, p50 / p99",
+         f"{_num(d.get('paced_p50_us'))} / {_num(d.get('paced_p99_us'))} us over "
+         f"{d.get('paced_cycles')} cycles"),
     ],
     "codec": lambda d: [
         (f"SIPs decoded ({d.get('sonar_per_sip')} sonar) (target >= 1e5)", _med(d, "sips_per_s")),
@@ -244,7 +248,7 @@ _ROWS: dict[str, Callable[[dict[str, Any]], list[tuple[str, str]]]] = {
         (f"lockstep mission {d.get('world')} (target >= 100x)", _med(d, "speedup")),
         ("  runtime loop alone (emulator thread)", _med(d, "loop_speedup")),
         ("  emulator in its own process (p2dx sim)", _med(d, "two_process_speedup")),
-        ("batch path, in memory, no telemetry (>= 500x)", _med(d, "batch_speedup")),
+        ("batch path, as the suite runs (>= 500x)", _med(d, "batch_speedup")),
         ("  batch missions per core-second", _med(d, "batch_missions_per_core_s")),
         ("  batch / two-process, side by side", _med(d, "batch_vs_two_process")),
         ("mission robot time / goal reached", f"{_med(d, 'robot_s')} / {d.get('goal_reached')}"),

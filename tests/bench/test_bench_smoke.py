@@ -16,7 +16,7 @@ ROOT = Path(__file__).resolve().parents[2]
 FIGURES = {
     "fuzzy": ("ours_us", "simpful_us", "skfuzzy_us", "ratio_simpful", "ratio_skfuzzy",
               "equivalent"),
-    "cycle": ("p50_us", "p99_us"),
+    "cycle": ("p50_us", "p99_us", "paced_p50_us", "paced_p99_us"),
     "codec": ("sips_per_s", "commands_per_s"),
     "latency": ("p50_ms", "p99_ms", "context"),
     "loop": ("p50_ms", "p99_ms", "compute_p50_us", "compute_p99_us"),

@@ -104,7 +104,7 @@ def client_loop(port: str, seconds: float, goal_mm: tuple[float, float]) -> None
                 continue
             now = drv.robot_clock.sip_s
             rec = core.step(now, st.x_mm, st.y_mm, st.heading_rad, st.v_mm_s, st.w_deg_s,
-                            st.fresh_ranges(now, Config().loop.sonar_max_age_s))
+                            st.held_ranges(now, Config().loop.sonar_max_age_s))
             drv.drive(int(round(rec.fused_v_mm_s)), int(round(rec.fused_w_deg_s)))
 
 

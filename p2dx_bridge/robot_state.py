@@ -45,6 +45,8 @@ class RobotState:
     the first SIP's raw heading so that x points along the heading at connect (ARIA's
     encoder transform). ``ranges_mm[i]`` is the latest range of disc i (inf = no echo,
     raw range >= sonar_max_range_mm; nan = never read), ``range_t[i]`` the robot-clock time (s) of its SIP.
+    ``range_pose[i]`` is the odometry pose (x mm, y mm, unwrapped heading rad) at that SIP,
+    which ``held_ranges`` uses to carry an older reading to the current pose.
     """
 
     def __init__(self, params: RobotParams) -> None:
@@ -68,6 +70,11 @@ class RobotState:
         self.last_sonar_numbers: tuple[int, ...] = ()
         self.ranges_mm: FloatArray = np.full(n, np.nan)
         self.range_t: FloatArray = np.full(n, np.nan)
+        self.range_pose: FloatArray = np.full((n, 3), np.nan)
+        poses = params.sonar_poses
+        self._disc_xy: FloatArray = np.array([(q.x_mm, q.y_mm) for q in poses], dtype=float
+                                             ).reshape(n, 2)
+        self._disc_th: FloatArray = np.radians(np.array([q.th_deg for q in poses], dtype=float))
         self._prev: Sip | None = None
         self._cos0 = 1.0
         self._sin0 = 0.0
@@ -118,6 +125,7 @@ class RobotState:
         p = self.params
         n = len(self.ranges_mm)
         seen: list[int] = []
+        pose = (self.x_mm, self.y_mm, self.th_unwrapped_rad)
         for reading in sip.sonar:
             i = reading.number
             if i >= n:
@@ -126,6 +134,7 @@ class RobotState:
             mm = reading.raw_range * p.range_conv
             self.ranges_mm[i] = math.inf if mm >= p.sonar_max_range_mm else mm
             self.range_t[i] = t
+            self.range_pose[i] = pose
             seen.append(i)
         self.last_sonar_numbers = tuple(seen)
 
@@ -134,3 +143,31 @@ class RobotState:
         seconds at time ``now`` (or was never taken)."""
         # a never-read disc has range_t nan, and nan <= x is False: it comes out nan too
         return np.where(now - self.range_t <= max_age_s, self.ranges_mm, np.nan)
+
+    def held_ranges(self, now: float, max_age_s: float) -> FloatArray:
+        """The latest range of each disc (mm) carried to the current pose, nan where there is
+        none younger than ``max_age_s`` seconds at time ``now``.
+
+        A sonar echo comes back from a surface roughly normal to the beam, so a reading taken
+        at an earlier pose is kept as the plane through its echo point, normal to the disc's
+        axis then. Its range now is the distance of the disc from that plane: driving toward
+        an obstacle shortens it by the distance driven, driving along a wall leaves it as it
+        was, and turning on the spot changes it only by the disc's own small displacement. A
+        reading from the current SIP comes out as it was read. A reading is dropped (nan) once
+        the disc has passed its plane; a "no echo" reading (inf) stays inf while it is young
+        enough.
+        """
+        ok = now - self.range_t <= max_age_s  # never read: range_t nan, comparison False
+        then = self.range_pose
+        c0, s0 = np.cos(then[:, 2]), np.sin(then[:, 2])
+        c1, s1 = math.cos(self.th_unwrapped_rad), math.sin(self.th_unwrapped_rad)
+        dx, dy = self._disc_xy[:, 0], self._disc_xy[:, 1]
+        # how far each disc has moved (odometry frame) since its reading ...
+        mx = self.x_mm + c1 * dx - s1 * dy - (then[:, 0] + c0 * dx - s0 * dy)
+        my = self.y_mm + s1 * dx + c1 * dy - (then[:, 1] + s0 * dx + c0 * dy)
+        # ... along the disc's axis at the time of the reading, the normal of the plane
+        th_then = then[:, 2] + self._disc_th
+        with np.errstate(invalid="ignore"):
+            r = self.ranges_mm - (mx * np.cos(th_then) + my * np.sin(th_then))
+            ok &= r > 0.0
+        return np.where(ok, r, np.nan)

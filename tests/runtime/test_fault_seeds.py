@@ -18,6 +18,9 @@ _MIX = {m.name: m for m in MIXES}
 
 @pytest.mark.parametrize(("mix", "seed"), [
     ("corrupt", 0), ("corrupt", 1), ("corrupt", 2),  # the three seeds
+    # Seeds that ended no_progress in a dead-end room while held sonar readings were
+    # forgotten after 1 s (docs/reliability.md, "The fault suite").
+    ("corrupt", 51), ("corrupt", 74), ("corrupt", 88),
     ("close_reopen", 4), ("motors_wait", 5), ("jam_backoff", 6),
 ])
 def test_seeded_fault_run_ends_as_the_fault_calls_for(tmp_path: Path, mix: str, seed: int) -> None:

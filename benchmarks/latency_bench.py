@@ -96,6 +96,7 @@ def client_loop(port: str, seconds: float, goal_mm: tuple[float, float]) -> None
         st = drv.state
         if st is None:
             return
+        lc = Config().loop
         gc.freeze()  # as fusion_runtime.loop.ControlLoop.run does
         end = time.monotonic() + seconds
         while time.monotonic() < end:
@@ -104,7 +105,7 @@ def client_loop(port: str, seconds: float, goal_mm: tuple[float, float]) -> None
                 continue
             now = drv.robot_clock.sip_s
             rec = core.step(now, st.x_mm, st.y_mm, st.heading_rad, st.v_mm_s, st.w_deg_s,
-                            st.held_ranges(now, Config().loop.sonar_max_age_s))
+                            st.held_ranges(now, lc.sonar_max_age_s, lc.sonar_hold_s))
             drv.drive(int(round(rec.fused_v_mm_s)), int(round(rec.fused_w_deg_s)))
 
 

@@ -100,11 +100,13 @@ class LoopConfig(Section):
 
     goal_tolerance_mm: float = Field(100.0, gt=0)
     stale_after_s: float = Field(0.35, gt=0)  # no SIP for this long (wall s): hold still
-    # A sonar reading older than this on the robot clock is not used; a younger one is
-    # carried to the current pose by odometry (RobotState.held_ranges). The 16-disc ring
-    # refreshes a disc about every 0.3 s: 2 s rides out the bursts of lost SIPs of a link
-    # that loses half of them (docs/clock.md, docs/reliability.md).
-    sonar_max_age_s: float = Field(2.0, gt=0)
+    # A sonar reading at most this old on the robot clock is used as read. The 16-disc ring
+    # refreshes a disc about every 0.3 s: 1 s rides out a few lost SIPs (docs/clock.md).
+    sonar_max_age_s: float = Field(1.0, gt=0)
+    # An older reading, up to this age, is carried to the current pose by odometry
+    # (RobotState.held_ranges): 2 s rides out the bursts of lost SIPs of a link that loses
+    # half of them (docs/reliability.md, "The fault suite").
+    sonar_hold_s: float = Field(2.0, gt=0)
     hold_on_stale: bool = True
     cycle_deadline_s: float = Field(0.1, gt=0)
     # Mission time limit; unset = max(timeout_min_s, timeout_factor x straight-line distance

@@ -304,7 +304,7 @@ class ControlLoop:
                     self._emit("on_command", CommandSample(t=t, cycle=self.cycles, vel_mm_s=0,
                                                            rvel_deg_s=rvel_i))
                     continue
-                ranges = st.held_ranges(t_robot, cfg.sonar_max_age_s)
+                ranges = st.held_ranges(t_robot, cfg.sonar_max_age_s, cfg.sonar_hold_s)
                 record = self.core.step(t, x, y, th, st.v_mm_s, st.w_deg_s, ranges, target)
                 vel, rvel = record.fused_v_mm_s, record.fused_w_deg_s
                 notes: tuple[str, ...] = ()

@@ -144,20 +144,20 @@ class RobotState:
         # a never-read disc has range_t nan, and nan <= x is False: it comes out nan too
         return np.where(now - self.range_t <= max_age_s, self.ranges_mm, np.nan)
 
-    def held_ranges(self, now: float, max_age_s: float) -> FloatArray:
-        """The latest range of each disc (mm) carried to the current pose, nan where there is
-        none younger than ``max_age_s`` seconds at time ``now``.
+    def held_ranges(self, now: float, fresh_s: float, hold_s: float) -> FloatArray:
+        """The latest range of each disc (mm) at time ``now`` (s): as read while it is at most
+        ``fresh_s`` seconds old, carried to the current pose while it is at most ``hold_s``
+        old, nan after that (or when the disc was never read).
 
-        A sonar echo comes back from a surface roughly normal to the beam, so a reading taken
-        at an earlier pose is kept as the plane through its echo point, normal to the disc's
-        axis then. Its range now is the distance of the disc from that plane: driving toward
-        an obstacle shortens it by the distance driven, driving along a wall leaves it as it
-        was, and turning on the spot changes it only by the disc's own small displacement. A
-        reading from the current SIP comes out as it was read. A reading is dropped (nan) once
-        the disc has passed its plane; a "no echo" reading (inf) stays inf while it is young
-        enough.
+        A sonar echo comes back from a surface roughly normal to the beam, so an older reading
+        is kept as the plane through its echo point, normal to the disc's axis when it was
+        taken, and its range now is the disc's distance from that plane: driving toward an
+        obstacle shortens it by the distance driven, driving along a wall leaves it as it was,
+        and turning on the spot changes it only by the disc's own small displacement. A held
+        reading is dropped (nan) once the disc has passed its plane; a held "no echo" (inf)
+        stays inf.
         """
-        ok = now - self.range_t <= max_age_s  # never read: range_t nan, comparison False
+        age = now - self.range_t  # never read: nan, and every comparison below is False
         then = self.range_pose
         c0, s0 = np.cos(then[:, 2]), np.sin(then[:, 2])
         c1, s1 = math.cos(self.th_unwrapped_rad), math.sin(self.th_unwrapped_rad)
@@ -168,6 +168,7 @@ class RobotState:
         # ... along the disc's axis at the time of the reading, the normal of the plane
         th_then = then[:, 2] + self._disc_th
         with np.errstate(invalid="ignore"):
-            r = self.ranges_mm - (mx * np.cos(th_then) + my * np.sin(th_then))
-            ok &= r > 0.0
-        return np.where(ok, r, np.nan)
+            carried = self.ranges_mm - (mx * np.cos(th_then) + my * np.sin(th_then))
+            held = (age > fresh_s) & (age <= hold_s) & (carried > 0.0)
+        out = np.where(age <= fresh_s, self.ranges_mm, np.nan)
+        return np.where(held, carried, out)

@@ -117,18 +117,21 @@ def test_held_ranges_carry_a_reading_to_the_current_pose() -> None:
     s.update(_sip(sonar=(SonarReading(3, _raw(1000.0)), SonarReading(0, _raw(800.0)),
                          SonarReading(12, 18657))), 0.0)
     front, left = float(s.ranges_mm[3]), float(s.ranges_mm[0])
-    now = s.held_ranges(0.0, 2.0)
-    assert now[3] == pytest.approx(front) and now[0] == pytest.approx(left)
+    now = s.held_ranges(0.0, 0.3, 2.0)
+    assert now[3] == front and now[0] == left
     assert now[12] == math.inf and np.isnan(now[5])  # never read: nan
-    # 238 units forward (~200 mm), no new readings: the obstacle ahead is nearer by the
-    # distance travelled along disc 3's axis; the wall on the left is as far as before.
-    s.update(_sip(xpos=238), 0.5)
+    # 238 units forward (~200 mm), no new readings. While a reading is fresh it is used as
+    # read; once older it is carried: the obstacle ahead is nearer by the distance driven
+    # along disc 3's axis, the wall on the left is as far as before.
+    s.update(_sip(xpos=238), 0.2)
     d = 238 * P.dist_conv
-    held = s.held_ranges(0.5, 2.0)
+    assert s.held_ranges(0.2, 0.3, 2.0)[3] == front
+    s.update(_sip(xpos=238), 0.5)
+    held = s.held_ranges(0.5, 0.3, 2.0)
     assert held[3] == pytest.approx(front - d * math.cos(math.radians(10.0)))
     assert held[0] == pytest.approx(left, abs=1e-9)
     assert held[12] == math.inf
-    assert np.isnan(s.held_ranges(2.1, 2.0)).all()  # older than max_age_s: dropped
+    assert np.isnan(s.held_ranges(2.1, 0.3, 2.0)).all()  # older than hold_s: dropped
     # a turn of ~20 deg on the spot: the range is the disc's distance from the plane, which
     # only the disc's own displacement changes (it sits 168 mm off the centre)
     s.update(_sip(xpos=238, thpos=228), 0.6)
@@ -137,7 +140,7 @@ def test_held_ranges_carry_a_reading_to_the_current_pose() -> None:
     a0 = math.radians(q.th_deg)
     c, s_ = math.cos(turn), math.sin(turn)
     moved = (d + c * q.x_mm - s_ * q.y_mm - q.x_mm, s_ * q.x_mm + c * q.y_mm - q.y_mm)
-    turned = s.held_ranges(0.6, 2.0)
+    turned = s.held_ranges(0.6, 0.3, 2.0)
     assert turned[3] == pytest.approx(front - moved[0] * math.cos(a0) - moved[1] * math.sin(a0))
     q0 = P.sonar_poses[0]  # the left disc: its axis (90 deg) is the y axis of the old frame
     moved0_y = s_ * q0.x_mm + c * q0.y_mm - q0.y_mm
@@ -145,11 +148,11 @@ def test_held_ranges_carry_a_reading_to_the_current_pose() -> None:
     assert turned[12] == math.inf
     # a new reading replaces the held one as it is
     s.update(_sip(xpos=238, thpos=228, sonar=(SonarReading(3, _raw(700.0)),)), 0.8)
-    assert s.held_ranges(0.8, 2.0)[3] == pytest.approx(s.ranges_mm[3])
+    assert s.held_ranges(0.8, 0.3, 2.0)[3] == s.ranges_mm[3]
 
 
 def test_held_ranges_drop_a_plane_the_robot_has_passed() -> None:
     s = RobotState(P)
     s.update(_sip(sonar=(SonarReading(3, _raw(300.0)),)), 0.0)
     s.update(_sip(xpos=600), 0.5)  # ~500 mm on: past the 300 mm echo
-    assert np.isnan(s.held_ranges(0.5, 2.0)[3])
+    assert np.isnan(s.held_ranges(0.5, 0.3, 2.0)[3])

@@ -158,6 +158,9 @@ class RobotState:
         stays inf.
         """
         age = now - self.range_t  # never read: nan, and every comparison below is False
+        out = np.where(age <= fresh_s, self.ranges_mm, np.nan)
+        if not (age > fresh_s).any():
+            return out  # nothing to carry: the common case on a link that loses few SIPs
         then = self.range_pose
         c0, s0 = np.cos(then[:, 2]), np.sin(then[:, 2])
         c1, s1 = math.cos(self.th_unwrapped_rad), math.sin(self.th_unwrapped_rad)
@@ -170,5 +173,4 @@ class RobotState:
         with np.errstate(invalid="ignore"):
             carried = self.ranges_mm - (mx * np.cos(th_then) + my * np.sin(th_then))
             held = (age > fresh_s) & (age <= hold_s) & (carried > 0.0)
-        out = np.where(age <= fresh_s, self.ranges_mm, np.nan)
         return np.where(held, carried, out)

@@ -61,7 +61,10 @@ class CollectorPacer:
         self.collections[generation] += 1
 
     def stop(self) -> None:
-        """Give automatic collection back if it was on before ``start``."""
+        """Unfreeze what ``start`` froze (a process that runs many missions, such as a suite
+        worker, must be able to free each one's objects) and give automatic collection back
+        if it was on before ``start``."""
+        gc.unfreeze()
         if self._was_enabled:
             gc.enable()
         self._was_enabled = False

@@ -73,3 +73,14 @@ def test_tick_frees_garbage_that_automatic_collection_would_have(collector_state
     pacer.tick()
     assert gc.get_count()[0] < 100
     pacer.stop()
+
+
+def test_stop_unfreezes_what_start_froze(collector_state: None) -> None:
+    gc.unfreeze()
+    garbage = _cycles(50)  # exists before the mission starts: frozen with the setup objects
+    pacer = CollectorPacer()
+    pacer.start()
+    assert gc.get_freeze_count() >= 50
+    pacer.stop()
+    assert gc.get_freeze_count() == 0
+    del garbage

@@ -88,23 +88,25 @@ def test_reset_notice_reconnects(tmp_path: Path) -> None:
     assert res.metrics["goal_reached"]
 
 
+# The waits below only bound a hang: each returns as soon as its condition holds. Starting a
+# `p2dx` process and connecting took over 10 s with two busy processes beside the tests.
 def test_killed_runtime_is_stopped_by_the_robot_watchdog() -> None:
     with running_emulator(EmulatorSettings(world="open_room")) as srv:
         proc = subprocess.Popen(P2DX + ["drive", "--port", srv.pty_path, "--vel", "200", "--seconds", "30"],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE)
         try:
-            assert wait_until(lambda: srv.emu.robot.wheel_speeds[0] > 150, 10.0), "never drove"
+            assert wait_until(lambda: srv.emu.robot.wheel_speeds[0] > 150, 60.0), "never drove"
             proc.kill()  # SIGKILL: no CLOSE, no VEL 0
             t_kill = time.monotonic()
-            assert wait_until(lambda: srv.emu.device.watchdog_tripped, 6.0)
+            assert wait_until(lambda: srv.emu.device.watchdog_tripped, 15.0)
             t_trip = time.monotonic() - t_kill
             # On the robot's clock the trip comes 2 s after the last packet, one physics step
             # late at most. The wall-clock bound is loose on purpose: on a loaded 2-core machine
             # the emulator thread may run late, which says nothing about the watchdog.
             after = srv.emu.device.watchdog_trip_after_s
             assert 2.0 < after <= 2.0 + 2 * srv.emu.settings.physics_dt_s + 1e-9
-            assert t_trip <= 4.0
-            assert wait_until(lambda: abs(srv.emu.robot.wheel_speeds[0]) < 1, 4.0)
+            assert t_trip <= 10.0
+            assert wait_until(lambda: abs(srv.emu.robot.wheel_speeds[0]) < 1, 10.0)
         finally:
             proc.kill()
             proc.wait(5)
@@ -118,7 +120,7 @@ def test_sigterm_stops_robot_and_leaves_complete_files(tmp_path: Path) -> None:
                                         "--out", str(out), "--record", str(rec), "--quiet"],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
-            assert wait_until(lambda: srv.emu.robot.wheel_speeds[0] > 100, 15.0), "never drove"
+            assert wait_until(lambda: srv.emu.robot.wheel_speeds[0] > 100, 60.0), "never drove"
             time.sleep(1.0)
             proc.send_signal(signal.SIGTERM)
             _, err = proc.communicate(timeout=15)
@@ -126,7 +128,7 @@ def test_sigterm_stops_robot_and_leaves_complete_files(tmp_path: Path) -> None:
             proc.kill()
         assert proc.returncode == 130
         assert "Traceback" not in err
-        assert wait_until(lambda: not srv.emu.device.is_open, 2.0)  # CLOSE arrived
+        assert wait_until(lambda: not srv.emu.device.is_open, 10.0)  # CLOSE arrived
         assert not srv.emu.robot.motors_enabled  # ENABLE 0 / CLOSE
     rows = [json.loads(line) for line in (out / "cycles.jsonl").read_text().splitlines()]
     assert len(rows) > 5

@@ -66,7 +66,7 @@ def test_live_mission_publishes_answers_and_obeys(tmp_path: Path) -> None:
 
         sub = obs.declare_subscriber("p2dx/p2dx/*", on_sample)
         live = obs.liveliness().declare_subscriber("p2dx/p2dx/alive", on_alive, history=True)
-        assert wait_until(lambda: len(got["fusion"]) > 5, 10.0), "no fusion samples"
+        assert wait_until(lambda: len(got["fusion"]) > 5, 60.0), "no fusion samples"
         replies = list(obs.get("p2dx/p2dx/config"))
         cfg_reply = json.loads(replies[0].ok.payload.to_bytes())
         assert cfg_reply["telemetry"]["accept_commands"] is True
@@ -75,7 +75,7 @@ def test_live_mission_publishes_answers_and_obeys(tmp_path: Path) -> None:
             return float(json.loads(reply)["travelled_distance_m"] or 0.0)
 
         # the queryable answers with the live figures: the distance grows while the robot drives
-        assert wait_until(lambda: travelled_m() > 0.05, 10.0)
+        assert wait_until(lambda: travelled_m() > 0.05, 60.0)
         assert travelled_m() < 6.0
         obs.put("p2dx/p2dx/goal", b'{"x": "far", "y": 0}')  # wrong type: rejected
         obs.put("p2dx/p2dx/goal", b'{"x": NaN, "y": 0}')  # not JSON / NaN: rejected

@@ -12,7 +12,12 @@ import numpy.typing as npt
 from .params import RobotParams
 from .sip import FLAG_MOTORS, FLAG_SONAR_MASK, STALL_LEFT, STALL_RIGHT, Sip, SipTail
 
-__all__ = ["RobotState"]
+__all__ = ["RobotState", "HOLD_MAX_TURN_RAD"]
+
+# A held sonar reading is carried while the robot has turned by at most this angle (rad) since
+# it was taken: the half-angle of a Pioneer sonar's beam (about 30 deg wide), so the disc
+# still looks at the surface that echoed.
+HOLD_MAX_TURN_RAD = math.radians(15.0)
 
 _POS_MASK = 0x7FFF
 _POS_MOD = 0x8000
@@ -144,7 +149,8 @@ class RobotState:
         # a never-read disc has range_t nan, and nan <= x is False: it comes out nan too
         return np.where(now - self.range_t <= max_age_s, self.ranges_mm, np.nan)
 
-    def held_ranges(self, now: float, fresh_s: float, hold_s: float) -> FloatArray:
+    def held_ranges(self, now: float, fresh_s: float, hold_s: float,
+                    max_turn_rad: float = HOLD_MAX_TURN_RAD) -> FloatArray:
         """The latest range of each disc (mm) at time ``now`` (s): as read while it is at most
         ``fresh_s`` seconds old, carried to the current pose while it is at most ``hold_s``
         old, nan after that (or when the disc was never read).
@@ -152,10 +158,12 @@ class RobotState:
         A sonar echo comes back from a surface roughly normal to the beam, so an older reading
         is kept as the plane through its echo point, normal to the disc's axis when it was
         taken, and its range now is the disc's distance from that plane: driving toward an
-        obstacle shortens it by the distance driven, driving along a wall leaves it as it was,
-        and turning on the spot changes it only by the disc's own small displacement. A held
-        reading is dropped (nan) once the disc has passed its plane; a held "no echo" (inf)
-        stays inf.
+        obstacle shortens it by the distance driven, driving along a wall leaves it as it was.
+        The range is measured along the disc's axis now, i.e. that distance over the cosine
+        of the turn since the reading, and only while the turn is at most ``max_turn_rad``
+        (rad; default the beam's half-angle, 15 deg): past it the disc looks at another
+        surface. A held reading is dropped (nan) once the disc has passed its plane or turned
+        past that angle; a held "no echo" (inf) stays inf within it.
         """
         age = now - self.range_t  # never read: nan, and every comparison below is False
         out = np.where(age <= fresh_s, self.ranges_mm, np.nan)
@@ -170,7 +178,14 @@ class RobotState:
         my = self.y_mm + s1 * dx + c1 * dy - (then[:, 1] + s0 * dx + c0 * dy)
         # ... along the disc's axis at the time of the reading, the normal of the plane
         th_then = then[:, 2] + self._disc_th
+        # The plane is in the disc's beam only while the disc looks at it: once the robot has
+        # turned by more than the beam's half-angle the disc looks elsewhere, and the held
+        # reading would put the old surface in the new direction (a turn would drag an
+        # obstacle round with the robot). Within it, the range along the axis is the
+        # distance from the plane over the cosine of the turn.
+        turn = self.th_unwrapped_rad - then[:, 2]
         with np.errstate(invalid="ignore"):
-            carried = self.ranges_mm - (mx * np.cos(th_then) + my * np.sin(th_then))
-            held = (age > fresh_s) & (age <= hold_s) & (carried > 0.0)
+            carried = (self.ranges_mm - (mx * np.cos(th_then) + my * np.sin(th_then))) / np.cos(turn)
+            held = ((age > fresh_s) & (age <= hold_s) & (carried > 0.0)
+                    & (np.abs(turn) <= max_turn_rad))
         return np.where(held, carried, out)

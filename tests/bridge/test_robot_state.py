@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from p2dx_bridge import RobotState, Sip, SipTail, SonarReading, params_for
+from p2dx_bridge.robot_state import HOLD_MAX_TURN_RAD
 
 P = params_for("p2dx")
 
@@ -132,23 +133,41 @@ def test_held_ranges_carry_a_reading_to_the_current_pose() -> None:
     assert held[0] == pytest.approx(left, abs=1e-9)
     assert held[12] == math.inf
     assert np.isnan(s.held_ranges(2.1, 0.3, 2.0)).all()  # older than hold_s: dropped
-    # a turn of ~20 deg on the spot: the range is the disc's distance from the plane, which
-    # only the disc's own displacement changes (it sits 168 mm off the centre)
-    s.update(_sip(xpos=238, thpos=228), 0.6)
-    turn = 228 * P.angle_conv_rad
+    # a turn of ~10 deg on the spot: the plane is still in the disc's beam, and the range along
+    # the disc's axis is its distance from the plane, which only the disc's own displacement
+    # changes (it sits 168 mm off the centre), over the cosine of the turn
+    s.update(_sip(xpos=238, thpos=114), 0.6)
+    turn = 114 * P.angle_conv_rad
     q = P.sonar_poses[3]
     a0 = math.radians(q.th_deg)
     c, s_ = math.cos(turn), math.sin(turn)
     moved = (d + c * q.x_mm - s_ * q.y_mm - q.x_mm, s_ * q.x_mm + c * q.y_mm - q.y_mm)
     turned = s.held_ranges(0.6, 0.3, 2.0)
-    assert turned[3] == pytest.approx(front - moved[0] * math.cos(a0) - moved[1] * math.sin(a0))
+    plane = front - moved[0] * math.cos(a0) - moved[1] * math.sin(a0)
+    assert turned[3] == pytest.approx(plane / c)
     q0 = P.sonar_poses[0]  # the left disc: its axis (90 deg) is the y axis of the old frame
     moved0_y = s_ * q0.x_mm + c * q0.y_mm - q0.y_mm
-    assert turned[0] == pytest.approx(left - moved0_y)
+    assert turned[0] == pytest.approx((left - moved0_y) / c)
     assert turned[12] == math.inf
     # a new reading replaces the held one as it is
     s.update(_sip(xpos=238, thpos=228, sonar=(SonarReading(3, _raw(700.0)),)), 0.8)
     assert s.held_ranges(0.8, 0.3, 2.0)[3] == s.ranges_mm[3]
+
+
+def test_held_ranges_drop_a_reading_once_the_robot_has_turned_past_the_beam() -> None:
+    # Turning on the spot must not drag an old echo round with the robot: past the beam's
+    # half-angle the disc looks at another surface, so the held reading is dropped (nan)
+    # rather than put in the new direction. A fresh reading is used as read whatever the turn.
+    s = RobotState(P)
+    s.update(_sip(sonar=(SonarReading(3, _raw(600.0)), SonarReading(0, _raw(800.0)))), 0.0)
+    limit = round(HOLD_MAX_TURN_RAD / P.angle_conv_rad)  # SIP heading units
+    s.update(_sip(thpos=limit - 2), 0.2)
+    assert s.held_ranges(0.2, 0.3, 2.0)[3] == s.ranges_mm[3]  # fresh: as read
+    s.update(_sip(thpos=limit - 2), 0.5)
+    assert np.isfinite(s.held_ranges(0.5, 0.3, 2.0)[[0, 3]]).all()  # within the beam: carried
+    for th in (limit + 2, -(limit + 2)):
+        s.update(_sip(thpos=th % 4096), 0.6)
+        assert np.isnan(s.held_ranges(0.6, 0.3, 2.0)[[0, 3]]).all()
 
 
 def test_held_ranges_drop_a_plane_the_robot_has_passed() -> None:

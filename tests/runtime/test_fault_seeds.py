@@ -21,6 +21,11 @@ _MIX = {m.name: m for m in MIXES}
     # Seeds that ended no_progress in a dead-end room while held sonar readings were
     # forgotten after 1 s (docs/reliability.md, "The fault suite").
     ("corrupt", 51), ("corrupt", 74), ("corrupt", 88),
+    # Seeds that a held reading dragged round with the robot as it turned (R3 saw the box at
+    # the corridor's east end, or the one at x = 3.2 m, stay in its path and turned the robot
+    # away from the goal) before a held reading was dropped past the beam's half-angle.
+    ("corrupt", 6), ("corrupt", 38), ("corrupt", 42), ("corrupt", 47), ("corrupt", 117),
+    ("corrupt", 145),
     ("close_reopen", 4), ("motors_wait", 5), ("jam_backoff", 6),
 ])
 def test_seeded_fault_run_ends_as_the_fault_calls_for(tmp_path: Path, mix: str, seed: int) -> None:

@@ -80,6 +80,9 @@ class Link:
         except (serial.SerialException, OSError, ValueError) as exc:
             raise PortOpenError(_open_message(url, exc)) from exc
         self._timeout: float | None = 0.05
+        # the descriptor of a local device or pty, for the write fast path; None for URLs
+        fd = getattr(self._port, "fd", None)
+        self._fd: int | None = fd if self.kind == "serial" and isinstance(fd, int) else None
 
     @property
     def is_serial(self) -> bool:
@@ -104,6 +107,17 @@ class Link:
     def write(self, data: bytes) -> None:
         """Write all of ``data``; a closed or broken link raises :class:`TransportError`."""
         try:
+            fd = self._fd
+            if fd is not None:
+                # One os.write and done: pyserial follows every write with a select() for
+                # writability even when all bytes went out, which doubles the cycle's syscalls.
+                try:
+                    sent = os.write(fd, data)
+                except BlockingIOError:
+                    sent = 0
+                if sent == len(data):
+                    return
+                data = data[sent:]
             self._port.write(data)
         except (serial.SerialException, OSError, TypeError, AttributeError) as exc:
             raise TransportError(f"{self.url}: {exc}") from exc
@@ -125,6 +139,7 @@ class Link:
 
     def close(self) -> None:
         """Close the link; never raises."""
+        self._fd = None  # the number may be reused by the next file opened
         try:
             self._port.close()
         except (serial.SerialException, OSError, AttributeError):

@@ -1,0 +1,67 @@
+"""The byte link on a real pty: every byte written arrives, in order, even when the kernel's
+pty buffer fills and a write goes out in pieces; a closed link refuses to write."""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+
+import pytest
+
+from p2dx_bridge.errors import TransportError
+from p2dx_bridge.transport import Link
+
+
+def _drain(fd: int, want: int, out: bytearray, start_after_s: float) -> None:
+    time.sleep(start_after_s)  # let the writer find the buffer full first
+    while len(out) < want:
+        chunk = os.read(fd, 4096)
+        if not chunk:
+            return
+        out.extend(chunk)
+
+
+def test_a_write_larger_than_the_pty_buffer_arrives_whole() -> None:
+    master, slave = os.openpty()
+    try:
+        link = Link(os.ttyname(slave))
+        # raw mode on the reading side so the line discipline passes bytes through as sent
+        import tty
+
+        tty.setraw(master)
+        payload = bytes(range(256)) * 512  # 128 KiB: several times a pty's buffer
+        got = bytearray()
+        reader = threading.Thread(target=_drain, args=(master, len(payload), got, 0.2))
+        reader.start()
+        link.write(payload)
+        reader.join(30)
+        assert bytes(got) == payload
+        link.close()
+    finally:
+        os.close(master)
+        os.close(slave)
+
+
+def test_a_closed_link_raises_instead_of_writing_to_a_reused_descriptor() -> None:
+    master, slave = os.openpty()
+    try:
+        link = Link(os.ttyname(slave))
+        old_fd = link._port.fd
+        other_r, other_w = os.pipe()
+        link.close()
+        # the link's old descriptor number is free again: make it a pipe's writing end
+        os.dup2(other_w, old_fd)
+        try:
+            with pytest.raises(TransportError):
+                link.write(b"\xfa\xfb\x03\x00\x00\x00")
+            os.set_blocking(other_r, False)
+            with pytest.raises(BlockingIOError):
+                os.read(other_r, 16)  # nothing landed in the pipe
+        finally:
+            os.close(old_fd)
+            os.close(other_r)
+            os.close(other_w)
+    finally:
+        os.close(master)
+        os.close(slave)

@@ -227,9 +227,11 @@ class _Channels:
         return chan
 
     def close(self) -> None:
-        for chan in (self.map, self.tf, self.pose, self.path, self.sonar, self.goal,
-                     self.truth_pose, self.truth_path, self.fused, self.command,
-                     *self.controllers.values(), *self.json.values()):
+        # the SDK's channel classes share no base type in its stubs
+        chans: tuple[Any, ...] = (self.map, self.tf, self.pose, self.path, self.sonar, self.goal,
+                                  self.truth_pose, self.truth_path, self.fused, self.command,
+                                  *self.controllers.values(), *self.json.values())
+        for chan in chans:
             try:
                 chan.close()
             except Exception:  # noqa: BLE001 - closing is best effort

@@ -6,6 +6,7 @@ from __future__ import annotations
 import io
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +43,15 @@ def _settings() -> EmulatorSettings:
 _HOLD_WIDE = _cfg(hold_after_s=5.0)
 
 
+def _patient(st: DriverSettings) -> DriverSettings:
+    """The connect's re-sends are wall-clock nets as well: OPEN + CONFIG + PULSE again after
+    0.2 s without a SIP, CONFIG + PULSE again after 0.2 s without a CONFIG, a new try after 1 s.
+    On a loaded machine a starved emulator thread earns a re-send on the pty that the batch run
+    never makes, and in lockstep its PULSE is one more cycle (one CI run in three failed so).
+    Widened here for the same reason as the hold."""
+    return replace(st, config_resend_s=2.0, config_window_s=5.0, open_timeout_s=5.0)
+
+
 def _run(path: str) -> dict[str, Any]:
     """One mission over ``path`` ("pty" | "batch"): bytes each way after the first OPEN, truth
     rows and the mission's metrics."""
@@ -63,14 +73,17 @@ def _run(path: str) -> dict[str, Any]:
         attach(link.session)
 
         def make(url: str, st: DriverSettings) -> Driver:
-            return Driver(url, st, clock=link.clock, link_factory=link.open, sleep=link.sleep)
+            return Driver(url, _patient(st), clock=link.clock, link_factory=link.open,
+                          sleep=link.sleep)
 
         out = run_mission(MissionOptions(port=link.url, goal_mm=_GOAL, cfg=_HOLD_WIDE, make_driver=make))
     else:
         with running_emulator(settings=None, options=ServeOptions(lockstep=True, lockstep_timeout_s=2.0),
                               emulator=emu) as srv:
             attach(srv.session)
-            out = run_mission(MissionOptions(port=str(srv.pty_path), goal_mm=_GOAL, cfg=_HOLD_WIDE))
+            out = run_mission(MissionOptions(
+                port=str(srv.pty_path), goal_mm=_GOAL, cfg=_HOLD_WIDE,
+                make_driver=lambda url, st: Driver(url, _patient(st))))
     rows = [json.loads(line) for line in truth.getvalue().splitlines()]
     # truth times count from the emulator's start; before the first OPEN it idles on the wall
     # clock on a pty, so compare them from the first row (the first SIP of the session)

@@ -6,6 +6,9 @@ Two figures, both from the same run:
   byte read), the latency the robot feels;
 - the loop's own compute time per cycle (SIP decoded -> command written), p50 and p99.
 The emulator runs in this process; the mission in a spawned process, as `p2dx run` would.
+After the mission, the machine's floor (benchmarks/machine_floor.py): a fixed 30 µs piece of
+work timed back to back and once per 100 ms, so that the loop's tail can be read against what
+the machine gives any paced work.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.latency_bench import TimedServer, latency_summary
+from benchmarks.machine_floor import machine_floor
 from benchmarks.stats import percentile
 from sim_device.emulator import Emulator, EmulatorSettings
 from sim_device.serve import ServeOptions
@@ -32,6 +36,7 @@ class LoopBenchOptions:
     """Measured mission length (robot seconds at 10 Hz) and the world."""
 
     seconds: float = 30.0
+    floor_samples: int = 300  # paced samples of the machine-floor work after the mission
     world: str = "office"
     goal_mm: tuple[float, float] = (12000.0, 5000.0)
     connect_timeout_s: float = 20.0
@@ -103,5 +108,6 @@ def run_loop_bench(opts: LoopBenchOptions) -> dict[str, Any]:
         "telemetry_dropped": report["telemetry_dropped"],
         "listeners": "run folder + Zenoh telemetry + MCAP recording",
         "targets": {"compute_p99_us": 500.0, "p99_ms": 2.0},
+        "floor": machine_floor(opts.floor_samples),
     })
     return out

@@ -59,7 +59,8 @@ def _latency(plan: BenchPlan) -> dict[str, Any]:
 def _loop(plan: BenchPlan) -> dict[str, Any]:
     from benchmarks.loop_bench import LoopBenchOptions, run_loop_bench
 
-    return run_loop_bench(LoopBenchOptions(seconds=4.0 if plan.quick else 30.0))
+    return run_loop_bench(LoopBenchOptions(seconds=4.0 if plan.quick else 30.0,
+                                           floor_samples=20 if plan.quick else 300))
 
 
 def _mission(plan: BenchPlan) -> dict[str, Any]:
@@ -179,6 +180,11 @@ def _num(value: Any, fmt: str = ".3g") -> str:
     return "n/a"
 
 
+def _floor(d: dict[str, Any], key: str) -> Any:
+    floor = d.get("floor")
+    return floor.get(key) if isinstance(floor, dict) else None
+
+
 def _suite_rows(d: dict[str, Any]) -> list[tuple[str, str]]:
     rows = [(f"suite {m}: success / runs w/ collisions",
              f"{s['success']}/{s['runs']} / {s['runs_with_collisions']}")
@@ -243,6 +249,10 @@ _ROWS: dict[str, Callable[[dict[str, Any]], list[tuple[str, str]]]] = {
          f"{_num(d.get('compute_p50_us'))} / {_num(d.get('compute_p99_us'))} µs, "
          f"missed {d.get('missed')}, telemetry dropped {d.get('telemetry_dropped')}"),
         ("  with", str(d.get("listeners"))),
+        ("machine floor: fixed work back to back, p50 / p99",
+         f"{_num(_floor(d, 'warm_p50_us'))} / {_num(_floor(d, 'warm_p99_us'))} µs"),
+        ("  the same once per 100 ms, p50 / p99",
+         f"{_num(_floor(d, 'paced_p50_us'))} / {_num(_floor(d, 'paced_p99_us'))} µs"),
     ],
     "mission": lambda d: [
         (f"lockstep mission {d.get('world')} (target >= 100x)", _med(d, "speedup")),

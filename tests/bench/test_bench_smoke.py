@@ -19,7 +19,7 @@ FIGURES = {
     "cycle": ("p50_us", "p99_us", "paced_p50_us", "paced_p99_us"),
     "codec": ("sips_per_s", "commands_per_s"),
     "latency": ("p50_ms", "p99_ms", "context"),
-    "loop": ("p50_ms", "p99_ms", "compute_p50_us", "compute_p99_us"),
+    "loop": ("p50_ms", "p99_ms", "compute_p50_us", "compute_p99_us", "floor"),
     "mission": ("speedup", "loop_speedup", "two_process_speedup", "robot_s"),
     "emulator": ("cost_ms_per_sim_s", "step_by_step_ms_per_sim_s", "ratio_steps_blocks",
                  "reference_ms_per_sim_s", "ratio_before_after", "speedup_alone"),

@@ -135,6 +135,16 @@ class LoopConfig(Section):
     # progress_window_s (time spent waiting for motors or backing off does not count).
     progress_window_s: float = Field(30.0, gt=0)
     progress_min_mm: float = Field(500.0, gt=0)
+    # Before no_progress ends the mission, this many recoveries: a turn on the spot to the
+    # open heading nearest the goal, in a sense the body can sweep clear of the sonar echoes,
+    # then the fusion starts afresh and the window again (fusion_runtime/recovery.py); none
+    # after stall bits in the window. 0: end at once.
+    progress_recoveries: int = Field(1, ge=0, le=5)
+    # A tight fused turn (arc radius under 400 mm) that would sweep the body nearer than
+    # 50 mm to a sonar echo of the last 3 s, over its next half second and its stop, turns
+    # the other way when that is clear, else backs straight away while the lane behind is
+    # open, else stops (fusion_runtime/recovery.py, guard_turn). false: as fused.
+    turn_guard: bool = True
 
     @model_validator(mode="after")
     def _backoff_order(self) -> LoopConfig:

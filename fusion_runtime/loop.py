@@ -16,6 +16,7 @@ from typing import Protocol
 import numpy as np
 
 from fusion_runtime.config import Config
+from fusion_runtime.echo_memory import EchoMemory
 from fusion_runtime.fusion.core import FusionCore
 from fusion_runtime.gc_pacer import CollectorPacer
 from fusion_runtime.records import (
@@ -26,14 +27,26 @@ from fusion_runtime.records import (
     StateSample,
     StopRequest,
 )
-from fusion_runtime.safety import Safety, mission_timeout_s
+from fusion_runtime.recovery import (
+    Body,
+    RecoveryTurn,
+    guard_turn,
+    is_tight_turn,
+    plan_turn,
+    sweep_is_clear,
+)
+from fusion_runtime.safety import Safety, Verdict, mission_timeout_s
 from fusion_runtime.waypoints import WaypointFollower
 from p2dx_bridge.commands import Command
 from p2dx_bridge.driver import Driver
 from p2dx_bridge.errors import LinkLost, TransportError
-from p2dx_bridge.robot_state import RobotState
+from p2dx_bridge.robot_state import FloatArray, RobotState
 
-__all__ = ["LoopListener", "ControlLoop", "RunResult", "GoalRequest", "StopRequest", "percentile"]
+__all__ = ["LoopListener", "ControlLoop", "RunResult", "GoalRequest", "StopRequest"]
+
+# Echoes farther than this (mm) cannot touch the body in a turn on the spot or a tight arc
+# (the recovery turn, the turn guard).
+_BODY_SIGHT_MM = 1500.0
 
 
 class LoopListener(Protocol):
@@ -45,6 +58,10 @@ class LoopListener(Protocol):
     def on_health(self, sample: HealthSample) -> None: ...
     def on_connected(self) -> None: ...
     def on_disconnected(self) -> None: ...
+
+
+#: the LoopListener methods, each an event the loop emits
+_EVENTS = ("on_state", "on_cycle", "on_command", "on_health", "on_connected", "on_disconnected")
 
 
 @dataclass(slots=True)
@@ -63,19 +80,17 @@ class RunResult:
     safety: dict[str, object] = field(default_factory=dict)  # SafetyReport.as_dict()
 
 
-def percentile(values: Sequence[float], q: float) -> float:
-    """The q-th percentile (0..100) of ``values``; nan when empty."""
-    if not values:
-        return math.nan
-    return float(np.percentile(np.asarray(values, dtype=float), q))
-
-
 def to_world(st: RobotState, origin: tuple[float, float, float]) -> tuple[float, float, float]:
     """Odometry pose -> world frame, given the world pose of the odometry origin (mm, mm, rad)."""
     x0, y0, th0 = origin
     c, s = math.cos(th0), math.sin(th0)
     th = math.atan2(math.sin(st.heading_rad + th0), math.cos(st.heading_rad + th0))
     return x0 + c * st.x_mm - s * st.y_mm, y0 + s * st.x_mm + c * st.y_mm, th
+
+
+def _odometry_pose(st: RobotState) -> tuple[float, float, float]:
+    """The robot's pose in its own odometry frame (mm, mm, rad)."""
+    return st.x_mm, st.y_mm, st.th_unwrapped_rad
 
 
 def state_sample(st: RobotState, t: float,
@@ -129,11 +144,15 @@ class ControlLoop:
         self.core = core
         self.cfg = cfg
         self.listeners = list(listeners)
-        self._hook_table: dict[str, list[Callable[..., None]]] = {}
-        self._on_state = self._hooks("on_state")
+        # each event's hooks, looked up once: the listeners are fixed for the loop's life
+        self._hook_table: dict[str, list[Callable[..., None]]] = {
+            name: self._hooks(name) for name in _EVENTS}
+        self._on_state = self._hook_table["on_state"]
         self._stale = 0  # cycles held for a late SIP stream or stale sonar
         self._last_vel = 0.0  # the VEL sent last (mm/s)
         self._collector = CollectorPacer()
+        self._recovery: RecoveryTurn | None = None  # a no-progress recovery turn under way
+        self._echo_memory = EchoMemory()  # the last seconds' echoes, for the turn guard
         self.clock = clock
         self.inputs = inputs
         self.reconnect = reconnect
@@ -156,10 +175,7 @@ class ControlLoop:
         return [fn for fn in fns if fn is not None]
 
     def _emit(self, method: str, arg: object) -> None:
-        hooks = self._hook_table.get(method)
-        if hooks is None:
-            hooks = self._hook_table[method] = self._hooks(method)
-        for fn in hooks:
+        for fn in self._hook_table[method]:
             fn(arg) if arg is not None else fn()
 
     def _emit_state(self, st: RobotState, t: float) -> None:
@@ -193,6 +209,8 @@ class ControlLoop:
             motors_wait_s=self.safety.report.motors_wait_s if self.safety else 0.0,
             stalls=self.safety.report.stalls if self.safety else 0,
             backoffs=self.safety.report.backoffs if self.safety else 0,
+            recoveries=self.safety.report.recoveries if self.safety else 0,
+            turn_guards=self.safety.report.turn_guards if self.safety else 0,
         )
 
     def _apply_inputs(self, goal: list[float]) -> None:
@@ -252,6 +270,7 @@ class ControlLoop:
                             raise
                         self.core.reset()
                         self.core.set_goal((goal[0], goal[1]))
+                        self._echo_memory.clear()
                         self._emit("on_connected", None)
                         continue
                     x, y, _ = to_world(st, self.origin)
@@ -279,13 +298,15 @@ class ControlLoop:
                 self._apply_inputs(goal)
                 x, y, th = to_world(st, self.origin)
                 err = math.hypot(goal[0] - x, goal[1] - y)
-                health_due = t >= next_health
+                # a health sample only for someone who hears it (none in a batch study)
+                health_due = t >= next_health and bool(self._hook_table["on_health"])
                 if health_due:
                     next_health = t + self.cfg.telemetry.health_period_s
                 try:
                     result = self._cycle(st, t, t_robot, t_sip, x, y, th, err, goal, safety)
                 finally:
                     # after this cycle's command, never before it
+                    self._remember_echoes(st, t_robot)
                     if health_due:
                         self._emit("on_health", self._health(t, "connected", sip_times))
                     self._collector.tick()
@@ -325,6 +346,8 @@ class ControlLoop:
         target, left = self._follow(x, y, goal, err)
         verdict = safety.check(t, x, y, left, bool(st.motors_enabled),
                                bool(st.stall_left or st.stall_right), self._last_vel)
+        if verdict.action == "recover":
+            verdict = self._start_recovery(st, t, t_robot, x, y, th, target)
         if verdict.action == "end":
             self.driver.drive(0, 0)
             self._emit_state(st, t)
@@ -340,11 +363,12 @@ class ControlLoop:
                                                    rvel_deg_s=0))
             return None
         if verdict.note == "backoff done":
-            self.core.reset()
-            self.core.set_goal((goal[0], goal[1]))
-        turn = self.route.turn_rate(x, y, th) if self.route is not None else None
+            self._restart_fusion(goal)
+        turn = self._recovery_rate(st, t, t_robot, goal) if self._recovery is not None else None
+        if turn is None and self.route is not None:
+            turn = self.route.turn_rate(x, y, th)
         if turn is not None:
-            # The active waypoint is behind: turn on the spot, no fusion step.
+            # A recovery turn, or the active waypoint is behind: turn on the spot, no fusion.
             rvel_i = int(round(turn))
             self.driver.drive(0, rvel_i)
             self._last_vel = 0.0
@@ -361,6 +385,15 @@ class ControlLoop:
             vel, rvel = 0.0, 0.0
             self._stale += 1
             notes = ("stale sonar: holding",)
+        elif cfg.turn_guard and is_tight_turn(vel, rvel):
+            echoes = np.concatenate((st.echo_points(ranges, _BODY_SIGHT_MM),
+                                     self._echo_memory.points(_odometry_pose(st), t_robot,
+                                                              _BODY_SIGHT_MM)))
+            vel, rvel, guarded = guard_turn(echoes, vel, rvel, st.w_deg_s, self._body(st),
+                                            st.params.rot_accel_deg_s2)
+            if guarded is not None:
+                safety.report.turn_guards += 1
+                notes = (guarded,)
         vel_i, rvel_i = int(round(vel)), int(round(rvel))
         self.driver.drive(vel_i, rvel_i)
         self._last_vel = float(vel_i)
@@ -370,13 +403,70 @@ class ControlLoop:
         late = compute > cfg.cycle_deadline_s
         self.late += int(late)
         self.cycles += 1
-        record = replace(record, compute_s=compute, late=late, notes=record.notes + notes)
-        self._emit("on_cycle", record)
-        self._emit("on_command", CommandSample(t=t, cycle=record.cycle, vel_mm_s=vel_i,
-                                               rvel_deg_s=rvel_i))
+        # the finished record and the command sample, for whoever hears them
+        if self._hook_table["on_cycle"] or self.progress is not None:
+            record = replace(record, compute_s=compute, late=late, notes=record.notes + notes)
+            self._emit("on_cycle", record)
+        if self._hook_table["on_command"]:
+            self._emit("on_command", CommandSample(t=t, cycle=record.cycle, vel_mm_s=vel_i,
+                                                   rvel_deg_s=rvel_i))
         if self.progress is not None:
             self.progress(record, left)
         return None
+
+    def _remember_echoes(self, st: RobotState, t_robot: float) -> None:
+        """Keep this SIP's new sonar echoes for the turn guard (after the command)."""
+        if self.cfg.loop.turn_guard and st.last_sonar_numbers:
+            self._echo_memory.add(st.latest_echo_points(_BODY_SIGHT_MM), _odometry_pose(st),
+                                  t_robot)
+
+    @staticmethod
+    def _body(st: RobotState) -> Body:
+        """The robot's footprint about its axle, from its parameters (mm)."""
+        p = st.params
+        return Body(p.length_front_mm, p.length_rear_mm, p.width_mm / 2.0)
+
+    def _restart_fusion(self, goal: list[float]) -> None:
+        """Start the fusion afresh (filters, supervisor) toward ``goal`` after a manoeuvre."""
+        self.core.reset()
+        self.core.set_goal((goal[0], goal[1]))
+
+    def _echoes(self, st: RobotState, t_robot: float) -> FloatArray:
+        """The latest sonar echoes (held ranges) in the robot frame, mm, out to the sight."""
+        cfg = self.cfg.loop
+        ranges = st.held_ranges(t_robot, cfg.sonar_max_age_s, cfg.sonar_hold_s)
+        return st.echo_points(ranges, _BODY_SIGHT_MM)
+
+    def _start_recovery(self, st: RobotState, t: float, t_robot: float, x: float, y: float,
+                        th: float, target: tuple[float, float]) -> Verdict:
+        """No progress for a window: plan a turn on the spot to the open heading nearest
+        ``target`` (mm) whose sweep clears the sonar echoes. Drive on with it planned, or end
+        ``no_progress``."""
+        body = self._body(st)
+        bearing = math.atan2(target[1] - y, target[0] - x) - th
+        turn = plan_turn(self._echoes(st, t_robot), bearing, body)
+        if turn is None:
+            return Verdict("end", "no_progress",
+                           "no progress toward the goal, and no turn to face it is clear of "
+                           "the sonar echoes")
+        self._recovery = RecoveryTurn(st.th_unwrapped_rad, turn, self.cfg.route.turn_w_deg_s, t,
+                                      body)
+        return Verdict("drive", note="recovery turn")
+
+    def _recovery_rate(self, st: RobotState, t: float, t_robot: float,
+                       goal: list[float]) -> float | None:
+        """The recovery turn's rotation now (deg/s), or None once it is over (done, out of
+        time, or the rest of its sweep no longer clear): the fusion then starts afresh."""
+        rec = self._recovery
+        assert rec is not None
+        rate = rec.rate(st.th_unwrapped_rad, t)
+        if rate is not None and not sweep_is_clear(
+                self._echoes(st, t_robot), rec.left_rad(st.th_unwrapped_rad), rec.body):
+            rate = None
+        if rate is None:
+            self._recovery = None
+            self._restart_fusion(goal)
+        return rate
 
     def _follow(self, x: float, y: float, goal: list[float],
                 err: float) -> tuple[tuple[float, float], float]:

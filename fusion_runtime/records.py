@@ -111,6 +111,8 @@ class HealthSample:
     motors_wait_s: float = 0.0  # total time with the motors off while the mission wanted motion
     stalls: int = 0
     backoffs: int = 0
+    recoveries: int = 0  # no-progress recovery turns so far
+    turn_guards: int = 0  # cycles whose tight fused turn the turn guard reversed or held
 
 
 @dataclass(frozen=True, slots=True)

@@ -26,7 +26,8 @@ OUTCOMES: dict[str, tuple[int, str]] = {
     "stopped": (1, "a stop input (Zenoh p2dx/<robot>/stop) ended the mission"),
     "motors_disabled": (1, "motors off and ENABLE did not bring them back (--on-motors-off stop)"),
     "stalled": (1, "wheels stalled while driving forward (--on-stall stop, or backoffs used up)"),
-    "no_progress": (1, "distance to goal not reduced by loop.progress_min_mm in progress_window_s"),
+    "no_progress": (1, "distance to goal not reduced by loop.progress_min_mm in progress_window_s"
+                       " (after loop.progress_recoveries recovery turns)"),
     "interrupted": (130, "Ctrl-C or SIGTERM; the robot was stopped"),
 }
 
@@ -54,9 +55,11 @@ class Verdict:
     """What the loop does this cycle.
 
     ``drive``: run the fusion; ``hold``: send VEL 0 / RVEL 0 (no fusion step); ``backoff``:
-    send (``vel_mm_s``, 0); ``end``: stop with ``outcome`` and ``message``."""
+    send (``vel_mm_s``, 0); ``recover``: no progress for a window, and a recovery is left (the
+    loop turns to the open heading nearest the goal, or ends ``no_progress`` if none is clear); ``end``: stop
+    with ``outcome`` and ``message``."""
 
-    action: Literal["drive", "hold", "backoff", "end"]
+    action: Literal["drive", "hold", "backoff", "recover", "end"]
     outcome: str = ""
     message: str = ""
     vel_mm_s: float = 0.0
@@ -77,6 +80,8 @@ class SafetyReport:
     stalls: int = 0  # stall detections (each ends the mission or starts a backoff)
     backoffs: int = 0
     backoff_s: float = 0.0
+    recoveries: int = 0  # no-progress windows answered with a recovery turn
+    turn_guards: int = 0  # cycles whose tight fused turn the loop's turn guard reversed or held
     timeout_s: float = 0.0
     progress_best_mm: float = math.inf
     events: list[dict[str, object]] = field(default_factory=list)
@@ -88,7 +93,9 @@ class SafetyReport:
             "motors": self.motors, "motors_off_events": self.motors_off_events,
             "motors_wait_s": round(self.motors_wait_s, 3), "enables_sent": self.enables_sent,
             "stalls": self.stalls, "backoffs": self.backoffs,
-            "backoff_s": round(self.backoff_s, 3), "timeout_s": round(self.timeout_s, 3),
+            "backoff_s": round(self.backoff_s, 3), "recoveries": self.recoveries,
+            "turn_guards": self.turn_guards,
+            "timeout_s": round(self.timeout_s, 3),
             "progress_best_mm": None if not math.isfinite(best) else round(best, 1),
             "events": list(self.events),
         }
@@ -119,6 +126,7 @@ class Safety:
         # progress
         self._anchor_err: float | None = None
         self._anchor_t = 0.0
+        self._stall_seen_t = -math.inf  # the last SIP with a stall bit set (s)
 
     # ---------------------------------------------------------------- the cycle
     def check(self, t: float, x_mm: float, y_mm: float, err_mm: float, motors_on: bool,
@@ -130,6 +138,8 @@ class Safety:
         if self._anchor_err is None:
             self._anchor_err, self._anchor_t = err_mm, t
         self.report.progress_best_mm = min(self.report.progress_best_mm, err_mm)
+        if stalled:
+            self._stall_seen_t = t
         if t > self.timeout_s:
             return Verdict("end", "timeout", f"goal not reached in {self.timeout_s:g} s")
         v = self._motors(t, dt, motors_on)
@@ -234,7 +244,21 @@ class Safety:
         if err <= self._anchor_err - loop.progress_min_mm:
             self._anchor_err, self._anchor_t = err, t
         elif t - self._anchor_t >= loop.progress_window_s:
+            # Stall bits within the window mean the body has been pushing against something
+            # the sonar may not see (below its plane, between beams): a turn planned from the
+            # sonar is not to be trusted there, and ending is the safe answer.
+            touched = t - self._stall_seen_t <= loop.progress_window_s
+            left = self.report.recoveries < loop.progress_recoveries
+            if left and not touched:
+                # one more window, after the loop's recovery turn
+                self.report.recoveries += 1
+                self._anchor_err, self._anchor_t = err, t
+                self.report.events.append({"t": round(t, 3), "event": "no_progress_recovery",
+                                           "distance_mm": round(err, 1)})
+                return Verdict("recover", note="no progress: recovery turn")
             return Verdict("end", "no_progress",
                            f"distance to goal {err / 1000:.2f} m did not fall by "
-                           f"{loop.progress_min_mm / 1000:g} m in {loop.progress_window_s:g} s")
+                           f"{loop.progress_min_mm / 1000:g} m in {loop.progress_window_s:g} s"
+                           + ("; the wheels stalled in that time, so no recovery turn"
+                              if left and touched else ""))
         return _DRIVE

@@ -80,6 +80,9 @@ class RobotState:
         self._disc_xy: FloatArray = np.array([(q.x_mm, q.y_mm) for q in poses], dtype=float
                                              ).reshape(n, 2)
         self._disc_th: FloatArray = np.radians(np.array([q.th_deg for q in poses], dtype=float))
+        # per disc (x, y, cos th, sin th), for the few readings of one SIP without numpy
+        self._disc_axes = [(q.x_mm, q.y_mm, math.cos(math.radians(q.th_deg)),
+                            math.sin(math.radians(q.th_deg))) for q in poses]
         self._prev: Sip | None = None
         self._cos0 = 1.0
         self._sin0 = 0.0
@@ -149,6 +152,28 @@ class RobotState:
         # a never-read disc has range_t nan, and nan <= x is False: it comes out nan too
         return np.where(now - self.range_t <= max_age_s, self.ranges_mm, np.nan)
 
+    def echo_points(self, ranges: FloatArray, max_mm: float) -> FloatArray:
+        """Where each disc's range in ``ranges`` (mm, one per disc) puts its echo, in the
+        robot frame (mm; x forward, y left), for finite ranges up to ``max_mm``; shape (k, 2)."""
+        keep = np.isfinite(ranges) & (ranges <= max_mm)
+        r = ranges[keep]
+        th = self._disc_th[keep]
+        xy = self._disc_xy[keep]
+        return np.column_stack((xy[:, 0] + r * np.cos(th), xy[:, 1] + r * np.sin(th)))
+
+    def latest_echo_points(self, max_mm: float) -> list[tuple[float, float]]:
+        """The echoes of the discs the latest SIP read (``last_sonar_numbers``), in the robot
+        frame (mm; x forward, y left), those with a finite range up to ``max_mm``."""
+        out: list[tuple[float, float]] = []
+        ranges = self.ranges_mm
+        axes = self._disc_axes
+        for i in self.last_sonar_numbers:
+            r = float(ranges[i])
+            if r <= max_mm:  # False for inf (no echo) and nan
+                x, y, c, s = axes[i]
+                out.append((x + r * c, y + r * s))
+        return out
+
     def held_ranges(self, now: float, fresh_s: float, hold_s: float,
                     max_turn_rad: float = HOLD_MAX_TURN_RAD) -> FloatArray:
         """The latest range of each disc (mm) at time ``now`` (s): as read while it is at most
@@ -166,9 +191,11 @@ class RobotState:
         past that angle; a held "no echo" (inf) stays inf within it.
         """
         age = now - self.range_t  # never read: nan, and every comparison below is False
-        out = np.where(age <= fresh_s, self.ranges_mm, np.nan)
         if not (age > fresh_s).any():
-            return out  # nothing to carry: the common case on a link that loses few SIPs
+            # Nothing to carry, the common case on a link that loses few SIPs: every reading is
+            # fresh or was never taken (nan in ranges_mm too), so the ranges are as read.
+            return self.ranges_mm.copy()
+        out = np.where(age <= fresh_s, self.ranges_mm, np.nan)
         then = self.range_pose
         c0, s0 = np.cos(then[:, 2]), np.sin(then[:, 2])
         c1, s1 = math.cos(self.th_unwrapped_rad), math.sin(self.th_unwrapped_rad)

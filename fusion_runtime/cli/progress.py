@@ -7,7 +7,7 @@ import sys
 from fusion_runtime.records import CycleRecord, HealthSample
 from fusion_runtime.waypoints import WaypointFollower
 
-__all__ = ["LinkRateWarning", "ProgressLine"]
+__all__ = ["LinkRateWarning", "ProgressLine", "RecoveryNote"]
 
 
 class ProgressLine:
@@ -82,3 +82,21 @@ class LinkRateWarning:
                 f"{self.expected_hz:g} the robot sends; the serial speed (link.baud) or the link "
                 "is too slow for the cycle, so commands act on old data\n")
             sys.stderr.flush()
+
+
+class RecoveryNote:
+    """Mission listener: one line on stderr for each no-progress recovery turn, so that a user
+    watching the robot turn on the spot knows why (it shows within a health period)."""
+
+    def __init__(self) -> None:
+        self.said = 0
+
+    def on_health(self, sample: HealthSample) -> None:
+        if sample.recoveries <= self.said:
+            return
+        self.said = sample.recoveries
+        sys.stderr.write(
+            "\np2dx run: no progress toward the goal for loop.progress_window_s: turning on the "
+            "spot to the open heading nearest the goal, then the fusion starts afresh "
+            f"(recovery {self.said} of loop.progress_recoveries)\n")
+        sys.stderr.flush()

@@ -17,7 +17,7 @@ from fusion_runtime.cli.common import (
     parse_xy,
 )
 from fusion_runtime.cli.errors import UsageError
-from fusion_runtime.cli.progress import LinkRateWarning, ProgressLine
+from fusion_runtime.cli.progress import LinkRateWarning, ProgressLine, RecoveryNote
 from fusion_runtime.config import Config
 from fusion_runtime.map_mission import MapMission, MapMissionError, plan_map_mission
 from fusion_runtime.mission import MissionOptions, run_mission
@@ -67,7 +67,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     if view is not None and view.url is not None:
         print(f"foxglove: live view on {view.url}", file=sys.stderr, flush=True)
     # the loop calls only the methods a listener has (LinkRateWarning hears health alone)
-    listeners: list[Any] = [LinkRateWarning(), *([view] if view is not None else [])]
+    listeners: list[Any] = [LinkRateWarning(), RecoveryNote(),
+                            *([view] if view is not None else [])]
     opts = MissionOptions(port=args.port, goal_mm=goal, cfg=cfg, out_dir=out, record=record,
                           progress=progress, route=follower,
                           origin=mission.start if mission is not None else (0.0, 0.0, 0.0),

@@ -249,6 +249,8 @@ class HealthPayload(_Payload):
     motors_wait_s: float = 0.0
     stalls: int = 0
     backoffs: int = 0
+    recoveries: int = 0
+    turn_guards: int = 0
 
     @classmethod
     def from_record(cls, h: HealthSample, robot: str) -> HealthPayload:
@@ -259,7 +261,8 @@ class HealthPayload(_Payload):
             cycle_p50_us=_finite(h.cycle_p50_us), cycle_p99_us=_finite(h.cycle_p99_us),
             late_cycles=h.late_cycles, cycles=h.cycles, telemetry_dropped=h.telemetry_dropped,
             rejected_inputs=h.rejected_inputs, motors=h.motors, motors_wait_s=h.motors_wait_s,
-            stalls=h.stalls, backoffs=h.backoffs,
+            stalls=h.stalls, backoffs=h.backoffs, recoveries=h.recoveries,
+            turn_guards=h.turn_guards,
         )
 
 

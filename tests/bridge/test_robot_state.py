@@ -175,3 +175,30 @@ def test_held_ranges_drop_a_plane_the_robot_has_passed() -> None:
     s.update(_sip(sonar=(SonarReading(3, _raw(300.0)),)), 0.0)
     s.update(_sip(xpos=600), 0.5)  # ~500 mm on: past the 300 mm echo
     assert np.isnan(s.held_ranges(0.5, 0.3, 2.0)[3])
+
+
+def test_echo_points_put_each_range_at_its_disc_in_the_robot_frame() -> None:
+    ranges = np.full(len(P.sonar_poses), np.nan)
+    ranges[0], ranges[3], ranges[12], ranges[5] = 800.0, 1000.0, math.inf, 2500.0
+    pts = RobotState(P).echo_points(ranges, max_mm=2000.0)
+    assert pts.shape == (2, 2)  # nan, inf and beyond max_mm are left out
+    for k, row in zip((0, 3), pts, strict=True):
+        q = P.sonar_poses[k]
+        a = math.radians(q.th_deg)
+        assert row == pytest.approx([q.x_mm + ranges[k] * math.cos(a),
+                                     q.y_mm + ranges[k] * math.sin(a)])
+    # disc 0 looks left (+90 deg): its echo is to the robot's left, beside the disc
+    assert pts[0][1] > 800.0 and abs(pts[0][0] - P.sonar_poses[0].x_mm) < 1e-6
+
+
+def test_latest_echo_points_are_the_latest_sips_readings_only() -> None:
+    s = RobotState(P)
+    s.update(_sip(sonar=(SonarReading(0, _raw(800.0)),)), 0.0)
+    # the next SIP reads disc 3 at 1 m, disc 5 beyond 2 m and disc 12 with no echo
+    s.update(_sip(sonar=(SonarReading(3, _raw(1000.0)), SonarReading(5, _raw(2500.0)),
+                         SonarReading(12, 18657))), 0.1)
+    pts = s.latest_echo_points(max_mm=2000.0)
+    assert len(pts) == 1  # disc 0 was an earlier SIP's; 5 is too far, 12 saw nothing
+    ranges = np.full(len(P.sonar_poses), np.nan)
+    ranges[3] = s.ranges_mm[3]
+    assert pts[0] == pytest.approx(tuple(s.echo_points(ranges, max_mm=2000.0)[0]))

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from benchmarks.faults import MIXES, run_one
+from benchmarks.faults import MIXES, OPT_IN_MIXES, run_one
 
 _MIX = {m.name: m for m in MIXES}
 
@@ -26,6 +26,12 @@ _MIX = {m.name: m for m in MIXES}
     # away from the goal) before a held reading was dropped past the beam's half-angle.
     ("corrupt", 6), ("corrupt", 38), ("corrupt", 42), ("corrupt", 47), ("corrupt", 117),
     ("corrupt", 145),
+    # The seed whose robot ended against the wall at y = 1 m facing away from the goal, its
+    # controllers turning it back and forth: the no-progress recovery turn gets it out.
+    ("corrupt", 48),
+    # The seed whose fused turn on the spot swept the body's front-right corner into the door
+    # corner at (11 m, 1 m) and stalled its wheels: the turn guard turns it the other way.
+    ("corrupt", 504),
     ("close_reopen", 4), ("motors_wait", 5), ("jam_backoff", 6),
 ])
 def test_seeded_fault_run_ends_as_the_fault_calls_for(tmp_path: Path, mix: str, seed: int) -> None:
@@ -33,3 +39,18 @@ def test_seeded_fault_run_ends_as_the_fault_calls_for(tmp_path: Path, mix: str, 
     assert r.expected, (r.outcome, r.message)
     assert r.outcome == "goal" and r.collisions == 0
     assert r.elapsed_s < 120.0
+
+
+def test_a_connect_that_fails_under_a_harsh_link_is_an_outcome_not_a_crash(tmp_path: Path) -> None:
+    # seed 28 of the opt-in 2 %/10 % mix loses its connect (found in the 100-seed sweep)
+    harsh = {m.name: m for m in OPT_IN_MIXES}["harsh"]
+    r = run_one(harsh, 28, tmp_path, link="batch", files=False)
+    assert r.outcome == "connect_failed" and r.expected
+    assert "no connection within" in r.message
+
+
+def test_without_the_turn_guard_seed_504_sweeps_into_the_door_corner(tmp_path: Path) -> None:
+    # the same seed with loop.turn_guard = false: what the guard is there for
+    mix = {m.name: m for m in OPT_IN_MIXES}["corrupt_no_guard"]
+    r = run_one(mix, 504, tmp_path, link="batch", files=False)
+    assert r.outcome == "stalled" and r.collisions == 1

@@ -126,6 +126,11 @@ def test_goal_behind_a_wall_ends_no_progress(tmp_path: Path) -> None:
     assert res.outcome == "no_progress", (res.outcome, res.message)
     assert "did not fall by 0.5 m in 8 s" in res.message
     assert res.final_error_mm > 5000
+    # one recovery turn (the default loop.progress_recoveries), then a second whole window
+    assert res.safety["recoveries"] == 1
+    assert res.elapsed_s >= 16.0
+    health = [json.loads(line) for line in (tmp_path / "health.jsonl").read_text().splitlines()]
+    assert health[0]["recoveries"] == 0 and health[-1]["recoveries"] == 1
 
 
 def test_timeout_option_bounds_the_mission(tmp_path: Path) -> None:
@@ -143,7 +148,8 @@ def test_default_timeout_is_derived_from_the_route() -> None:
 
 
 def test_safety_progress_window_pauses_while_the_motors_are_off() -> None:
-    cfg = _cfg(progress_window_s=5.0, motors_enable_retries=0, on_motors_off="wait")
+    cfg = _cfg(progress_window_s=5.0, motors_enable_retries=0, on_motors_off="wait",
+               progress_recoveries=0)
     s = Safety(cfg, timeout_s=1000.0, enable=None)
     t = 0.0
     for _ in range(200):  # 20 s with the motors off: waiting, never no_progress

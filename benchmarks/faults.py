@@ -3,7 +3,9 @@ lockstep for many seeds and fault mixes). Figures only; nothing here passes or f
 
     python -m benchmarks.faults --connects 200          # connect success n/200
     python -m benchmarks.faults --seeds 50              # fault suite, every mix
-    python -m benchmarks.faults --seeds 5 --mix corrupt,motors
+    python -m benchmarks.faults --seeds 5 --mix corrupt,motors_wait
+    python -m benchmarks.faults --seeds 100 --mix harsh,harsh_no_recovery   # opt-in mixes
+    python -m benchmarks.faults --seeds 100 --mix corrupt,corrupt_no_guard
 
 Times: ``elapsed`` is the mission's simulated time (s) as the runtime saw it; ``wall`` is wall
 time (s) for the whole run including connect and report.
@@ -25,7 +27,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-__all__ = ["ConnectResult", "connect_once", "run_connects", "MIXES", "run_suite", "main"]
+from p2dx_bridge.errors import ConnectError
+
+__all__ = ["ConnectResult", "connect_once", "run_connects", "MIXES", "OPT_IN_MIXES", "run_suite",
+           "main"]
 
 
 # --------------------------------------------------------------------------- connects
@@ -164,6 +169,23 @@ MIXES: tuple[Mix, ...] = (
         describe="the same with --on-stall stop"),
 )
 
+#: every outcome that ends a mission by itself (all but Ctrl-C), and a connect that failed
+BOUNDED = ("goal", "link_lost", "timeout", "stopped", "motors_disabled", "stalled",
+           "no_progress", "connect_failed")
+
+#: opt-in mixes, chosen by name only: a link far worse than the targets are set for, with and
+#: without the no-progress recovery, and the corrupt mix without the turn guard, to compare;
+#: what they call for is only that every run ends
+OPT_IN_MIXES: tuple[Mix, ...] = (
+    Mix("harsh", {"corrupt_rate": 0.02, "drop_rate": 0.10}, expect=BOUNDED,
+        describe="2 % bytes flipped both ways + 10 % SIPs dropped"),
+    Mix("harsh_no_recovery", {"corrupt_rate": 0.02, "drop_rate": 0.10},
+        {"progress_recoveries": 0}, expect=BOUNDED,
+        describe="the same with loop.progress_recoveries = 0"),
+    Mix("corrupt_no_guard", {"corrupt_rate": 0.01, "drop_rate": 0.05}, {"turn_guard": False},
+        expect=BOUNDED, describe="the corrupt mix with loop.turn_guard = false"),
+)
+
 
 @dataclass(slots=True)
 class SuiteRun:
@@ -189,17 +211,32 @@ def _suite_config(loop: dict[str, Any]) -> Any:
     return cfg
 
 
-def run_one(mix: Mix, seed: int, out_root: Path, link: str = "pty", files: bool = True) -> SuiteRun:
+def run_one(mix: Mix, seed: int, out_root: Path, link: str = "pty", files: bool = True,
+            world: str = "office") -> SuiteRun:
     """The office mission in lockstep with ``mix``'s faults for ``seed``, over ``link`` (pty, or
-    batch: the same bytes in one process, and deterministic); ``files``: keep a run folder."""
+    batch: the same bytes in one process, and deterministic); ``files``: keep a run folder.
+    ``world``: ``office``, or ``random`` for the random office of the same seed
+    (p2dx_maps.world_gen), from its own start to its own goal."""
     from fusion_runtime.experiments.office import DemoOptions, run_office_mission
     from sim_device.faults import FaultSettings
 
     out = out_root / f"{mix.name}-{seed}"
     t0 = time.monotonic()
-    opts = DemoOptions(world="office", seed=seed, cfg=_suite_config(mix.loop), out_dir=out,
+    world_arg = world
+    if world == "random":
+        from benchmarks.suite_mission import random_office_map
+
+        out_root.mkdir(parents=True, exist_ok=True)
+        map_path = out_root / f"random_office_{seed}.map"
+        map_path.write_text(random_office_map(seed), encoding="utf-8")
+        world_arg = str(map_path)
+    opts = DemoOptions(world=world_arg, seed=seed, cfg=_suite_config(mix.loop), out_dir=out,
                        quiet=True, faults=FaultSettings(**mix.faults), link=link, files=files)
-    res = run_office_mission(opts)
+    try:
+        res = run_office_mission(opts)
+    except ConnectError as exc:
+        return SuiteRun(mix.name, seed, "connect_failed", "connect_failed" in mix.expect,
+                        math.nan, time.monotonic() - t0, 0, str(exc))
     wall = time.monotonic() - t0
     m = res.metrics
     outcome = str(m.get("outcome"))
@@ -210,10 +247,12 @@ def run_one(mix: Mix, seed: int, out_root: Path, link: str = "pty", files: bool 
 
 def run_suite(seeds: Sequence[int], mixes: Sequence[Mix] = MIXES,
               report: Callable[[SuiteRun], None] | None = None,
-              keep: Path | None = None, link: str = "batch") -> list[dict[str, Any]]:
+              keep: Path | None = None, link: str = "batch",
+              world: str = "office") -> list[dict[str, Any]]:
     """Every mix for every seed; one summary row per mix. ``keep``: the run folder of every run
     that did not end as expected goes there (``<mix>-<seed>``). ``link``: batch (default: in
-    memory, and an unexpected run is run again with files, which gives the same run) or pty."""
+    memory, and an unexpected run is run again with files, which gives the same run) or pty.
+    ``world``: as for :func:`run_one`."""
     import shutil
 
     rows = []
@@ -221,12 +260,12 @@ def run_suite(seeds: Sequence[int], mixes: Sequence[Mix] = MIXES,
         for mix in mixes:
             runs = []
             for seed in seeds:
-                r = run_one(mix, seed, Path(tmp), link=link, files=link != "batch")
+                r = run_one(mix, seed, Path(tmp), link=link, files=link != "batch", world=world)
                 runs.append(r)
                 if keep is not None and not r.expected:
                     name = f"{mix.name}-{seed}"
                     if link == "batch":
-                        run_one(mix, seed, Path(tmp), link=link, files=True)
+                        run_one(mix, seed, Path(tmp), link=link, files=True, world=world)
                     shutil.copytree(Path(tmp) / name, keep / name, dirs_exist_ok=True)
                 if report is not None:
                     report(r)
@@ -237,6 +276,8 @@ def run_suite(seeds: Sequence[int], mixes: Sequence[Mix] = MIXES,
                 "as_expected": sum(r.expected for r in runs),
                 "outcomes": dict(Counter(r.outcome for r in runs)),
                 "collisions": sum(r.collisions for r in runs),
+                "runs_with_collisions": sum(r.collisions > 0 for r in runs),
+                "clean_goal": sum(r.outcome == "goal" and r.collisions == 0 for r in runs),
                 "elapsed_s_median": _median(el),
                 "elapsed_s_min": min(el) if el else math.nan,
                 "elapsed_s_max": max(el) if el else math.nan,
@@ -249,11 +290,14 @@ def run_suite(seeds: Sequence[int], mixes: Sequence[Mix] = MIXES,
 
 def format_suite(rows: Sequence[dict[str, Any]]) -> str:
     """A Markdown table of the suite rows."""
-    lines = ["| mix | n | goal | as expected | outcomes | elapsed s: median [min..max] |",
-             "|---|---|---|---|---|---|"]
+    lines = ["| mix | n | goal | goal, no collision | as expected | outcomes | "
+             "runs w/ collisions (total) | elapsed s: median [min..max] |",
+             "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         outs = ", ".join(f"{k} {v}" for k, v in sorted(r["outcomes"].items()))
-        lines.append(f"| {r['mix']} | {r['n']} | {r['goal']} | {r['as_expected']} | {outs} | "
+        lines.append(f"| {r['mix']} | {r['n']} | {r['goal']} | {r['clean_goal']} | "
+                     f"{r['as_expected']} | {outs} | "
+                     f"{r['runs_with_collisions']} ({r['collisions']}) | "
                      f"{r['elapsed_s_median']:.1f} [{r['elapsed_s_min']:.1f}.."
                      f"{r['elapsed_s_max']:.1f}] |")
     return "\n".join(lines)
@@ -275,15 +319,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--drop", type=float, default=0.05, help="connects: SIP drop rate")
     p.add_argument("--seeds", type=int, default=0, help="fault suite: seeds per mix")
     p.add_argument("--first-seed", type=int, default=0)
-    p.add_argument("--mix", help="fault suite: comma-separated mix names (default all)")
+    p.add_argument("--mix", help="fault suite: comma-separated mix names (default: all but the "
+                                 "opt-in harsh, harsh_no_recovery, corrupt_no_guard)")
     p.add_argument("--keep", metavar="DIR", help="fault suite: keep run folders of unexpected ends")
     p.add_argument("--link", choices=("batch", "pty"), default="batch",
                    help="fault suite: the emulator in this process (batch, default) or on a pty")
+    p.add_argument("--world", choices=("office", "random"), default="office",
+                   help="fault suite: the office, or each seed's random office (its own start "
+                        "and goal)")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     args = p.parse_args(argv)
     if args.connects <= 0 and args.seeds <= 0:
         p.error("give --connects N and/or --seeds N")
-    known = {m.name: m for m in MIXES}
+    known = {m.name: m for m in (*MIXES, *OPT_IN_MIXES)}
     mixes = list(MIXES)
     if args.mix:
         names = [n.strip() for n in args.mix.split(",") if n.strip()]
@@ -311,10 +359,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         def _r(r: SuiteRun) -> None:
             mark = "as expected" if r.expected else "UNEXPECTED"
             print(f"{r.mix} seed {r.seed}: {r.outcome} ({mark}, {r.elapsed_s:.1f} s simulated, "
-                  f"{r.wall_s:.1f} s wall)", file=sys.stderr)
+                  f"{r.wall_s:.1f} s wall, {r.collisions} collisions)", file=sys.stderr)
 
         seeds = range(args.first_seed, args.first_seed + args.seeds)
         rows = run_suite(seeds, mixes, report=_r, keep=Path(args.keep) if args.keep else None,
+                         world=args.world,
                          link=args.link)
         out["suite"] = rows
         if not args.json:

@@ -28,7 +28,9 @@ from fusion_runtime.records import (
     StopRequest,
 )
 from fusion_runtime.recovery import (
+    BODY_MARGIN_MM,
     Body,
+    GuardStandoff,
     RecoveryTurn,
     guard_turn,
     is_tight_turn,
@@ -153,6 +155,7 @@ class ControlLoop:
         self._collector = CollectorPacer()
         self._recovery: RecoveryTurn | None = None  # a no-progress recovery turn under way
         self._echo_memory = EchoMemory()  # the last seconds' echoes, for the turn guard
+        self._standoff = GuardStandoff()  # steps the turn guard aside in a standoff
         self.clock = clock
         self.inputs = inputs
         self.reconnect = reconnect
@@ -365,9 +368,23 @@ class ControlLoop:
         if verdict.note == "backoff done":
             self._restart_fusion(goal)
         turn = self._recovery_rate(st, t, t_robot, goal) if self._recovery is not None else None
+        notes: tuple[str, ...] = ()
+        guard_on = cfg.turn_guard
+        full = guard_on and self._standoff.active(t_robot)  # else a thin margin, see GuardStandoff
+        body = self._body(st, self._standoff.margin_mm(t_robot, BODY_MARGIN_MM))
+        guard_changed = False
         if turn is None and self.route is not None:
             turn = self.route.turn_rate(x, y, th)
+            if turn is not None and guard_on:
+                asked = turn
+                turn = self._guarded_route_turn(st, t, t_robot, x, y, th, turn, goal, safety,
+                                                body)
+                guard_changed = turn != asked
+                if turn is None:
+                    notes = ("turn guard: route turn blocked",)
         if turn is not None:
+            if full:
+                self._standoff.record(t_robot, guard_changed)
             # A recovery turn, or the active waypoint is behind: turn on the spot, no fusion.
             rvel_i = int(round(turn))
             self.driver.drive(0, rvel_i)
@@ -379,21 +396,20 @@ class ControlLoop:
         ranges = st.held_ranges(t_robot, cfg.sonar_max_age_s, cfg.sonar_hold_s)
         record = self.core.step(t, x, y, th, st.v_mm_s, st.w_deg_s, ranges, target)
         vel, rvel = record.fused_v_mm_s, record.fused_w_deg_s
-        notes: tuple[str, ...] = ()
         if cfg.hold_on_stale and st.sips > 5 and bool(np.isnan(ranges).all()):
             # No fresh sonar at all (stalled stream): do not act on stale data.
             vel, rvel = 0.0, 0.0
             self._stale += 1
-            notes = ("stale sonar: holding",)
-        elif cfg.turn_guard and is_tight_turn(vel, rvel):
-            echoes = np.concatenate((st.echo_points(ranges, _BODY_SIGHT_MM),
-                                     self._echo_memory.points(_odometry_pose(st), t_robot,
-                                                              _BODY_SIGHT_MM)))
-            vel, rvel, guarded = guard_turn(echoes, vel, rvel, st.w_deg_s, self._body(st),
-                                            st.params.rot_accel_deg_s2)
+            notes += ("stale sonar: holding",)
+        elif guard_on and is_tight_turn(vel, rvel):
+            vel, rvel, guarded = guard_turn(self._guard_points(st, t_robot, ranges), vel, rvel,
+                                            st.w_deg_s, body, st.params.rot_accel_deg_s2)
             if guarded is not None:
                 safety.report.turn_guards += 1
-                notes = (guarded,)
+                notes += (guarded,)
+                guard_changed = True
+        if full and self._standoff.record(t_robot, guard_changed):
+            notes += ("turn guard: standing aside",)
         vel_i, rvel_i = int(round(vel)), int(round(rvel))
         self.driver.drive(vel_i, rvel_i)
         self._last_vel = float(vel_i)
@@ -420,11 +436,45 @@ class ControlLoop:
             self._echo_memory.add(st.latest_echo_points(_BODY_SIGHT_MM), _odometry_pose(st),
                                   t_robot)
 
+    def _guard_points(self, st: RobotState, t_robot: float,
+                      ranges: FloatArray | None = None) -> FloatArray:
+        """What the turn guard checks a sweep against: the echoes of ``ranges`` (the held
+        ranges when None) and those remembered from the last seconds, robot frame, mm."""
+        if ranges is None:
+            cfg = self.cfg.loop
+            ranges = st.held_ranges(t_robot, cfg.sonar_max_age_s, cfg.sonar_hold_s)
+        return np.concatenate((st.echo_points(ranges, _BODY_SIGHT_MM),
+                               self._echo_memory.points(_odometry_pose(st), t_robot,
+                                                        _BODY_SIGHT_MM)))
+
+    def _guarded_route_turn(self, st: RobotState, t: float, t_robot: float, x: float, y: float,
+                            th: float, rate: float, goal: list[float], safety: Safety,
+                            body: Body) -> float | None:
+        """The route's turn on the spot (``rate`` deg/s) when the rest of it, to face the
+        active waypoint, sweeps clear of the echoes. Otherwise a turn planned as the recovery
+        plans one (the long way round, or the open heading nearest the waypoint), followed
+        as a recovery turn; or None when no turn is clear, and the fusion drives under the
+        turn guard. Each change counts as a turn guard."""
+        assert self.route is not None
+        tx, ty = self.route.target
+        bearing = math.remainder(math.atan2(ty - y, tx - x) - th, math.tau)
+        points = self._guard_points(st, t_robot)
+        if sweep_is_clear(points, math.copysign(abs(bearing), rate), body):
+            return rate
+        safety.report.turn_guards += 1
+        planned = plan_turn(points, bearing, body)
+        if planned is None:
+            return None
+        self._recovery = RecoveryTurn(st.th_unwrapped_rad, planned, self.cfg.route.turn_w_deg_s,
+                                      t, body)
+        return self._recovery_rate(st, t, t_robot, goal)
+
     @staticmethod
-    def _body(st: RobotState) -> Body:
-        """The robot's footprint about its axle, from its parameters (mm)."""
+    def _body(st: RobotState, margin_mm: float = BODY_MARGIN_MM) -> Body:
+        """The robot's footprint about its axle, from its parameters, and the clearance kept
+        to the echoes while turning (mm)."""
         p = st.params
-        return Body(p.length_front_mm, p.length_rear_mm, p.width_mm / 2.0)
+        return Body(p.length_front_mm, p.length_rear_mm, p.width_mm / 2.0, margin_mm)
 
     def _restart_fusion(self, goal: list[float]) -> None:
         """Start the fusion afresh (filters, supervisor) toward ``goal`` after a manoeuvre."""

@@ -38,7 +38,7 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = ["Body", "sweep_is_clear", "open_ahead", "plan_turn", "RecoveryTurn", "guard_turn",
-           "is_tight_turn", "GUARD_RADIUS_MM"]
+           "is_tight_turn", "GuardStandoff", "BODY_MARGIN_MM", "GUARD_RADIUS_MM"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -49,6 +49,7 @@ _MIN_RATE_DEG_S = 10.0  # the slowest a recovery turn goes, so its last degrees 
 _HEADING_STEP_RAD = math.radians(10.0)  # headings tried, outward from the goal's bearing
 _HEADINGS = 18  # steps each way: up to 180 deg off the bearing
 _OPEN_REACH_MM = 1000.0  # a heading is open when its lane is free this far past the front
+BODY_MARGIN_MM = 50.0  # the clearance (mm) a turn keeps to every echo
 # A fused command whose arc is tighter than this radius (mm) is a turn for the guard: its
 # corners sweep more than its axle moves (the rear corners reach 368 mm on a P2DX).
 GUARD_RADIUS_MM = 400.0
@@ -58,6 +59,11 @@ _GUARD_MIN_DEG = 10.0  # ... and never less than this angle (deg)
 # behind it is open this far (mm) past its rear, which gives the next turn room.
 _GUARD_BACK_MM_S = 100.0
 _GUARD_BACK_REACH_MM = 300.0
+# Before that, a forward command goes on straight at most this fast (mm/s) while the lane
+# ahead is open this far (mm) past the front: half a second at that speed and its stop at
+# 300 mm/s^2 (the emulator's default deceleration) take about 110 mm.
+_GUARD_STRAIGHT_MM_S = 150.0
+_GUARD_STRAIGHT_REACH_MM = 300.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -68,7 +74,7 @@ class Body:
     front_mm: float
     rear_mm: float
     half_width_mm: float
-    margin_mm: float = 50.0
+    margin_mm: float = BODY_MARGIN_MM
 
 
 def sweep_is_clear(points: FloatArray, turn_rad: float, body: Body,
@@ -196,8 +202,60 @@ def guard_turn(points: FloatArray, vel_mm_s: float, rvel_deg_s: float, w_now_deg
     if ((coast * ahead <= 0.0 or sweep_is_clear(points, coast, body, radius))
             and sweep_is_clear(points, -ahead, body, -radius)):
         return vel_mm_s, -rvel_deg_s, "turn guard: reversed"
+    # Neither sense: a forward command goes on straight and slowly while the lane ahead is
+    # open, which leaves a standoff between an avoiding turn and a doorway ahead.
+    if vel_mm_s > 0.0 and open_ahead(points, 0.0, body, _GUARD_STRAIGHT_REACH_MM):
+        return min(vel_mm_s, _GUARD_STRAIGHT_MM_S), 0.0, "turn guard: straight"
     # Looking backwards the rear is the body's front.
     behind = Body(body.rear_mm, body.front_mm, body.half_width_mm, body.margin_mm)
     if open_ahead(points, math.pi, behind, _GUARD_BACK_REACH_MM):
         return -_GUARD_BACK_MM_S, 0.0, "turn guard: backing"
     return 0.0, 0.0, "turn guard: held"
+
+
+class GuardStandoff:
+    """Steps the turn guard aside when it has changed most commands for a while.
+
+    The guard keeps the body's corners off what the sonar saw; it does not plan. Where the
+    fused controllers keep asking for a turn the guard refuses (a robot crosswise in a narrow
+    passage, R3 turning away from a door post that R2 steers through), each cycle the guard
+    holds, backs or reverses, the controllers ask again, and the robot stands until the
+    no-progress watchdog ends the mission. When the guard changed at least ``share`` of the
+    cycles of the last ``window_s`` seconds (robot time), it stands aside for ``aside_s``:
+    the sweeps are then checked with ``aside_margin_mm`` instead of the body's margin, so the
+    robot may pass what it turns by closer, but not into it."""
+
+    def __init__(self, window_s: float = 3.0, share: float = 0.8, aside_s: float = 2.0,
+                 aside_margin_mm: float = 10.0) -> None:
+        self.window_s = window_s
+        self.share = share
+        self.aside_s = aside_s
+        self.aside_margin_mm = aside_margin_mm
+        self.aside_until = -math.inf
+        self.times_aside = 0
+        self._cycles: list[tuple[float, bool]] = []
+
+    def active(self, t: float) -> bool:
+        """True while the guard keeps its full margin at robot time ``t`` (s)."""
+        return t >= self.aside_until
+
+    def margin_mm(self, t: float, full_mm: float) -> float:
+        """The margin (mm) the sweeps keep at robot time ``t`` (s)."""
+        return full_mm if t >= self.aside_until else min(full_mm, self.aside_margin_mm)
+
+    def record(self, t: float, changed: bool) -> bool:
+        """Note a guarded cycle at robot time ``t`` (s), ``changed`` if the guard changed its
+        command; True when this cycle starts a stand-aside."""
+        cycles = self._cycles
+        cycles.append((t, changed))
+        while cycles and cycles[0][0] < t - self.window_s:
+            cycles.pop(0)
+        if t - cycles[0][0] < self.window_s * 0.9:
+            return False  # not a whole window seen yet
+        if sum(c for _, c in cycles) < self.share * len(cycles):
+            return False
+        self.aside_until = t + self.aside_s
+        self.times_aside += 1
+        cycles.clear()
+        return True
+

@@ -131,3 +131,60 @@ def test_a_first_waypoint_behind_the_robot_is_faced_on_the_spot(tmp_path: Path) 
     assert all(c["rvel_deg_s"] > 0 for c in turning)  # the short way round (CCW)
     # then the fused controllers drive forward
     assert any(c["vel_mm_s"] > 100 for c in commands[len(turning):])
+
+
+# A room with a box whose near edge runs 360 mm to the right of the start's axle. Turning on
+# the spot, a P2DX's front corners reach 299 mm from the axle and its rear corners 368 mm:
+# turned counter-clockwise, the rear swings right into the box; clockwise, only the front
+# passes it, 61 mm off (more than the guard's 50 mm margin).
+BOX_RIGHT = """2D-Map
+MinPos: 0 0
+MaxPos: 8000 4000
+NumPoints: 0
+LineMinPos: 0 0
+LineMaxPos: 8000 4000
+NumLines: 8
+Resolution: 50
+Cairn: Goal 2000 2529 0 "" ICON "back"
+LINES
+0 0 8000 0
+8000 0 8000 4000
+8000 4000 0 4000
+0 4000 0 0
+4600 1400 5400 1400
+5400 1400 5400 1640
+5400 1640 4600 1640
+4600 1640 4600 1400
+DATA
+"""
+
+
+@pytest.mark.parametrize("guard", [True, False])
+def test_a_turn_on_the_spot_whose_rear_would_hit_a_box_goes_the_long_way_round(
+        tmp_path: Path, guard: bool) -> None:
+    world = tmp_path / "box_right.map"
+    world.write_text(BOX_RIGHT, encoding="utf-8")
+    config = tmp_path / "config.toml"
+    config.write_text(f"[loop]\nturn_guard = {str(guard).lower()}\n", encoding="utf-8")
+    out = tmp_path / "run"
+    # facing east; the goal is 170 degrees to the left, so the short way round is CCW
+    with running_emulator(EmulatorSettings(world=str(world), pose=(5000.0, 2000.0, 0.0)),
+                          ServeOptions(lockstep=True, lockstep_timeout_s=0.5)) as srv:
+        assert srv.pty_path is not None
+        proc = subprocess.run(P2DX + ["run", "--port", srv.pty_path, "--map", str(world),
+                                      "--goal", "back", "--start", "5,2,0", "--config",
+                                      str(config), "--no-telemetry", "--quiet", "--out",
+                                      str(out)],
+                              capture_output=True, text=True, timeout=120)
+        collisions = srv.emu.robot.collisions
+    commands = [json.loads(line) for line in (out / "commands.jsonl").read_text().splitlines()]
+    safety = json.loads((out / "metrics.json").read_text())["safety"]
+    first_turn = next(c["rvel_deg_s"] for c in commands if c["rvel_deg_s"] != 0)
+    if not guard:  # the short way round: the rear corner runs into the box
+        assert first_turn > 0 and collisions >= 1 and safety["turn_guards"] == 0
+        return
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert collisions == 0
+    assert first_turn < 0  # clockwise, the long way round
+    assert safety["turn_guards"] >= 1
+    assert not any(c["vel_mm_s"] == 0 and c["rvel_deg_s"] > 0 for c in commands[:30])

@@ -13,6 +13,7 @@ from fusion_runtime.config import Config, with_overrides
 from fusion_runtime.echo_memory import EchoMemory
 from fusion_runtime.recovery import (
     Body,
+    GuardStandoff,
     RecoveryTurn,
     guard_turn,
     open_ahead,
@@ -179,6 +180,35 @@ def test_with_neither_sense_clear_the_robot_backs_away_or_stops() -> None:
     # 350 mm behind the rear is outside the 300 mm it looks: back away
     assert guard_turn(np.vstack((sides, behind - [100.0, 0.0])), 0.0, 30.0, 0.0, P2DX,
                       ROT_ACCEL)[2] == "turn guard: backing"
+
+
+def test_with_neither_sense_clear_a_forward_command_goes_on_straight_while_the_lane_is_open(
+        ) -> None:
+    sides = np.vstack((_wall_right(320.0), _wall_right(320.0) * [1.0, -1.0]))
+    # the walls run along the lane, 57.5 mm outside it: on straight, at most 150 mm/s
+    assert guard_turn(sides, 200.0, 61.0, 0.0, P2DX, ROT_ACCEL) == (150.0, 0.0,
+                                                                    "turn guard: straight")
+    assert guard_turn(sides, 80.0, 61.0, 0.0, P2DX, ROT_ACCEL) == (80.0, 0.0,
+                                                                   "turn guard: straight")
+    # a wall 250 mm past the front (460 mm from the axle) closes the lane: back away instead
+    ahead = np.column_stack((np.full(9, 460.0), np.linspace(-200.0, 200.0, 9)))
+    assert guard_turn(np.vstack((sides, ahead)), 200.0, 61.0, 0.0, P2DX,
+                      ROT_ACCEL)[2] == "turn guard: backing"
+
+
+def test_the_guard_stands_aside_after_changing_most_commands_for_a_window() -> None:
+    watch = GuardStandoff(window_s=3.0, share=0.8, aside_s=2.0)
+    t = 0.0
+    while watch.active(t) and not watch.record(t, changed=True):  # 10 Hz, every one changed
+        t = round(t + 0.1, 6)
+    assert t == pytest.approx(2.7)  # the first whole window (90 % of it seen)
+    assert not watch.active(3.0) and not watch.active(4.69) and watch.active(4.7)
+    # back on: a fresh window, and three changes in four are not a standoff
+    t = 4.7
+    while t < 12.0:
+        assert not watch.record(t, changed=round(t * 10) % 4 != 0)
+        t = round(t + 0.1, 6)
+    assert watch.active(12.0) and watch.times_aside == 1
 
 
 def test_clear_turns_wide_arcs_and_straight_driving_pass_unchanged() -> None:

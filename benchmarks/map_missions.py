@@ -1,0 +1,200 @@
+"""Map missions over many seeds on the batch link: `p2dx run --map` as a user runs it against
+`p2dx sim --lockstep`, but with the driver and the emulator in one process, so that a run
+depends only on its map, goal, seed and configuration. Figures only; nothing here passes or
+fails.
+
+    python -m benchmarks.map_missions --map AMROffice.map --seeds 10
+    python -m benchmarks.map_missions --map AMROffice.map --goals room1,Outside --seeds 20 \\
+        --compare turn_guard                 # the same runs with loop.turn_guard = false
+
+Seed 0 is the emulator as `p2dx sim` starts it (exact odometry, no sonar noise); seed k > 0
+adds 20 mm of sonar noise and 1 % of odometry error, drawn from k. Without ``--map`` the map
+is AMRISim's AMROffice.map from $P2DX_AMROFFICE_MAP or $AMRISIM. ``collisions`` are the
+emulator's own (the body touched a wall), not what the runtime believed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+import sys
+import time
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+__all__ = ["MapRun", "run_map_mission", "run_map_suite", "format_map_suite", "main"]
+
+#: sonar noise (mm std) and relative odometry error of a seed above 0
+NOISE_MM = 20.0
+ODOMETRY_ERROR = 0.01
+
+
+@dataclass(slots=True)
+class MapRun:
+    """One map mission: its goal and seed, how it ended and what the emulator saw."""
+
+    goal: str
+    seed: int
+    outcome: str
+    elapsed_s: float  # the mission's robot time (s)
+    wall_s: float
+    collisions: int
+    turn_guards: int
+    final_error_mm: float
+
+
+def run_map_mission(map_path: Path, goal: str, seed: int, loop: dict[str, Any] | None = None,
+                    model: str = "p3dx", out_dir: Path | None = None) -> MapRun:
+    """The mission from the map's home to ``goal`` (a cairn name or X,Y in m) with the default
+    configuration, telemetry off, ``loop`` overriding [loop] keys; ``out_dir``: write its run
+    folder there."""
+    from fusion_runtime.config import Config
+    from fusion_runtime.map_mission import plan_map_mission
+    from fusion_runtime.mission import MissionOptions, run_mission
+    from p2dx_bridge.driver import Driver, DriverSettings
+    from sim_device.batch import BatchLink
+    from sim_device.emulator import Emulator, EmulatorSettings
+
+    cfg = Config()
+    cfg = cfg.model_copy(update={
+        "telemetry": cfg.telemetry.model_copy(update={"enabled": False}),
+        "loop": cfg.loop.model_copy(update=loop or {}),
+    })
+    mission = plan_map_mission(map_path, goal, None, cfg)
+    sx, sy, sth = mission.start
+    noisy = seed > 0
+    emu = Emulator(EmulatorSettings(world=str(map_path), pose=(sx, sy, math.degrees(sth)),
+                                    model=model, seed=seed,
+                                    sonar_noise_mm=NOISE_MM if noisy else 0.0,
+                                    odometry_error=ODOMETRY_ERROR if noisy else 0.0))
+    link = BatchLink(emu, mission.goal_name)
+
+    def make(url: str, st: DriverSettings) -> Driver:
+        return Driver(url, st, clock=link.clock, link_factory=link.open, sleep=link.sleep)
+
+    t0 = time.perf_counter()
+    out = run_mission(MissionOptions(port=link.url, goal_mm=mission.goal, cfg=cfg,
+                                     route=mission.follower(cfg), origin=mission.start,
+                                     run_info=mission.run_info(cfg), out_dir=out_dir,
+                                     make_driver=make))
+    wall = time.perf_counter() - t0
+    res = out.result
+    return MapRun(goal, seed, res.outcome, float(out.metrics.get("mission_elapsed_s", math.nan)),
+                  wall, int(emu.robot.collisions),
+                  int(out.metrics.get("safety", {}).get("turn_guards", 0)),
+                  float(res.final_error_mm))
+
+
+def run_map_suite(map_path: Path, goals: Sequence[str], seeds: Sequence[int],
+                  loop: dict[str, Any] | None = None, report: Any = None,
+                  keep: Path | None = None) -> dict[str, Any]:
+    """Every goal for every seed; one summary (n, goal, goal without collision, runs with
+    collisions and their total, outcomes, elapsed median and range) and the runs. ``keep``:
+    the run folder of every run that did not reach the goal without a collision goes there
+    (``<goal>-<seed>``; a run is the same when run again)."""
+    runs: list[MapRun] = []
+    for goal in goals:
+        for seed in seeds:
+            r = run_map_mission(map_path, goal, seed, loop)
+            if keep is not None and (r.outcome != "goal" or r.collisions):
+                run_map_mission(map_path, goal, seed, loop, out_dir=keep / f"{goal}-{seed}")
+            runs.append(r)
+            if report is not None:
+                report(r)
+    el = [r.elapsed_s for r in runs if r.outcome == "goal"]
+    return {
+        "loop": dict(loop or {}),
+        "n": len(runs),
+        "goal": sum(r.outcome == "goal" for r in runs),
+        "clean_goal": sum(r.outcome == "goal" and r.collisions == 0 for r in runs),
+        "runs_with_collisions": sum(r.collisions > 0 for r in runs),
+        "collisions": sum(r.collisions for r in runs),
+        "outcomes": dict(Counter(r.outcome for r in runs)),
+        "elapsed_s_median": statistics.median(el) if el else math.nan,
+        "elapsed_s_min": min(el) if el else math.nan,
+        "elapsed_s_max": max(el) if el else math.nan,
+        "wall_s_median": statistics.median(r.wall_s for r in runs) if runs else math.nan,
+        "runs": [vars_of(r) for r in runs],
+    }
+
+
+def vars_of(run: MapRun) -> dict[str, Any]:
+    """A run as a JSON-ready dict."""
+    return {k: getattr(run, k) for k in MapRun.__slots__}  # type: ignore[attr-defined]
+
+
+def format_map_suite(rows: Sequence[tuple[str, dict[str, Any]]]) -> str:
+    """A Markdown table: one row per configuration."""
+    lines = ["| configuration | n | goal | goal, no collision | runs w/ collisions (total) | "
+             "outcomes | elapsed s of the goals: median [min..max] |",
+             "|---|---|---|---|---|---|---|"]
+    for name, s in rows:
+        outs = ", ".join(f"{k} {v}" for k, v in sorted(s["outcomes"].items()))
+        lines.append(f"| {name} | {s['n']} | {s['goal']} | {s['clean_goal']} | "
+                     f"{s['runs_with_collisions']} ({s['collisions']}) | {outs} | "
+                     f"{s['elapsed_s_median']:.1f} [{s['elapsed_s_min']:.1f}.."
+                     f"{s['elapsed_s_max']:.1f}] |")
+    return "\n".join(lines)
+
+
+def _goal_names(map_path: Path) -> list[str]:
+    """The map's Goal and GoalWithHeading cairns, in file order."""
+    from p2dx_maps.worlds import load_world
+
+    world = load_world(str(map_path))
+    return [p.name for p in world.places if p.kind in ("Goal", "GoalWithHeading")]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command line: ``--map FILE --seeds N [--goals a,b] [--compare KEY]``."""
+    from benchmarks.emulator_bench import amroffice_map
+
+    p = argparse.ArgumentParser(prog="python -m benchmarks.map_missions",
+                                description="map missions on the batch link, many seeds")
+    p.add_argument("--map", help="the .map file (default: AMROffice.map from $AMRISIM)")
+    p.add_argument("--goals", help="comma-separated goal names (default: every Goal cairn)")
+    p.add_argument("--seeds", type=int, default=5, help="seeds per goal, from --first-seed")
+    p.add_argument("--first-seed", type=int, default=0)
+    p.add_argument("--compare", metavar="KEY", action="append", default=[],
+                   help="also run with the boolean [loop] KEY set false (repeatable)")
+    p.add_argument("--keep", metavar="DIR", help="keep the run folders of runs that did not "
+                                                 "reach the goal without a collision")
+    p.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    args = p.parse_args(argv)
+    map_path = Path(args.map) if args.map else amroffice_map()
+    if map_path is None or not map_path.is_file():
+        p.error(f"--map {args.map}: map file not found" if args.map else
+                "no --map, and AMROffice.map is not found: set AMRISIM or P2DX_AMROFFICE_MAP")
+    goals = args.goals.split(",") if args.goals else _goal_names(map_path)
+    if not goals:
+        p.error(f"--map {map_path}: no Goal cairns; give --goals")
+    seeds = list(range(args.first_seed, args.first_seed + args.seeds))
+
+    def say(r: MapRun) -> None:
+        if not args.json:
+            print(f"{r.goal} seed {r.seed}: {r.outcome}, {r.collisions} collisions, "
+                  f"{r.turn_guards} turn guards, {r.elapsed_s:.1f} s robot, {r.wall_s:.2f} s wall",
+                  file=sys.stderr, flush=True)
+
+    configs: list[tuple[str, dict[str, Any]]] = [("defaults", {})]
+    configs += [(f"{key} = false", {key: False}) for key in args.compare]
+    rows = []
+    for name, loop in configs:
+        keep = Path(args.keep) / name.replace(" = ", "-") if args.keep else None
+        rows.append((name, run_map_suite(map_path, goals, seeds, loop, say, keep)))
+    if args.json:
+        print(json.dumps({"map": str(map_path), "goals": goals, "seeds": seeds,
+                          "configurations": {name: s for name, s in rows}}, indent=2))
+    else:
+        print(f"{map_path.name}: goals {', '.join(goals)}; seeds {seeds[0]}..{seeds[-1]}")
+        print(format_map_suite(rows))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

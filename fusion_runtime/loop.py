@@ -155,7 +155,7 @@ class ControlLoop:
         self._collector = CollectorPacer()
         self._recovery: RecoveryTurn | None = None  # a no-progress recovery turn under way
         self._echo_memory = EchoMemory()  # the last seconds' echoes, for the turn guard
-        self._standoff = GuardStandoff()  # steps the turn guard aside in a standoff
+        self._standoff = GuardStandoff()  # thins the turn guard's margin in a standoff
         self.clock = clock
         self.inputs = inputs
         self.reconnect = reconnect

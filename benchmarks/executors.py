@@ -86,17 +86,24 @@ class SerialExecutor:
 
 @dataclass(slots=True)
 class ProcessExecutor:
-    """``workers`` spawned local processes (a fresh interpreter each; one in 20 calls renews it)."""
+    """``workers`` spawned local processes (a fresh interpreter each, renewed after
+    ``max_tasks_per_child`` chunks), handed ``chunksize`` consecutive calls at a time.
+
+    A spawned worker pays about a second to import the runtime, and the suite's caches (a
+    random office's map, its ideal route) live in the worker: a chunk of one office's missions
+    builds that office once."""
 
     workers: int
     name: str = "processes"
     address: str | None = None
-    max_tasks_per_child: int = 20
+    max_tasks_per_child: int = 200
+    chunksize: int = 1
 
     def map_unordered(self, fn: Callable[[T], R], items: Sequence[T]) -> Iterator[Done[R]]:
         ctx = multiprocessing.get_context("spawn")
         with ctx.Pool(self.workers, maxtasksperchild=self.max_tasks_per_child) as pool:
-            yield from pool.imap_unordered(_IndexedCall(fn), enumerate(items))
+            yield from pool.imap_unordered(_IndexedCall(fn), enumerate(items),
+                                           chunksize=self.chunksize)
 
 
 @dataclass(slots=True)
@@ -154,18 +161,19 @@ def _dask(address: str, jobs: int | None, connect_timeout_s: float) -> Iterator[
 
 @contextmanager
 def open_executor(jobs: int | None = None, dask: str | None = None,
-                  connect_timeout_s: float = 10.0) -> Iterator[Executor]:
+                  connect_timeout_s: float = 10.0, chunksize: int = 1) -> Iterator[Executor]:
     """The executor for ``--jobs``/``--dask``: Dask when ``dask`` is given (``"local"`` starts a
     LocalCluster of ``jobs`` workers, default one per core; an address such as
     ``tcp://host:8786`` connects to a running scheduler and ignores ``jobs``), else processes
-    for ``jobs`` > 1 (None: one per core), else serial. Raises :class:`ExecutorError` if Dask
+    for ``jobs`` > 1 (None: one per core; ``chunksize`` consecutive calls per hand-out), else
+    serial. Raises :class:`ExecutorError` if Dask
     is missing or the scheduler does not answer within ``connect_timeout_s`` (s)."""
     if dask is not None:
         with _dask(dask, jobs, connect_timeout_s) as ex:
             yield ex
         return
     n = jobs if jobs is not None else (os.cpu_count() or 1)
-    yield ProcessExecutor(n) if n > 1 else SerialExecutor()
+    yield ProcessExecutor(n, chunksize=chunksize) if n > 1 else SerialExecutor()
 
 
 def add_executor_arguments(parser: argparse.ArgumentParser, what: str = "") -> None:

@@ -94,7 +94,8 @@ def run_suite(opts: SuiteOptions, progress: bool = True,
     rows: list[dict[str, Any] | None] = [None] * len(specs)
     walls = [math.nan] * len(specs)
     t0 = time.perf_counter()
-    with open_executor(opts.jobs, opts.dask) as ex:
+    # one office's missions to one worker: it builds that office and its route once
+    with open_executor(opts.jobs, opts.dask, chunksize=len(opts.methods)) as ex:
         startup_s = time.perf_counter() - t0
         bar = ProgressBar(len(specs)) if progress else None
         try:

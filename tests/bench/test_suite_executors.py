@@ -48,6 +48,22 @@ def test_local_executors_yield_every_index_once(jobs: int) -> None:
     assert all(d.wall_s >= 0.0 for d in done)
 
 
+def _worker_pid(_: int) -> int:
+    import os
+
+    return os.getpid()
+
+
+def test_a_chunk_of_consecutive_calls_goes_to_one_worker() -> None:
+    # one office's missions (here 3 per chunk) share the worker that builds that office
+    with open_executor(jobs=2, chunksize=3) as ex:
+        assert isinstance(ex, ProcessExecutor) and ex.chunksize == 3
+        done = sorted(ex.map_unordered(_worker_pid, list(range(12))), key=lambda d: d.index)
+    assert [d.index for d in done] == list(range(12))
+    pids = [d.result for d in done]
+    assert all(len(set(pids[k:k + 3])) == 1 for k in range(0, 12, 3))
+
+
 def test_suite_rows_are_in_mission_order_with_wall_times_apart() -> None:
     res = suite_results(OPTS, progress=False, runner=fake_mission)
     specs = mission_specs(OPTS)

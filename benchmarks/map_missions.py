@@ -22,8 +22,8 @@ import statistics
 import sys
 import time
 from collections import Counter
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -91,7 +91,8 @@ def run_map_mission(map_path: Path, goal: str, seed: int, loop: dict[str, Any] |
 
 
 def run_map_suite(map_path: Path, goals: Sequence[str], seeds: Sequence[int],
-                  loop: dict[str, Any] | None = None, report: Any = None,
+                  loop: dict[str, Any] | None = None,
+                  report: Callable[[MapRun], None] | None = None,
                   keep: Path | None = None) -> dict[str, Any]:
     """Every goal for every seed; one summary (n, goal, goal without collision, runs with
     collisions and their total, outcomes, elapsed median and range) and the runs. ``keep``:
@@ -119,13 +120,8 @@ def run_map_suite(map_path: Path, goals: Sequence[str], seeds: Sequence[int],
         "elapsed_s_min": min(el) if el else math.nan,
         "elapsed_s_max": max(el) if el else math.nan,
         "wall_s_median": statistics.median(r.wall_s for r in runs) if runs else math.nan,
-        "runs": [vars_of(r) for r in runs],
+        "runs": [asdict(r) for r in runs],
     }
-
-
-def vars_of(run: MapRun) -> dict[str, Any]:
-    """A run as a JSON-ready dict."""
-    return {k: getattr(run, k) for k in MapRun.__slots__}  # type: ignore[attr-defined]
 
 
 def format_map_suite(rows: Sequence[tuple[str, dict[str, Any]]]) -> str:

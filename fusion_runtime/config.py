@@ -142,8 +142,11 @@ class LoopConfig(Section):
     progress_recoveries: int = Field(1, ge=0, le=5)
     # A tight fused turn (arc radius under 400 mm) that would sweep the body nearer than
     # 50 mm to a sonar echo of the last 3 s, over its next half second and its stop, turns
-    # the other way when that is clear, else backs straight away while the lane behind is
-    # open, else stops (fusion_runtime/recovery.py, guard_turn). false: as fused.
+    # the other way when that is clear, else goes on straight while the lane ahead is open,
+    # else backs straight away while the lane behind is open, else stops; a map route's turn
+    # on the spot that would not sweep clear goes the long way round or lets the fusion
+    # drive; in a standoff the margin is 10 mm for 2 s (fusion_runtime/recovery.py).
+    # false: as fused and as routed.
     turn_guard: bool = True
 
     @model_validator(mode="after")

@@ -371,20 +371,16 @@ class ControlLoop:
         notes: tuple[str, ...] = ()
         guard_on = cfg.turn_guard
         full = guard_on and self._standoff.active(t_robot)  # else a thin margin, see GuardStandoff
-        body = self._body(st, self._standoff.margin_mm(t_robot, BODY_MARGIN_MM))
-        guard_changed = False
+        guards_before = safety.report.turn_guards  # a change by the guard counts one
         if turn is None and self.route is not None:
             turn = self.route.turn_rate(x, y, th)
             if turn is not None and guard_on:
-                asked = turn
-                turn = self._guarded_route_turn(st, t, t_robot, x, y, th, turn, goal, safety,
-                                                body)
-                guard_changed = turn != asked
+                turn = self._guarded_route_turn(st, t, t_robot, x, y, th, turn, goal, safety)
                 if turn is None:
                     notes = ("turn guard: route turn blocked",)
         if turn is not None:
             if full:
-                self._standoff.record(t_robot, guard_changed)
+                self._standoff.record(t_robot, safety.report.turn_guards > guards_before)
             # A recovery turn, or the active waypoint is behind: turn on the spot, no fusion.
             rvel_i = int(round(turn))
             self.driver.drive(0, rvel_i)
@@ -403,12 +399,12 @@ class ControlLoop:
             notes += ("stale sonar: holding",)
         elif guard_on and is_tight_turn(vel, rvel):
             vel, rvel, guarded = guard_turn(self._guard_points(st, t_robot, ranges), vel, rvel,
-                                            st.w_deg_s, body, st.params.rot_accel_deg_s2)
+                                            st.w_deg_s, self._guard_body(st, t_robot),
+                                            st.params.rot_accel_deg_s2)
             if guarded is not None:
                 safety.report.turn_guards += 1
                 notes += (guarded,)
-                guard_changed = True
-        if full and self._standoff.record(t_robot, guard_changed):
+        if full and self._standoff.record(t_robot, safety.report.turn_guards > guards_before):
             notes += ("turn guard: standing aside",)
         vel_i, rvel_i = int(round(vel)), int(round(rvel))
         self.driver.drive(vel_i, rvel_i)
@@ -440,16 +436,17 @@ class ControlLoop:
                       ranges: FloatArray | None = None) -> FloatArray:
         """What the turn guard checks a sweep against: the echoes of ``ranges`` (the held
         ranges when None) and those remembered from the last seconds, robot frame, mm."""
-        if ranges is None:
-            cfg = self.cfg.loop
-            ranges = st.held_ranges(t_robot, cfg.sonar_max_age_s, cfg.sonar_hold_s)
-        return np.concatenate((st.echo_points(ranges, _BODY_SIGHT_MM),
+        return np.concatenate((self._echoes(st, t_robot, ranges),
                                self._echo_memory.points(_odometry_pose(st), t_robot,
                                                         _BODY_SIGHT_MM)))
 
+    def _guard_body(self, st: RobotState, t_robot: float) -> Body:
+        """The body with the margin the turn guard keeps now (thinner in a standoff)."""
+        return self._body(st, self._standoff.margin_mm(t_robot, BODY_MARGIN_MM))
+
     def _guarded_route_turn(self, st: RobotState, t: float, t_robot: float, x: float, y: float,
-                            th: float, rate: float, goal: list[float], safety: Safety,
-                            body: Body) -> float | None:
+                            th: float, rate: float, goal: list[float],
+                            safety: Safety) -> float | None:
         """The route's turn on the spot (``rate`` deg/s) when the rest of it, to face the
         active waypoint, sweeps clear of the echoes. Otherwise a turn planned as the recovery
         plans one (the long way round, or the open heading nearest the waypoint), followed
@@ -459,6 +456,7 @@ class ControlLoop:
         tx, ty = self.route.target
         bearing = math.remainder(math.atan2(ty - y, tx - x) - th, math.tau)
         points = self._guard_points(st, t_robot)
+        body = self._guard_body(st, t_robot)
         if sweep_is_clear(points, math.copysign(abs(bearing), rate), body):
             return rate
         safety.report.turn_guards += 1
@@ -481,10 +479,13 @@ class ControlLoop:
         self.core.reset()
         self.core.set_goal((goal[0], goal[1]))
 
-    def _echoes(self, st: RobotState, t_robot: float) -> FloatArray:
-        """The latest sonar echoes (held ranges) in the robot frame, mm, out to the sight."""
-        cfg = self.cfg.loop
-        ranges = st.held_ranges(t_robot, cfg.sonar_max_age_s, cfg.sonar_hold_s)
+    def _echoes(self, st: RobotState, t_robot: float,
+                ranges: FloatArray | None = None) -> FloatArray:
+        """The sonar echoes of ``ranges`` (the held ranges when None) in the robot frame, mm,
+        out to the sight."""
+        if ranges is None:
+            cfg = self.cfg.loop
+            ranges = st.held_ranges(t_robot, cfg.sonar_max_age_s, cfg.sonar_hold_s)
         return st.echo_points(ranges, _BODY_SIGHT_MM)
 
     def _start_recovery(self, st: RobotState, t: float, t_robot: float, x: float, y: float,

@@ -112,7 +112,7 @@ class HealthSample:
     stalls: int = 0
     backoffs: int = 0
     recoveries: int = 0  # no-progress recovery turns so far
-    turn_guards: int = 0  # cycles whose tight fused turn the turn guard reversed or held
+    turn_guards: int = 0  # commands the turn guard changed (a fused turn or a route's turn)
 
 
 @dataclass(frozen=True, slots=True)

@@ -22,9 +22,14 @@ see the world through the sonar distances and steer a point; none of them knows 
 body's corners go when the robot turns tightly. When the fused command is a tight turn, the
 loop checks the next half second of it and its stop against the echoes: a turn that would
 bring the body nearer to an echo than the margin goes the other way if that sense is clear.
-Otherwise the robot backs away straight while the lane behind it is open, which gives the
-next turn room, and stops when it is not (the watchdogs then see no progress, and the
-recovery above plans a turn that is clear, or the mission ends bounded).
+Otherwise a forward command goes on straight and slowly while the lane ahead is open; else
+the robot backs away straight while the lane behind it is open, which gives the next turn
+room, and stops when it is not (the watchdogs then see no progress, and the recovery above
+plans a turn that is clear, or the mission ends bounded). A map route's turn on the spot is
+checked the same way, by the loop, before it is sent.
+
+A guard that only refuses can hold the robot in a standoff: :class:`GuardStandoff` watches
+how often it changes the commands and thins its margin for a while when it changes most.
 
 Angles are in radians (CCW positive), lengths in mm, rates in deg/s.
 """
@@ -32,6 +37,7 @@ Angles are in radians (CCW positive), lengths in mm, rates in deg/s.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -186,8 +192,9 @@ def guard_turn(points: FloatArray, vel_mm_s: float, rvel_deg_s: float, w_now_deg
     ``rot_accel_deg_s2`` (at least 10 deg) must sweep clear of the echo points (robot
     frame, mm; :func:`sweep_is_clear`). If it does not, the same command turning the other
     way is taken when its sweep is clear and the robot, turning at ``w_now_deg_s``, can
-    stop its present turn clear first; else the robot backs straight away at 100 mm/s while
-    the lane behind it is open for 300 mm, and stops (0, 0) when it is not."""
+    stop its present turn clear first; else a forward command goes on straight at up to
+    150 mm/s while the lane ahead is open for 300 mm; else the robot backs straight away at
+    100 mm/s while the lane behind it is open for 300 mm, and stops (0, 0) when it is not."""
     if not is_tight_turn(vel_mm_s, rvel_deg_s):
         return vel_mm_s, rvel_deg_s, None
     radius = vel_mm_s / math.radians(rvel_deg_s)
@@ -214,7 +221,7 @@ def guard_turn(points: FloatArray, vel_mm_s: float, rvel_deg_s: float, w_now_deg
 
 
 class GuardStandoff:
-    """Steps the turn guard aside when it has changed most commands for a while.
+    """Thins the turn guard's margin for a while when it has changed most commands.
 
     The guard keeps the body's corners off what the sonar saw; it does not plan. Where the
     fused controllers keep asking for a turn the guard refuses (a robot crosswise in a narrow
@@ -232,8 +239,7 @@ class GuardStandoff:
         self.aside_s = aside_s
         self.aside_margin_mm = aside_margin_mm
         self.aside_until = -math.inf
-        self.times_aside = 0
-        self._cycles: list[tuple[float, bool]] = []
+        self._cycles: deque[tuple[float, bool]] = deque()
 
     def active(self, t: float) -> bool:
         """True while the guard keeps its full margin at robot time ``t`` (s)."""
@@ -248,14 +254,13 @@ class GuardStandoff:
         command; True when this cycle starts a stand-aside."""
         cycles = self._cycles
         cycles.append((t, changed))
-        while cycles and cycles[0][0] < t - self.window_s:
-            cycles.pop(0)
+        while cycles[0][0] < t - self.window_s:  # the one just added always stays
+            cycles.popleft()
         if t - cycles[0][0] < self.window_s * 0.9:
             return False  # not a whole window seen yet
         if sum(c for _, c in cycles) < self.share * len(cycles):
             return False
         self.aside_until = t + self.aside_s
-        self.times_aside += 1
         cycles.clear()
         return True
 

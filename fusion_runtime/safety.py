@@ -81,7 +81,7 @@ class SafetyReport:
     backoffs: int = 0
     backoff_s: float = 0.0
     recoveries: int = 0  # no-progress windows answered with a recovery turn
-    turn_guards: int = 0  # cycles whose tight fused turn the loop's turn guard reversed or held
+    turn_guards: int = 0  # commands the loop's turn guard changed (fused or route turns)
     timeout_s: float = 0.0
     progress_best_mm: float = math.inf
     events: list[dict[str, object]] = field(default_factory=list)

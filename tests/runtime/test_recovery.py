@@ -203,12 +203,13 @@ def test_the_guard_stands_aside_after_changing_most_commands_for_a_window() -> N
         t = round(t + 0.1, 6)
     assert t == pytest.approx(2.7)  # the first whole window (90 % of it seen)
     assert not watch.active(3.0) and not watch.active(4.69) and watch.active(4.7)
+    assert watch.margin_mm(3.0, 50.0) == 10.0 and watch.margin_mm(4.7, 50.0) == 50.0
     # back on: a fresh window, and three changes in four are not a standoff
     t = 4.7
     while t < 12.0:
         assert not watch.record(t, changed=round(t * 10) % 4 != 0)
         t = round(t + 0.1, 6)
-    assert watch.active(12.0) and watch.times_aside == 1
+    assert watch.active(12.0) and watch.margin_mm(12.0, 50.0) == 50.0
 
 
 def test_clear_turns_wide_arcs_and_straight_driving_pass_unchanged() -> None:

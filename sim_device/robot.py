@@ -10,6 +10,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.linalg import expm
+from threadpoolctl import threadpool_limits
 
 from p2dx_maps.world import World
 
@@ -25,6 +26,12 @@ _ANCHOR_MARGIN_MM = 1.0
 _ANCHOR_RETRY_MM = 40.0
 Pose = tuple[float, float, float]
 _Phi = tuple[float, float, float, float, float, float]
+# Discretisations of eq. (1) by (a, b, k, dt rounded to 1e-12 s), shared by every robot of the
+# process. expm goes through LAPACK, and OpenBLAS keeps its worker threads spinning for a
+# while after a call: one new robot per mission, as a suite makes them, had them burn the
+# other core for about 0.1 s each time. Asked once per process, with one BLAS thread, they
+# never wake.
+_PHI_CACHE: dict[tuple[float, float, float, float], _Phi] = {}
 
 
 @dataclass(frozen=True, slots=True)
@@ -144,7 +151,6 @@ class DiffDriveRobot:
         self.restore_default_limits()
         self._pose: Pose = tuple(float(v) for v in pose)  # type: ignore[assignment]
         self._odom: Pose = (0.0, 0.0, 0.0)
-        self._phi_cache: dict[float, _Phi] = {}
         self._phi_last: tuple[float, _Phi] | None = None
         self._motors_enabled = False
         self.hold = False
@@ -388,20 +394,22 @@ class DiffDriveRobot:
         return v_t, w_t
 
     def _phi(self, dt: float) -> _Phi:
-        """Exact zero-order-hold discretisation of eq. (1) for step dt (cached): the state
-        matrix rows and the input column, (p00, p01, p10, p11, g0, g1)."""
+        """Exact zero-order-hold discretisation of eq. (1) for step dt (cached for the
+        process, see ``_PHI_CACHE``): the state matrix rows and the input column,
+        (p00, p01, p10, p11, g0, g1)."""
         last = self._phi_last
         if last is not None and last[0] == dt:
             return last[1]
-        key = round(dt, 12)
-        hit = self._phi_cache.get(key)
+        d = self.dynamics
+        key = (d.a, d.b, d.k, round(dt, 12))
+        hit = _PHI_CACHE.get(key)
         if hit is None:
-            d = self.dynamics
             m = np.array([[0.0, 1.0, 0.0], [-d.b, -d.a, d.k], [0.0, 0.0, 0.0]]) * dt
-            e = expm(m)
+            with threadpool_limits(limits=1, user_api="blas"):
+                e = expm(m)
             hit = (float(e[0, 0]), float(e[0, 1]), float(e[1, 0]), float(e[1, 1]),
                    float(e[0, 2]), float(e[1, 2]))
-            self._phi_cache[key] = hit
+            _PHI_CACHE[key] = hit
         self._phi_last = (dt, hit)
         return hit
 

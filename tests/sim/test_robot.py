@@ -228,3 +228,32 @@ def test_emulator_shorthands_and_limit_properties() -> None:
     robot.motors_enabled = False
     robot.advance(2.0, EMPTY)
     assert robot.velocity[0] == 0.0
+
+
+def test_eq1_is_discretised_once_per_process_with_one_blas_thread(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A suite builds a robot per mission: only the first asks LAPACK for the discretisation
+    of eq. (1), and it asks with the BLAS pool held to one thread (idle OpenBLAS workers spin
+    and take the other core). A changed eq. (1) is a new key and is asked again."""
+    import sim_device.robot as robot_module
+
+    calls: list[int] = []
+
+    def expm_counting(m: np.ndarray) -> np.ndarray:
+        from threadpoolctl import threadpool_info
+
+        calls.append(max((p["num_threads"] for p in threadpool_info()
+                          if p["user_api"] == "blas"), default=1))
+        return real_expm(m)
+
+    real_expm = robot_module.expm
+    monkeypatch.setattr(robot_module, "expm", expm_counting)
+    monkeypatch.setattr(robot_module, "_PHI_CACHE", {})
+    for _ in range(3):
+        robot = enabled()
+        robot.set_rot_velocity(30.0)
+        robot.advance(0.5, EMPTY)
+    assert calls == [1]
+    robot = enabled(dynamics=AngularDynamics(k=50.0, a=10.0, b=50.0))
+    robot.set_rot_velocity(30.0)
+    robot.advance(0.5, EMPTY)
+    assert calls == [1, 1]

@@ -158,25 +158,50 @@ def _grid_path(region: NDArray[np.bool_], a: tuple[int, int], b: tuple[int, int]
     return path
 
 
-def _visible(region: NDArray[np.bool_], grid: _Grid, p: FloatArray, q: FloatArray) -> bool:
-    n = max(2, int(math.ceil(float(np.hypot(*(q - p))) / (grid.res / 4.0))) + 1)
-    t = np.linspace(0.0, 1.0, n)
-    xs = p[0] + t * (q[0] - p[0])
-    ys = p[1] + t * (q[1] - p[1])
+_SIGHT_BATCH = 32  # sight lines tested per numpy pass in _string_pull
+_UNIT_STEPS: dict[int, FloatArray] = {}  # np.linspace(0, 1, n) by n, shared by every sight line
+
+
+def _unit_steps(n: int) -> FloatArray:
+    t = _UNIT_STEPS.get(n)
+    if t is None:
+        t = _UNIT_STEPS[n] = np.linspace(0.0, 1.0, n)
+    return t
+
+
+def _sight_samples(grid: _Grid, p: FloatArray, qs: FloatArray) -> tuple[NDArray[np.intp], ...]:
+    """Grid cells (rows, cols) sampled every quarter cell along the lines from p to each of
+    qs (K, 2) mm, one run of samples per line, and where each run starts."""
+    d = qs - p
+    lengths = np.hypot(d[:, 0], d[:, 1])
+    counts = [max(2, int(math.ceil(float(v) / (grid.res / 4.0))) + 1) for v in lengths]
+    t = np.concatenate([_unit_steps(n) for n in counts])
+    reps = np.array(counts)
+    xs = p[0] + t * np.repeat(d[:, 0], reps)
+    ys = p[1] + t * np.repeat(d[:, 1], reps)
     r = np.rint((ys - grid.y0) / grid.res).astype(int)
     c = np.rint((xs - grid.x0) / grid.res).astype(int)
-    return bool(np.all(region[r, c]))
+    starts = np.concatenate(([0], np.cumsum(reps)[:-1]))
+    return r, c, starts
 
 
 def _string_pull(points: FloatArray, region: NDArray[np.bool_], grid: _Grid) -> FloatArray:
     """Greedy line-of-sight shortcutting: from each kept point jump to the farthest path
-    point still visible inside the region."""
+    point before the first one not visible from it inside the region. The sight lines from a
+    point are tested a batch at a time (the same samples as one at a time)."""
     out = [points[0]]
     i, last = 0, len(points) - 1
     while i < last:
-        j = i + 1
-        while j < last and _visible(region, grid, points[i], points[j + 1]):
-            j += 1
+        j = i + 1  # the farthest point reached so far: visible, and all before it
+        while j < last:
+            ks = np.arange(j + 1, min(last, j + _SIGHT_BATCH) + 1)
+            r, c, starts = _sight_samples(grid, points[i], points[ks])
+            seen = np.logical_and.reduceat(region[r, c], starts)
+            blocked = np.flatnonzero(~seen)
+            if blocked.size:
+                j = int(ks[blocked[0]]) - 1
+                break
+            j = int(ks[-1])
         out.append(points[j])
         i = j
     return np.array(out)

@@ -1,5 +1,6 @@
 """Ideal route: shortest among the safest routes; time and smoothness figures."""
 
+import math
 import time
 
 import numpy as np
@@ -83,3 +84,42 @@ def test_time_and_smoothness_of_the_paper_route() -> None:
     assert route_smoothness_deg(np.array([[0.0, 0.0], [5000.0, 0.0]]), 300.0, 0.2) == 0.0
     with pytest.raises(ValueError):
         route_time_s(1.0, 0.0)
+
+
+def _string_pull_one_at_a_time(points: np.ndarray, region: np.ndarray, grid: object) -> np.ndarray:
+    """The shortcutting rule written out plainly: a sight line is clear when every sample,
+    a quarter cell apart, lies in the region; jump to the last point before the first
+    blocked one."""
+    def visible(p: np.ndarray, q: np.ndarray) -> bool:
+        res = grid.res  # type: ignore[attr-defined]
+        n = max(2, int(math.ceil(float(np.hypot(*(q - p))) / (res / 4.0))) + 1)
+        t = np.linspace(0.0, 1.0, n)
+        r = np.rint((p[1] + t * (q[1] - p[1]) - grid.y0) / res).astype(int)  # type: ignore[attr-defined]
+        c = np.rint((p[0] + t * (q[0] - p[0]) - grid.x0) / res).astype(int)  # type: ignore[attr-defined]
+        return bool(np.all(region[r, c]))
+
+    out, i, last = [points[0]], 0, len(points) - 1
+    while i < last:
+        j = i + 1
+        while j < last and visible(points[i], points[j + 1]):
+            j += 1
+        out.append(points[j])
+        i = j
+    return np.array(out)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_batched_sight_lines_pull_the_same_string(seed: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    """_string_pull tests its sight lines a batch at a time: on random offices (with and
+    without their boxes) the route is the same, point for point, as one line at a time."""
+    import p2dx_maps.route as route_module
+    from p2dx_maps.world_gen import random_office
+
+    world = random_office(seed)
+    for boxes in (False, True):
+        fast = ideal_route(world, world.start[:2], world.goal, 250.0, include_obstacles=boxes)
+        monkeypatch.setattr(route_module, "_string_pull", _string_pull_one_at_a_time)
+        plain = ideal_route(world, world.start[:2], world.goal, 250.0, include_obstacles=boxes)
+        monkeypatch.undo()
+        assert np.array_equal(fast.points, plain.points)
+        assert fast.length_mm == plain.length_mm

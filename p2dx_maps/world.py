@@ -11,18 +11,31 @@ World frame: x/y in mm, heading in rad counter-clockwise."""
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from p2dx_maps.segment_grid import MARGIN_MM, SegmentGrid
 
+if TYPE_CHECKING:
+    from p2dx_maps._raycast import RayGrid
+
+_NativeRayGrid: type[RayGrid] | None
+try:  # the ray walk in C (p2dx_maps/_raycast.c), built by the install when a compiler is there
+    from p2dx_maps._raycast import RayGrid as _NativeRayGrid
+except ImportError:  # without it the Python walk below answers, with the same bits
+    _NativeRayGrid = None
+
 FloatArray = NDArray[np.float64]
 
 __all__ = ["World", "Place", "box_segments", "FloatArray"]
 
 _PARALLEL_EPS = 1e-12
+# P2DX_PYTHON_RAYS=1: cast every ray in Python even with the C walk built (to compare them)
+_PYTHON_RAYS = os.environ.get("P2DX_PYTHON_RAYS", "") not in ("", "0")
 _SMALL_WORLD = 64  # segments up to which distance queries skip the grid
 _FEW = 24  # up to this many candidates, a plain loop beats numpy's per-call overhead
 _CellSegments = list[tuple[int, float, float, float, float]]  # (index, ax, ay, ex, ey) mm
@@ -39,6 +52,7 @@ class _Tables:
     len2: list[float] = field(default_factory=list)
     tuples: list[_SegmentTuple] | None = None
     every: np.ndarray | None = None
+    native: RayGrid | None = None  # the grid's tables in C, when the extension is built
 
 
 def _as_segments(array: object, what: str) -> FloatArray:
@@ -132,8 +146,17 @@ class World:
         """The segment buckets behind every query (built on first use)."""
         tables = self._tables
         if tables.grid is None:
-            tables.grid = SegmentGrid(self.segments)
+            grid = tables.grid = SegmentGrid(self.segments)
             tables.len2 = self._len2.tolist()
+            if _NativeRayGrid is not None and not _PYTHON_RAYS:
+                a, e = self._a, self._e
+                tables.native = _NativeRayGrid(
+                    grid.x0, grid.y0, grid.x1, grid.y1, grid.cell_mm, grid.ncols, grid.nrows,
+                    MARGIN_MM, _PARALLEL_EPS, np.ascontiguousarray(grid.starts, dtype=np.intp),
+                    np.ascontiguousarray(grid.order, dtype=np.intp),
+                    np.ascontiguousarray(a[:, 0]), np.ascontiguousarray(a[:, 1]),
+                    np.ascontiguousarray(e[:, 0]), np.ascontiguousarray(e[:, 1]),
+                    np.ascontiguousarray(self._len2))
         return tables.grid
 
     def prepare(self) -> World:
@@ -200,7 +223,20 @@ class World:
                  max_range: float) -> tuple[float, float]:
         """One ray from (ox, oy) mm along the unit vector (dx, dy): (distance mm, |cos
         incidence|) as :meth:`raycast_hits` gives them; (inf, 0) when nothing is hit within
-        max_range mm. On equal distances the segment listed first wins."""
+        max_range mm. On equal distances the segment listed first wins. The walk runs in C
+        when the extension is built (:meth:`cast_ray_python` is the same walk in Python)."""
+        native = self._tables.native
+        if native is None and self._tables.grid is None:
+            self.grid  # noqa: B018 - builds the index, and its C tables with it
+            native = self._tables.native
+        if native is not None:
+            return native.cast(ox, oy, dx, dy, max_range)
+        return self.cast_ray_python(ox, oy, dx, dy, max_range)
+
+    def cast_ray_python(self, ox: float, oy: float, dx: float, dy: float,
+                        max_range: float) -> tuple[float, float]:
+        """:meth:`cast_ray` walked in Python: the grid's cells in the ray's order (Amanatides
+        and Woo), each cell's segments tested, until a hit nearer than the cell's far side."""
         grid = self.grid
         cells = self._tables.cells
         best, best_i, best_den = math.inf, -1, 0.0

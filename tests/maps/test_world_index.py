@@ -103,6 +103,51 @@ def test_one_ray_matches_brute_force(pair: tuple[World, ReferenceWorld]) -> None
         _close(world.cast_ray(x, y, dx, dy, 5000.0), ref.cast_ray(x, y, dx, dy, 5000.0))
 
 
+def test_the_c_ray_walk_is_built() -> None:
+    """The install compiles p2dx_maps/_raycast.c (gcc and the Python headers are part of the
+    setup): a missing extension would only make the emulator slower, so it is caught here."""
+    import p2dx_maps.world as world_module
+
+    assert world_module._NativeRayGrid is not None
+    if not world_module._PYTHON_RAYS:  # P2DX_PYTHON_RAYS=1 asks for the Python walk
+        assert WORLDS[0][1].prepare()._tables.native is not None
+
+
+def test_the_c_ray_walk_gives_the_python_walks_bits(pair: tuple[World, ReferenceWorld]) -> None:
+    """Ray by ray, the walk in C and the walk in Python give the same distance and the same
+    cosine, to the last bit: from anywhere around the world and just beside its segments, in
+    every direction and along the axes, with short, long and unbounded ranges."""
+    world = pair[0]
+    poses = _poses(world, 6 * _n(world), 3)
+    hits = 0
+    for k, (x, y, th) in enumerate(poses.tolist()):
+        axis = k % 5
+        dx, dy = ((math.cos(th), math.sin(th)), (1.0, 0.0), (-1.0, 0.0), (0.0, 1.0),
+                  (0.0, -1.0))[axis]
+        for max_range in (300.0, 5000.0, math.inf):
+            fast = world.cast_ray(x, y, dx, dy, max_range)
+            assert fast == world.cast_ray_python(x, y, dx, dy, max_range), (x, y, dx, dy)
+            hits += fast[0] != math.inf
+    assert hits > len(poses)
+
+
+def test_the_c_ray_walk_refuses_tables_that_do_not_fit() -> None:
+    from p2dx_maps._raycast import RayGrid
+
+    f = np.zeros(2)
+    ok = dict(x0=0.0, y0=0.0, x1=10.0, y1=10.0, cell_mm=5.0, ncols=2, nrows=2, margin_mm=1.0,
+              parallel_eps=1e-12, starts=np.array([0, 1, 1, 2, 2], dtype=np.intp),
+              order=np.array([0, 1], dtype=np.intp), ax=f, ay=f, ex=f, ey=f, len2=f + 1.0)
+    assert RayGrid(**ok).cast(1.0, 1.0, 1.0, 0.0, 100.0) == (math.inf, 0.0)
+    for change, match in (({"len2": np.ones(3)}, "different lengths"),
+                          ({"starts": np.array([0, 2, 1, 2, 2], dtype=np.intp)}, "rise"),
+                          ({"order": np.array([0, 5], dtype=np.intp)}, "outside"),
+                          ({"ncols": 3}, "ncols"),
+                          ({"ax": np.zeros(2, dtype=np.float32)}, "format")):
+        with pytest.raises((ValueError, TypeError), match=match):
+            RayGrid(**{**ok, **change})
+
+
 def test_clearance_and_nearby_match_brute_force(pair: tuple[World, ReferenceWorld]) -> None:
     world, ref = pair
     poses = _poses(world, _n(world), 3)

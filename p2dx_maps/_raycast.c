@@ -1,0 +1,236 @@
+/* The ray walk of p2dx_maps.world.World.cast_ray in C: one ray through the segment grid
+ * (p2dx_maps.segment_grid), the nearest segment hit and its |cos incidence|.
+ *
+ * The float operations are those of the Python method, in the same order, so the answers
+ * are the same bits: build with -ffp-contract=off (no fused multiply-add), and the grid's
+ * tables (segment starts and edges, squared lengths) come from the same numpy arrays the
+ * Python walk reads. tests/maps/test_world_index.py compares the two ray by ray.
+ *
+ * Units: mm. Python's max/min on two floats keep the first unless the second is strictly
+ * greater/less; the code below does the same, so signed zeros come out as in Python.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+typedef struct {
+    PyObject_HEAD
+    double x0, y0, x1, y1, cell, margin, parallel_eps;
+    Py_ssize_t ncols, nrows, nseg;
+    Py_ssize_t *starts;  /* ncols * nrows + 1 offsets into order */
+    Py_ssize_t *order;   /* segment index per bucket entry, ascending within a cell */
+    double *ax, *ay, *ex, *ey, *len2;  /* per segment: start, edge vector, |edge|^2 */
+} RayGrid;
+
+static void RayGrid_dealloc(RayGrid *self) {
+    free(self->starts);
+    free(self->order);
+    free(self->ax);
+    free(self->ay);
+    free(self->ex);
+    free(self->ey);
+    free(self->len2);
+    Py_TYPE(self)->tp_free((PyObject *)self);
+}
+
+/* Copy a 1-D buffer of n items into fresh memory: doubles ('d'), or (fmt "i") integers of
+ * the size of Py_ssize_t, whatever letter the platform gives them ('l', 'q' or 'n'). */
+static void *copy_buffer(PyObject *obj, const char *fmt, Py_ssize_t itemsize, Py_ssize_t *n) {
+    Py_buffer view;
+    if (PyObject_GetBuffer(obj, &view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0) return NULL;
+    const char *got = view.format == NULL ? "B" : view.format;
+    if (*got == '@' || *got == '=' || *got == '<') got++;
+    int ok = fmt[0] == 'i' ? (strcmp(got, "l") == 0 || strcmp(got, "q") == 0 ||
+                              strcmp(got, "n") == 0)
+                           : strcmp(got, fmt) == 0;
+    if (view.ndim != 1 || view.itemsize != itemsize || !ok) {
+        PyBuffer_Release(&view);
+        PyErr_Format(PyExc_TypeError, "expected a 1-D contiguous array of format '%s'", fmt);
+        return NULL;
+    }
+    *n = view.shape[0];
+    void *out = malloc(view.len > 0 ? (size_t)view.len : 1);
+    if (out == NULL) {
+        PyBuffer_Release(&view);
+        PyErr_NoMemory();
+        return NULL;
+    }
+    memcpy(out, view.buf, (size_t)view.len);
+    PyBuffer_Release(&view);
+    return out;
+}
+
+static int RayGrid_init(RayGrid *self, PyObject *args, PyObject *kwds) {
+    static char *kwlist[] = {"x0", "y0", "x1", "y1", "cell_mm", "ncols", "nrows", "margin_mm",
+                             "parallel_eps", "starts", "order", "ax", "ay", "ex", "ey", "len2",
+                             NULL};
+    PyObject *starts, *order, *ax, *ay, *ex, *ey, *len2;
+    double **tables[] = {&self->ax, &self->ay, &self->ex, &self->ey, &self->len2};
+    for (int k = 0; k < 5; k++) {  /* __init__ called again: let go of the old tables */
+        free(*tables[k]);
+        *tables[k] = NULL;
+    }
+    free(self->starts);
+    free(self->order);
+    self->starts = self->order = NULL;
+    if (!PyArg_ParseTupleAndKeywords(args, kwds, "dddddnnddOOOOOOO", kwlist, &self->x0,
+                                     &self->y0, &self->x1, &self->y1, &self->cell,
+                                     &self->ncols, &self->nrows, &self->margin,
+                                     &self->parallel_eps, &starts, &order, &ax, &ay, &ex, &ey,
+                                     &len2))
+        return -1;
+    Py_ssize_t n_starts, n_order, n[5];
+    if (!(self->starts = copy_buffer(starts, "i", sizeof(Py_ssize_t), &n_starts))) return -1;
+    if (!(self->order = copy_buffer(order, "i", sizeof(Py_ssize_t), &n_order))) return -1;
+    if (!(self->ax = copy_buffer(ax, "d", sizeof(double), &n[0]))) return -1;
+    if (!(self->ay = copy_buffer(ay, "d", sizeof(double), &n[1]))) return -1;
+    if (!(self->ex = copy_buffer(ex, "d", sizeof(double), &n[2]))) return -1;
+    if (!(self->ey = copy_buffer(ey, "d", sizeof(double), &n[3]))) return -1;
+    if (!(self->len2 = copy_buffer(len2, "d", sizeof(double), &n[4]))) return -1;
+    self->nseg = n[0];
+    for (int k = 1; k < 5; k++) {
+        if (n[k] != self->nseg) {
+            PyErr_SetString(PyExc_ValueError, "segment tables of different lengths");
+            return -1;
+        }
+    }
+    if (self->ncols <= 0 || self->nrows <= 0 || n_starts != self->ncols * self->nrows + 1) {
+        PyErr_SetString(PyExc_ValueError, "starts must hold ncols * nrows + 1 offsets");
+        return -1;
+    }
+    for (Py_ssize_t k = 0; k < n_starts; k++) {
+        if (self->starts[k] < 0 || self->starts[k] > n_order ||
+            (k > 0 && self->starts[k] < self->starts[k - 1])) {
+            PyErr_SetString(PyExc_ValueError, "starts must rise from 0 to len(order)");
+            return -1;
+        }
+    }
+    for (Py_ssize_t k = 0; k < n_order; k++) {
+        if (self->order[k] < 0 || self->order[k] >= self->nseg) {
+            PyErr_SetString(PyExc_ValueError, "order holds an index outside the segments");
+            return -1;
+        }
+    }
+    return 0;
+}
+
+static PyObject *RayGrid_cast(RayGrid *self, PyObject *const *args, Py_ssize_t nargs) {
+    if (nargs != 5) {
+        PyErr_SetString(PyExc_TypeError, "cast(ox, oy, dx, dy, max_range) takes 5 floats");
+        return NULL;
+    }
+    double v[5];
+    for (int k = 0; k < 5; k++) {
+        v[k] = PyFloat_AsDouble(args[k]);
+        if (v[k] == -1.0 && PyErr_Occurred()) return NULL;
+    }
+    const double ox = v[0], oy = v[1], dx = v[2], dy = v[3], max_range = v[4];
+    const double cs = self->cell;
+
+    /* SegmentGrid.ray_walk: clip the ray to the grid's box */
+    double t0 = 0.0, t1 = max_range;
+    const double os[2] = {ox, oy}, ds[2] = {dx, dy};
+    const double los[2] = {self->x0, self->y0}, his[2] = {self->x1, self->y1};
+    for (int a = 0; a < 2; a++) {
+        const double o = os[a], d = ds[a], lo = los[a], hi = his[a];
+        if (d == 0.0) {
+            if (!(lo <= o && o <= hi)) return Py_BuildValue("(dd)", INFINITY, 0.0);
+            continue;
+        }
+        double ta = (lo - o) / d, tb = (hi - o) / d;
+        if (ta > tb) {
+            double tmp = ta;
+            ta = tb;
+            tb = tmp;
+        }
+        if (ta > t0) t0 = ta;
+        if (tb < t1) t1 = tb;
+    }
+    if (t0 > t1) return Py_BuildValue("(dd)", INFINITY, 0.0);
+    const double px = ox + t0 * dx, py = oy + t0 * dy;
+    Py_ssize_t col = (Py_ssize_t)floor((px - self->x0) / cs);
+    Py_ssize_t row = (Py_ssize_t)floor((py - self->y0) / cs);
+    if (col < 0) col = 0;
+    if (col > self->ncols - 1) col = self->ncols - 1;
+    if (row < 0) row = 0;
+    if (row > self->nrows - 1) row = self->nrows - 1;
+    double next_x = dx != 0.0 ? (self->x0 + (double)(col + (dx > 0.0)) * cs - ox) / dx : INFINITY;
+    double next_y = dy != 0.0 ? (self->y0 + (double)(row + (dy > 0.0)) * cs - oy) / dy : INFINITY;
+    const double delta_x = dx != 0.0 ? cs / fabs(dx) : INFINITY;
+    const double delta_y = dy != 0.0 ? cs / fabs(dy) : INFINITY;
+    const double t_end = t1;
+
+    /* World.cast_ray: test each walked cell's segments, nearest hit wins, first listed on ties */
+    const Py_ssize_t step_c = dx > 0.0 ? 1 : -1, step_r = dy > 0.0 ? 1 : -1;
+    double best = INFINITY, best_den = 0.0;
+    Py_ssize_t best_i = -1;
+    for (;;) {
+        const Py_ssize_t key = row * self->ncols + col;
+        for (Py_ssize_t e = self->starts[key]; e < self->starts[key + 1]; e++) {
+            const Py_ssize_t i = self->order[e];
+            const double ex = self->ex[i], ey = self->ey[i];
+            const double den = dx * ey - dy * ex;
+            if (!(fabs(den) > self->parallel_eps)) continue;
+            const double wx = self->ax[i] - ox, wy = self->ay[i] - oy;
+            const double t = (wx * ey - wy * ex) / den;
+            if (t < 0.0 || t > best || (t == best && i > best_i)) continue;
+            const double u = (wx * dy - wy * dx) / den;
+            if (0.0 <= u && u <= 1.0) {
+                best = t;
+                best_i = i;
+                best_den = den;
+            }
+        }
+        const double leave = next_x < next_y ? next_x : next_y;
+        if (best < leave - self->margin || leave >= t_end) break;
+        if (next_x < next_y) {
+            col += step_c;
+            next_x += delta_x;
+            if (!(0 <= col && col < self->ncols)) break;
+        } else {
+            row += step_r;
+            next_y += delta_y;
+            if (!(0 <= row && row < self->nrows)) break;
+        }
+    }
+    if (best <= max_range) return Py_BuildValue("(dd)", best, fabs(best_den) / sqrt(self->len2[best_i]));
+    return Py_BuildValue("(dd)", INFINITY, 0.0);
+}
+
+static PyMethodDef RayGrid_methods[] = {
+    {"cast", (PyCFunction)(void (*)(void))RayGrid_cast, METH_FASTCALL,
+     "cast(ox, oy, dx, dy, max_range) -> (distance mm, |cos incidence|); (inf, 0) on a miss"},
+    {NULL, NULL, 0, NULL},
+};
+
+static PyTypeObject RayGridType = {
+    PyVarObject_HEAD_INIT(NULL, 0)
+    .tp_name = "p2dx_maps._raycast.RayGrid",
+    .tp_basicsize = sizeof(RayGrid),
+    .tp_dealloc = (destructor)RayGrid_dealloc,
+    .tp_flags = Py_TPFLAGS_DEFAULT,
+    .tp_doc = "A segment grid's tables in C, for casting rays (see World.cast_ray).",
+    .tp_methods = RayGrid_methods,
+    .tp_init = (initproc)RayGrid_init,
+    .tp_new = PyType_GenericNew,
+};
+
+static struct PyModuleDef raycast_module = {
+    PyModuleDef_HEAD_INIT, "_raycast", "World.cast_ray's grid walk in C (same bits).", -1,
+    NULL, NULL, NULL, NULL, NULL,
+};
+
+PyMODINIT_FUNC PyInit__raycast(void) {
+    if (PyType_Ready(&RayGridType) < 0) return NULL;
+    PyObject *m = PyModule_Create(&raycast_module);
+    if (m == NULL) return NULL;
+    Py_INCREF(&RayGridType);
+    if (PyModule_AddObject(m, "RayGrid", (PyObject *)&RayGridType) < 0) {
+        Py_DECREF(&RayGridType);
+        Py_DECREF(m);
+        return NULL;
+    }
+    return m;
+}

@@ -6,13 +6,22 @@ Units inside: mm, mm/s, mm/s^2, rad, rad/s; the setters take deg and deg/s where
 from __future__ import annotations
 
 import math
+import os
+from collections.abc import Callable
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 from scipy.linalg import expm
 from threadpoolctl import threadpool_limits
 
 from p2dx_maps.world import World
+
+_free_steps: Callable[..., tuple[Any, ...]] | None
+try:  # the free steps of a block in C (sim_device/_steps.c), built by the install if it can
+    from sim_device._steps import free_steps as _free_steps
+except ImportError:  # without it the Python loop runs every step, with the same bits
+    _free_steps = None
 
 __all__ = ["RobotGeometry", "MotionLimits", "AngularDynamics", "OdometryError",
            "DiffDriveRobot"]
@@ -24,6 +33,8 @@ _NEAR_MOVE_MM = 300.0  # collision broad phase: refresh the nearby segments afte
 _ANCHOR_RADIUS_MM = 600.0
 _ANCHOR_MARGIN_MM = 1.0
 _ANCHOR_RETRY_MM = 40.0
+# P2DX_PYTHON_STEPS=1: every step of a block in Python even with the C steps built (to compare)
+_PYTHON_STEPS = os.environ.get("P2DX_PYTHON_STEPS", "") not in ("", "0")
 Pose = tuple[float, float, float]
 _Phi = tuple[float, float, float, float, float, float]
 # Discretisations of eq. (1) by (a, b, k, dt rounded to 1e-12 s), shared by every robot of the
@@ -571,7 +582,33 @@ class DiffDriveRobot:
         v, w_r, (w0, w1), w_out = self._v, self._w_r, self._w_state, self._w_out
         x, y, th = self._pose
         ox, oy, oth = self._odom
-        for _ in range(n):
+        # the free steps in C when the extension is built: the same steps, the same bits
+        kernel = _free_steps if noise == 0.0 and not _PYTHON_STEPS else None
+        g = self.geometry
+        reach = math.hypot(max(g.front_mm, g.rear_mm), 0.5 * g.width_mm)
+        i = 0
+        while i < n:
+            if kernel is not None:
+                near_ok = self._near_world is world and self._near is not None
+                anchor = self._anchor
+                anchor_ok = anchor is not None and anchor[0] is world
+                _, ax, ay, ath, aclear = anchor if anchor is not None else (None, 0.0, 0.0, 0.0,
+                                                                             0.0)
+                done, v, w_r, w0, w1, w_out, x, y, th, ox, oy, oth, wl, wr = kernel(
+                    n - i, dt_s, v, w_r, w0, w1, w_out, x, y, th, ox, oy, oth, v_t, w_t, ta, td,
+                    ra, rd, dyn, p00, p01, p10, p11, g0, g1, track, ls, rs, otrack, near_ok,
+                    self._near_xy[0], self._near_xy[1], _NEAR_MOVE_MM, self._free_mm, anchor_ok,
+                    ax, ay, ath, aclear, reach, _ANCHOR_MARGIN_MM, poses)
+                if done:
+                    i += done
+                    self.stall_left = self.stall_right = False
+                    self.in_contact = False
+                    self.wheel_left_mm_s, self.wheel_right_mm_s = wl, wr
+                    if i >= n:
+                        break
+            # one step in Python: the kernel's first step that needs more than its free tests
+            # (or every step without the kernel)
+            i += 1
             # _ramp, inlined: translation then rotation
             up = v * v_t >= 0.0 and abs(v_t) > abs(v)
             step = (ta if up else td) * dt_s

@@ -66,3 +66,26 @@ def test_the_extra_scenarios_exercise_what_they_are_named_for() -> None:
     assert watchdog["collisions"] + body["collisions"] > 0
     # the reset closes the session at 9 s: no truth rows after it
     assert max(r[col["t"]] for r in reset["rows"]) < 9.1
+
+
+def test_the_c_free_steps_are_built() -> None:
+    """The install compiles sim_device/_steps.c (a missing extension would only make the
+    emulator slower, so it is caught here)."""
+    import sim_device.robot as robot_module
+
+    assert robot_module._free_steps is not None
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS + _EXTRA, ids=[s.name for s in SCENARIOS + _EXTRA])
+def test_the_c_free_steps_give_the_python_loops_bits(scenario: Scenario,
+                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    """A block's free steps run in C; the same blocks with every step in Python give the same
+    rows and SIP bytes exactly (no tolerance): walls touched, stalls, faults and eq. (1) on."""
+    import sim_device.robot as robot_module
+
+    with_c = scripted_rows(scenario, "block")
+    monkeypatch.setattr(robot_module, "_free_steps", None)
+    python = scripted_rows(scenario, "block")
+    assert with_c["rows"] == python["rows"]
+    assert with_c["sip_sha256"] == python["sip_sha256"]
+    assert with_c["firings"] == python["firings"]

@@ -127,7 +127,10 @@ def test_scenario_fused_error_beats_every_controller(tmp_path: Path) -> None:
     assert rc == 0
     doc = json.loads((tmp_path / "run" / "common_objective.json").read_text(encoding="utf-8"))
     assert (tmp_path / "run" / "common_objective.png").stat().st_size > 10_000
-    assert 75 <= doc["cycles"] <= 81
+    # 8 s of SIPs at 10 Hz, read against the emulator's clock when each is handled: up to two
+    # SIPs of the connect can still be queued when the trace starts (seen once as 82 on a
+    # loaded machine), and a slow start can cost a few
+    assert 75 <= doc["cycles"] <= 83
     stats = doc["stats"]
     assert set(stats) == {"left", "right", "both", "fused"}
     for name in ("left", "right", "both"):

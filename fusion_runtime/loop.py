@@ -392,7 +392,7 @@ class ControlLoop:
         ranges = st.held_ranges(t_robot, cfg.sonar_max_age_s, cfg.sonar_hold_s)
         record = self.core.step(t, x, y, th, st.v_mm_s, st.w_deg_s, ranges, target)
         vel, rvel = record.fused_v_mm_s, record.fused_w_deg_s
-        if cfg.hold_on_stale and st.sips > 5 and all(r != r for r in ranges.tolist()):
+        if cfg.hold_on_stale and st.sips > 5 and bool(np.isnan(ranges).all()):
             # No fresh sonar at all (stalled stream): do not act on stale data.
             vel, rvel = 0.0, 0.0
             self._stale += 1

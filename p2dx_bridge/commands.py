@@ -297,21 +297,7 @@ def _int_arg(value: int) -> bytes:
 
 
 def encode_command(command: int, value: int | None = None) -> bytes:
-    """Wire bytes of ``command`` bare (``value`` None) or with a signed 16-bit int argument.
-
-    Raises ProtocolError as :class:`ClientCommand` does (command not a byte, value outside
-    -32768..32767)."""
-    if type(value) is int and 0 <= command <= 0xFF and INT16_MIN <= value <= INT16_MAX:
-        # The loop's every command (VEL, RVEL, PULSE's kin with an int): the frame laid out
-        # here, as ClientCommand.encode would build it. Count 6; body id, argument type,
-        # magnitude low byte, high byte; the checksum is the sum of its two big-endian words.
-        if value >= 0:
-            arg, mag = ArgType.INT.value, value
-        else:
-            arg, mag = ArgType.NINT.value, -value
-        lo, hi = mag & 0xFF, mag >> 8
-        chk = ((command << 8 | arg) + (lo << 8 | hi)) & 0xFFFF
-        return bytes((0xFA, 0xFB, 6, command, arg, lo, hi, chk >> 8, chk & 0xFF))
+    """Wire bytes of ``command`` bare (``value`` None) or with a signed 16-bit int argument."""
     return ClientCommand(command, value).encode()
 
 

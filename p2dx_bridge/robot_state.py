@@ -76,8 +76,6 @@ class RobotState:
         self.ranges_mm: FloatArray = np.full(n, np.nan)
         self.range_t: FloatArray = np.full(n, np.nan)
         self.range_pose: FloatArray = np.full((n, 3), np.nan)
-        # range_t as Python floats, inf = never read: the oldest reading in one min() call
-        self._read_t: list[float] = [math.inf] * n
         poses = params.sonar_poses
         self._disc_xy: FloatArray = np.array([(q.x_mm, q.y_mm) for q in poses], dtype=float
                                              ).reshape(n, 2)
@@ -144,7 +142,6 @@ class RobotState:
             mm = reading.raw_range * p.range_conv
             self.ranges_mm[i] = math.inf if mm >= p.sonar_max_range_mm else mm
             self.range_t[i] = t
-            self._read_t[i] = t
             self.range_pose[i] = pose
             seen.append(i)
         self.last_sonar_numbers = tuple(seen)
@@ -193,11 +190,11 @@ class RobotState:
         surface. A held reading is dropped (nan) once the disc has passed its plane or turned
         past that angle; a held "no echo" (inf) stays inf within it.
         """
-        if now - min(self._read_t) <= fresh_s:
+        age = now - self.range_t  # never read: nan, and every comparison below is False
+        if not (age > fresh_s).any():
             # Nothing to carry, the common case on a link that loses few SIPs: every reading is
             # fresh or was never taken (nan in ranges_mm too), so the ranges are as read.
             return self.ranges_mm.copy()
-        age = now - self.range_t  # never read: nan, and every comparison below is False
         out = np.where(age <= fresh_s, self.ranges_mm, np.nan)
         then = self.range_pose
         c0, s0 = np.cos(then[:, 2]), np.sin(then[:, 2])

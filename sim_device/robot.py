@@ -443,7 +443,7 @@ class DiffDriveRobot:
             lx, ly, lth, d = last[2]
             if (lx, ly, lth) == (x, y, th):
                 return d
-            reach = math.hypot(max(g.front_mm, g.rear_mm), 0.5 * g.width_mm)
+            reach = self._reach_mm()
             guess = d + math.hypot(x - lx, y - ly) + reach * abs(_wrap(th - lth))
         d = world.box_clearance(x, y, th, g.front_mm, g.rear_mm, 0.5 * g.width_mm, radius_mm,
                                 guess_mm=guess)
@@ -459,7 +459,7 @@ class DiffDriveRobot:
         # free disc around the refresh point.
         moved = math.hypot(pose[0] - self._near_xy[0], pose[1] - self._near_xy[1])
         if self._near_world is not world or self._near is None or moved > _NEAR_MOVE_MM:
-            reach = math.hypot(max(g.front_mm, g.rear_mm), 0.5 * g.width_mm)
+            reach = self._reach_mm()
             self._near = world.nearby(pose[0], pose[1], reach + 2.0 * _NEAR_MOVE_MM)
             self._near_xy = (pose[0], pose[1])
             self._near_world = world
@@ -584,8 +584,7 @@ class DiffDriveRobot:
         ox, oy, oth = self._odom
         # the free steps in C when the extension is built: the same steps, the same bits
         kernel = _free_steps if noise == 0.0 and not _PYTHON_STEPS else None
-        g = self.geometry
-        reach = math.hypot(max(g.front_mm, g.rear_mm), 0.5 * g.width_mm)
+        reach = self._reach_mm()
         i = 0
         while i < n:
             if kernel is not None:
@@ -667,7 +666,7 @@ class DiffDriveRobot:
         ``before`` (a clearance query) once the body has gone its clearance from it, or
         ``_ANCHOR_RETRY_MM`` when that is less: close to a wall the steps test instead."""
         g = self.geometry
-        reach = math.hypot(max(g.front_mm, g.rear_mm), 0.5 * g.width_mm)
+        reach = self._reach_mm()
         anchor = self._anchor
         if anchor is not None and anchor[0] is world:
             _, ax, ay, ath, clear = anchor
@@ -689,6 +688,11 @@ class DiffDriveRobot:
         self._anchor = (world, x, y, th, clear)
         went = math.hypot(after[0] - x, after[1] - y) + reach * abs(_wrap(after[2] - th))
         return went < clear - _ANCHOR_MARGIN_MM
+
+    def _reach_mm(self) -> float:
+        """How far (mm) the body reaches from the axle centre: its farthest corner."""
+        g = self.geometry
+        return math.hypot(max(g.front_mm, g.rear_mm), 0.5 * g.width_mm)
 
     def _write_block_state(self, v: float, w_r: float, w0: float, w1: float, w_out: float,
                            pose: Pose, odom: Pose) -> None:

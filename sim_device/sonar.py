@@ -99,8 +99,6 @@ class SonarArray:
     def reset(self, t0_s: float) -> None:
         """Restart the firing schedule at t0_s (e.g. at OPEN) and drop pending readings."""
         self._t0 = float(t0_s)
-        # each array's firing 0 (s), as advance() and the bound compute it
-        self._bases = [self._t0 + a * self.stagger_s for a in range(self._n_arrays)]
         self._k = [0] * self._n_arrays
         self._pos = [0] * self._n_arrays
         self._pending = {}
@@ -117,12 +115,8 @@ class SonarArray:
         (t - base) / period - _TIME_EPS exceeds k, so a step that lands on the firing time
         itself fires nothing; the bound sits 1e-10 periods after it, well inside that gap."""
         p = self.firing_period_s
-        bound = math.inf
-        for base, k in zip(self._bases, self._k, strict=True):
-            t = base + (k + 0.1 * _TIME_EPS) * p
-            if t < bound:
-                bound = t
-        return bound
+        return min(self._t0 + a * self.stagger_s + (k + 0.1 * _TIME_EPS) * p
+                   for a, k in enumerate(self._k))
 
     def set_sequence_lists(self, sequence: list[list[int]]) -> None:
         """Firing order per array, 0-based disc numbers; an empty list silences an array."""
@@ -220,27 +214,24 @@ class SonarArray:
         if t_s < self._quiet_until:
             return []
         fired: list[tuple[float, int, int]] = []  # (time, array, disc)
-        period = self.firing_period_s
-        ks, positions = self._k, self._pos
-        for a, base in enumerate(self._bases):
-            due = max(0, math.ceil((t_s - base) / period - _TIME_EPS))
-            k_a = ks[a]
-            if due <= k_a:
+        for a in range(self._n_arrays):
+            base = self._t0 + a * self.stagger_s
+            due = max(0, math.ceil((t_s - base) / self.firing_period_s - _TIME_EPS))
+            if due <= self._k[a]:
                 continue
             seq = self._sequence[a]
-            n_new = due - k_a
+            n_new = due - self._k[a]
             if self.enabled and seq:
                 skip = max(0, n_new - len(seq))
-                pos_a = positions[a]
-                for k in range(k_a + skip, due):
-                    fired.append((base + k * period, a, seq[(pos_a + (k - k_a)) % len(seq)]))
-                positions[a] = (pos_a + n_new) % len(seq)
-            ks[a] = due
+                for k in range(self._k[a] + skip, due):
+                    pos = (self._pos[a] + (k - self._k[a])) % len(seq)
+                    fired.append((base + k * self.firing_period_s, a, seq[pos]))
+                self._pos[a] = (self._pos[a] + n_new) % len(seq)
+            self._k[a] = due
         self._quiet_until = self._next_firing_bound()
         if not fired:
             return []
-        if len(fired) > 1:
-            fired.sort()
+        fired.sort()
         discs = [d for _, _, d in fired]
         readings = list(zip(discs, self.measure(discs, pose, world), strict=True))
         for disc, rng_mm in readings:

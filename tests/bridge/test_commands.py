@@ -31,7 +31,6 @@ from p2dx_bridge import (
     signed_byte,
     split_two_bytes,
 )
-from p2dx_bridge.commands import INT16_MAX, INT16_MIN
 
 C = ClientCommand
 SIP_MOVING_OBJ = Sip(
@@ -173,16 +172,12 @@ def test_builders_equal_dataclass_encoding() -> None:
     )
 
 
-def test_int_command_builder_matches_the_wire_and_the_dataclass_over_int16() -> None:
-    """encode_command lays out an int command itself (the loop sends two a cycle): the bytes
-    of ARCOS.md (RVEL +-15 above, VEL 200, DIGOUT -256) and, over every value of the range and
-    both of its ends, ClientCommand's own encoding; outside it, the same errors."""
+def test_int_commands_match_the_wire_and_refuse_what_does_not_fit() -> None:
+    """encode_command's int forms against ARCOS.md's bytes (RVEL +-15, DIGOUT -256); outside a
+    byte or int16, ProtocolError."""
     assert encode_command(Command.RVEL, -15) == bytes.fromhex("FA FB 06 15 1B 0F 00 24 1B")
     assert encode_command(Command.RVEL, 15) == bytes.fromhex("FA FB 06 15 3B 0F 00 24 3B")
     assert encode_command(Command.DIGOUT, -256) == bytes.fromhex("FA FB 06 1E 1B 00 01 1E 1C")
-    for command in (0, Command.VEL, Command.RVEL, 0xFF):
-        for value in range(INT16_MIN, INT16_MAX + 1):
-            assert encode_command(command, value) == ClientCommand(command, value).encode()
     for command, value in ((256, 0), (-1, 0), (11, 32768), (11, -32769)):
         with pytest.raises(ProtocolError):
             encode_command(command, value)

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from p2dx_bridge.frozen import quick_init
+
 __all__ = [
     "StateSample",
     "ControllerOutput",
@@ -20,6 +22,7 @@ __all__ = [
 ]
 
 
+@quick_init
 @dataclass(frozen=True, slots=True)
 class StateSample:
     """Robot state as decoded from one SIP."""
@@ -39,6 +42,7 @@ class StateSample:
     sonar_mm: tuple[float, ...]
 
 
+@quick_init
 @dataclass(frozen=True, slots=True)
 class ControllerOutput:
     """One controller's contribution in a cycle."""
@@ -53,6 +57,7 @@ class ControllerOutput:
     active: bool  # contributes to the fusion this cycle
 
 
+@quick_init
 @dataclass(frozen=True, slots=True)
 class CycleRecord:
     """Everything one control cycle computed, in the order it computed it."""
@@ -81,6 +86,7 @@ class CycleRecord:
     waypoint: int = -1  # active waypoint of a map mission's route (0-based); -1 = no route
 
 
+@quick_init
 @dataclass(frozen=True, slots=True)
 class CommandSample:
     """Motion command actually written to the link in one cycle."""

@@ -12,6 +12,7 @@ from types import MappingProxyType
 
 from .errors import ProtocolError
 from .framing import Frame, encode_frame
+from .frozen import quick_init
 
 __all__ = [
     "ARG_KIND",
@@ -239,6 +240,7 @@ _U16 = struct.Struct("<H")
 _POSE = struct.Struct("<iii")
 
 
+@quick_init
 @dataclass(frozen=True, slots=True)
 class ClientCommand:
     """A command number with at most one argument: a signed 16-bit int or a byte string.

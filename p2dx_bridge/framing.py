@@ -10,6 +10,7 @@ import struct
 from dataclasses import dataclass
 
 from .errors import ProtocolError
+from .frozen import quick_init
 
 __all__ = [
     "HEADER",
@@ -68,6 +69,7 @@ def encode_frame(packet_id: int, payload: bytes = b"") -> bytes:
     return HEADER + bytes((count,)) + body + bytes((chk >> 8, chk & 0xFF))
 
 
+@quick_init
 @dataclass(frozen=True, slots=True)
 class Frame:
     """One packet that passed the count and checksum checks."""

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from fusion_runtime.fusion.settings import PerceptionConfig
+from p2dx_bridge.frozen import quick_init
 
 __all__ = [
     "WallEstimate",
@@ -34,6 +35,7 @@ _INF = math.inf
 _NAN = math.nan
 
 
+@quick_init
 @dataclass(frozen=True, slots=True)
 class WallEstimate:
     """A straight wall seen by a front/rear pair of side sonars.
@@ -48,6 +50,7 @@ class WallEstimate:
     angle_rad: float
 
 
+@quick_init
 @dataclass(frozen=True, slots=True)
 class CorridorEstimate:
     """Both walls seen: width (mm), signed offset of the axis (mm, + = axis to the robot's left)
@@ -58,6 +61,7 @@ class CorridorEstimate:
     angle_rad: float
 
 
+@quick_init
 @dataclass(frozen=True, slots=True)
 class Percept:
     """One cycle's view of the surroundings; see the module docstring for units."""

@@ -26,10 +26,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from fusion_runtime.fusion.settings import SupervisorConfig
+from p2dx_bridge.frozen import quick_init
 
 __all__ = ["SupervisorDecision", "Supervisor"]
 
 
+@quick_init
 @dataclass(frozen=True, slots=True)
 class SupervisorDecision:
     """Outcome of one supervisor cycle; ``total_energy`` is summed over the active set."""

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from fusion_runtime.fusion.perception import Percept
+from p2dx_bridge.frozen import quick_init
 
 __all__ = ["Pose", "ControllerCommand", "Controller", "wrap_angle", "clip", "Heading", "toward_goal"]
 
@@ -18,6 +19,7 @@ _TWO_PI = 2.0 * math.pi
 _REVERSE_MARGIN_RAD = math.radians(20.0)
 
 
+@quick_init
 @dataclass(frozen=True, slots=True)
 class Pose:
     """Robot pose in the odometry frame: mm, mm, rad (CCW)."""
@@ -27,6 +29,7 @@ class Pose:
     th_rad: float
 
 
+@quick_init
 @dataclass(frozen=True, slots=True)
 class ControllerCommand:
     """One controller's output: v mm/s, w deg/s, energy V (dimensionless), in_context."""
@@ -59,6 +62,7 @@ def clip(x: float, lo: float, hi: float) -> float:
     return lo if x < lo else hi if x > hi else x
 
 
+@quick_init
 @dataclass(frozen=True, slots=True)
 class Heading:
     """A structure's direction of travel chosen toward the goal.

@@ -24,7 +24,7 @@ test: $(STAMP)
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/mypy
-	$(VENV)/bin/mypy --strict p2dx_bridge fusion_runtime/fusion
+	$(VENV)/bin/mypy --strict p2dx_records p2dx_bridge fusion_runtime/fusion
 # Opt-in: real ARIA and AMRISim builds, found through ARIA / AMRISIM / LD_LIBRARY_PATH as
 # ../shared/interop/build.sh prints them (docs/interop.md). Without them every test skips.
 interop: $(STAMP)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from p2dx_bridge.frozen import quick_init
+from p2dx_records import quick_init
 
 __all__ = [
     "StateSample",

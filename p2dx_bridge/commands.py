@@ -10,9 +10,10 @@ from dataclasses import dataclass
 from enum import Enum, IntEnum
 from types import MappingProxyType
 
+from p2dx_records import quick_init
+
 from .errors import ProtocolError
 from .framing import Frame, encode_frame
-from .frozen import quick_init
 
 __all__ = [
     "ARG_KIND",

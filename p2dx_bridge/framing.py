@@ -9,8 +9,9 @@ from __future__ import annotations
 import struct
 from dataclasses import dataclass
 
+from p2dx_records import quick_init
+
 from .errors import ProtocolError
-from .frozen import quick_init
 
 __all__ = [
     "HEADER",

@@ -191,7 +191,8 @@ class RobotState:
         past that angle; a held "no echo" (inf) stays inf within it.
         """
         age = now - self.range_t  # never read: nan, and every comparison below is False
-        if not (age > fresh_s).any():
+        # fmax skips the never-read discs' nan: the oldest reading's age, nan when none
+        if not np.fmax.reduce(age, initial=math.nan) > fresh_s:
             # Nothing to carry, the common case on a link that loses few SIPs: every reading is
             # fresh or was never taken (nan in ranges_mm too), so the ranges are as read.
             return self.ranges_mm.copy()

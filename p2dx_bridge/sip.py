@@ -9,9 +9,10 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from enum import Enum
 
+from p2dx_records import quick_init
+
 from .errors import ProtocolError
 from .framing import Frame, encode_frame
-from .frozen import quick_init
 
 __all__ = [
     "FLAG_MOTORS",

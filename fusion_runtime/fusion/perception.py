@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from fusion_runtime.fusion.settings import PerceptionConfig
-from p2dx_bridge.frozen import quick_init
+from p2dx_records import quick_init
 
 __all__ = [
     "WallEstimate",

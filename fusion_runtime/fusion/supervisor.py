@@ -26,7 +26,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from fusion_runtime.fusion.settings import SupervisorConfig
-from p2dx_bridge.frozen import quick_init
+from p2dx_records import quick_init
 
 __all__ = ["SupervisorDecision", "Supervisor"]
 

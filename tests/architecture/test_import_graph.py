@@ -12,15 +12,16 @@ from tests.support.imports import ImportEdge, imports_of, project_modules
 
 # room -> the rooms it may import (besides itself). Anything not listed is forbidden.
 ALLOWED: dict[str, frozenset[str]] = {
-    "p2dx_bridge": frozenset(),
+    "p2dx_records": frozenset(),
+    "p2dx_bridge": frozenset({"p2dx_records"}),
     "p2dx_maps": frozenset(),
     "sim_device": frozenset({"p2dx_bridge", "p2dx_maps"}),
-    "records": frozenset(),
+    "records": frozenset({"p2dx_records"}),
     "waypoints": frozenset(),
     "gc_pacer": frozenset(),
     "recovery": frozenset(),
     "echo_memory": frozenset(),
-    "fusion": frozenset({"records"}),
+    "fusion": frozenset({"p2dx_records", "records"}),
     "config": frozenset({"fusion"}),
     "safety": frozenset({"config"}),
     "loop": frozenset({"p2dx_bridge", "records", "fusion", "config", "safety", "waypoints",

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from fusion_runtime.fusion.perception import Percept
-from p2dx_bridge.frozen import quick_init
+from p2dx_records import quick_init
 
 __all__ = ["Pose", "ControllerCommand", "Controller", "wrap_angle", "clip", "Heading", "toward_goal"]
 

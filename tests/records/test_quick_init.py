@@ -1,4 +1,4 @@
-"""The quicker __init__ of the per-cycle records builds what the dataclass __init__ builds."""
+"""quick_init: the per-cycle records build what the dataclass __init__ builds, and stay frozen."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ from typing import Any
 import pytest
 
 from p2dx_bridge.errors import ProtocolError
-from p2dx_bridge.frozen import quick_init
 from p2dx_bridge.sip import Sip, SipTail
+from p2dx_records import quick_init
 
 # every module whose records use quick_init
 _MODULES = (

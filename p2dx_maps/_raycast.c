@@ -1,10 +1,13 @@
 /* The ray walk of p2dx_maps.world.World.cast_ray in C: one ray through the segment grid
- * (p2dx_maps.segment_grid), the nearest segment hit and its |cos incidence|.
+ * (p2dx_maps.segment_grid), the nearest segment hit and its |cos incidence|; and the body's
+ * clearance of World.box_clearance over the same grid.
  *
  * The float operations are those of the Python method, in the same order, so the answers
  * are the same bits: build with -ffp-contract=off (no fused multiply-add), and the grid's
  * tables (segment starts and edges, squared lengths) come from the same numpy arrays the
- * Python walk reads. tests/maps/test_world_index.py compares the two ray by ray.
+ * Python walk reads. tests/maps/test_world_index.py compares the two ray by ray. The
+ * clearance uses the C library's hypot where the Python method has math.hypot, so it agrees
+ * to within rounding rather than to the bit (the same test bounds the difference).
  *
  * Units: mm. Python's max/min on two floats keep the first unless the second is strictly
  * greater/less; the code below does the same, so signed zeros come out as in Python.
@@ -22,6 +25,8 @@ typedef struct {
     Py_ssize_t *starts;  /* ncols * nrows + 1 offsets into order */
     Py_ssize_t *order;   /* segment index per bucket entry, ascending within a cell */
     double *ax, *ay, *ex, *ey, *len2;  /* per segment: start, edge vector, |edge|^2 */
+    unsigned *seen;      /* per segment: the clearance query that last measured it */
+    unsigned query;      /* the current clearance query's number */
 } RayGrid;
 
 static void RayGrid_dealloc(RayGrid *self) {
@@ -32,6 +37,7 @@ static void RayGrid_dealloc(RayGrid *self) {
     free(self->ex);
     free(self->ey);
     free(self->len2);
+    free(self->seen);
     Py_TYPE(self)->tp_free((PyObject *)self);
 }
 
@@ -74,7 +80,10 @@ static int RayGrid_init(RayGrid *self, PyObject *args, PyObject *kwds) {
     }
     free(self->starts);
     free(self->order);
+    free(self->seen);
     self->starts = self->order = NULL;
+    self->seen = NULL;
+    self->query = 0;
     if (!PyArg_ParseTupleAndKeywords(args, kwds, "dddddnnddOOOOOOO", kwlist, &self->x0,
                                      &self->y0, &self->x1, &self->y1, &self->cell,
                                      &self->ncols, &self->nrows, &self->margin,
@@ -112,6 +121,11 @@ static int RayGrid_init(RayGrid *self, PyObject *args, PyObject *kwds) {
             PyErr_SetString(PyExc_ValueError, "order holds an index outside the segments");
             return -1;
         }
+    }
+    self->seen = calloc(self->nseg > 0 ? (size_t)self->nseg : 1, sizeof(unsigned));
+    if (self->seen == NULL) {
+        PyErr_NoMemory();
+        return -1;
     }
     return 0;
 }
@@ -199,9 +213,145 @@ static PyObject *RayGrid_cast(RayGrid *self, PyObject *const *args, Py_ssize_t n
     return Py_BuildValue("(dd)", INFINITY, 0.0);
 }
 
+
+/* Distance (mm) from the point (px, py) to segment i: World.distances_to's formula. */
+static double point_distance(const RayGrid *g, Py_ssize_t i, double px, double py) {
+    const double rx = px - g->ax[i], ry = py - g->ay[i];
+    double t = (rx * g->ex[i] + ry * g->ey[i]) / g->len2[i];
+    t = t < 0.0 ? 0.0 : (t > 1.0 ? 1.0 : t);
+    const double gx = rx - t * g->ex[i], gy = ry - t * g->ey[i];
+    return sqrt(gx * gx + gy * gy);
+}
+
+/* World._collides_box_few for one segment: slab clipping in the body frame. */
+static int touches_box(const RayGrid *g, Py_ssize_t i, double x, double y, double c, double s,
+                       double front, double rear, double half_width) {
+    const double ax = g->ax[i] - x, ay = g->ay[i] - y, ex = g->ex[i], ey = g->ey[i];
+    const double p[2] = {c * ax + s * ay, -s * ax + c * ay};
+    const double d[2] = {c * ex + s * ey, -s * ex + c * ey};
+    const double lo[2] = {-rear, -half_width}, hi[2] = {front, half_width};
+    double t0 = 0.0, t1 = 1.0;
+    for (int a = 0; a < 2; a++) {
+        if (fabs(d[a]) < g->parallel_eps) {
+            if (p[a] < lo[a] || p[a] > hi[a]) t1 = -1.0;
+            continue;
+        }
+        const double ta = (lo[a] - p[a]) / d[a], tb = (hi[a] - p[a]) / d[a];
+        const double mn = ta < tb ? ta : tb, mx = ta > tb ? ta : tb;
+        if (mn > t0) t0 = mn;
+        if (mx < t1) t1 = mx;
+    }
+    return t0 <= t1;
+}
+
+/* World._box_distance_few for one segment that does not meet the body: its ends against the
+ * axis-aligned body (body frame), the body's corners (world frame) against it. */
+static double box_distance(const RayGrid *g, Py_ssize_t i, double x, double y, double c,
+                           double s, double front, double rear, double half_width,
+                           const double cx[4], const double cy[4]) {
+    const double px = g->ax[i] - x, py = g->ay[i] - y;
+    const double qx[2] = {px, px + g->ex[i]}, qy[2] = {py, py + g->ey[i]};
+    double best = INFINITY;
+    for (int k = 0; k < 2; k++) {
+        const double bx = c * qx[k] + s * qy[k], by = -s * qx[k] + c * qy[k];
+        const double dx = -rear - bx > bx - front ? -rear - bx : bx - front;
+        const double dy = fabs(by) - half_width;
+        const double d = hypot(dx > 0.0 ? dx : 0.0, dy > 0.0 ? dy : 0.0);
+        if (d < best) best = d;
+    }
+    for (int k = 0; k < 4; k++) {
+        const double d = point_distance(g, i, cx[k], cy[k]);
+        if (d < best) best = d;
+    }
+    return best;
+}
+
+/* World.box_clearance: the least distance (mm) from the body [-rear, front] x [-half_width,
+ * half_width] at (x, y, theta) to the segments passing within `reach` mm of (x, y); 0 when one
+ * meets the body, inf when none is that near. The cells are visited in square rings around
+ * the body's centre; once every segment still unseen is provably farther than the best so far
+ * (the rings cover a disc of radius `cover` around the centre, and a segment beyond it is at
+ * least cover - half_diag from the body), or the disc holds all of `reach`, the best is the
+ * answer. The minimum is the one the Python method finds; its pruning differs, not its set. */
+static PyObject *RayGrid_clearance(RayGrid *self, PyObject *const *args, Py_ssize_t nargs) {
+    if (nargs != 8) {
+        PyErr_SetString(PyExc_TypeError,
+                        "clearance(x, y, theta, front, rear, half_width, half_diag, reach) "
+                        "takes 8 floats");
+        return NULL;
+    }
+    double v[8];
+    for (int k = 0; k < 8; k++) {
+        v[k] = PyFloat_AsDouble(args[k]);
+        if (v[k] == -1.0 && PyErr_Occurred()) return NULL;
+    }
+    const double x = v[0], y = v[1], theta = v[2], front = v[3], rear = v[4];
+    const double half_width = v[5], half_diag = v[6], reach = v[7];
+    const double c = cos(theta), s = sin(theta), cs = self->cell;
+    const double us[4] = {front, front, -rear, -rear}, ws[4] = {half_width, -half_width,
+                                                               -half_width, half_width};
+    double cx[4], cy[4];
+    for (int k = 0; k < 4; k++) {
+        cx[k] = x + c * us[k] - s * ws[k];
+        cy[k] = y + s * us[k] + c * ws[k];
+    }
+    if (++self->query == 0) {  /* the counter wrapped: forget every stamp */
+        memset(self->seen, 0, (size_t)self->nseg * sizeof(unsigned));
+        self->query = 1;
+    }
+    const unsigned q = self->query;
+    const double fc = floor((x - self->x0) / cs), fr = floor((y - self->y0) / cs);
+    if (!(fabs(fc) < 1e12 && fabs(fr) < 1e12)) {  /* nan or absurdly far: no cell to start */
+        PyErr_SetString(PyExc_ValueError, "clearance: pose outside any grid");
+        return NULL;
+    }
+    const Py_ssize_t c0 = (Py_ssize_t)fc, r0 = (Py_ssize_t)fr;
+    double best = INFINITY;
+    for (Py_ssize_t k = 0;; k++) {
+        const Py_ssize_t ca = c0 - k, cb = c0 + k, ra = r0 - k, rb = r0 + k;
+        const Py_ssize_t col_lo = ca > 0 ? ca : 0, col_hi = cb < self->ncols ? cb : self->ncols - 1;
+        const Py_ssize_t row_lo = ra > 0 ? ra : 0, row_hi = rb < self->nrows ? rb : self->nrows - 1;
+        for (Py_ssize_t row = row_lo; row <= row_hi; row++) {
+            const int edge_row = row == ra || row == rb;
+            for (Py_ssize_t col = col_lo; col <= col_hi; col++) {
+                if (!edge_row && col != ca && col != cb) continue;  /* inside: an earlier ring */
+                const Py_ssize_t key = row * self->ncols + col;
+                for (Py_ssize_t e = self->starts[key]; e < self->starts[key + 1]; e++) {
+                    const Py_ssize_t i = self->order[e];
+                    if (self->seen[i] == q) continue;
+                    self->seen[i] = q;
+                    const double dc = point_distance(self, i, x, y);
+                    if (!(dc < reach)) continue;
+                    if (dc <= half_diag + self->margin &&
+                        touches_box(self, i, x, y, c, s, front, rear, half_width))
+                        return PyFloat_FromDouble(0.0);
+                    /* the body is at least dc - half_diag from the segment: skip it when
+                     * that is already beyond the best (by more than rounding could hide) */
+                    if (dc - half_diag - self->margin > best) continue;
+                    const double d = box_distance(self, i, x, y, c, s, front, rear, half_width,
+                                                  cx, cy);
+                    if (d < best) best = d;
+                }
+            }
+        }
+        /* the disc around (x, y) that rings 0..k cover, and whether they cover the grid */
+        const double sx0 = self->x0 + (double)ca * cs, sx1 = self->x0 + (double)(cb + 1) * cs;
+        const double sy0 = self->y0 + (double)ra * cs, sy1 = self->y0 + (double)(rb + 1) * cs;
+        double cover = x - sx0;
+        if (sx1 - x < cover) cover = sx1 - x;
+        if (y - sy0 < cover) cover = y - sy0;
+        if (sy1 - y < cover) cover = sy1 - y;
+        const int whole = ca <= 0 && ra <= 0 && cb >= self->ncols - 1 && rb >= self->nrows - 1;
+        if (whole || cover >= reach || best < cover - half_diag - self->margin) break;
+    }
+    return PyFloat_FromDouble(best);
+}
+
 static PyMethodDef RayGrid_methods[] = {
     {"cast", (PyCFunction)(void (*)(void))RayGrid_cast, METH_FASTCALL,
      "cast(ox, oy, dx, dy, max_range) -> (distance mm, |cos incidence|); (inf, 0) on a miss"},
+    {"clearance", (PyCFunction)(void (*)(void))RayGrid_clearance, METH_FASTCALL,
+     "clearance(x, y, theta, front, rear, half_width, half_diag, reach) -> mm (World.box_clearance)"},
     {NULL, NULL, 0, NULL},
 };
 

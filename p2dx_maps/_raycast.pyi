@@ -1,4 +1,4 @@
-"""Types of the C ray walk (p2dx_maps/_raycast.c)."""
+"""Types of the C ray walk and body clearance (p2dx_maps/_raycast.c)."""
 
 from typing import Any
 
@@ -8,3 +8,5 @@ class RayGrid:
                  ax: Any, ay: Any, ex: Any, ey: Any, len2: Any) -> None: ...
     def cast(self, ox: float, oy: float, dx: float, dy: float,
              max_range: float) -> tuple[float, float]: ...
+    def clearance(self, x: float, y: float, theta: float, front: float, rear: float,
+                  half_width: float, half_diag: float, reach: float) -> float: ...

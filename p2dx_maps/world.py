@@ -363,8 +363,26 @@ class World:
         (body frame) at pose (x, y mm, theta rad) to any segment; 0 when they touch.
 
         Only segments within ``radius`` mm of (x, y) plus the body's half diagonal are looked
-        at; ``inf`` when there is none. For a segment and a convex body that do not meet, the
-        least distance is reached at an endpoint of the segment or at a corner of the body.
+        at; ``inf`` when there is none. The search runs in C over the grid's cells, ring by
+        ring, when the extension is built; :meth:`box_clearance_python` is the same query in
+        Python, and the two agree to within rounding (C's hypot against math.hypot).
+        ``guess_mm`` only sizes the Python search's first ring."""
+        native = self._tables.native
+        if native is None and self._tables.grid is None:
+            self.grid  # noqa: B018 - builds the index, and its C tables with it
+            native = self._tables.native
+        if native is not None:
+            half_diag = math.hypot(max(front, rear), half_width)
+            return native.clearance(x, y, theta, front, rear, half_width, half_diag,
+                                    radius + half_diag)
+        return self.box_clearance_python(x, y, theta, front, rear, half_width, radius, guess_mm)
+
+    def box_clearance_python(self, x: float, y: float, theta: float, front: float, rear: float,
+                             half_width: float, radius: float = 2000.0,
+                             guess_mm: float | None = None) -> float:
+        """:meth:`box_clearance` in Python and numpy. For a segment and a convex body that do
+        not meet, the least distance is reached at an endpoint of the segment or at a corner
+        of the body.
         The search widens from the body outwards (doubling the ring): once the least distance
         found is below what any segment outside the ring could reach, it is the answer.
         ``guess_mm``, an upper bound of the answer (e.g. the clearance a moment ago plus how

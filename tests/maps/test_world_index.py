@@ -177,10 +177,32 @@ def test_a_guess_of_the_clearance_changes_nothing_but_the_work(
     world, _ = pair
     rng = np.random.default_rng(8)
     for x, y, th in _poses(world, 40, 5).tolist():
-        want = world.box_clearance(x, y, th, *BODY)
+        want = world.box_clearance_python(x, y, th, *BODY)
         # upper bounds, from tight to loose, and a guess below the answer (a wrong hint)
         for guess in (want, want + 1.0, want + float(rng.uniform(0, 3000)), 0.5 * want):
-            assert world.box_clearance(x, y, th, *BODY, guess_mm=guess) == want, (x, y, th)
+            got = world.box_clearance_python(x, y, th, *BODY, guess_mm=guess)
+            assert got == want, (x, y, th)
+
+
+def test_the_c_clearance_agrees_with_the_python_search(
+        pair: tuple[World, ReferenceWorld]) -> None:
+    """Pose by pose, the body clearance in C and in Python agree to within rounding (C's
+    hypot against math.hypot): touching (0), out of reach (inf) and in between, for the
+    p2dx body and a small one, a tight radius and a wide one."""
+    world = pair[0]
+    kinds = {"touch": 0, "none": 0, "clear": 0}
+    for x, y, th in _poses(world, 2 * _n(world), 9).tolist():
+        for body in (BODY, (60.0, 40.0, 30.0)):
+            for radius in (150.0, 2000.0, 6000.0):
+                fast = world.box_clearance(x, y, th, *body, radius=radius)
+                slow = world.box_clearance_python(x, y, th, *body, radius=radius)
+                if fast in (0.0, math.inf) or slow in (0.0, math.inf):
+                    assert fast == slow, (x, y, th, body, radius)
+                    kinds["touch" if fast == 0.0 else "none"] += 1
+                else:
+                    assert abs(fast - slow) <= 1e-9 * max(1.0, slow), (x, y, th, body, radius)
+                    kinds["clear"] += 1
+    assert min(kinds.values()) > 0, kinds
 
 
 def test_equal_distances_pick_the_first_segment_listed() -> None:

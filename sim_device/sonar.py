@@ -99,6 +99,8 @@ class SonarArray:
     def reset(self, t0_s: float) -> None:
         """Restart the firing schedule at t0_s (e.g. at OPEN) and drop pending readings."""
         self._t0 = float(t0_s)
+        # each array's first firing time (s), as t0 + a * stagger_s
+        self._bases = [self._t0 + a * self.stagger_s for a in range(self._n_arrays)]
         self._k = [0] * self._n_arrays
         self._pos = [0] * self._n_arrays
         self._pending = {}
@@ -108,15 +110,6 @@ class SonarArray:
     def quiet_until(self) -> float:
         """:meth:`advance` at a time (s) before this one fires nothing and returns []."""
         return self._quiet_until
-
-    def _next_firing_bound(self) -> float:
-        """A time (s) up to which the next firing of any array is not due yet: advance(t) with
-        t below it has nothing due, so it can return at once. Firing k of an array is due once
-        (t - base) / period - _TIME_EPS exceeds k, so a step that lands on the firing time
-        itself fires nothing; the bound sits 1e-10 periods after it, well inside that gap."""
-        p = self.firing_period_s
-        return min(self._t0 + a * self.stagger_s + (k + 0.1 * _TIME_EPS) * p
-                   for a, k in enumerate(self._k))
 
     def set_sequence_lists(self, sequence: list[list[int]]) -> None:
         """Firing order per array, 0-based disc numbers; an empty list silences an array."""
@@ -214,29 +207,41 @@ class SonarArray:
         if t_s < self._quiet_until:
             return []
         fired: list[tuple[float, int, int]] = []  # (time, array, disc)
-        for a in range(self._n_arrays):
-            base = self._t0 + a * self.stagger_s
-            due = max(0, math.ceil((t_s - base) / self.firing_period_s - _TIME_EPS))
-            if due <= self._k[a]:
-                continue
-            seq = self._sequence[a]
-            n_new = due - self._k[a]
-            if self.enabled and seq:
-                skip = max(0, n_new - len(seq))
-                for k in range(self._k[a] + skip, due):
-                    pos = (self._pos[a] + (k - self._k[a])) % len(seq)
-                    fired.append((base + k * self.firing_period_s, a, seq[pos]))
-                self._pos[a] = (self._pos[a] + n_new) % len(seq)
-            self._k[a] = due
-        self._quiet_until = self._next_firing_bound()
+        period = self.firing_period_s
+        ks, positions, sequences = self._k, self._pos, self._sequence
+        on = self.enabled
+        # A time up to which no array's next firing is due, so that advance() before it can
+        # return at once: firing k of an array is due once (t - base) / period - _TIME_EPS
+        # exceeds k, so a step that lands on the firing time itself fires nothing; the bound
+        # sits 1e-10 periods after it, well inside that gap.
+        bound = math.inf
+        for a, base in enumerate(self._bases):
+            k_a = ks[a]
+            due = math.ceil((t_s - base) / period - _TIME_EPS)
+            if due > k_a:
+                seq = sequences[a]
+                n_new = due - k_a
+                if on and seq:
+                    n_seq = len(seq)
+                    pos_a = positions[a]
+                    for k in range(k_a + max(0, n_new - n_seq), due):
+                        fired.append((base + k * period, a, seq[(pos_a + (k - k_a)) % n_seq]))
+                    positions[a] = (pos_a + n_new) % n_seq
+                ks[a] = k_a = due
+            nxt = base + (k_a + 0.1 * _TIME_EPS) * period
+            if nxt < bound:
+                bound = nxt
+        self._quiet_until = bound
         if not fired:
             return []
-        fired.sort()
+        if len(fired) > 1:
+            fired.sort()
         discs = [d for _, _, d in fired]
         readings = list(zip(discs, self.measure(discs, pose, world), strict=True))
+        pending = self._pending
         for disc, rng_mm in readings:
-            self._pending.pop(disc, None)
-            self._pending[disc] = rng_mm
+            pending.pop(disc, None)
+            pending[disc] = rng_mm
         return readings
 
     def take_new(self) -> list[Reading]:

@@ -240,6 +240,7 @@ class GuardStandoff:
         self.aside_margin_mm = aside_margin_mm
         self.aside_until = -math.inf
         self._cycles: deque[tuple[float, bool]] = deque()
+        self._changed = 0  # how many of _cycles the guard changed (kept as they come and go)
 
     def active(self, t: float) -> bool:
         """True while the guard keeps its full margin at robot time ``t`` (s)."""
@@ -254,13 +255,15 @@ class GuardStandoff:
         command; True when this cycle starts a stand-aside."""
         cycles = self._cycles
         cycles.append((t, changed))
+        self._changed += changed
         while cycles[0][0] < t - self.window_s:  # the one just added always stays
-            cycles.popleft()
+            self._changed -= cycles.popleft()[1]
         if t - cycles[0][0] < self.window_s * 0.9:
             return False  # not a whole window seen yet
-        if sum(c for _, c in cycles) < self.share * len(cycles):
+        if self._changed < self.share * len(cycles):
             return False
         self.aside_until = t + self.aside_s
         cycles.clear()
+        self._changed = 0
         return True
 

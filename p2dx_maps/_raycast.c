@@ -130,16 +130,25 @@ static int RayGrid_init(RayGrid *self, PyObject *args, PyObject *kwds) {
     return 0;
 }
 
+/* The `want` float arguments of a fast call into out[]; -1 with a TypeError (`usage`) when
+ * there are not that many or one is not a number. */
+static int float_args(PyObject *const *args, Py_ssize_t nargs, Py_ssize_t want, double *out,
+                      const char *usage) {
+    if (nargs != want) {
+        PyErr_SetString(PyExc_TypeError, usage);
+        return -1;
+    }
+    for (Py_ssize_t k = 0; k < want; k++) {
+        out[k] = PyFloat_AsDouble(args[k]);
+        if (out[k] == -1.0 && PyErr_Occurred()) return -1;
+    }
+    return 0;
+}
+
 static PyObject *RayGrid_cast(RayGrid *self, PyObject *const *args, Py_ssize_t nargs) {
-    if (nargs != 5) {
-        PyErr_SetString(PyExc_TypeError, "cast(ox, oy, dx, dy, max_range) takes 5 floats");
-        return NULL;
-    }
     double v[5];
-    for (int k = 0; k < 5; k++) {
-        v[k] = PyFloat_AsDouble(args[k]);
-        if (v[k] == -1.0 && PyErr_Occurred()) return NULL;
-    }
+    if (float_args(args, nargs, 5, v, "cast(ox, oy, dx, dy, max_range) takes 5 floats") < 0)
+        return NULL;
     const double ox = v[0], oy = v[1], dx = v[2], dy = v[3], max_range = v[4];
     const double cs = self->cell;
 
@@ -274,17 +283,11 @@ static double box_distance(const RayGrid *g, Py_ssize_t i, double x, double y, d
  * least cover - half_diag from the body), or the disc holds all of `reach`, the best is the
  * answer. The minimum is the one the Python method finds; its pruning differs, not its set. */
 static PyObject *RayGrid_clearance(RayGrid *self, PyObject *const *args, Py_ssize_t nargs) {
-    if (nargs != 8) {
-        PyErr_SetString(PyExc_TypeError,
-                        "clearance(x, y, theta, front, rear, half_width, half_diag, reach) "
-                        "takes 8 floats");
-        return NULL;
-    }
     double v[8];
-    for (int k = 0; k < 8; k++) {
-        v[k] = PyFloat_AsDouble(args[k]);
-        if (v[k] == -1.0 && PyErr_Occurred()) return NULL;
-    }
+    if (float_args(args, nargs, 8, v,
+                   "clearance(x, y, theta, front, rear, half_width, half_diag, reach) "
+                   "takes 8 floats") < 0)
+        return NULL;
     const double x = v[0], y = v[1], theta = v[2], front = v[3], rear = v[4];
     const double half_width = v[5], half_diag = v[6], reach = v[7];
     const double c = cos(theta), s = sin(theta), cs = self->cell;

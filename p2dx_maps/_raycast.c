@@ -275,6 +275,36 @@ static double box_distance(const RayGrid *g, Py_ssize_t i, double x, double y, d
     return best;
 }
 
+/* One clearance query: the body's pose and size (mm, rad), its corners in the world frame,
+ * how far to look, and the query's stamp. */
+typedef struct {
+    double x, y, c, s, front, rear, half_width, half_diag, reach;
+    double cx[4], cy[4];
+    unsigned q;
+} ClearanceQuery;
+
+/* Measure the segments of cell `key` not measured yet in this query into *best; 1 when one
+ * of them meets the body. */
+static int clearance_cell(RayGrid *g, const ClearanceQuery *b, Py_ssize_t key, double *best) {
+    for (Py_ssize_t e = g->starts[key]; e < g->starts[key + 1]; e++) {
+        const Py_ssize_t i = g->order[e];
+        if (g->seen[i] == b->q) continue;
+        g->seen[i] = b->q;
+        const double dc = point_distance(g, i, b->x, b->y);
+        if (!(dc < b->reach)) continue;
+        if (dc <= b->half_diag + g->margin &&
+            touches_box(g, i, b->x, b->y, b->c, b->s, b->front, b->rear, b->half_width))
+            return 1;
+        /* the body is at least dc - half_diag from the segment: skip it when that is
+         * already beyond the best (by more than rounding could hide) */
+        if (dc - b->half_diag - g->margin > *best) continue;
+        const double d = box_distance(g, i, b->x, b->y, b->c, b->s, b->front, b->rear,
+                                      b->half_width, b->cx, b->cy);
+        if (d < *best) *best = d;
+    }
+    return 0;
+}
+
 /* World.box_clearance: the least distance (mm) from the body [-rear, front] x [-half_width,
  * half_width] at (x, y, theta) to the segments passing within `reach` mm of (x, y); 0 when one
  * meets the body, inf when none is that near. The cells are visited in square rings around
@@ -293,49 +323,51 @@ static PyObject *RayGrid_clearance(RayGrid *self, PyObject *const *args, Py_ssiz
     const double c = cos(theta), s = sin(theta), cs = self->cell;
     const double us[4] = {front, front, -rear, -rear}, ws[4] = {half_width, -half_width,
                                                                -half_width, half_width};
-    double cx[4], cy[4];
-    for (int k = 0; k < 4; k++) {
-        cx[k] = x + c * us[k] - s * ws[k];
-        cy[k] = y + s * us[k] + c * ws[k];
-    }
     if (++self->query == 0) {  /* the counter wrapped: forget every stamp */
         memset(self->seen, 0, (size_t)self->nseg * sizeof(unsigned));
         self->query = 1;
     }
-    const unsigned q = self->query;
-    const double fc = floor((x - self->x0) / cs), fr = floor((y - self->y0) / cs);
-    if (!(fabs(fc) < 1e12 && fabs(fr) < 1e12)) {  /* nan or absurdly far: no cell to start */
-        PyErr_SetString(PyExc_ValueError, "clearance: pose outside any grid");
+    ClearanceQuery body = {x, y, c, s, front, rear, half_width, half_diag, reach,
+                           {0.0, 0.0, 0.0, 0.0}, {0.0, 0.0, 0.0, 0.0}, self->query};
+    for (int k = 0; k < 4; k++) {
+        body.cx[k] = x + c * us[k] - s * ws[k];
+        body.cy[k] = y + s * us[k] + c * ws[k];
+    }
+    if (!(isfinite(x) && isfinite(y))) {
+        PyErr_SetString(PyExc_ValueError, "clearance: the body's centre is not finite");
         return NULL;
     }
+    /* Every segment lies inside the grid's box: a centre farther than the reach from the box
+     * has none in reach. */
+    const double out_x = x < self->x0 ? self->x0 - x : (x > self->x1 ? x - self->x1 : 0.0);
+    const double out_y = y < self->y0 ? self->y0 - y : (y > self->y1 ? y - self->y1 : 0.0);
+    if (!(hypot(out_x, out_y) < reach)) return PyFloat_FromDouble(INFINITY);
+    /* The rings start at the centre's cell, or at the cell just outside the grid nearest to
+     * it: `cover` below is measured from the centre itself, so it stays a true bound (below
+     * zero while the centre is outside the rings, which then only stop at the whole grid). */
+    double fc = floor((x - self->x0) / cs), fr = floor((y - self->y0) / cs);
+    fc = fc < -1.0 ? -1.0 : (fc > (double)self->ncols ? (double)self->ncols : fc);
+    fr = fr < -1.0 ? -1.0 : (fr > (double)self->nrows ? (double)self->nrows : fr);
     const Py_ssize_t c0 = (Py_ssize_t)fc, r0 = (Py_ssize_t)fr;
     double best = INFINITY;
     for (Py_ssize_t k = 0;; k++) {
         const Py_ssize_t ca = c0 - k, cb = c0 + k, ra = r0 - k, rb = r0 + k;
-        const Py_ssize_t col_lo = ca > 0 ? ca : 0, col_hi = cb < self->ncols ? cb : self->ncols - 1;
-        const Py_ssize_t row_lo = ra > 0 ? ra : 0, row_hi = rb < self->nrows ? rb : self->nrows - 1;
+        const Py_ssize_t col_lo = ca > 0 ? ca : 0;
+        const Py_ssize_t col_hi = cb < self->ncols ? cb : self->ncols - 1;
+        const Py_ssize_t row_lo = ra > 0 ? ra : 0;
+        const Py_ssize_t row_hi = rb < self->nrows ? rb : self->nrows - 1;
         for (Py_ssize_t row = row_lo; row <= row_hi; row++) {
-            const int edge_row = row == ra || row == rb;
-            for (Py_ssize_t col = col_lo; col <= col_hi; col++) {
-                if (!edge_row && col != ca && col != cb) continue;  /* inside: an earlier ring */
-                const Py_ssize_t key = row * self->ncols + col;
-                for (Py_ssize_t e = self->starts[key]; e < self->starts[key + 1]; e++) {
-                    const Py_ssize_t i = self->order[e];
-                    if (self->seen[i] == q) continue;
-                    self->seen[i] = q;
-                    const double dc = point_distance(self, i, x, y);
-                    if (!(dc < reach)) continue;
-                    if (dc <= half_diag + self->margin &&
-                        touches_box(self, i, x, y, c, s, front, rear, half_width))
-                        return PyFloat_FromDouble(0.0);
-                    /* the body is at least dc - half_diag from the segment: skip it when
-                     * that is already beyond the best (by more than rounding could hide) */
-                    if (dc - half_diag - self->margin > best) continue;
-                    const double d = box_distance(self, i, x, y, c, s, front, rear, half_width,
-                                                  cx, cy);
-                    if (d < best) best = d;
-                }
+            int touch = 0;
+            if (row == ra || row == rb) {  /* the ring's top and bottom rows: every cell */
+                for (Py_ssize_t col = col_lo; col <= col_hi && !touch; col++)
+                    touch = clearance_cell(self, &body, row * self->ncols + col, &best);
+            } else {  /* the rows between: the ring's two side cells */
+                if (ca >= 0 && ca < self->ncols)
+                    touch = clearance_cell(self, &body, row * self->ncols + ca, &best);
+                if (!touch && cb >= 0 && cb < self->ncols && cb != ca)
+                    touch = clearance_cell(self, &body, row * self->ncols + cb, &best);
             }
+            if (touch) return PyFloat_FromDouble(0.0);
         }
         /* the disc around (x, y) that rings 0..k cover, and whether they cover the grid */
         const double sx0 = self->x0 + (double)ca * cs, sx1 = self->x0 + (double)(cb + 1) * cs;

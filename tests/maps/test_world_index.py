@@ -205,6 +205,24 @@ def test_the_c_clearance_agrees_with_the_python_search(
     assert min(kinds.values()) > 0, kinds
 
 
+def test_the_c_clearance_far_outside_the_grid_and_with_no_limit() -> None:
+    """Centres outside the grid's box, within the reach of a segment and beyond it, and an
+    unbounded radius (every segment counts): the C search gives the Python answer; a centre
+    that is not finite is refused rather than searched."""
+    world = load_world("office").prepare()
+    xmin, ymin, xmax, ymax = world.bounds
+    for x, y in ((xmin - 3000.0, ymin - 10.0), (xmax + 800.0, 0.5 * (ymin + ymax)),
+                 (xmax + 5e4, ymax + 5e4), (-1e15, 3.0)):
+        for radius in (2000.0, 1e5, math.inf):
+            fast = world.box_clearance(x, y, 0.3, *BODY, radius=radius)
+            slow = world.box_clearance_python(x, y, 0.3, *BODY, radius=radius)
+            assert fast == pytest.approx(slow, rel=1e-12) or fast == slow == math.inf
+    assert world.box_clearance(xmax + 5e4, ymax + 5e4, 0.0, *BODY) == math.inf
+    for x, y in ((math.nan, 0.0), (0.0, math.inf)):
+        with pytest.raises(ValueError, match="not finite"):
+            world.box_clearance(x, y, 0.0, *BODY)
+
+
 def test_equal_distances_pick_the_first_segment_listed() -> None:
     # Two copies of one wall, the second reversed: the reference keeps the first on a tie.
     wall = np.array([[1000.0, -500.0, 1000.0, 500.0], [1000.0, 500.0, 1000.0, -500.0]])

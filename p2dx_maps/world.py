@@ -24,9 +24,9 @@ if TYPE_CHECKING:
     from p2dx_maps._raycast import RayGrid
 
 _NativeRayGrid: type[RayGrid] | None
-try:  # the ray walk in C (p2dx_maps/_raycast.c), built by the install when a compiler is there
-    from p2dx_maps._raycast import RayGrid as _NativeRayGrid
-except ImportError:  # without it the Python walk below answers, with the same bits
+try:  # the ray walk and the body clearance in C (p2dx_maps/_raycast.c), built by the install
+    from p2dx_maps._raycast import RayGrid as _NativeRayGrid  # when a compiler is there
+except ImportError:  # without it the Python walk and search below answer
     _NativeRayGrid = None
 
 FloatArray = NDArray[np.float64]
@@ -34,7 +34,7 @@ FloatArray = NDArray[np.float64]
 __all__ = ["World", "Place", "box_segments", "FloatArray"]
 
 _PARALLEL_EPS = 1e-12
-# P2DX_PYTHON_RAYS=1: cast every ray in Python even with the C walk built (to compare them)
+# P2DX_PYTHON_RAYS=1: rays and body clearances in Python even with the C built (to compare)
 _PYTHON_RAYS = os.environ.get("P2DX_PYTHON_RAYS", "") not in ("", "0")
 _SMALL_WORLD = 64  # segments up to which distance queries skip the grid
 _FEW = 24  # up to this many candidates, a plain loop beats numpy's per-call overhead
@@ -159,6 +159,13 @@ class World:
                     np.ascontiguousarray(self._len2))
         return tables.grid
 
+    def _native(self) -> RayGrid | None:
+        """The grid's tables in C (built with the index on first use), or None without the
+        extension or with P2DX_PYTHON_RAYS=1."""
+        if self._tables.grid is None:
+            self.grid  # noqa: B018 - builds the index, and its C tables with it
+        return self._tables.native
+
     def prepare(self) -> World:
         """Build the index and the per-segment tables now rather than on the first query
         (a large map takes a fraction of a second); returns the world."""
@@ -225,10 +232,7 @@ class World:
         incidence|) as :meth:`raycast_hits` gives them; (inf, 0) when nothing is hit within
         max_range mm. On equal distances the segment listed first wins. The walk runs in C
         when the extension is built (:meth:`cast_ray_python` is the same walk in Python)."""
-        native = self._tables.native
-        if native is None and self._tables.grid is None:
-            self.grid  # noqa: B018 - builds the index, and its C tables with it
-            native = self._tables.native
+        native = self._native()
         if native is not None:
             return native.cast(ox, oy, dx, dy, max_range)
         return self.cast_ray_python(ox, oy, dx, dy, max_range)
@@ -367,10 +371,7 @@ class World:
         ring, when the extension is built; :meth:`box_clearance_python` is the same query in
         Python, and the two agree to within rounding (C's hypot against math.hypot).
         ``guess_mm`` only sizes the Python search's first ring."""
-        native = self._tables.native
-        if native is None and self._tables.grid is None:
-            self.grid  # noqa: B018 - builds the index, and its C tables with it
-            native = self._tables.native
+        native = self._native()
         if native is not None:
             half_diag = math.hypot(max(front, rear), half_width)
             return native.clearance(x, y, theta, front, rear, half_width, half_diag,

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import errno
 import os
+import select
 import socket
 from dataclasses import dataclass
 from typing import Protocol
@@ -18,6 +19,9 @@ from p2dx_bridge.errors import PortOpenError, TransportError
 __all__ = ["ByteLink", "Link", "open_link", "LINK_BAUDS"]
 
 LINK_BAUDS = (9600, 19200, 38400, 57600, 115200)
+
+# Bytes asked of the OS per read on a descriptor: many SIPs' worth (a SIP is at most 203).
+_READ_CHUNK = 4096
 
 
 @dataclass(frozen=True, slots=True)
@@ -80,7 +84,7 @@ class Link:
         except (serial.SerialException, OSError, ValueError) as exc:
             raise PortOpenError(_open_message(url, exc)) from exc
         self._timeout: float | None = 0.05
-        # the descriptor of a local device or pty, for the write fast path; None for URLs
+        # the descriptor of a local device or pty, for the read and write fast paths; None for URLs
         fd = getattr(self._port, "fd", None)
         self._fd: int | None = fd if self.kind == "serial" and isinstance(fd, int) else None
 
@@ -91,6 +95,9 @@ class Link:
 
     def read(self, timeout_s: float = 0.05) -> bytes:
         """Return the bytes available within ``timeout_s`` seconds (``b""`` if none)."""
+        fd = self._fd
+        if fd is not None:
+            return self._read_fd(fd, timeout_s)
         try:
             if timeout_s != self._timeout:  # pyserial reconfigures the port on every set
                 self._port.timeout = timeout_s
@@ -103,6 +110,28 @@ class Link:
         except (serial.SerialException, OSError, TypeError, AttributeError) as exc:
             # pyserial raises TypeError/AttributeError from a socket closed under it.
             raise TransportError(f"{self.url}: {exc}") from exc
+
+    def _read_fd(self, fd: int, timeout_s: float) -> bytes:
+        """One wait and one read on a local device or pty. pyserial's ``read(1)`` followed by
+        ``in_waiting`` and a second ``read`` costs five system calls per SIP (select, read,
+        ioctl, select, read); on this path a SIP arrives in two, which takes about 100 µs
+        off the time from its last byte to the cycle's command. The descriptor is
+        non-blocking (pyserial opens it so), and a wakeup that finds nothing is an empty
+        read, as pyserial's timeout is."""
+        try:
+            ready, _, _ = select.select((fd,), (), (), max(0.0, timeout_s))
+            if not ready:
+                return b""
+            data = os.read(fd, _READ_CHUNK)
+        except BlockingIOError:
+            return b""
+        except (OSError, ValueError) as exc:
+            raise TransportError(f"{self.url}: {exc}") from exc
+        if not data:
+            # readable yet empty: the other end went away (pyserial says the same)
+            raise TransportError(f"{self.url}: device reports readiness to read but returned "
+                                 "no data (device disconnected?)")
+        return data
 
     def write(self, data: bytes) -> None:
         """Write all of ``data``; a closed or broken link raises :class:`TransportError`."""

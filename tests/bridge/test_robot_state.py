@@ -177,6 +177,60 @@ def test_held_ranges_drop_a_plane_the_robot_has_passed() -> None:
     assert np.isnan(s.held_ranges(0.5, 0.3, 2.0)[3])
 
 
+def _held_whole_array(s: RobotState, now: float, fresh_s: float, hold_s: float,
+                      max_turn_rad: float = HOLD_MAX_TURN_RAD) -> np.ndarray:
+    """The held ranges in whole-array form: the plane-carrying rule written once more with
+    numpy over all discs, as the reference the per-disc loop must equal bit for bit."""
+    age = now - s.range_t
+    out = np.where(age <= fresh_s, s.ranges_mm, np.nan)
+    then = s.range_pose
+    c0, s0 = np.cos(then[:, 2]), np.sin(then[:, 2])
+    c1, s1 = math.cos(s.th_unwrapped_rad), math.sin(s.th_unwrapped_rad)
+    dx = np.array([q.x_mm for q in P.sonar_poses], dtype=float)
+    dy = np.array([q.y_mm for q in P.sonar_poses], dtype=float)
+    mx = s.x_mm + c1 * dx - s1 * dy - (then[:, 0] + c0 * dx - s0 * dy)
+    my = s.y_mm + s1 * dx + c1 * dy - (then[:, 1] + s0 * dx + c0 * dy)
+    axis = then[:, 2] + np.radians([q.th_deg for q in P.sonar_poses])
+    turn = s.th_unwrapped_rad - then[:, 2]
+    with np.errstate(invalid="ignore"):
+        carried = (s.ranges_mm - (mx * np.cos(axis) + my * np.sin(axis))) / np.cos(turn)
+        held = (age > fresh_s) & (age <= hold_s) & (carried > 0.0) & (np.abs(turn) <= max_turn_rad)
+    result: np.ndarray = np.where(held, carried, out)
+    return result
+
+
+def test_held_ranges_equal_the_whole_array_rule_bit_for_bit() -> None:
+    # random readings (echoes, no echo, never read), ages on both sides of both limits,
+    # poses and turns on both sides of the beam's half-angle
+    rng = np.random.default_rng(11)
+    s = RobotState(P)
+    n = len(P.sonar_poses)
+    kinds = {"fresh": 0, "carried": 0, "dropped": 0}
+    for _ in range(3000):
+        s.ranges_mm = np.where(rng.random(n) < 0.1, np.inf, rng.uniform(100.0, 5000.0, n))
+        s.range_t = rng.uniform(0.0, 3.0, n)
+        never = rng.random(n) < 0.1
+        s.ranges_mm[never] = np.nan
+        s.range_t[never] = np.nan
+        s.range_pose = np.column_stack((rng.uniform(-600, 600, n), rng.uniform(-600, 600, n),
+                                        rng.uniform(-0.5, 0.5, n)))
+        s.range_pose[never] = np.nan
+        s.x_mm, s.y_mm = rng.uniform(-600, 600, 2).tolist()
+        s.th_unwrapped_rad = float(rng.uniform(-0.5, 0.5))
+        got = s.held_ranges(3.0, 0.3, 2.0)
+        want = _held_whole_array(s, 3.0, 0.3, 2.0)
+        assert got.tobytes() == want.tobytes()
+        age = 3.0 - s.range_t
+        kinds["fresh"] += int(np.sum(age <= 0.3))
+        kinds["carried"] += int(np.sum((age > 0.3) & np.isfinite(got)))
+        kinds["dropped"] += int(np.sum((age > 0.3) & (age <= 2.0) & np.isnan(got)))
+    assert min(kinds.values()) > 1000, kinds  # each case was met many times
+    # all fresh: the ranges as read, a copy
+    s.range_t = np.where(np.isnan(s.ranges_mm), np.nan, 2.9)
+    got = s.held_ranges(3.0, 0.3, 2.0)
+    assert got.tobytes() == s.ranges_mm.tobytes() and got is not s.ranges_mm
+
+
 def test_echo_points_put_each_range_at_its_disc_in_the_robot_frame() -> None:
     ranges = np.full(len(P.sonar_poses), np.nan)
     ranges[0], ranges[3], ranges[12], ranges[5] = 800.0, 1000.0, math.inf, 2500.0

@@ -1,5 +1,7 @@
 """The byte link on a real pty: every byte written arrives, in order, even when the kernel's
-pty buffer fills and a write goes out in pieces; a closed link refuses to write."""
+pty buffer fills and a write goes out in pieces; a closed link refuses to write; a read hands
+back everything that arrived, an empty read after its timeout, and an error (not an endless
+stream of empty reads) once the other end is gone."""
 
 from __future__ import annotations
 
@@ -64,4 +66,40 @@ def test_a_closed_link_raises_instead_of_writing_to_a_reused_descriptor() -> Non
             os.close(other_w)
     finally:
         os.close(master)
+        os.close(slave)
+
+
+def test_a_read_returns_what_arrived_then_nothing_after_its_timeout() -> None:
+    import tty
+
+    master, slave = os.openpty()
+    try:
+        link = Link(os.ttyname(slave))
+        tty.setraw(master)
+        # a full 16-reading SIP frame's worth and a command, written at once: one read
+        sip_sized = bytes(range(203)) + b"\xfa\xfb\x03\x00\x00\x00"
+        os.write(master, sip_sized)
+        assert link.read(1.0) == sip_sized
+        t0 = time.monotonic()
+        assert link.read(0.2) == b""
+        waited = time.monotonic() - t0
+        # it waited (not a busy return) and came back; the upper bound only guards a hang
+        assert 0.15 <= waited < 5.0
+        link.close()
+    finally:
+        os.close(master)
+        os.close(slave)
+
+
+def test_a_read_on_a_pty_whose_controller_side_closed_raises() -> None:
+    master, slave = os.openpty()
+    name = os.ttyname(slave)
+    link = Link(name)
+    try:
+        os.close(master)  # the emulator (or a USB adapter) went away
+        with pytest.raises(TransportError, match=name):
+            for _ in range(3):
+                link.read(0.5)
+    finally:
+        link.close()
         os.close(slave)

@@ -145,6 +145,9 @@ class Driver:
         self._attempts = 0
         self._pending_sip: Sip | None = None  # the SIP connect() saw last, for wait_sip
         self._write_error: TransportError | None = None  # a failed write, raised by wait_sip
+        # SIPs decoded (counters.sips) when a PULSE last went out: equal to counters.sips while
+        # that PULSE is the last word of the cycle the robot is in
+        self._pulsed_at_sips = -1
 
     # ------------------------------------------------------------ bytes
     def _write(self, data: bytes) -> None:
@@ -168,6 +171,8 @@ class Driver:
     def send(self, command: int, value: int | None = None) -> None:
         """Send one command (int argument optional)."""
         self._write(encode_command(command, value))
+        if command == Command.PULSE:
+            self._pulsed_at_sips = self.counters.sips
 
     def _pump(self, timeout_s: float) -> None:
         """Read what arrives within ``timeout_s`` into the frame queue."""
@@ -392,6 +397,7 @@ class Driver:
                 # OPEN while open does nothing and CONFIG only asks: both are safe to repeat.
                 self._write(encode_command(Command.OPEN, 1) + encode_command(Command.CONFIG, 1)
                             + encode_command(Command.PULSE))
+                self._pulsed_at_sips = self.counters.sips
                 next_send = self.clock() + max(st.config_resend_s, 0.05)
             _, packet = self._connected_frame(min(next_send, end))
             if isinstance(packet, Sip):
@@ -445,6 +451,7 @@ class Driver:
         while self.clock() < end:
             if self.clock() >= next_send:
                 self._write(encode_command(Command.CONFIG, 1) + encode_command(Command.PULSE))
+                self._pulsed_at_sips = self.counters.sips
                 next_send = self.clock() + st.config_resend_s
             _, packet = self._connected_frame(min(next_send, end))
             if isinstance(packet, ConfigPacket):
@@ -473,7 +480,11 @@ class Driver:
         (at most ``verify_retries`` times). Returns (last SIP, commands re-sent, commands
         still not confirmed). Raises _TryFailed when the SIPs stopped altogether."""
         st = self.settings
-        self.send(Command.PULSE)
+        # A lockstep robot runs one SIP cycle per cycle-ending command (PULSE here). The CONFIG
+        # request's PULSE has usually ended this cycle already, with its SIP not read yet; a
+        # second PULSE would end the next cycle early or not, as the race with that SIP went.
+        if self._pulsed_at_sips != self.counters.sips:
+            self.send(Command.PULSE)
         sip = self._sip_after(self._last_write_robot, deadline)
         if sip is None:
             raise _TryFailed("SIPs stopped right after OPEN")

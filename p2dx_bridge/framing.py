@@ -6,7 +6,9 @@ number of bytes after itself (id + payload + 2 checksum bytes) and must be 3..20
 
 from __future__ import annotations
 
+import os
 import struct
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from p2dx_records import quick_init
@@ -35,12 +37,8 @@ _COUNT_LIMIT = 255
 _WORDS = tuple(struct.Struct(f">{n // 2}H") for n in range(_COUNT_LIMIT + 1))
 
 
-def checksum(body: bytes | bytearray | memoryview) -> int:
-    """Return the 16-bit ARCOS checksum of ``body`` (id byte through last payload byte).
-
-    Pairs of bytes form big-endian words summed modulo 65536; an odd trailing byte is
-    XORed into the low byte (ARCOS.md 1.2). Bodies longer than 255 bytes are accepted too.
-    """
+def _checksum_python(body: bytes | bytearray | memoryview) -> int:
+    """The checksum of ``body`` in Python: the reference of the C ``checksum``."""
     n = len(body)
     if n <= _COUNT_LIMIT:
         words: tuple[int, ...] = _WORDS[n].unpack_from(body)
@@ -50,6 +48,73 @@ def checksum(body: bytes | bytearray | memoryview) -> int:
     if n & 1:
         total ^= body[n - 1]
     return total
+
+
+def _frame_python(packet_id: int, payload: bytes) -> bytes:
+    """The wire bytes of a validated packet in Python: the reference of the C ``frame``."""
+    body = bytes((packet_id,)) + payload
+    chk = _checksum_python(body)
+    return HEADER + bytes((len(payload) + 3,)) + body + bytes((chk >> 8, chk & 0xFF))
+
+
+# What _scan reports, the next event of a decoder's buffer from a position on.
+SCAN_NONE = 0  # no header: (code, where the unscanned tail starts, the same)
+SCAN_PARTIAL = 1  # a header whose packet is not all here yet: (code, header, its end or header)
+SCAN_BAD_COUNT = 2  # a count outside 3..max_count: (code, header, header + 3)
+SCAN_FRAME = 3  # a whole packet with a good checksum: (code, header, end)
+SCAN_BAD_CHECKSUM = 4  # a whole packet with a wrong one: (code, header, end)
+
+
+def _scan_python(buf: bytearray, pos: int, max_count: int) -> tuple[int, int, int]:
+    """The next decoder event in ``buf`` from ``pos`` on (the SCAN_* codes above), in Python:
+    the reference of the C ``scan``. A lone ``FA`` at the very end is left unscanned: it may
+    be the first half of a header."""
+    idx = buf.find(HEADER, pos)
+    n = len(buf)
+    if idx < 0:
+        keep_from = n - 1 if n > pos and buf[n - 1] == _HEADER_FIRST else n
+        return SCAN_NONE, keep_from, keep_from
+    if n < idx + 3:
+        return SCAN_PARTIAL, idx, idx
+    count = buf[idx + 2]
+    if count < MIN_COUNT or count > max_count:
+        return SCAN_BAD_COUNT, idx, idx + 3
+    end = idx + 3 + count
+    if n < end:
+        return SCAN_PARTIAL, idx, end
+    chk_at = end - 2
+    body = memoryview(buf)[idx + 3 : chk_at]
+    ok = _checksum_python(body) == (buf[chk_at] << 8 | buf[chk_at + 1])
+    body.release()
+    return (SCAN_FRAME if ok else SCAN_BAD_CHECKSUM), idx, end
+
+
+_c_checksum: Callable[[bytes | bytearray | memoryview], int] | None
+_c_frame: Callable[[int, bytes], bytes] | None
+_c_scan: Callable[[bytearray, int, int], tuple[int, int, int]] | None
+try:  # the same three in C (p2dx_bridge/_framing.c), built by the install if it can
+    from p2dx_bridge._framing import checksum as _c_checksum
+    from p2dx_bridge._framing import frame as _c_frame
+    from p2dx_bridge._framing import scan as _c_scan
+except ImportError:  # pragma: no cover - an install without a C compiler
+    _c_checksum = _c_frame = _c_scan = None
+
+# P2DX_PYTHON_FRAMING=1: the Python references even with the C twins built (to compare)
+_USE_C = _c_scan is not None and os.environ.get("P2DX_PYTHON_FRAMING", "") in ("", "0")
+_frame: Callable[[int, bytes], bytes] = _c_frame if _USE_C and _c_frame else _frame_python
+_scan: Callable[[bytearray, int, int], tuple[int, int, int]] = (
+    _c_scan if _USE_C and _c_scan else _scan_python)
+_checksum: Callable[[bytes | bytearray | memoryview], int] = (
+    _c_checksum if _USE_C and _c_checksum else _checksum_python)
+
+
+def checksum(body: bytes | bytearray | memoryview) -> int:
+    """Return the 16-bit ARCOS checksum of ``body`` (id byte through last payload byte).
+
+    Pairs of bytes form big-endian words summed modulo 65536; an odd trailing byte is
+    XORed into the low byte (ARCOS.md 1.2). Bodies longer than 255 bytes are accepted too.
+    """
+    return _checksum(body)
 
 
 def encode_frame(packet_id: int, payload: bytes = b"") -> bytes:
@@ -65,9 +130,7 @@ def encode_frame(packet_id: int, payload: bytes = b"") -> bytes:
         raise ProtocolError(
             f"packet 0x{packet_id:02X}: byte count {count} exceeds the limit {MAX_COUNT}"
         )
-    body = bytes((packet_id,)) + payload
-    chk = checksum(body)
-    return HEADER + bytes((count,)) + body + bytes((chk >> 8, chk & 0xFF))
+    return _frame(packet_id, payload)
 
 
 @quick_init
@@ -175,42 +238,30 @@ class FrameDecoder:
         buf += data
         events: list[Frame | BadFrame] = []
         pos = 0
-        n = len(buf)
         max_count = self.max_count
+        scan = _scan
         while True:
-            idx = buf.find(HEADER, pos)
-            if idx < 0:
-                # Keep a trailing FA: it may be the first half of a header.
-                keep_from = n - 1 if n > pos and buf[n - 1] == _HEADER_FIRST else n
-                self._skip(pos, keep_from)
-                pos = keep_from
-                break
+            code, idx, end = scan(buf, pos, max_count)
             if idx > pos:
                 self._skip(pos, idx)
+            if code == SCAN_NONE:
+                pos = idx
+                break
             if self._garbage_run:
                 self.resyncs += 1
                 self._garbage_run = False
             pos = idx
-            if n < idx + 3:
-                break
-            count = buf[idx + 2]
-            if count < MIN_COUNT or count > max_count:
-                self.bad_count += 1
-                events.append(BadFrame("count", bytes(buf[idx : idx + 3])))
-                self._covered = max(self._covered, idx + 3)
-                pos = idx + 1
-                continue
-            end = idx + 3 + count
-            if n < end:
-                break
-            chk_at = end - 2
-            body = memoryview(buf)[idx + 3 : chk_at]
-            ok = checksum(body) == (buf[chk_at] << 8 | buf[chk_at + 1])
-            body.release()
-            if ok:
+            if code == SCAN_FRAME:
                 self.frames += 1
-                events.append(Frame(buf[idx + 3], bytes(buf[idx + 4 : chk_at])))
+                events.append(Frame(buf[idx + 3], bytes(buf[idx + 4 : end - 2])))
                 pos = end
+            elif code == SCAN_PARTIAL:
+                break
+            elif code == SCAN_BAD_COUNT:
+                self.bad_count += 1
+                events.append(BadFrame("count", bytes(buf[idx:end])))
+                self._covered = max(self._covered, end)
+                pos = idx + 1
             else:
                 self.bad_checksum += 1
                 events.append(BadFrame("checksum", bytes(buf[idx:end])))

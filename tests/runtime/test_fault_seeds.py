@@ -32,6 +32,9 @@ _MIX = {m.name: m for m in MIXES}
     # The seed whose fused turn on the spot swept the body's front-right corner into the door
     # corner at (11 m, 1 m) and stalled its wheels: the turn guard turns it the other way.
     ("corrupt", 504),
+    # A seed whose tight fused turn (80 deg/s at 120-150 mm/s, near x = 2.4 m, y = 0.7 m)
+    # sweeps the body into an obstacle without the guard (the next test).
+    ("corrupt", 1295),
     ("close_reopen", 4), ("motors_wait", 5), ("jam_backoff", 6),
 ])
 def test_seeded_fault_run_ends_as_the_fault_calls_for(tmp_path: Path, mix: str, seed: int) -> None:
@@ -42,15 +45,20 @@ def test_seeded_fault_run_ends_as_the_fault_calls_for(tmp_path: Path, mix: str, 
 
 
 def test_a_connect_that_fails_under_a_harsh_link_is_an_outcome_not_a_crash(tmp_path: Path) -> None:
-    # seed 28 of the opt-in 2 %/10 % mix loses its connect (found in the 100-seed sweep)
+    # seed 8 of the opt-in 2 %/10 % mix loses its connect (the first of seeds 0-36 that do:
+    # 8, 20, 36; it was seed 28 before the connect kept to one PULSE per SIP, which shifted
+    # every later draw of the fault injector)
     harsh = {m.name: m for m in OPT_IN_MIXES}["harsh"]
-    r = run_one(harsh, 28, tmp_path, link="batch", files=False)
+    r = run_one(harsh, 8, tmp_path, link="batch", files=False)
     assert r.outcome == "connect_failed" and r.expected
     assert "no connection within" in r.message
 
 
-def test_without_the_turn_guard_seed_504_sweeps_into_the_door_corner(tmp_path: Path) -> None:
-    # the same seed with loop.turn_guard = false: what the guard is there for
+def test_without_the_turn_guard_seed_1295_sweeps_into_an_obstacle(tmp_path: Path) -> None:
+    # the same seed with loop.turn_guard = false: what the guard is there for. (Seed 504 did
+    # so, into the door corner, until the connect kept to one PULSE per SIP, which shifted
+    # every later draw of the fault injector; 1295 is the only one of seeds 500-1295 that stalls
+    # without the guard and reaches the goal with it.)
     mix = {m.name: m for m in OPT_IN_MIXES}["corrupt_no_guard"]
-    r = run_one(mix, 504, tmp_path, link="batch", files=False)
+    r = run_one(mix, 1295, tmp_path, link="batch", files=False)
     assert r.outcome == "stalled" and r.collisions == 1

@@ -170,9 +170,16 @@ class Driver:
 
     def send(self, command: int, value: int | None = None) -> None:
         """Send one command (int argument optional)."""
-        self._write(encode_command(command, value))
         if command == Command.PULSE:
-            self._pulsed_at_sips = self.counters.sips
+            self._write_ending_cycle(encode_command(command, value))
+        else:
+            self._write(encode_command(command, value))
+
+    def _write_ending_cycle(self, data: bytes) -> None:
+        """Write ``data``, which ends with a PULSE (a lockstep robot's cycle ends there), and
+        note how many SIPs had been decoded then."""
+        self._write(data)
+        self._pulsed_at_sips = self.counters.sips
 
     def _pump(self, timeout_s: float) -> None:
         """Read what arrives within ``timeout_s`` into the frame queue."""
@@ -395,9 +402,9 @@ class Driver:
                 raise _TryFailed(f"no SIP within {st.open_timeout_s:g} s of OPEN")
             if now >= next_send:
                 # OPEN while open does nothing and CONFIG only asks: both are safe to repeat.
-                self._write(encode_command(Command.OPEN, 1) + encode_command(Command.CONFIG, 1)
-                            + encode_command(Command.PULSE))
-                self._pulsed_at_sips = self.counters.sips
+                self._write_ending_cycle(encode_command(Command.OPEN, 1)
+                                         + encode_command(Command.CONFIG, 1)
+                                         + encode_command(Command.PULSE))
                 next_send = self.clock() + max(st.config_resend_s, 0.05)
             _, packet = self._connected_frame(min(next_send, end))
             if isinstance(packet, Sip):
@@ -450,8 +457,8 @@ class Driver:
         next_send = self.clock()
         while self.clock() < end:
             if self.clock() >= next_send:
-                self._write(encode_command(Command.CONFIG, 1) + encode_command(Command.PULSE))
-                self._pulsed_at_sips = self.counters.sips
+                self._write_ending_cycle(encode_command(Command.CONFIG, 1)
+                                         + encode_command(Command.PULSE))
                 next_send = self.clock() + st.config_resend_s
             _, packet = self._connected_frame(min(next_send, end))
             if isinstance(packet, ConfigPacket):

@@ -80,8 +80,7 @@ class RobotState:
         self._disc_xy: FloatArray = np.array([(q.x_mm, q.y_mm) for q in poses], dtype=float
                                              ).reshape(n, 2)
         self._disc_th: FloatArray = np.radians(np.array([q.th_deg for q in poses], dtype=float))
-        # the same, as floats, for the per-disc loop of held_ranges
-        self._disc_x_y: list[tuple[float, float]] = [(float(q.x_mm), float(q.y_mm)) for q in poses]
+        # the same headings as floats, for the per-disc loop of held_ranges
         self._disc_th_rad: list[float] = self._disc_th.tolist()
         # per disc (x, y, cos th, sin th), for the few readings of one SIP without numpy
         self._disc_axes = [(q.x_mm, q.y_mm, math.cos(math.radians(q.th_deg)),
@@ -221,7 +220,7 @@ class RobotState:
         turn = th - then_th
         if not (in_hold and abs(turn) <= max_turn_rad):
             return math.nan
-        dx, dy = self._disc_x_y[i]
+        dx, dy, _, _ = self._disc_axes[i]
         c0, s0 = math.cos(then_th), math.sin(then_th)
         # how far the disc has moved (odometry frame) since its reading ...
         mx = self.x_mm + c1 * dx - s1 * dy - (then_x + c0 * dx - s0 * dy)

@@ -8,6 +8,9 @@ from __future__ import annotations
 import os
 import threading
 import time
+import tty
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import pytest
 
@@ -24,14 +27,25 @@ def _drain(fd: int, want: int, out: bytearray, start_after_s: float) -> None:
         out.extend(chunk)
 
 
-def test_a_write_larger_than_the_pty_buffer_arrives_whole() -> None:
+@contextmanager
+def _raw_pty_link() -> Iterator[tuple[int, Link]]:
+    """A pty pair: its controller side (raw, so the line discipline passes bytes through as
+    sent) and a Link on the other side; both closed afterwards."""
     master, slave = os.openpty()
     try:
-        link = Link(os.ttyname(slave))
-        # raw mode on the reading side so the line discipline passes bytes through as sent
-        import tty
-
         tty.setraw(master)
+        link = Link(os.ttyname(slave))
+        try:
+            yield master, link
+        finally:
+            link.close()
+    finally:
+        os.close(master)
+        os.close(slave)
+
+
+def test_a_write_larger_than_the_pty_buffer_arrives_whole() -> None:
+    with _raw_pty_link() as (master, link):
         payload = bytes(range(256)) * 512  # 128 KiB: several times a pty's buffer
         got = bytearray()
         reader = threading.Thread(target=_drain, args=(master, len(payload), got, 0.2))
@@ -39,10 +53,6 @@ def test_a_write_larger_than_the_pty_buffer_arrives_whole() -> None:
         link.write(payload)
         reader.join(30)
         assert bytes(got) == payload
-        link.close()
-    finally:
-        os.close(master)
-        os.close(slave)
 
 
 def test_a_closed_link_raises_instead_of_writing_to_a_reused_descriptor() -> None:
@@ -70,12 +80,7 @@ def test_a_closed_link_raises_instead_of_writing_to_a_reused_descriptor() -> Non
 
 
 def test_a_read_returns_what_arrived_then_nothing_after_its_timeout() -> None:
-    import tty
-
-    master, slave = os.openpty()
-    try:
-        link = Link(os.ttyname(slave))
-        tty.setraw(master)
+    with _raw_pty_link() as (master, link):
         # a full 16-reading SIP frame's worth and a command, written at once: one read
         sip_sized = bytes(range(203)) + b"\xfa\xfb\x03\x00\x00\x00"
         os.write(master, sip_sized)
@@ -85,10 +90,6 @@ def test_a_read_returns_what_arrived_then_nothing_after_its_timeout() -> None:
         waited = time.monotonic() - t0
         # it waited (not a busy return) and came back; the upper bound only guards a hang
         assert 0.15 <= waited < 5.0
-        link.close()
-    finally:
-        os.close(master)
-        os.close(slave)
 
 
 def test_a_read_on_a_pty_whose_controller_side_closed_raises() -> None:

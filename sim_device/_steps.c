@@ -15,16 +15,7 @@
 #include <Python.h>
 #include <math.h>
 
-/* Python's float modulo: the result takes the sign of the divisor. */
-static double py_mod(double x, double y) {
-    double mod = fmod(x, y);
-    if (mod != 0.0) {
-        if ((y < 0.0) != (mod < 0.0)) mod += y;
-    } else {
-        mod = copysign(0.0, y);
-    }
-    return mod;
-}
+#include "pyfloat.h"
 
 /* One rate-limited ramp step (robot._ramp). */
 static double ramp(double cur, double target, double accel, double decel, double dt) {

@@ -2,11 +2,16 @@
 
 perceive -> fuzzy R1..R4 -> four controllers -> supervisor (eliminated: R = inf) -> fuser ->
 clip to v_max / w_max -> optional inverse-dynamics compensation of the w channel (eq. 3-5).
+
+The cycle runs in C (``_cycle.c``) when the extension is built: the same float operations as
+the Python blocks, which stay the reference and build the C engine's constants, so a record
+is the same bits either way (docs/fusion.md). ``P2DX_PYTHON_CORE=1`` keeps it in Python.
 """
 
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Sequence
 from typing import Any
 
@@ -19,17 +24,26 @@ from fusion_runtime.fusion.controllers import (
     Pose,
     WallController,
 )
-from fusion_runtime.fusion.controllers.base import clip
+from fusion_runtime.fusion.controllers.base import REVERSE_MARGIN_RAD, clip
 from fusion_runtime.fusion.fusion_methods import make_fuser
 from fusion_runtime.fusion.fuzzy import FuzzyCovariances
-from fusion_runtime.fusion.perception import Percept, SonarGeometry, perceive
+from fusion_runtime.fusion.perception import SonarGeometry, perceive, perception_constants
 from fusion_runtime.fusion.settings import CONTROLLER_NAMES, CoreSettings, InverseDynamicsConfig
 from fusion_runtime.fusion.supervisor import Supervisor
 from fusion_runtime.records import ControllerOutput, CycleRecord
 
-__all__ = ["InverseDynamics", "FusionCore"]
+_Engine: type[Any] | None
+try:  # the cycle in C (fusion_runtime/fusion/_cycle.c), built by the install if it can
+    from fusion_runtime.fusion._cycle import Engine as _Engine
+except ImportError:  # pragma: no cover - an install without a C compiler
+    _Engine = None
+
+__all__ = ["InverseDynamics", "FusionCore", "C_CORE"]
 
 _INF = math.inf
+#: the C cycle is built and not turned off (P2DX_PYTHON_CORE=1: the Python blocks, to compare)
+C_CORE: bool = _Engine is not None and os.environ.get("P2DX_PYTHON_CORE", "") in ("", "0")
+_METHODS = ("dif", "weighted", "winner", "mean", "priority")  # the C engine's method numbers
 
 
 class InverseDynamics:
@@ -70,9 +84,14 @@ class InverseDynamics:
 
 
 class FusionCore:
-    """Holds every block of the architecture and runs one cycle per ``step``."""
+    """Holds every block of the architecture and runs one cycle per ``step``.
 
-    def __init__(self, cfg: CoreSettings, sonar_poses: SonarGeometry | Sequence[Any]) -> None:
+    ``use_c``: run the cycle in C (the default when the extension is built, see ``C_CORE``)
+    or in the Python blocks; True without the extension raises RuntimeError.
+    """
+
+    def __init__(self, cfg: CoreSettings, sonar_poses: SonarGeometry | Sequence[Any],
+                 use_c: bool | None = None) -> None:
         self.cfg = cfg
         self._geo = (
             sonar_poses if isinstance(sonar_poses, SonarGeometry) else SonarGeometry(sonar_poses)
@@ -91,7 +110,42 @@ class FusionCore:
         self._goal: tuple[float, float] = (0.0, 0.0)
         self._cycle = 0
         self._waypoint = -1
-        self.last_percept: Percept | None = None
+        if use_c and _Engine is None:
+            raise RuntimeError("the C fusion cycle (fusion_runtime.fusion._cycle) is not built")
+        self._engine = (_Engine(self._engine_params(), CycleRecord, ControllerOutput,
+                                CONTROLLER_NAMES)
+                        if (C_CORE if use_c is None else use_c) and _Engine is not None else None)
+
+    @property
+    def uses_c(self) -> bool:
+        """Whether ``step`` runs in C."""
+        return self._engine is not None
+
+    def _engine_params(self) -> dict[str, Any]:
+        """The C engine's constants, taken from the Python blocks (the same doubles)."""
+        cfg = self.cfg
+        params: dict[str, Any] = perception_constants(self._geo, cfg.perception)
+        params.update(self._fuzzy.constants())
+        for c in self._controllers:
+            params.update(c.constants())
+        sup, dif, fusion, inv = cfg.supervisor, cfg.dif, cfg.fusion, cfg.inverse_dynamics
+        params.update({
+            "reverse_margin": REVERSE_MARGIN_RAD,
+            "scale_v": self._scale_v, "scale_w": self._scale_w,
+            "abrupt_relative": float(sup.abrupt_mode == "relative"),
+            "abrupt_delta": sup.abrupt_delta, "abrupt_ratio": sup.abrupt_ratio,
+            "growth_eps": sup.growth_eps, "lowpass_alpha": sup.lowpass_alpha,
+            "gradual_cycles": float(sup.gradual_cycles),
+            "protected_mask": float(sum(1 << k for k, n in enumerate(CONTROLLER_NAMES)
+                                        if n in sup.never_eliminate)),
+            "method": float(_METHODS.index(fusion.method)),
+            "dif_memory": float(dif.memory), "dif_q_v": dif.q_v, "dif_q_w": dif.q_w,
+            "priority_order": tuple(float(CONTROLLER_NAMES.index(n)) for n in fusion.priority),
+            "priority_r_half": fusion.priority_r_half,
+            "inverse_dynamics": float(inv.enabled),
+            "inv_k": inv.k, "inv_a": inv.a, "inv_b": inv.b, "inv_kp": inv.kp, "inv_kd": inv.kd,
+        })
+        return params
 
     def start_leg(self, waypoint: int, new_phase: bool = True) -> None:
         """A route's waypoint becomes R2's objective and records carry ``waypoint`` (0-based);
@@ -100,6 +154,8 @@ class FusionCore:
         self._waypoint = int(waypoint)
         if new_phase:
             self._supervisor.new_phase()
+            if self._engine is not None:
+                self._engine.new_phase()
 
     def set_goal(self, xy_mm: tuple[float, float]) -> None:
         """Set the goal (mm, odometry frame) used when ``step`` gets no goal."""
@@ -112,8 +168,9 @@ class FusionCore:
         self._fuser.reset()
         if self._inv is not None:
             self._inv.reset()
+        if self._engine is not None:
+            self._engine.reset()
         self._cycle = 0
-        self.last_percept = None
 
     def step(
         self,
@@ -134,8 +191,13 @@ class FusionCore:
         if goal_xy_mm is not None:
             self.set_goal(goal_xy_mm)
         goal = self._goal
+        if self._engine is not None:
+            record: CycleRecord = self._engine.step(
+                self._cycle, t, x_mm, y_mm, th_rad, v_mm_s, w_deg_s, ranges_mm, goal[0], goal[1],
+                self._waypoint)
+            self._cycle += 1
+            return record
         percept = perceive(ranges_mm, self._geo, self.cfg.perception)
-        self.last_percept = percept
         fuzzy_r = self._fuzzy.evaluate(percept.d_min_mm, percept.d_left_mm, percept.d_right_mm)
         pose = Pose(x_mm, y_mm, th_rad)
         cmds = [c.command(percept, pose, goal) for c in self._controllers]

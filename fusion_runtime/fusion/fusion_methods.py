@@ -105,8 +105,14 @@ class MeanFuser(_Held):
     __slots__ = ()
 
     def _channel(self, outputs: Outputs, k: int) -> float:
-        vals = [o[k] for o in outputs if o[2 + k] != _INF]
-        return sum(vals) / len(vals) if vals else math.nan
+        # a plain running sum, left to right (sum() of floats is compensated from Python 3.12)
+        total = 0.0
+        n = 0
+        for o in outputs:
+            if o[2 + k] != _INF:
+                total += o[k]
+                n += 1
+        return total / n if n else math.nan
 
 
 class PriorityFuser(_Held):

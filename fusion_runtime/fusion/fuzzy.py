@@ -73,6 +73,14 @@ class FuzzyCovariances:
         self._t3 = tuple(tuple(c[cell[1]] for cell in row) for row in TABLE_2)
         self._t4 = tuple(tuple(c[cell[2]] for cell in row) for row in TABLE_2)
 
+    def constants(self) -> dict[str, tuple[float, ...]]:
+        """The breakpoints (mm) and the four tables' singleton covariances, row by row, as the
+        C cycle reads them."""
+        out: dict[str, tuple[float, ...]] = {"breakpoints": self._bp}
+        for k, table in enumerate((self._t1, self._t2, self._t3, self._t4), start=1):
+            out[f"table_{k}"] = tuple(cell for row in table for cell in row)
+        return out
+
     def evaluate(self, d_min: float, d_l: float, d_r: float) -> tuple[float, float, float, float]:
         """Return (R1, R2, R3, R4) for the crisp distances (mm; inf = far, nan = unknown)."""
         bp = self._bp

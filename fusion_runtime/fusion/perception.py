@@ -29,6 +29,7 @@ __all__ = [
     "SonarGeometry",
     "as_pose_tuples",
     "perceive",
+    "perception_constants",
 ]
 
 _INF = math.inf
@@ -146,6 +147,21 @@ def _wall(
     if dist > max_dist or abs(angle) > max_angle:
         return None
     return WallEstimate(side, dist, angle)
+
+
+def perception_constants(geo: SonarGeometry, cfg: PerceptionConfig) -> dict[str, Any]:
+    """The geometry and the settings of :func:`perceive` as the C cycle reads them: the discs'
+    positions (mm) and axes, the disc numbers, the limits (mm) and angles (rad)."""
+    return {
+        "disc_x": geo.x, "disc_y": geo.y, "disc_cos": geo.c, "disc_sin": geo.s,
+        "d_min_discs": cfg.d_min_discs, "obstacle_discs": cfg.obstacle_discs,
+        "left_discs": cfg.left_discs, "right_discs": cfg.right_discs,
+        "left_wall_pair": cfg.left_wall_pair, "right_wall_pair": cfg.right_wall_pair,
+        "max_range": cfg.max_range_mm, "wall_max_dist": cfg.wall_max_dist_mm,
+        "wall_max_angle": math.radians(cfg.wall_max_angle_deg),
+        "corridor_max_width": cfg.corridor_max_width_mm,
+        "corridor_max_diff": math.radians(cfg.corridor_max_angle_diff_deg),
+    }
 
 
 def perceive(

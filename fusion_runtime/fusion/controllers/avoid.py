@@ -46,6 +46,13 @@ class AvoidController:
         self._v_max = cfg.v_max_mm_s
         self._w_max = cfg.w_max_deg_s
 
+    def constants(self) -> dict[str, float]:
+        """The law's constants as the C cycle reads them (mm, 1/s)."""
+        return {"avoid_influence": self._infl, "avoid_half_width": self._half,
+                "avoid_clearance": self._clear, "avoid_slow": self._slow, "avoid_stop": self._stop,
+                "avoid_safe": self._safe, "avoid_k": self._k, "avoid_beyond_goal": _BEYOND_GOAL_MM,
+                "avoid_dead_ahead": _DEAD_AHEAD_MM}
+
     def energy(self, d: float, psi: float) -> float:
         """V = 1/2 psi^2 (d_safe/d)^2 (d mm, psi rad)."""
         q = self._safe / d

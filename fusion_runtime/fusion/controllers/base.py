@@ -13,10 +13,12 @@ from typing import Protocol
 from fusion_runtime.fusion.perception import Percept
 from p2dx_records import quick_init
 
-__all__ = ["Pose", "ControllerCommand", "Controller", "wrap_angle", "clip", "Heading", "toward_goal"]
+__all__ = ["Pose", "ControllerCommand", "Controller", "wrap_angle", "clip", "Heading", "toward_goal",
+           "REVERSE_MARGIN_RAD"]
 
 _TWO_PI = 2.0 * math.pi
-_REVERSE_MARGIN_RAD = math.radians(20.0)
+#: toward_goal keeps the sense the robot faces unless the other is this much closer (rad)
+REVERSE_MARGIN_RAD = math.radians(20.0)
 
 
 @quick_init
@@ -94,6 +96,6 @@ def toward_goal(line_rad: float, pose: Pose, goal: tuple[float, float]) -> Headi
     off_f = abs(wrap_angle(alpha - fwd))
     off_b = abs(wrap_angle(alpha - back))
     # Hysteresis: keep the sense the robot already faces unless the other is clearly better.
-    if off_b + _REVERSE_MARGIN_RAD < off_f:
+    if off_b + REVERSE_MARGIN_RAD < off_f:
         return Heading(back, off_b, math.hypot(dx, dy))
     return Heading(fwd, off_f, math.hypot(dx, dy))

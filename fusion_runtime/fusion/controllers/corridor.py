@@ -38,6 +38,11 @@ class CorridorController:
         self._release = math.radians(cfg.goal_release_deg)
         self._handover = cfg.goal_handover_mm
 
+    def constants(self) -> dict[str, float]:
+        """The law's constants as the C cycle reads them (mm, 1/s, mm/s, deg/s, rad)."""
+        return {"corridor_e0": self._e0, "corridor_k": self._k, "corridor_v": self._v,
+                "release": self._release, "handover": self._handover}
+
     def command(self, percept: Percept, pose: Pose, goal: tuple[float, float]) -> ControllerCommand:
         """Steer onto the corridor axis."""
         cor = percept.corridor

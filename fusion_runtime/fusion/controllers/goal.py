@@ -35,6 +35,12 @@ class GoalController:
         self._w_max = cfg.w_max_deg_s
         self._cos_full = math.cos(math.radians(g.full_speed_deg))
 
+    def constants(self) -> dict[str, float]:
+        """The law's constants as the C cycle reads them (mm, 1/s, mm/s, deg/s)."""
+        return {"goal_k_rho": self._k_rho, "goal_k_alpha": self._k_a, "goal_rho0": self._rho0,
+                "goal_stop": self._stop, "goal_cos_full": self._cos_full, "v_max": self._v_max,
+                "w_max": self._w_max}
+
     def energy(self, rho: float, alpha: float) -> float:
         """V = 1/2 (rho/rho0)^2 + 1/2 alpha^2 (rho mm, alpha rad)."""
         r = rho / self._rho0

@@ -47,6 +47,11 @@ class WallController:
         self._release = math.radians(cfg.goal_release_deg)
         self._handover = cfg.goal_handover_mm
 
+    def constants(self) -> dict[str, float]:
+        """The law's constants as the C cycle reads them (mm, 1/s, mm/s)."""
+        return {"wall_d_ref": self._d_ref, "wall_e0": self._e0, "wall_k": self._k,
+                "wall_max": self._max, "wall_v": self._v}
+
     def _pick(self, percept: Percept) -> WallEstimate | None:
         best = None
         for wall in (percept.wall_left, percept.wall_right):

@@ -5,7 +5,7 @@
 from __future__ import annotations
 
 import struct
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from enum import Enum
 
@@ -27,6 +27,7 @@ __all__ = [
     "decode_sip",
     "decode_sip_payload",
     "encode_sip",
+    "sip_payload",
 ]
 
 SIP_STOPPED = 0x32
@@ -43,7 +44,6 @@ STALL_RIGHT = 0x0100
 
 # XPOS YPOS THPOS LVEL RVEL BATTERY STALL CONTROL FLAGS COMPASS COUNT
 _FIXED = struct.Struct("<HHhhhBHhHBB")
-_READING = struct.Struct("<BH")
 # GRIP ANPORT ANALOG DIGIN DIGOUT
 _P2OS_TAIL = struct.Struct("<BBBBB")
 # ... BATTERYX10 CHARGESTATE ROTVEL FAULTFLAGS LATVEL TEMPERATURE SOC
@@ -51,6 +51,8 @@ _ARCOS_TAIL = struct.Struct("<BBBBBHBhHhbb")
 # uC TIME, newer ARCOS firmware: the controller's millisecond clock (u32, wraps after 49.7 days)
 _UC_TIME = struct.Struct("<I")
 _READINGS = tuple(struct.Struct("<" + "BH" * n) for n in range(MAX_SONAR_READINGS + 1))
+_P2OS_TAIL_FIELDS = 5
+_ARCOS_TAIL_FIELDS = 12
 
 
 class SipTail(Enum):
@@ -192,29 +194,47 @@ class Sip:
         return bool(self.flags & FLAG_SONAR_MASK)
 
 
-def _sip_payload(sip: Sip) -> bytes:
-    parts = [
-        _FIXED.pack(
-            sip.xpos, sip.ypos, sip.thpos, sip.lvel, sip.rvel, sip.battery, sip.stall,
-            sip.control, sip.flags, sip.compass, len(sip.sonar),
-        )
-    ]
-    parts.extend(_READING.pack(r.number, r.raw_range) for r in sip.sonar)
-    if sip.tail is SipTail.ARCOS:
-        parts.append(
-            _ARCOS_TAIL.pack(
-                sip.grip_state, sip.anport, sip.analog, sip.digin, sip.digout,
-                sip.battery_x10, sip.charge_state, sip.rotvel, sip.fault_flags, sip.latvel,
-                sip.temperature, sip.soc,
-            )
-        )
-        if sip.uc_time_ms is not None:
-            parts.append(_UC_TIME.pack(sip.uc_time_ms))
-    else:
-        parts.append(
-            _P2OS_TAIL.pack(sip.grip_state, sip.anport, sip.analog, sip.digin, sip.digout)
-        )
+def sip_payload(fixed: tuple[int, ...], sonar: Sequence[tuple[int, int]], tail: tuple[int, ...],
+                uc_time_ms: int | None = None) -> bytes:
+    """The SIP body after the id, from raw field values: ``fixed`` = XPOS YPOS THPOS LVEL RVEL
+    BATTERY STALL CONTROL FLAGS COMPASS, ``sonar`` = (disc number, raw range) pairs, ``tail``
+    = the 5 P2OS values GRIP ANPORT ANALOG DIGIN DIGOUT or the 12 ARCOS values through SOC,
+    ``uc_time_ms`` only after an ARCOS tail (ARCOS.md 4.1).
+
+    The one layout of the SIP: :func:`encode_sip` writes a :class:`Sip` through it, and the
+    emulator writes the values it computes, in range by construction, without building the
+    records. A value outside its field's width raises ProtocolError.
+    """
+    count = len(sonar)
+    if count > MAX_SONAR_READINGS:
+        raise ProtocolError(f"SIP carries {count} sonar readings, more than {MAX_SONAR_READINGS}")
+    if len(tail) not in (_P2OS_TAIL_FIELDS, _ARCOS_TAIL_FIELDS):
+        raise ProtocolError(f"SIP tail of {len(tail)} values (5 P2OS or 12 ARCOS)")
+    arcos = len(tail) == _ARCOS_TAIL_FIELDS
+    if uc_time_ms is not None and not arcos:
+        raise ProtocolError("SIP field uc_time_ms needs the ARCOS tail")
+    try:
+        parts = [_FIXED.pack(*fixed, count),
+                 _READINGS[count].pack(*[v for reading in sonar for v in reading]),
+                 (_ARCOS_TAIL if arcos else _P2OS_TAIL).pack(*tail)]
+        if uc_time_ms is not None:
+            parts.append(_UC_TIME.pack(uc_time_ms))
+    except struct.error as exc:
+        raise ProtocolError(f"SIP field out of range: {exc}") from None
     return b"".join(parts)
+
+
+def _sip_payload(sip: Sip) -> bytes:
+    fixed = (sip.xpos, sip.ypos, sip.thpos, sip.lvel, sip.rvel, sip.battery, sip.stall,
+             sip.control, sip.flags, sip.compass)
+    sonar = [(r.number, r.raw_range) for r in sip.sonar]
+    if sip.tail is SipTail.ARCOS:
+        tail: tuple[int, ...] = (
+            sip.grip_state, sip.anport, sip.analog, sip.digin, sip.digout, sip.battery_x10,
+            sip.charge_state, sip.rotvel, sip.fault_flags, sip.latvel, sip.temperature, sip.soc)
+        return sip_payload(fixed, sonar, tail, sip.uc_time_ms)
+    return sip_payload(fixed, sonar, (sip.grip_state, sip.anport, sip.analog, sip.digin,
+                                      sip.digout))
 
 
 def encode_sip(sip: Sip) -> bytes:

@@ -145,12 +145,13 @@ static int float_args(PyObject *const *args, Py_ssize_t nargs, Py_ssize_t want, 
     return 0;
 }
 
-static PyObject *RayGrid_cast(RayGrid *self, PyObject *const *args, Py_ssize_t nargs) {
-    double v[5];
-    if (float_args(args, nargs, 5, v, "cast(ox, oy, dx, dy, max_range) takes 5 floats") < 0)
-        return NULL;
-    const double ox = v[0], oy = v[1], dx = v[2], dy = v[3], max_range = v[4];
+/* One ray from (ox, oy) along the unit vector (dx, dy): *dist (mm, inf on a miss) and
+ * *cos_inc (|cos incidence|, 0 on a miss), as World.cast_ray gives them. */
+static void cast_one(const RayGrid *self, double ox, double oy, double dx, double dy,
+                     double max_range, double *dist, double *cos_inc) {
     const double cs = self->cell;
+    *dist = INFINITY;
+    *cos_inc = 0.0;
 
     /* SegmentGrid.ray_walk: clip the ray to the grid's box */
     double t0 = 0.0, t1 = max_range;
@@ -159,7 +160,7 @@ static PyObject *RayGrid_cast(RayGrid *self, PyObject *const *args, Py_ssize_t n
     for (int a = 0; a < 2; a++) {
         const double o = os[a], d = ds[a], lo = los[a], hi = his[a];
         if (d == 0.0) {
-            if (!(lo <= o && o <= hi)) return Py_BuildValue("(dd)", INFINITY, 0.0);
+            if (!(lo <= o && o <= hi)) return;
             continue;
         }
         double ta = (lo - o) / d, tb = (hi - o) / d;
@@ -171,7 +172,7 @@ static PyObject *RayGrid_cast(RayGrid *self, PyObject *const *args, Py_ssize_t n
         if (ta > t0) t0 = ta;
         if (tb < t1) t1 = tb;
     }
-    if (t0 > t1) return Py_BuildValue("(dd)", INFINITY, 0.0);
+    if (t0 > t1) return;
     const double px = ox + t0 * dx, py = oy + t0 * dy;
     Py_ssize_t col = (Py_ssize_t)floor((px - self->x0) / cs);
     Py_ssize_t row = (Py_ssize_t)floor((py - self->y0) / cs);
@@ -218,8 +219,84 @@ static PyObject *RayGrid_cast(RayGrid *self, PyObject *const *args, Py_ssize_t n
             if (!(0 <= row && row < self->nrows)) break;
         }
     }
-    if (best <= max_range) return Py_BuildValue("(dd)", best, fabs(best_den) / sqrt(self->len2[best_i]));
-    return Py_BuildValue("(dd)", INFINITY, 0.0);
+    if (best <= max_range) {
+        *dist = best;
+        *cos_inc = fabs(best_den) / sqrt(self->len2[best_i]);
+    }
+}
+
+static PyObject *RayGrid_cast(RayGrid *self, PyObject *const *args, Py_ssize_t nargs) {
+    double v[5], dist, cos_inc;
+    if (float_args(args, nargs, 5, v, "cast(ox, oy, dx, dy, max_range) takes 5 floats") < 0)
+        return NULL;
+    cast_one(self, v[0], v[1], v[2], v[3], v[4], &dist, &cos_inc);
+    return Py_BuildValue("(dd)", dist, cos_inc);
+}
+
+/* sonar(x, y, th, mounts, discs, max_range, min_range) -> [range mm per disc]: the readings
+ * of SonarArray.measure without noise, losses or a cone (one ray along each disc's axis) with
+ * the robot at (x, y, th) (mm, mm, rad); mounts[d] = (x mm, y mm, heading rad) of disc d in the
+ * robot frame. A miss reads max_range; a hit is clamped to [min_range, max_range] as Python's
+ * min(max(r, min_range), max_range) clamps it. The same float operations as that loop. */
+static PyObject *RayGrid_sonar(RayGrid *self, PyObject *const *args, Py_ssize_t nargs) {
+    static const char usage[] = "sonar(x, y, th, mounts, discs, max_range, min_range)";
+    if (nargs != 7) {
+        PyErr_SetString(PyExc_TypeError, usage);
+        return NULL;
+    }
+    double v[3], max_range, lo;
+    for (int k = 0; k < 3; k++) {
+        v[k] = PyFloat_AsDouble(args[k]);
+        if (v[k] == -1.0 && PyErr_Occurred()) return NULL;
+    }
+    max_range = PyFloat_AsDouble(args[5]);
+    if (max_range == -1.0 && PyErr_Occurred()) return NULL;
+    lo = PyFloat_AsDouble(args[6]);
+    if (lo == -1.0 && PyErr_Occurred()) return NULL;
+    PyObject *mounts = args[3], *discs = args[4];
+    if (!PyList_Check(mounts) || !PyList_Check(discs)) {
+        PyErr_SetString(PyExc_TypeError, "sonar: mounts and discs must be lists");
+        return NULL;
+    }
+    const double x = v[0], y = v[1], th = v[2];
+    const double c = cos(th), s = sin(th);
+    const Py_ssize_t n = PyList_GET_SIZE(discs), n_mounts = PyList_GET_SIZE(mounts);
+    PyObject *out = PyList_New(n);
+    if (out == NULL) return NULL;
+    for (Py_ssize_t k = 0; k < n; k++) {
+        const Py_ssize_t d = PyLong_AsSsize_t(PyList_GET_ITEM(discs, k));
+        if (d == -1 && PyErr_Occurred()) goto fail;
+        if (d < 0 || d >= n_mounts) {
+            PyErr_SetString(PyExc_IndexError, "sonar: disc out of range");
+            goto fail;
+        }
+        PyObject *m = PyList_GET_ITEM(mounts, d);
+        if (!PyTuple_Check(m) || PyTuple_GET_SIZE(m) != 3) {
+            PyErr_SetString(PyExc_TypeError, "sonar: a mount is a tuple (x, y, heading)");
+            goto fail;
+        }
+        const double px = PyFloat_AsDouble(PyTuple_GET_ITEM(m, 0));
+        const double py = PyFloat_AsDouble(PyTuple_GET_ITEM(m, 1));
+        const double mount = PyFloat_AsDouble(PyTuple_GET_ITEM(m, 2));
+        if (PyErr_Occurred()) goto fail;
+        const double ox = x + c * px - s * py, oy = y + s * px + c * py;
+        const double a = th + mount + 0.0; /* the heading plus the axis' zero offset */
+        double r, cos_inc;
+        cast_one(self, ox, oy, cos(a), sin(a), max_range, &r, &cos_inc);
+        if (r != INFINITY) {
+            if (lo > r) r = lo;
+            if (max_range < r) r = max_range;
+        } else {
+            r = max_range;
+        }
+        PyObject *f = PyFloat_FromDouble(r);
+        if (f == NULL) goto fail;
+        PyList_SET_ITEM(out, k, f);
+    }
+    return out;
+fail:
+    Py_DECREF(out);
+    return NULL;
 }
 
 
@@ -385,6 +462,8 @@ static PyObject *RayGrid_clearance(RayGrid *self, PyObject *const *args, Py_ssiz
 static PyMethodDef RayGrid_methods[] = {
     {"cast", (PyCFunction)(void (*)(void))RayGrid_cast, METH_FASTCALL,
      "cast(ox, oy, dx, dy, max_range) -> (distance mm, |cos incidence|); (inf, 0) on a miss"},
+    {"sonar", (PyCFunction)(void (*)(void))RayGrid_sonar, METH_FASTCALL,
+     "sonar(x, y, th, mounts, discs, max_range, min_range) -> [mm]: one ray per disc's axis"},
     {"clearance", (PyCFunction)(void (*)(void))RayGrid_clearance, METH_FASTCALL,
      "clearance(x, y, theta, front, rear, half_width, half_diag, reach) -> mm (World.box_clearance)"},
     {NULL, NULL, 0, NULL},

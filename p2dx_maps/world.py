@@ -237,6 +237,18 @@ class World:
             return native.cast(ox, oy, dx, dy, max_range)
         return self.cast_ray_python(ox, oy, dx, dy, max_range)
 
+    def sonar_ranges(self, x: float, y: float, th: float, mounts: list[tuple[float, float, float]],
+                     discs: list[int], max_range: float, min_range: float) -> list[float] | None:
+        """Ideal sonar readings (mm) of ``discs`` with the robot at (x mm, y mm, th rad): one
+        ray along each disc's axis (``mounts[d]`` = its x mm, y mm, heading rad in the robot
+        frame), a miss read as ``max_range``, a hit clamped to [min_range, max_range]. In C,
+        the same bits as casting the rays one by one with :meth:`cast_ray`; None without the
+        extension (or with P2DX_PYTHON_RAYS=1), for the caller to cast them itself."""
+        native = self._native()
+        if native is None:
+            return None
+        return native.sonar(x, y, th, mounts, discs, max_range, min_range)
+
     def cast_ray_python(self, ox: float, oy: float, dx: float, dy: float,
                         max_range: float) -> tuple[float, float]:
         """:meth:`cast_ray` walked in Python: the grid's cells in the ray's order (Amanatides

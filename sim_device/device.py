@@ -32,10 +32,8 @@ from p2dx_bridge.sip import (
     FLAG_MOTORS,
     SIP_MOVING,
     SIP_STOPPED,
-    Sip,
     SipTail,
-    SonarReading,
-    encode_sip,
+    sip_payload,
 )
 from p2dx_bridge.sync import Sync2Reply
 from sim_device.robot import DiffDriveRobot
@@ -273,9 +271,8 @@ class ArcosDevice:
         for disc, rng in readings:
             self.last_ranges_mm[disc] = rng
         max_raw = min(0xFFFF, int(round(p.sonar_max_range_mm / p.range_conv)))
-        sonar = tuple(
-            SonarReading(disc, min(max_raw, int(round(rng / p.range_conv)))) for disc, rng in readings
-        )
+        conv = p.range_conv
+        sonar = [(disc, min(max_raw, int(round(rng / conv)))) for disc, rng in readings]
         flags = (FLAG_MOTORS if self.robot.motors_enabled else 0) | (
             _SONAR_ARRAY_FLAGS if self.sonar.enabled else 0
         )
@@ -284,33 +281,32 @@ class ArcosDevice:
         thpos = int(round(th / (2 * math.pi / 4096))) % 4096
         arcos = self.settings.tail is SipTail.ARCOS
         w_deg = math.degrees((right - left) / 2 * p.diff_conv)
-        sip = Sip(
-            packet_type=SIP_MOVING if moving else SIP_STOPPED,
-            xpos=int(round(x / p.dist_conv)) & 0xFFFF,
-            ypos=int(round(y / p.dist_conv)) & 0xFFFF,
-            thpos=thpos if thpos < 2048 else thpos - 4096,
-            lvel=_clamp16(round(left / p.vel_conv)),
-            rvel=_clamp16(round(right / p.vel_conv)),
-            battery=self.settings.battery_dv,
-            stall=stall,
-            control=0,
-            flags=flags,
-            compass=0,
-            sonar=sonar,
-            grip_state=0,
-            anport=0,
-            analog=0,
-            digin=0xFF,
-            digout=self._digout,
-            tail=self.settings.tail,
-            battery_x10=self.settings.battery_dv if arcos else 0,
-            rotvel=_clamp16(round(w_deg * 10)) if arcos else 0,
-            temperature=-127 if arcos else -127,
-            uc_time_ms=(int(round(t_s * 1000.0)) & 0xFFFFFFFF) if arcos and self.settings.uc_time else None,
+        # the raw fields straight into the codec's SIP layout (no Sip record: this side
+        # computes every value in range, and the layout raises ProtocolError if one is not)
+        fixed = (
+            int(round(x / p.dist_conv)) & 0xFFFF,  # XPOS
+            int(round(y / p.dist_conv)) & 0xFFFF,  # YPOS
+            thpos if thpos < 2048 else thpos - 4096,  # THPOS
+            _clamp16(round(left / p.vel_conv)),  # L VEL
+            _clamp16(round(right / p.vel_conv)),  # R VEL
+            self.settings.battery_dv,  # BATTERY
+            stall,  # STALL AND BUMPERS
+            0,  # CONTROL
+            flags,  # FLAGS
+            0,  # COMPASS
         )
+        if arcos:
+            # GRIP ANPORT ANALOG DIGIN DIGOUT BATTERYX10 CHARGESTATE ROTVEL FAULTFLAGS LATVEL
+            # TEMPERATURE SOC
+            tail: tuple[int, ...] = (0, 0, 0, 0xFF, self._digout, self.settings.battery_dv, 0,
+                                     _clamp16(round(w_deg * 10)), 0, 0, -127, 0)
+            uc_time = (int(round(t_s * 1000.0)) & 0xFFFFFFFF) if self.settings.uc_time else None
+        else:
+            tail, uc_time = (0, 0, 0, 0xFF, self._digout), None
+        payload = sip_payload(fixed, sonar, tail, uc_time)
         self.counters.sips += 1
         self.cycle_commands.clear()
-        return encode_sip(sip)
+        return encode_frame(SIP_MOVING if moving else SIP_STOPPED, payload)
 
     def config_packet(self) -> bytes:
         """The CONFIG (0x20) reply describing this controller."""

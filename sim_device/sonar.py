@@ -155,6 +155,14 @@ class SonarArray:
         if len(discs) == 0:
             return []
         x, y, th = pose
+        ideal = (self.specular_miss_prob <= 0.0 and self.throwaway_prob <= 0.0
+                 and self.noise_std_mm <= 0.0 and len(self._offset_list) == 1)
+        if ideal and self._offset_list[0] == 0.0:
+            # every ray in C at once when the world can (the same bits as the loop below)
+            ranges = world.sonar_ranges(x, y, th, self._mount, list(discs), self.max_range_mm,
+                                        self.min_range_mm)
+            if ranges is not None:
+                return ranges
         c, s = math.cos(th), math.sin(th)
         cast = world.cast_ray
         max_range = self.max_range_mm
@@ -167,8 +175,7 @@ class SonarArray:
             for off in self._offset_list:
                 a = heading + off
                 hits.append(cast(ox, oy, math.cos(a), math.sin(a), max_range))
-        if (self.specular_miss_prob <= 0.0 and self.throwaway_prob <= 0.0
-                and self.noise_std_mm <= 0.0 and len(self._offset_list) == 1):
+        if ideal:
             lo = self.min_range_mm
             return [min(max(r, lo), max_range) if r != math.inf else max_range for r, _ in hits]
         return self._random_readings(len(discs), hits)

@@ -14,8 +14,10 @@ from p2dx_bridge import (
     SonarReading,
     decode_sip,
     decode_sip_payload,
+    encode_frame,
     encode_sip,
 )
+from p2dx_bridge.sip import sip_payload
 
 SIP_MOVING_HEX = (
     "FA FB 2C 33 A6 04 AD 7D 00 04 C8 00 C8 00 82 00 00 00 00 1F 00 00 02 03 DD 15 0C 4D"
@@ -174,3 +176,29 @@ def test_reference_sips_through_decoder_to_robot_units() -> None:
     state.update(stopped, t=0.2)
     assert state.x_mm == pytest.approx(999.6, abs=0.05)  # same position, no sonar change
     assert state.ranges_mm[3] == pytest.approx(1500.0, abs=0.5)
+
+
+def test_sip_payload_writes_the_reference_sip_from_its_raw_values() -> None:
+    """The one SIP layout from raw values (as the emulator calls it) gives ARCOS.md's bytes."""
+    wire = bytes.fromhex(SIP_MOVING_HEX)
+    fixed = (1190, 0x7DAD, 1024, 200, 200, 130, 0, 0, 0x1F, 0)
+    tail = (0, 0, 0, 0xFF, 0xFF, 130, 0, 0, 0, 0, -127, 0)
+    assert encode_frame(0x33, sip_payload(fixed, [(3, 5597), (12, 14925)], tail)) == wire
+
+
+@pytest.mark.parametrize(
+    ("fixed", "tail", "uc_time", "match"),
+    [
+        ((70000, 0, 0, 0, 0, 130, 0, 0, 0, 0), (0, 0, 0, 0xFF, 0), None, "out of range"),
+        ((0, 0, 0, 0, 0, 130, 0, 0, 0, 0), (0, 0, 0, 0xFF, 0, 1), None, "tail of 6 values"),
+        ((0, 0, 0, 0, 0, 130, 0, 0, 0, 0), (0, 0, 0, 0xFF, 0), 5, "needs the ARCOS tail"),
+        ((0, 0, 0, 0, 0, 130, 0, 0, 0, 0), (0, 0, 0, 0xFF, 0, 0, 0, 0, 0, 0, -200, 0), None,
+         "out of range"),
+    ],
+)
+def test_sip_payload_refuses_what_no_sip_can_carry(fixed: tuple[int, ...], tail: tuple[int, ...],
+                                                   uc_time: int | None, match: str) -> None:
+    with pytest.raises(ProtocolError, match=match):
+        sip_payload(fixed, [], tail, uc_time)
+    with pytest.raises(ProtocolError, match="128 sonar readings"):
+        sip_payload((0, 0, 0, 0, 0, 130, 0, 0, 0, 0), [(0, 0)] * 128, (0, 0, 0, 0xFF, 0))

@@ -129,3 +129,41 @@ def test_sequence_1based_reports_the_polling_order() -> None:
     sonar.set_sequence(b"\x01\x04")
     assert sonar.sequence_1based == b"\x01\x04"
     assert sonar.sequence == [[0, 3], []]
+
+
+@pytest.mark.parametrize("world_name", ["office", "random_office_3"])
+def test_an_ideal_firing_in_c_reads_what_the_ray_by_ray_loop_reads(
+        world_name: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """World.sonar_ranges (all rays of a firing in one C call) against measure's own loop
+    (cast_ray ray by ray), bit for bit, over random poses and disc sets."""
+    from p2dx_maps.world_gen import random_office
+    from p2dx_maps.worlds import load_world
+
+    world = random_office(3) if world_name.startswith("random") else load_world("office")
+    sonar = SonarArray(P2DX_SONAR, model="single", min_range_mm=150.0)  # the emulator's default
+    rng = np.random.default_rng(11)
+    lo, hi = world.segments[:, [0, 1]].min(axis=0), world.segments[:, [0, 1]].max(axis=0)
+    cases = []
+    for _ in range(400):
+        pose = (float(rng.uniform(lo[0], hi[0])), float(rng.uniform(lo[1], hi[1])),
+                float(rng.uniform(-math.pi, math.pi)))
+        discs = rng.permutation(16)[: int(rng.integers(1, 17))].tolist()
+        cases.append((discs, pose))
+    calls = 0
+    c_ranges = World.sonar_ranges
+
+    def counted(*args: object) -> list[float] | None:
+        nonlocal calls
+        calls += 1
+        return c_ranges(*args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(World, "sonar_ranges", counted)
+    in_c = [sonar.measure(d, p, world) for d, p in cases]
+    assert calls == len(cases)  # every firing went through the one C call
+    assert all(isinstance(r, float) for rs in in_c for r in rs)
+    monkeypatch.setattr(World, "sonar_ranges", lambda *args: None)  # the loop, ray by ray
+    by_ray = [sonar.measure(d, p, world) for d, p in cases]
+    assert np.array(sum(in_c, [])).tobytes() == np.array(sum(by_ray, [])).tobytes()
+    values = np.array(sum(in_c, []))
+    assert (values == 5000.0).any() and (values == 150.0).any()  # misses and near hits
+    assert ((values > 150.0) & (values < 5000.0)).mean() > 0.3

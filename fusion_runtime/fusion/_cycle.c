@@ -22,7 +22,9 @@
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <float.h>
+#include <limits.h>
 #include <math.h>
+#include <stddef.h>
 #include <string.h>
 
 #include "pyfloat.h" /* py_mod: Python's float % */
@@ -854,9 +856,48 @@ static int get_table(PyObject *params, const char *key, double table[N_SETS][N_S
     return 0;
 }
 
+/* the engine's plain float parameters: the key its params dict gives each one under */
+#define FIELD(key, member) {key, offsetof(Engine, member)}
+static const struct {
+    const char *key;
+    size_t offset;
+} DOUBLES[] = {
+    FIELD("max_range", p.max_range), FIELD("wall_max_dist", p.wall_max_dist),
+    FIELD("wall_max_angle", p.wall_max_angle), FIELD("corridor_max_width", p.cor_max_width),
+    FIELD("corridor_max_diff", p.cor_max_diff),
+    FIELD("v_max", v_max), FIELD("w_max", w_max), FIELD("release", release),
+    FIELD("handover", handover), FIELD("reverse_margin", reverse_margin),
+    FIELD("corridor_e0", c_e0), FIELD("corridor_k", c_k), FIELD("corridor_v", c_v),
+    FIELD("goal_k_rho", g_k_rho), FIELD("goal_k_alpha", g_k_a), FIELD("goal_rho0", g_rho0),
+    FIELD("goal_stop", g_stop), FIELD("goal_cos_full", g_cos_full),
+    FIELD("avoid_influence", a_infl), FIELD("avoid_half_width", a_half),
+    FIELD("avoid_clearance", a_clear), FIELD("avoid_slow", a_slow), FIELD("avoid_stop", a_stop),
+    FIELD("avoid_safe", a_safe), FIELD("avoid_k", a_k), FIELD("avoid_beyond_goal", a_beyond),
+    FIELD("avoid_dead_ahead", a_dead),
+    FIELD("wall_d_ref", w_d_ref), FIELD("wall_e0", w_e0), FIELD("wall_k", w_k),
+    FIELD("wall_max", w_maxd), FIELD("wall_v", w_v),
+    FIELD("abrupt_delta", abrupt_delta), FIELD("abrupt_ratio", abrupt_ratio),
+    FIELD("growth_eps", eps), FIELD("lowpass_alpha", alpha),
+    FIELD("dif_q_v", q[0]), FIELD("dif_q_w", q[1]), FIELD("priority_r_half", r_half),
+    FIELD("inv_k", ik), FIELD("inv_a", ia), FIELD("inv_b", ib), FIELD("inv_kp", ikp),
+    FIELD("inv_kd", ikd),
+};
+#undef FIELD
+
+/* a whole number (a switch, a count, a mask) given as a float, within [lo, hi] */
+static int get_whole(PyObject *params, const char *key, long lo, long hi, long *out) {
+    double d;
+    if (get_double(params, key, &d)) return -1;
+    if (!(d >= (double)lo && d <= (double)hi && d == floor(d))) {
+        PyErr_Format(PyExc_ValueError, "engine parameter %s out of range", key);
+        return -1;
+    }
+    *out = (long)d;
+    return 0;
+}
+
 static int read_params(Engine *e, PyObject *params) {
     Perception *p = &e->p;
-    double d;
     if (get_doubles(params, "disc_x", p->x, 0, MAX_DISCS, &p->n) ||
         get_doubles(params, "disc_y", p->y, p->n, MAX_DISCS, NULL) ||
         get_doubles(params, "disc_cos", p->c, p->n, MAX_DISCS, NULL) ||
@@ -867,68 +908,31 @@ static int read_params(Engine *e, PyObject *params) {
         get_indexes(params, "right_discs", p->right, 0, p->n, &p->n_right) ||
         get_indexes(params, "left_wall_pair", p->lwall, 2, p->n, NULL) ||
         get_indexes(params, "right_wall_pair", p->rwall, 2, p->n, NULL) ||
-        get_double(params, "max_range", &p->max_range) ||
-        get_double(params, "wall_max_dist", &p->wall_max_dist) ||
-        get_double(params, "wall_max_angle", &p->wall_max_angle) ||
-        get_double(params, "corridor_max_width", &p->cor_max_width) ||
-        get_double(params, "corridor_max_diff", &p->cor_max_diff) ||
         get_doubles(params, "breakpoints", e->bp, N_SETS, N_SETS, NULL) ||
         get_table(params, "table_1", e->t1) || get_table(params, "table_2", e->t2) ||
         get_table(params, "table_3", e->t3) || get_table(params, "table_4", e->t4) ||
-        get_double(params, "v_max", &e->v_max) || get_double(params, "w_max", &e->w_max) ||
-        get_double(params, "release", &e->release) ||
-        get_double(params, "handover", &e->handover) ||
-        get_double(params, "reverse_margin", &e->reverse_margin) ||
-        get_double(params, "corridor_e0", &e->c_e0) ||
-        get_double(params, "corridor_k", &e->c_k) || get_double(params, "corridor_v", &e->c_v) ||
-        get_double(params, "goal_k_rho", &e->g_k_rho) ||
-        get_double(params, "goal_k_alpha", &e->g_k_a) ||
-        get_double(params, "goal_rho0", &e->g_rho0) ||
-        get_double(params, "goal_stop", &e->g_stop) ||
-        get_double(params, "goal_cos_full", &e->g_cos_full) ||
-        get_double(params, "avoid_influence", &e->a_infl) ||
-        get_double(params, "avoid_half_width", &e->a_half) ||
-        get_double(params, "avoid_clearance", &e->a_clear) ||
-        get_double(params, "avoid_slow", &e->a_slow) ||
-        get_double(params, "avoid_stop", &e->a_stop) ||
-        get_double(params, "avoid_safe", &e->a_safe) || get_double(params, "avoid_k", &e->a_k) ||
-        get_double(params, "avoid_beyond_goal", &e->a_beyond) ||
-        get_double(params, "avoid_dead_ahead", &e->a_dead) ||
-        get_double(params, "wall_d_ref", &e->w_d_ref) ||
-        get_double(params, "wall_e0", &e->w_e0) || get_double(params, "wall_k", &e->w_k) ||
-        get_double(params, "wall_max", &e->w_maxd) || get_double(params, "wall_v", &e->w_v) ||
         get_doubles(params, "scale_v", e->scale_v, N_CTRL, N_CTRL, NULL) ||
         get_doubles(params, "scale_w", e->scale_w, N_CTRL, N_CTRL, NULL) ||
-        get_double(params, "abrupt_relative", &d))
+        get_indexes(params, "priority_order", e->order, N_CTRL, N_CTRL, NULL))
         return -1;
-    e->relative = d != 0.0;
-    if (get_double(params, "abrupt_delta", &e->abrupt_delta) ||
-        get_double(params, "abrupt_ratio", &e->abrupt_ratio) ||
-        get_double(params, "growth_eps", &e->eps) ||
-        get_double(params, "lowpass_alpha", &e->alpha) ||
-        get_double(params, "gradual_cycles", &d))
-        return -1;
-    e->n_grad = (long)d;
-    if (get_double(params, "protected_mask", &d)) return -1;
-    e->protect = (int)d;
-    if (get_double(params, "method", &d)) return -1;
-    e->method = (int)d;
-    if (e->method < M_DIF || e->method > M_PRIORITY) {
-        PyErr_SetString(PyExc_ValueError, "engine parameter method out of range");
-        return -1;
+    for (size_t k = 0; k < sizeof(DOUBLES) / sizeof(DOUBLES[0]); k++) {
+        if (get_double(params, DOUBLES[k].key, (double *)((char *)e + DOUBLES[k].offset)))
+            return -1;
     }
-    if (get_double(params, "dif_memory", &d)) return -1;
-    e->memory = d != 0.0;
-    if (get_double(params, "dif_q_v", &e->q[0]) || get_double(params, "dif_q_w", &e->q[1]) ||
-        get_indexes(params, "priority_order", e->order, N_CTRL, N_CTRL, NULL) ||
-        get_double(params, "priority_r_half", &e->r_half) ||
-        get_double(params, "inverse_dynamics", &d))
+    long relative, n_grad, protect, method, memory, inv;
+    if (get_whole(params, "abrupt_relative", 0, 1, &relative) ||
+        get_whole(params, "gradual_cycles", 1, LONG_MAX / 2, &n_grad) ||
+        get_whole(params, "protected_mask", 0, (1 << N_CTRL) - 1, &protect) ||
+        get_whole(params, "method", M_DIF, M_PRIORITY, &method) ||
+        get_whole(params, "dif_memory", 0, 1, &memory) ||
+        get_whole(params, "inverse_dynamics", 0, 1, &inv))
         return -1;
-    e->inv = d != 0.0;
-    if (get_double(params, "inv_k", &e->ik) || get_double(params, "inv_a", &e->ia) ||
-        get_double(params, "inv_b", &e->ib) || get_double(params, "inv_kp", &e->ikp) ||
-        get_double(params, "inv_kd", &e->ikd))
-        return -1;
+    e->relative = (int)relative;
+    e->n_grad = n_grad;
+    e->protect = (int)protect;
+    e->method = (int)method;
+    e->memory = (int)memory;
+    e->inv = (int)inv;
     return 0;
 }
 

@@ -225,3 +225,25 @@ def test_the_default_core_is_the_c_one_unless_turned_off() -> None:
     core = FusionCore(Config(), P2DX)
     assert core.uses_c is core_module.C_CORE
     assert core_module.C_CORE  # the install builds the extension (make install)
+
+
+def test_a_bad_engine_parameter_names_itself() -> None:
+    from fusion_runtime.fusion._cycle import Engine
+    from fusion_runtime.records import ControllerOutput
+
+    params = FusionCore(Config(), P2DX, use_c=False)._engine_params()
+    for key, value, error, match in [
+        ("wall_k", None, KeyError, "engine parameter wall_k missing"),
+        ("method", 7.0, ValueError, "engine parameter method out of range"),
+        ("gradual_cycles", 2.5, ValueError, "engine parameter gradual_cycles out of range"),
+        ("d_min_discs", (2, 40), ValueError, "d_min_discs: index out of range"),
+        ("breakpoints", (1.0, 2.0), ValueError, "breakpoints: 2 values"),
+    ]:
+        bad = dict(params)
+        if value is None:
+            del bad[key]
+        else:
+            bad[key] = value
+        with pytest.raises(error, match=match):
+            Engine(bad, CycleRecord, ControllerOutput, ("corridor", "goal", "avoid", "wall"))
+    Engine(params, CycleRecord, ControllerOutput, ("corridor", "goal", "avoid", "wall"))

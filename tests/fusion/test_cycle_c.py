@@ -17,6 +17,10 @@ import pytest
 
 from fusion_runtime.config import Config
 from fusion_runtime.fusion import core as core_module
+
+# the install builds the extension (make install); without it these tests fail, as those of
+# the other C twins do, rather than pass by skipping
+from fusion_runtime.fusion._cycle import hypot as c_hypot
 from fusion_runtime.fusion.core import FusionCore
 from fusion_runtime.fusion.settings import (
     DifConfig,
@@ -27,9 +31,6 @@ from fusion_runtime.fusion.settings import (
 from fusion_runtime.records import CycleRecord
 from p2dx_bridge.params import params_for
 from tests.support.sonar_geometry import P2DX, ray_ranges
-
-pytest.importorskip("fusion_runtime.fusion._cycle")
-from fusion_runtime.fusion._cycle import hypot as c_hypot  # noqa: E402
 
 BREAKPOINTS = (500.0, 900.0, 1500.0, 2500.0, 4000.0)
 

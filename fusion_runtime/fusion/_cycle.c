@@ -346,15 +346,20 @@ static int corridor(const Engine *e, const Percept *pc, double x, double y, doub
     return 0;
 }
 
+/* GoalController.energy: V = 1/2 ((rho/rho0)^2 + alpha^2) (rho mm, alpha rad) */
+static double goal_energy(const Engine *e, double rho, double alpha) {
+    const double r = rho / e->g_rho0;
+    return 0.5 * (r * r + alpha * alpha);
+}
+
 static int goal(const Engine *e, double x, double y, double th, double gx, double gy,
                 Command *out) {
     const double dx = gx - x, dy = gy - y;
     const double rho = py_hypot(dx, dy);
     out->in_context = 1;
     if (rho < e->g_stop) {
-        const double r = rho / e->g_rho0;
         out->v = out->w = 0.0;
-        out->energy = 0.5 * (r * r + 0.0 * 0.0);
+        out->energy = goal_energy(e, rho, 0.0);
         return 0;
     }
     const double alpha = wrap_angle(atan2(dy, dx) - th);
@@ -362,10 +367,9 @@ static int goal(const Engine *e, double x, double y, double th, double gx, doubl
     const double c = cos(alpha);
     const double v = e->v_max * tanh(rho / e->g_k_rho) * clip(c / e->g_cos_full, 0.0, 1.0);
     const double w = e->g_k_a * alpha + v * sin(alpha) / rho;
-    const double r = rho / e->g_rho0;
     out->v = v;
     out->w = clip(w * RAD_TO_DEG, -e->w_max, e->w_max);
-    out->energy = 0.5 * (r * r + alpha * alpha);
+    out->energy = goal_energy(e, rho, alpha);
     return 0;
 }
 
@@ -1011,10 +1015,6 @@ static void engine_dealloc(Engine *e) {
     Py_TYPE(e)->tp_free((PyObject *)e);
 }
 
-static PyObject *engine_get_phase(Engine *e, void *Py_UNUSED(closure)) {
-    return PyLong_FromLong(e->phase);
-}
-
 static PyMethodDef engine_methods[] = {
     {"step", (PyCFunction)(void (*)(void))engine_step, METH_FASTCALL,
      "step(cycle, t, x, y, th, v, w, ranges, goal_x, goal_y, waypoint) -> CycleRecord"},
@@ -1023,11 +1023,6 @@ static PyMethodDef engine_methods[] = {
     {"new_phase", (PyCFunction)engine_new_phase, METH_NOARGS,
      "The supervisor's next phase, with no history."},
     {NULL, NULL, 0, NULL},
-};
-
-static PyGetSetDef engine_getset[] = {
-    {"phase", (getter)engine_get_phase, NULL, "the supervisor's phase", NULL},
-    {NULL, NULL, NULL, NULL, NULL},
 };
 
 static PyTypeObject EngineType = {
@@ -1041,7 +1036,6 @@ static PyTypeObject EngineType = {
     .tp_traverse = (traverseproc)engine_traverse,
     .tp_clear = (inquiry)engine_clear,
     .tp_methods = engine_methods,
-    .tp_getset = engine_getset,
 };
 
 static PyObject *hypot_py(PyObject *module, PyObject *const *args, Py_ssize_t nargs) {

@@ -8,7 +8,6 @@ import numpy as np
 from fusion_runtime.records import CycleRecord
 
 class Engine:
-    phase: int
     def __init__(self, params: dict[str, Any], record_cls: type[Any], output_cls: type[Any],
                  names: Sequence[str]) -> None: ...
     def step(self, cycle: int, t: float, x: float, y: float, th: float, v: float, w: float,

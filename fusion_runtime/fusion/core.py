@@ -153,9 +153,10 @@ class FusionCore:
         eliminations). The first leg of a mission needs none: the supervisor is fresh."""
         self._waypoint = int(waypoint)
         if new_phase:
-            self._supervisor.new_phase()
             if self._engine is not None:
                 self._engine.new_phase()
+            else:
+                self._supervisor.new_phase()
 
     def set_goal(self, xy_mm: tuple[float, float]) -> None:
         """Set the goal (mm, odometry frame) used when ``step`` gets no goal."""
@@ -164,12 +165,13 @@ class FusionCore:
     def reset(self) -> None:
         """Clear supervisor, fuser, inverse-dynamics history and the cycle counter (the active
         waypoint stays)."""
-        self._supervisor.reset()
-        self._fuser.reset()
-        if self._inv is not None:
-            self._inv.reset()
         if self._engine is not None:
             self._engine.reset()
+        else:
+            self._supervisor.reset()
+            self._fuser.reset()
+            if self._inv is not None:
+                self._inv.reset()
         self._cycle = 0
 
     def step(

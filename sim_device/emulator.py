@@ -6,8 +6,8 @@ wall clock. Times are simulated seconds.
 
 from __future__ import annotations
 
-import json
 import math
+import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,6 +23,13 @@ from sim_device.faults import FaultInjector, FaultSettings
 from sim_device.robot import DiffDriveRobot
 from sim_device.sonar import SonarArray
 
+_c_event_steps: Callable[[float, float, float, int, float, float, float, float],
+                         tuple[int, float, float]] | None
+try:  # where a block ends, in C (sim_device/_block.c), built by the install if it can
+    from sim_device._block import event_steps as _c_event_steps
+except ImportError:  # pragma: no cover - without a compiler the Python loop runs
+    _c_event_steps = None
+
 __all__ = ["EmulatorSettings", "Emulator", "SonarObserver", "STEPPINGS"]
 
 #: (t s, true pose (mm, mm, rad), [(disc, range mm), ...]) of each sonar firing, as cast
@@ -30,6 +37,9 @@ SonarObserver = Callable[[float, tuple[float, float, float], list[tuple[int, flo
 
 # Commands that end a client's cycle: in lockstep the emulator advances once one has arrived.
 LOCKSTEP_TERMINATORS = frozenset({21, 32, 9, 12, 13, 0})  # RVEL VEL2 ROTATE HEAD DHEAD PULSE
+
+# P2DX_PYTHON_SCHEDULE=1: the block's end and its sonar firings in Python (to compare)
+_PYTHON_BLOCK = os.environ.get("P2DX_PYTHON_SCHEDULE", "") not in ("", "0")
 
 STEPPINGS = ("block", "reference")
 """How a session advances the physics: in blocks between events, or step by step."""
@@ -145,29 +155,18 @@ class Emulator:
         horizon = min(horizon_session_s, self._next_body_fault_s())
         dev = self.device
         watchdog_s = dev.settings.watchdog_ms / 1000 if dev.watchdog_armed else math.inf
-        quiet_from = dev.last_packet_t
-        # the clocks of every step, accumulated as step() does, up to the first event
-        times: list[tuple[float, float]] = []
-        t, st = self.t, self.session_t
-        next_sip = self._next_sip
-        for _ in range(max_steps):
-            t += dt
-            st += dt
-            times.append((t, st))
-            if t + 1e-9 >= next_sip or st >= horizon or t - quiet_from > watchdog_s:
-                break
-        poses = self.robot.advance_steps(len(times), dt, self.world)
-        sonar = self.sonar
-        for (t_k, _), pose in zip(times, poses, strict=True):
-            if t_k < sonar.quiet_until:
-                continue
-            readings = sonar.advance(t_k, pose, self.world)
-            if readings and self.on_sonar is not None:
+        # the clocks accumulated as step() does, up to the first event
+        n, t, st = _event_steps(self.t, self.session_t, dt, max_steps, self._next_sip, horizon,
+                                dev.last_packet_t, watchdog_s)
+        poses = self.robot.advance_steps(n, dt, self.world)
+        fired = self.sonar.advance_steps(self.t, dt, poses, self.world)
+        if self.on_sonar is not None:
+            for t_k, pose, readings in fired:
                 self.on_sonar(t_k, pose, readings)
-        self.t, self.session_t = times[-1]
+        self.t, self.session_t = t, st
         self._body_faults()
         dev.check_watchdog(self.t)
-        return len(times)
+        return n
 
     def _next_body_fault_s(self) -> float:
         """Session time (s) of the next MOTORS button or wheel jam event; inf when none."""
@@ -236,29 +235,66 @@ class Emulator:
         """One JSON line of ground truth per SIP cycle, if a truth file was given."""
         if self._truth is None:
             return
-        x, y, th = self.robot.true_pose
-        rec = {
-            "t": round(self.t, 6),
-            "x_mm": x,
-            "y_mm": y,
-            "th_rad": th,
-            "collisions": self.robot.collisions,
-            "in_contact": self.robot.in_contact,
-            "stall": bool(self.robot.stall_left or self.robot.stall_right),
-            # measured here, not by the host: the body's distance to the nearest solid, and the
-            # least range among the latest reading of every disc (None = no echo yet)
-            "clearance_mm": _finite_or_none(self.robot.clearance_mm(self.world)),
-            "sonar_min_mm": _finite_or_none(min(self.device.last_ranges_mm, default=math.inf)),
-        }
-        self._truth.write(json.dumps(rec) + "\n")
+        robot = self.robot
+        x, y, th = robot.true_pose
+        # the line json.dumps gives for the record {"t": ..., ..., "sonar_min_mm": ...}, written
+        # directly: the same bytes at a third of the cost (the values are floats, ints,
+        # bools and None, which json writes as repr, true/false and null)
+        line = _TRUTH_LINE % (
+            _json_number(round(self.t, 6)), _json_number(x), _json_number(y), _json_number(th),
+            robot.collisions, _JSON_BOOL[robot.in_contact],
+            _JSON_BOOL[bool(robot.stall_left or robot.stall_right)],
+            # measured here, not by the host: the body's distance to the nearest solid, and
+            # the least range among the latest reading of every disc (null = no echo yet)
+            _json_rounded(robot.clearance_mm(self.world)),
+            _json_rounded(min(self.device.last_ranges_mm, default=math.inf)))
+        self._truth.write(line)
 
     def close_truth(self) -> None:
         if self._truth is not None:
             self._truth.flush()
 
 
-def _finite_or_none(value: float) -> float | None:
-    return round(value, 1) if math.isfinite(value) else None
+def _event_steps_py(t: float, session_t: float, dt: float, max_steps: int, next_sip: float,
+                    horizon: float, quiet_from: float, watchdog_s: float
+                    ) -> tuple[int, float, float]:
+    """(steps, t, session_t): both clocks advanced by dt, step by step, up to ``max_steps``,
+    stopping after the step at which a SIP falls due, the session clock reaches ``horizon``
+    or the silence since ``quiet_from`` exceeds ``watchdog_s`` (all s)."""
+    n = 0
+    while n < max_steps:
+        t += dt
+        session_t += dt
+        n += 1
+        if t + 1e-9 >= next_sip or session_t >= horizon or t - quiet_from > watchdog_s:
+            break
+    return n, t, session_t
+
+
+TRUTH_KEYS = ("t", "x_mm", "y_mm", "th_rad", "collisions", "in_contact", "stall",
+              "clearance_mm", "sonar_min_mm")
+"""The keys of a ground-truth row, in the order they are written."""
+
+_TRUTH_LINE = "{" + ", ".join(f'"{k}": %s' for k in TRUTH_KEYS) + "}\n"
+_JSON_BOOL = {False: "false", True: "true"}
+
+
+def _json_number(value: float) -> str:
+    """``value`` as json.dumps writes a float (repr, or its names for inf and nan)."""
+    if math.isfinite(value):
+        return repr(value)
+    return "NaN" if value != value else ("Infinity" if value > 0 else "-Infinity")
+
+
+def _json_rounded(value: float) -> str:
+    """A distance (mm) rounded to 0.1 mm as json.dumps writes it; null when not finite."""
+    return repr(round(value, 1)) if math.isfinite(value) else "null"
+
+
+_event_steps: Callable[[float, float, float, int, float, float, float, float],
+                       tuple[int, float, float]]
+_event_steps = (_c_event_steps if _c_event_steps is not None and not _PYTHON_BLOCK
+                else _event_steps_py)
 
 
 def open_truth(path: str | None) -> IO[str] | None:

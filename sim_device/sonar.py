@@ -8,11 +8,22 @@ in s."""
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+import os
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
 from p2dx_maps.world import World
+
+_firings: Callable[..., tuple[Any, ...]] | None
+try:  # the firing schedule of a block in C (sim_device/_block.c), built by the install if it can
+    from sim_device._block import firings as _firings
+except ImportError:  # pragma: no cover - without a compiler the Python schedule runs
+    _firings = None
+
+# P2DX_PYTHON_SCHEDULE=1: the Python schedule even with the C one built (to compare)
+_PYTHON_SCHEDULE = os.environ.get("P2DX_PYTHON_SCHEDULE", "") not in ("", "0")
 
 __all__ = ["SonarArray", "Reading", "SONAR_MODELS"]
 
@@ -213,6 +224,39 @@ class SonarArray:
         array's sequence (older firings would be overwritten anyway)."""
         if t_s < self._quiet_until:
             return []
+        discs = self._due(t_s)
+        return self._fire(discs, pose, world) if discs else []
+
+    def advance_steps(self, t_s: float, dt_s: float, poses: Sequence[tuple[float, float, float]],
+                      world: World) -> list[tuple[float, tuple[float, float, float],
+                                                  list[Reading]]]:
+        """:meth:`advance` at each step of a block, the same as calling it at t_s + dt_s,
+        t_s + 2 dt_s, ... (the times accumulated by addition) with the pose after each step
+        (``poses``, one per step); returns (time, pose, readings) of the steps that fired.
+        The schedule runs in C when the extension is built (the same discs at the same
+        steps), else step by step."""
+        out: list[tuple[float, tuple[float, float, float], list[Reading]]] = []
+        if _firings is not None and not _PYTHON_SCHEDULE:
+            fired, self._quiet_until = _firings(t_s, dt_s, len(poses), self._bases, self._k,
+                                                self._pos, self._sequence, self.firing_period_s,
+                                                self.enabled, self._quiet_until)
+            for step, t_k, discs in fired:
+                pose = poses[step]
+                out.append((t_k, pose, self._fire(discs, pose, world)))
+            return out
+        t = t_s
+        for pose in poses:
+            t += dt_s
+            if t < self._quiet_until:
+                continue
+            discs = self._due(t)
+            if discs:
+                out.append((t, pose, self._fire(discs, pose, world)))
+        return out
+
+    def _due(self, t_s: float) -> list[int]:
+        """The discs whose firing time is < t_s, in firing order (time, array, disc); moves
+        the schedule past them and sets the quiet time."""
         fired: list[tuple[float, int, int]] = []  # (time, array, disc)
         period = self.firing_period_s
         ks, positions, sequences = self._k, self._pos, self._sequence
@@ -239,11 +283,13 @@ class SonarArray:
             if nxt < bound:
                 bound = nxt
         self._quiet_until = bound
-        if not fired:
-            return []
         if len(fired) > 1:
             fired.sort()
-        discs = [d for _, _, d in fired]
+        return [d for _, _, d in fired]
+
+    def _fire(self, discs: list[int], pose: tuple[float, float, float],
+              world: World) -> list[Reading]:
+        """Measure ``discs`` at ``pose`` and keep the readings for ``take_new``."""
         readings = list(zip(discs, self.measure(discs, pose, world), strict=True))
         pending = self._pending
         for disc, rng_mm in readings:

@@ -2,8 +2,8 @@
  * validated packet, and the header scan of the stream decoder.
  *
  * Each function is the twin of a Python one in framing.py (_checksum_python, _frame_python,
- * _scan_python), which stays the reference: the tests compare the two on random packets and
- * on random damaged streams. Validation (id range, count limit) and the decoder's counters
+ * _scan_python) or sip.py (the SIP layout, _sip_frame_python), which stays the reference: the
+ * tests compare the two on random packets and on random damaged streams. Validation (id range, count limit) and the decoder's counters
  * stay in Python; these only move bytes. ARCOS.md 1.1-1.2 for the layout.
  */
 #define PY_SSIZE_T_CLEAN
@@ -130,12 +130,134 @@ static PyObject *scan(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
     return Py_BuildValue("(inn)", code, idx, end);
 }
 
+
+/* One SIP field's width and signedness, as the struct layout of sip.py gives them. */
+typedef struct {
+    const char *name;
+    int bytes;
+    int is_signed;
+} Field;
+
+static const Field FIXED[] = {
+    {"XPOS", 2, 0}, {"YPOS", 2, 0}, {"THPOS", 2, 1}, {"L VEL", 2, 1}, {"R VEL", 2, 1},
+    {"BATTERY", 1, 0}, {"STALL AND BUMPERS", 2, 0}, {"CONTROL", 2, 1}, {"FLAGS", 2, 0},
+    {"COMPASS", 1, 0},
+};
+static const Field TAIL[] = {
+    {"GRIP", 1, 0}, {"ANPORT", 1, 0}, {"ANALOG", 1, 0}, {"DIGIN", 1, 0}, {"DIGOUT", 1, 0},
+    {"BATTERYX10", 2, 0}, {"CHARGESTATE", 1, 0}, {"ROTVEL", 2, 1}, {"FAULTFLAGS", 2, 0},
+    {"LATVEL", 2, 1}, {"TEMPERATURE", 1, 1}, {"SOC", 1, 1},
+};
+#define N_FIXED 10
+#define P2OS_TAIL 5
+#define ARCOS_TAIL 12
+#define MAX_SIP_READINGS 127
+#define MAX_FRAME_COUNT 200
+
+/* Write ``value`` (a Python int) little-endian in ``f``'s width at w; -1 with OverflowError
+ * naming the field when it does not fit (struct.error's case in the Python layout). */
+static int put_field(unsigned char **w, PyObject *value, const Field *f) {
+    const long long v = PyLong_AsLongLong(value);
+    if (v == -1 && PyErr_Occurred()) return -1;
+    const long long lo = f->is_signed ? -(1LL << (8 * f->bytes - 1)) : 0;
+    const long long hi = f->is_signed ? (1LL << (8 * f->bytes - 1)) - 1 : (1LL << (8 * f->bytes)) - 1;
+    if (v < lo || v > hi) {
+        PyErr_Format(PyExc_OverflowError, "%s = %lld outside %lld..%lld", f->name, v, lo, hi);
+        return -1;
+    }
+    const unsigned long long u = (unsigned long long)v;
+    for (int i = 0; i < f->bytes; i++) *(*w)++ = (unsigned char)(u >> (8 * i));
+    return 0;
+}
+
+/* sip_frame(packet_type, fixed, sonar, tail, uc_time_ms) -> bytes: the whole SIP frame,
+ * the layout of sip.sip_payload inside the frame of frame(). ``fixed``: the 10 values XPOS ..
+ * COMPASS; ``sonar``: (disc, raw range) pairs; ``tail``: 5 (P2OS) or 12 (ARCOS) values;
+ * ``uc_time_ms``: None or a u32 after an ARCOS tail. The caller has checked the packet type,
+ * the reading count, the tail's length and the byte count; a value outside its field raises
+ * OverflowError. */
+static PyObject *sip_frame(PyObject *module, PyObject *const *args, Py_ssize_t nargs) {
+    (void)module;
+    if (nargs != 5) {
+        PyErr_Format(PyExc_TypeError, "sip_frame takes 5 arguments, got %zd", nargs);
+        return NULL;
+    }
+    const long packet_type = PyLong_AsLong(args[0]);
+    if (packet_type == -1 && PyErr_Occurred()) return NULL;
+    PyObject *fixed = PySequence_Fast(args[1], "fixed must be a sequence");
+    if (fixed == NULL) return NULL;
+    PyObject *sonar = PySequence_Fast(args[2], "sonar must be a sequence");
+    PyObject *tail = sonar == NULL ? NULL : PySequence_Fast(args[3], "tail must be a sequence");
+    PyObject *out = NULL;
+    if (tail == NULL) goto done;
+    const Py_ssize_t n_sonar = PySequence_Fast_GET_SIZE(sonar);
+    const Py_ssize_t n_tail = PySequence_Fast_GET_SIZE(tail);
+    const int has_uc = args[4] != Py_None;
+    if (packet_type < 0 || packet_type > 0xFF || PySequence_Fast_GET_SIZE(fixed) != N_FIXED
+        || n_sonar > MAX_SIP_READINGS || (n_tail != P2OS_TAIL && n_tail != ARCOS_TAIL)
+        || (has_uc && n_tail != ARCOS_TAIL)) {
+        PyErr_SetString(PyExc_ValueError, "not a SIP layout: id, 10 fixed values, at most 127 "
+                                          "readings, 5 or 12 tail values, uC TIME after 12");
+        goto done;
+    }
+    const Py_ssize_t tail_bytes = n_tail == ARCOS_TAIL ? 16 : 5;
+    const Py_ssize_t n = 18 + 1 + 3 * n_sonar + tail_bytes + (has_uc ? 4 : 0);
+    if (n + 3 > MAX_FRAME_COUNT) {
+        PyErr_Format(PyExc_ValueError, "a SIP of %zd bytes exceeds the count limit", n + 3);
+        goto done;
+    }
+    out = PyBytes_FromStringAndSize(NULL, n + 6);
+    if (out == NULL) goto done;
+    unsigned char *start = (unsigned char *)PyBytes_AS_STRING(out);
+    unsigned char *w = start;
+    *w++ = HEADER0;
+    *w++ = HEADER1;
+    *w++ = (unsigned char)(n + 3);
+    *w++ = (unsigned char)packet_type;
+    PyObject **items = PySequence_Fast_ITEMS(fixed);
+    for (int i = 0; i < N_FIXED; i++)
+        if (put_field(&w, items[i], &FIXED[i]) < 0) goto fail;
+    *w++ = (unsigned char)n_sonar;
+    static const Field DISC = {"sonar number", 1, 0}, RANGE = {"sonar range", 2, 0};
+    items = PySequence_Fast_ITEMS(sonar);
+    for (Py_ssize_t i = 0; i < n_sonar; i++) {
+        PyObject *pair = items[i];
+        if (!PyTuple_Check(pair) || PyTuple_GET_SIZE(pair) != 2) {
+            PyErr_SetString(PyExc_TypeError, "each sonar reading must be a (disc, range) tuple");
+            goto fail;
+        }
+        if (put_field(&w, PyTuple_GET_ITEM(pair, 0), &DISC) < 0
+            || put_field(&w, PyTuple_GET_ITEM(pair, 1), &RANGE) < 0)
+            goto fail;
+    }
+    items = PySequence_Fast_ITEMS(tail);
+    for (Py_ssize_t i = 0; i < n_tail; i++)
+        if (put_field(&w, items[i], &TAIL[i]) < 0) goto fail;
+    if (has_uc) {
+        static const Field UC = {"uC TIME", 4, 0};
+        if (put_field(&w, args[4], &UC) < 0) goto fail;
+    }
+    const unsigned chk = sum_words(start + 3, n + 1);
+    *w++ = (unsigned char)(chk >> 8);
+    *w++ = (unsigned char)(chk & 0xFF);
+    goto done;
+fail:
+    Py_CLEAR(out);
+done:
+    Py_XDECREF(fixed);
+    Py_XDECREF(sonar);
+    Py_XDECREF(tail);
+    return out;
+}
+
 static PyMethodDef methods[] = {
     {"checksum", (PyCFunction)checksum, METH_O, "The ARCOS checksum of a packet body."},
     {"frame", (PyCFunction)(void (*)(void))frame, METH_FASTCALL,
      "The wire bytes of a validated packet: frame(packet_id, payload)."},
     {"scan", (PyCFunction)(void (*)(void))scan, METH_FASTCALL,
      "The next decoder event in a buffer: scan(buf, pos, max_count) -> (code, idx, end)."},
+    {"sip_frame", (PyCFunction)(void (*)(void))sip_frame, METH_FASTCALL,
+     "The wire bytes of a SIP from its raw values (sip.sip_frame's layout)."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -4,6 +4,7 @@
 
 from __future__ import annotations
 
+import os
 import struct
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -12,7 +13,15 @@ from enum import Enum
 from p2dx_records import quick_init
 
 from .errors import ProtocolError
-from .framing import Frame, encode_frame
+from .framing import MAX_COUNT, Frame, encode_frame
+
+_c_sip_frame: Callable[..., bytes] | None
+try:  # the layout written in C (p2dx_bridge/_framing.c), built by the install if it can
+    from p2dx_bridge._framing import sip_frame as _c_sip_frame
+except ImportError:  # pragma: no cover - without a compiler the Python layout runs
+    _c_sip_frame = None
+if os.environ.get("P2DX_PYTHON_FRAMING", "") not in ("", "0"):
+    _c_sip_frame = None
 
 __all__ = [
     "FLAG_MOTORS",
@@ -27,6 +36,7 @@ __all__ = [
     "decode_sip",
     "decode_sip_payload",
     "encode_sip",
+    "sip_frame",
     "sip_payload",
 ]
 
@@ -201,21 +211,15 @@ def sip_payload(fixed: tuple[int, ...], sonar: Sequence[tuple[int, int]], tail: 
     = the 5 P2OS values GRIP ANPORT ANALOG DIGIN DIGOUT or the 12 ARCOS values through SOC,
     ``uc_time_ms`` only after an ARCOS tail (ARCOS.md 4.1).
 
-    The one layout of the SIP: :func:`encode_sip` writes a :class:`Sip` through it, and the
-    emulator writes the values it computes, in range by construction, without building the
-    records. A value outside its field's width raises ProtocolError.
+    The one layout of the SIP: :func:`sip_frame` frames it (in C when the extension is built,
+    the same bytes), :func:`encode_sip` writes a :class:`Sip` through that, and the emulator
+    writes the values it computes, in range by construction, without building the records.
+    A value outside its field's width raises ProtocolError.
     """
-    count = len(sonar)
-    if count > MAX_SONAR_READINGS:
-        raise ProtocolError(f"SIP carries {count} sonar readings, more than {MAX_SONAR_READINGS}")
-    if len(tail) not in (_P2OS_TAIL_FIELDS, _ARCOS_TAIL_FIELDS):
-        raise ProtocolError(f"SIP tail of {len(tail)} values (5 P2OS or 12 ARCOS)")
-    arcos = len(tail) == _ARCOS_TAIL_FIELDS
-    if uc_time_ms is not None and not arcos:
-        raise ProtocolError("SIP field uc_time_ms needs the ARCOS tail")
+    arcos = _check_layout(len(sonar), tail, uc_time_ms)
     try:
-        parts = [_FIXED.pack(*fixed, count),
-                 _READINGS[count].pack(*[v for reading in sonar for v in reading]),
+        parts = [_FIXED.pack(*fixed, len(sonar)),
+                 _READINGS[len(sonar)].pack(*[v for reading in sonar for v in reading]),
                  (_ARCOS_TAIL if arcos else _P2OS_TAIL).pack(*tail)]
         if uc_time_ms is not None:
             parts.append(_UC_TIME.pack(uc_time_ms))
@@ -224,7 +228,49 @@ def sip_payload(fixed: tuple[int, ...], sonar: Sequence[tuple[int, int]], tail: 
     return b"".join(parts)
 
 
-def _sip_payload(sip: Sip) -> bytes:
+def _check_layout(count: int, tail: tuple[int, ...], uc_time_ms: int | None) -> bool:
+    """Refuse a reading count, tail or uC TIME the layout cannot carry; True for ARCOS."""
+    if count > MAX_SONAR_READINGS:
+        raise ProtocolError(f"SIP carries {count} sonar readings, more than {MAX_SONAR_READINGS}")
+    if len(tail) not in (_P2OS_TAIL_FIELDS, _ARCOS_TAIL_FIELDS):
+        raise ProtocolError(f"SIP tail of {len(tail)} values (5 P2OS or 12 ARCOS)")
+    arcos = len(tail) == _ARCOS_TAIL_FIELDS
+    if uc_time_ms is not None and not arcos:
+        raise ProtocolError("SIP field uc_time_ms needs the ARCOS tail")
+    return arcos
+
+
+def _sip_frame_python(packet_type: int, fixed: tuple[int, ...],
+                      sonar: Sequence[tuple[int, int]], tail: tuple[int, ...],
+                      uc_time_ms: int | None = None) -> bytes:
+    return encode_frame(packet_type, sip_payload(fixed, sonar, tail, uc_time_ms))
+
+
+def sip_frame(packet_type: int, fixed: tuple[int, ...], sonar: Sequence[tuple[int, int]],
+              tail: tuple[int, ...], uc_time_ms: int | None = None) -> bytes:
+    """The whole wire frame of a SIP of type ``packet_type`` from raw field values (the
+    arguments of :func:`sip_payload`); raises ProtocolError as encode_frame and sip_payload
+    do: for a packet id that is not a byte, a byte count over 200, a count, tail or uC TIME
+    the layout cannot carry, a value outside its field."""
+    if _c_sip_frame is None:
+        return _sip_frame_python(packet_type, fixed, sonar, tail, uc_time_ms)
+    arcos = _check_layout(len(sonar), tail, uc_time_ms)
+    if not 0 <= packet_type <= 0xFF:
+        raise ProtocolError(f"packet id {packet_type} is not a byte (0..255)")
+    count = 3 + _FIXED.size + 3 * len(sonar) + (
+        _ARCOS_TAIL.size if arcos else _P2OS_TAIL.size) + (
+        _UC_TIME.size if uc_time_ms is not None else 0)
+    if count > MAX_COUNT:
+        raise ProtocolError(
+            f"packet 0x{packet_type:02X}: byte count {count} exceeds the limit {MAX_COUNT}")
+    try:
+        return _c_sip_frame(packet_type, fixed, sonar, tail, uc_time_ms)
+    except (OverflowError, TypeError) as exc:
+        raise ProtocolError(f"SIP field out of range: {exc}") from None
+
+
+def encode_sip(sip: Sip) -> bytes:
+    """Whole wire frame of ``sip`` (raises ProtocolError if it exceeds 200 bytes of count)."""
     fixed = (sip.xpos, sip.ypos, sip.thpos, sip.lvel, sip.rvel, sip.battery, sip.stall,
              sip.control, sip.flags, sip.compass)
     sonar = [(r.number, r.raw_range) for r in sip.sonar]
@@ -232,14 +278,9 @@ def _sip_payload(sip: Sip) -> bytes:
         tail: tuple[int, ...] = (
             sip.grip_state, sip.anport, sip.analog, sip.digin, sip.digout, sip.battery_x10,
             sip.charge_state, sip.rotvel, sip.fault_flags, sip.latvel, sip.temperature, sip.soc)
-        return sip_payload(fixed, sonar, tail, sip.uc_time_ms)
-    return sip_payload(fixed, sonar, (sip.grip_state, sip.anport, sip.analog, sip.digin,
-                                      sip.digout))
-
-
-def encode_sip(sip: Sip) -> bytes:
-    """Whole wire frame of ``sip`` (raises ProtocolError if it exceeds 200 bytes of count)."""
-    return encode_frame(sip.packet_type, _sip_payload(sip))
+        return sip_frame(sip.packet_type, fixed, sonar, tail, sip.uc_time_ms)
+    return sip_frame(sip.packet_type, fixed, sonar, (sip.grip_state, sip.anport, sip.analog,
+                                                     sip.digin, sip.digout))
 
 
 def decode_sip_payload(packet_type: int, payload: bytes) -> Sip:

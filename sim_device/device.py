@@ -33,7 +33,7 @@ from p2dx_bridge.sip import (
     SIP_MOVING,
     SIP_STOPPED,
     SipTail,
-    sip_payload,
+    sip_frame,
 )
 from p2dx_bridge.sync import Sync2Reply
 from sim_device.robot import DiffDriveRobot
@@ -106,6 +106,9 @@ class ArcosDevice:
         self.sonar = sonar
         #: the latest range (mm) each disc reported in a SIP; inf before its first reading
         self.last_ranges_mm: list[float] = [math.inf] * sonar.n_discs
+        # the largest raw range a SIP carries: no echo is sent as the sonar's maximum range
+        self._max_raw_range = min(0xFFFF, int(round(params.sonar_max_range_mm
+                                                    / params.range_conv)))
         self.settings = settings or DeviceSettings()
         self.decoder = FrameDecoder()
         self.state = DeviceState.WAIT
@@ -265,37 +268,39 @@ class ArcosDevice:
         """The SIP of this cycle, with the sonar readings taken since the previous one;
         ``t_s`` is the controller's clock (s since power-up), sent as uC TIME in ms."""
         p = self.params
-        x, y, th = self.robot.odometry_pose
-        left, right = self.robot.wheel_speeds
-        readings = self.sonar.take_new()[:_MAX_SONAR_PER_SIP] if self.sonar.enabled else []
-        for disc, rng in readings:
-            self.last_ranges_mm[disc] = rng
-        max_raw = min(0xFFFF, int(round(p.sonar_max_range_mm / p.range_conv)))
-        conv = p.range_conv
-        sonar = [(disc, min(max_raw, int(round(rng / conv)))) for disc, rng in readings]
-        flags = (FLAG_MOTORS if self.robot.motors_enabled else 0) | (
-            _SONAR_ARRAY_FLAGS if self.sonar.enabled else 0
-        )
-        stall = (0x0001 if self.robot.stall_left else 0) | (0x0100 if self.robot.stall_right else 0)
+        robot = self.robot
+        x, y, th = robot.odometry_pose
+        left, right = robot.wheel_speeds
+        sonar_on = self.sonar.enabled
+        sonar: list[tuple[int, int]] = []
+        if sonar_on:
+            last, conv, max_raw = self.last_ranges_mm, p.range_conv, self._max_raw_range
+            for disc, rng in self.sonar.take_new()[:_MAX_SONAR_PER_SIP]:
+                last[disc] = rng
+                raw = int(round(rng / conv))
+                sonar.append((disc, raw if raw < max_raw else max_raw))
+        flags = (FLAG_MOTORS if robot.motors_enabled else 0) | (
+            _SONAR_ARRAY_FLAGS if sonar_on else 0)
+        stall = (0x0001 if robot.stall_left else 0) | (0x0100 if robot.stall_right else 0)
         moving = abs(left) > 0.5 or abs(right) > 0.5
         thpos = int(round(th / (2 * math.pi / 4096))) % 4096
-        arcos = self.settings.tail is SipTail.ARCOS
-        w_deg = math.degrees((right - left) / 2 * p.diff_conv)
+        vel_conv = p.vel_conv
         # the raw fields straight into the codec's SIP layout (no Sip record: this side
         # computes every value in range, and the layout raises ProtocolError if one is not)
         fixed = (
             int(round(x / p.dist_conv)) & 0xFFFF,  # XPOS
             int(round(y / p.dist_conv)) & 0xFFFF,  # YPOS
             thpos if thpos < 2048 else thpos - 4096,  # THPOS
-            _clamp16(round(left / p.vel_conv)),  # L VEL
-            _clamp16(round(right / p.vel_conv)),  # R VEL
+            _clamp16(round(left / vel_conv)),  # L VEL
+            _clamp16(round(right / vel_conv)),  # R VEL
             self.settings.battery_dv,  # BATTERY
             stall,  # STALL AND BUMPERS
             0,  # CONTROL
             flags,  # FLAGS
             0,  # COMPASS
         )
-        if arcos:
+        if self.settings.tail is SipTail.ARCOS:
+            w_deg = math.degrees((right - left) / 2 * p.diff_conv)
             # GRIP ANPORT ANALOG DIGIN DIGOUT BATTERYX10 CHARGESTATE ROTVEL FAULTFLAGS LATVEL
             # TEMPERATURE SOC
             tail: tuple[int, ...] = (0, 0, 0, 0xFF, self._digout, self.settings.battery_dv, 0,
@@ -303,10 +308,9 @@ class ArcosDevice:
             uc_time = (int(round(t_s * 1000.0)) & 0xFFFFFFFF) if self.settings.uc_time else None
         else:
             tail, uc_time = (0, 0, 0, 0xFF, self._digout), None
-        payload = sip_payload(fixed, sonar, tail, uc_time)
         self.counters.sips += 1
         self.cycle_commands.clear()
-        return encode_frame(SIP_MOVING if moving else SIP_STOPPED, payload)
+        return sip_frame(SIP_MOVING if moving else SIP_STOPPED, fixed, sonar, tail, uc_time)
 
     def config_packet(self) -> bytes:
         """The CONFIG (0x20) reply describing this controller."""
@@ -345,8 +349,9 @@ class ArcosDevice:
         self._last_rotation = cmd
 
 
-def _clamp16(v: float) -> int:
-    return max(-32768, min(32767, int(v)))
+def _clamp16(v: int) -> int:
+    """A rounded value clamped to int16."""
+    return -32768 if v < -32768 else (32767 if v > 32767 else v)
 
 
 def _value(cmd: ClientCommand, default: int = 0) -> int:

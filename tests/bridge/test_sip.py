@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import random
 
 import pytest
 
@@ -202,3 +203,72 @@ def test_sip_payload_refuses_what_no_sip_can_carry(fixed: tuple[int, ...], tail:
         sip_payload(fixed, [], tail, uc_time)
     with pytest.raises(ProtocolError, match="128 sonar readings"):
         sip_payload((0, 0, 0, 0, 0, 130, 0, 0, 0, 0), [(0, 0)] * 128, (0, 0, 0, 0xFF, 0))
+
+
+def test_sip_frame_writes_the_reference_sip_in_c_and_in_python() -> None:
+    """The whole frame from raw values, in C (built by the install) and in the Python layout,
+    is ARCOS.md's moving SIP."""
+    from p2dx_bridge import sip as sip_module
+
+    assert sip_module._c_sip_frame is not None
+    wire = bytes.fromhex(SIP_MOVING_HEX)
+    fixed = (1190, 0x7DAD, 1024, 200, 200, 130, 0, 0, 0x1F, 0)
+    tail = (0, 0, 0, 0xFF, 0xFF, 130, 0, 0, 0, 0, -127, 0)
+    readings = [(3, 5597), (12, 14925)]
+    assert sip_module.sip_frame(0x33, fixed, readings, tail) == wire
+    assert sip_module._sip_frame_python(0x33, fixed, readings, tail) == wire
+
+
+# (field, lowest, highest) of every value the layout carries: fixed, reading, tail, uC TIME
+_FIXED_BOUNDS = [(0, 0xFFFF), (0, 0xFFFF), (-32768, 32767), (-32768, 32767), (-32768, 32767),
+                 (0, 0xFF), (0, 0xFFFF), (-32768, 32767), (0, 0xFFFF), (0, 0xFF)]
+_TAIL_BOUNDS = [(0, 0xFF)] * 5 + [(0, 0xFFFF), (0, 0xFF), (-32768, 32767), (0, 0xFFFF),
+                                  (-32768, 32767), (-128, 127), (-128, 127)]
+
+
+def _random_layout(rng: random.Random) -> tuple[int, tuple[int, ...], list[tuple[int, int]],
+                                                  tuple[int, ...], int | None]:
+    fixed = tuple(rng.randint(lo, hi) for lo, hi in _FIXED_BOUNDS)
+    sonar = [(rng.randint(0, 0xFF), rng.randint(0, 0xFFFF)) for _ in range(rng.randint(0, 40))]
+    arcos = rng.random() < 0.7
+    tail = tuple(rng.randint(lo, hi) for lo, hi in (_TAIL_BOUNDS if arcos else _TAIL_BOUNDS[:5]))
+    uc = rng.randint(0, 0xFFFFFFFF) if arcos and rng.random() < 0.6 else None
+    return rng.randint(0x30, 0x3F), fixed, sonar, tail, uc
+
+
+def test_sip_frame_in_c_is_the_python_layout_on_random_values() -> None:
+    from p2dx_bridge import sip as sip_module
+
+    rng = random.Random(11)
+    for _ in range(3000):
+        args = _random_layout(rng)
+        assert sip_module.sip_frame(*args) == sip_module._sip_frame_python(*args)
+
+
+def test_sip_frame_in_c_refuses_each_field_out_of_range_as_the_python_layout_does() -> None:
+    """One field one past its bound (each field, both ends): both raise ProtocolError; and
+    the counts, tails and uC TIME no SIP can carry."""
+    from p2dx_bridge import sip as sip_module
+
+    rng = random.Random(12)
+    _, fixed, _, tail, _ = _random_layout(random.Random(1))
+    tail = tuple(0 for _ in _TAIL_BOUNDS)
+    cases = []
+    for i, (lo, hi) in enumerate(_FIXED_BOUNDS):
+        for bad in (lo - 1, hi + 1):
+            cases.append((0x32, fixed[:i] + (bad,) + fixed[i + 1:], [], tail, None))
+    for i, (lo, hi) in enumerate(_TAIL_BOUNDS):
+        for bad in (lo - 1, hi + 1):
+            cases.append((0x32, fixed, [], tail[:i] + (bad,) + tail[i + 1:], 7))
+    cases += [(0x32, fixed, [(256, 0)], tail, None), (0x32, fixed, [(0, -1)], tail, None),
+              (0x32, fixed, [], tail, 1 << 32), (0x32, fixed, [], tail, -1),
+              (0x32, fixed, [(0, 0)] * 128, tail, None),  # more readings than 127
+              (0x32, fixed, [(0, 0)] * 56, tail, None),  # a count byte over 200
+              (0x32, fixed, [], tail[:5], 3), (0x32, fixed, [], tail[:6], None),
+              (0x132, fixed, [], tail, None)]
+    rng.shuffle(cases)
+    for args in cases:
+        with pytest.raises(ProtocolError):
+            sip_module.sip_frame(*args)
+        with pytest.raises(ProtocolError):
+            sip_module._sip_frame_python(*args)

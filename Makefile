@@ -10,7 +10,7 @@ STAMP  := $(VENV)/.installed
 # the C sources too: an edited extension is rebuilt by the next install
 $(STAMP): pyproject.toml p2dx_maps/_raycast.c sim_device/_steps.c sim_device/_block.c \
 		p2dx_bridge/_framing.c \
-		fusion_runtime/fusion/_cycle.c p2dx_records/pyfloat.h
+		fusion_runtime/fusion/_cycle.c p2dx_records/pyfloat.h p2dx_records/records.h
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[test,bench,viz,ros]'

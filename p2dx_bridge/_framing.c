@@ -9,6 +9,8 @@
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 
+#include "records.h"
+
 #define HEADER0 0xFA
 #define HEADER1 0xFB
 #define MIN_COUNT 3
@@ -250,6 +252,131 @@ done:
     return out;
 }
 
+/* The records sip_decode builds (bind_sip): Sip, SonarReading, and the two SipTail members. */
+static RecordLayout sip_layout, reading_layout;
+static PyObject *tail_arcos, *tail_p2os;
+
+#define SIP_FIELDS 26
+#define FIXED_BYTES 19 /* XPOS .. COMPASS and the reading count */
+
+/* bind_sip(Sip, SonarReading, SipTail.ARCOS, SipTail.P2OS): the types sip_decode builds. */
+static PyObject *bind_sip(PyObject *module, PyObject *const *args, Py_ssize_t nargs) {
+    (void)module;
+    if (nargs != 4) {
+        PyErr_Format(PyExc_TypeError, "bind_sip takes 4 arguments, got %zd", nargs);
+        return NULL;
+    }
+    RecordLayout sip, reading;
+    if (record_layout(&sip, args[0]) < 0) return NULL;
+    if (record_layout(&reading, args[1]) < 0) {
+        record_layout_clear(&sip);
+        return NULL;
+    }
+    if (sip.n_fields != SIP_FIELDS || reading.n_fields != 2) {
+        record_layout_clear(&sip);
+        record_layout_clear(&reading);
+        PyErr_SetString(PyExc_TypeError, "bind_sip needs the 26-field Sip and 2-field reading");
+        return NULL;
+    }
+    record_layout_clear(&sip_layout);
+    record_layout_clear(&reading_layout);
+    sip_layout = sip;
+    reading_layout = reading;
+    Py_INCREF(args[2]);
+    Py_INCREF(args[3]);
+    Py_XSETREF(tail_arcos, args[2]);
+    Py_XSETREF(tail_p2os, args[3]);
+    Py_RETURN_NONE;
+}
+
+static unsigned u16_at(const unsigned char *p) { return (unsigned)(p[0] | p[1] << 8); }
+static int s16_at(const unsigned char *p) { return (int)(short)(unsigned short)u16_at(p); }
+
+/* sip_decode(packet_type, payload) -> Sip | None: the SIP of sip.decode_sip_payload's rules
+ * (the same record), or None for anything that rule refuses, so that the Python decoder names
+ * the reason. Every value comes from a field of its width, so the record is valid as built. */
+static PyObject *sip_decode(PyObject *module, PyObject *const *args, Py_ssize_t nargs) {
+    (void)module;
+    if (nargs != 2) {
+        PyErr_Format(PyExc_TypeError, "sip_decode takes 2 arguments, got %zd", nargs);
+        return NULL;
+    }
+    if (sip_layout.type == NULL) {
+        PyErr_SetString(PyExc_RuntimeError, "sip_decode before bind_sip");
+        return NULL;
+    }
+    const long packet_type = PyLong_AsLong(args[0]);
+    if (packet_type == -1 && PyErr_Occurred()) return NULL;
+    Py_buffer view;
+    if (PyObject_GetBuffer(args[1], &view, PyBUF_SIMPLE) < 0) return NULL;
+    const unsigned char *p = (const unsigned char *)view.buf;
+    const Py_ssize_t size = view.len;
+    PyObject *result = NULL;
+    if (packet_type < 0x30 || packet_type > 0x3F || size < FIXED_BYTES) goto refuse;
+    const Py_ssize_t count = p[18];
+    const Py_ssize_t at = FIXED_BYTES + 3 * count;
+    if (count > MAX_SIP_READINGS || size < at) goto refuse;
+    const Py_ssize_t rest = size - at;
+    const int arcos = rest >= 16;
+    if (!arcos && rest < 5) goto refuse;
+    PyObject *sonar = PyTuple_New(count);
+    if (sonar == NULL) goto done;
+    for (Py_ssize_t i = 0; i < count; i++) {
+        const unsigned char *r = p + FIXED_BYTES + 3 * i;
+        PyObject *v[2] = {PyLong_FromLong(r[0]), PyLong_FromLong((long)u16_at(r + 1))};
+        PyObject *reading = record_new(&reading_layout, v);
+        if (reading == NULL) {
+            Py_DECREF(sonar);
+            goto done;
+        }
+        PyTuple_SET_ITEM(sonar, i, reading);
+    }
+    const unsigned char *t = p + at;
+    PyObject *v[SIP_FIELDS] = {
+        PyLong_FromLong(packet_type), PyLong_FromLong((long)u16_at(p)),
+        PyLong_FromLong((long)u16_at(p + 2)), PyLong_FromLong(s16_at(p + 4)),
+        PyLong_FromLong(s16_at(p + 6)), PyLong_FromLong(s16_at(p + 8)), PyLong_FromLong(p[10]),
+        PyLong_FromLong((long)u16_at(p + 11)), PyLong_FromLong(s16_at(p + 13)),
+        PyLong_FromLong((long)u16_at(p + 15)), PyLong_FromLong(p[17]), sonar,
+        PyLong_FromLong(t[0]), PyLong_FromLong(t[1]), PyLong_FromLong(t[2]),
+        PyLong_FromLong(t[3]), PyLong_FromLong(t[4]), NULL,
+    };
+    if (arcos) {
+        Py_INCREF(tail_arcos);
+        v[17] = tail_arcos;
+        v[18] = PyLong_FromLong((long)u16_at(t + 5));
+        v[19] = PyLong_FromLong(t[7]);
+        v[20] = PyLong_FromLong(s16_at(t + 8));
+        v[21] = PyLong_FromLong((long)u16_at(t + 10));
+        v[22] = PyLong_FromLong(s16_at(t + 12));
+        v[23] = PyLong_FromLong((signed char)t[14]);
+        v[24] = PyLong_FromLong((signed char)t[15]);
+        if (rest - 16 >= 4) {
+            const unsigned long uc = (unsigned long)t[16] | (unsigned long)t[17] << 8
+                                     | (unsigned long)t[18] << 16 | (unsigned long)t[19] << 24;
+            v[25] = PyLong_FromUnsignedLong(uc);
+        } else {
+            Py_INCREF(Py_None);
+            v[25] = Py_None;
+        }
+    } else {
+        Py_INCREF(tail_p2os);
+        v[17] = tail_p2os;
+        static const long defaults[7] = {0, 0, 0, 0, 0, -127, 0};
+        for (int i = 0; i < 7; i++) v[18 + i] = PyLong_FromLong(defaults[i]);
+        Py_INCREF(Py_None);
+        v[25] = Py_None;
+    }
+    result = record_new(&sip_layout, v);
+    goto done;
+refuse:
+    Py_INCREF(Py_None);
+    result = Py_None;
+done:
+    PyBuffer_Release(&view);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"checksum", (PyCFunction)checksum, METH_O, "The ARCOS checksum of a packet body."},
     {"frame", (PyCFunction)(void (*)(void))frame, METH_FASTCALL,
@@ -258,6 +385,10 @@ static PyMethodDef methods[] = {
      "The next decoder event in a buffer: scan(buf, pos, max_count) -> (code, idx, end)."},
     {"sip_frame", (PyCFunction)(void (*)(void))sip_frame, METH_FASTCALL,
      "The wire bytes of a SIP from its raw values (sip.sip_frame's layout)."},
+    {"bind_sip", (PyCFunction)(void (*)(void))bind_sip, METH_FASTCALL,
+     "The record types sip_decode builds: bind_sip(Sip, SonarReading, ARCOS, P2OS)."},
+    {"sip_decode", (PyCFunction)(void (*)(void))sip_decode, METH_FASTCALL,
+     "The Sip of a SIP body, or None where the Python decoder would refuse it."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -290,7 +290,18 @@ def decode_sip_payload(packet_type: int, payload: bytes) -> Sip:
     uC TIME (anything after it, such as FLAGS3, is ignored); >= 5 -> P2OS tail; fewer ->
     ProtocolError. Also raises ProtocolError for a type outside 0x30..0x3F, a truncated fixed
     part or sonar list, or a sonar count above 127.
+
+    In C when the extension is built (the same record); what C refuses is decoded again in
+    Python, which names the reason.
     """
+    if _c_sip_decode is not None:
+        sip = _c_sip_decode(packet_type, payload)
+        if sip is not None:
+            return sip
+    return _decode_sip_payload_python(packet_type, payload)
+
+
+def _decode_sip_payload_python(packet_type: int, payload: bytes) -> Sip:
     if not SIP_TYPE_MIN <= packet_type <= SIP_TYPE_MAX:
         raise ProtocolError(f"packet type 0x{packet_type:02X} is not a SIP (0x30..0x3F)")
     size = len(payload)
@@ -325,6 +336,18 @@ def decode_sip_payload(packet_type: int, payload: bytes) -> Sip:
             compass, sonar, grip, anport, analog, digin, digout, SipTail.P2OS,
         )
     raise ProtocolError(f"SIP tail truncated: {rest} bytes after the sonar list, need 5 or 16")
+
+
+_c_sip_decode: Callable[[int, bytes], Sip | None] | None
+try:  # the decoder in C (p2dx_bridge/_framing.c): it builds these very records
+    from p2dx_bridge._framing import bind_sip as _c_bind_sip
+    from p2dx_bridge._framing import sip_decode as _c_sip_decode
+except ImportError:  # pragma: no cover - without a compiler the Python decoder runs
+    _c_sip_decode = None
+else:
+    _c_bind_sip(Sip, SonarReading, SipTail.ARCOS, SipTail.P2OS)
+if os.environ.get("P2DX_PYTHON_FRAMING", "") not in ("", "0"):
+    _c_sip_decode = None
 
 
 def decode_sip(frame: Frame) -> Sip:

@@ -272,3 +272,71 @@ def test_sip_frame_in_c_refuses_each_field_out_of_range_as_the_python_layout_doe
             sip_module.sip_frame(*args)
         with pytest.raises(ProtocolError):
             sip_module._sip_frame_python(*args)
+
+
+def test_the_c_sip_decoder_is_built_and_decodes_the_reference_sip() -> None:
+    from p2dx_bridge import sip as sip_module
+
+    assert sip_module._c_sip_decode is not None
+    wire = bytes.fromhex(SIP_MOVING_HEX)
+    got = sip_module._c_sip_decode(wire[3], wire[4:-2])
+    assert got == sip_module._decode_sip_payload_python(wire[3], wire[4:-2])
+    assert (got.xpos, got.ypos, got.thpos, got.lvel, got.flags) == (1190, 0x7DAD, 1024, 200, 0x1F)
+    assert got.sonar == (SonarReading(3, 5597), SonarReading(12, 14925))
+    assert got.tail is SipTail.ARCOS and got.temperature == -127
+
+
+def test_the_c_sip_decoder_gives_the_python_records_on_random_bodies() -> None:
+    """Random SIPs of both tails, with and without uC TIME, with trailing bytes, and every
+    truncation of some: the same record (fields, types, tail member), or both refuse."""
+    from p2dx_bridge import sip as sip_module
+
+    rng = random.Random(13)
+    decoded = refused = 0
+    for _ in range(2000):
+        packet_type, fixed, sonar, tail, uc = _random_layout(rng)
+        body = sip_payload(fixed, sonar, tail, uc) + bytes(rng.getrandbits(8)
+                                                            for _ in range(rng.choice((0, 0, 3))))
+        cuts = [len(body)] + ([rng.randint(0, len(body))] if rng.random() < 0.3 else [])
+        for cut in cuts:
+            kind = rng.choice((packet_type, packet_type, 0x20, 0x40))
+            part = body[:cut]
+            try:
+                want = sip_module._decode_sip_payload_python(kind, part)
+            except ProtocolError:
+                assert sip_module._c_sip_decode(kind, part) is None
+                with pytest.raises(ProtocolError):
+                    decode_sip_payload(kind, part)
+                refused += 1
+                continue
+            got = sip_module._c_sip_decode(kind, part)
+            assert got == want and type(got) is Sip and got.tail is want.tail
+            assert all(type(r) is SonarReading for r in got.sonar)
+            assert hash(got) == hash(want)
+            decoded += 1
+    assert decoded > 1000 and refused > 100
+
+
+def test_a_sip_decoded_in_c_is_frozen() -> None:
+    wire = bytes.fromhex(SIP_MOVING_HEX)
+    sip = decode_sip_payload(wire[3], wire[4:-2])
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        sip.xpos = 3  # type: ignore[misc]
+    assert dataclasses.replace(sip, xpos=3).xpos == 3
+
+
+def test_bind_sip_refuses_what_is_not_a_slotted_record() -> None:
+    """The C decoder fills record slots directly, so it takes only slotted dataclasses with
+    the SIP's fields; a refused binding leaves the bound one in place."""
+    from p2dx_bridge import _framing
+
+    @dataclasses.dataclass(frozen=True)
+    class NoSlots:
+        number: int
+        raw_range: int
+
+    for sip_type, reading_type in ((int, SonarReading), (Sip, NoSlots), (SonarReading, Sip)):
+        with pytest.raises(TypeError):
+            _framing.bind_sip(sip_type, reading_type, SipTail.ARCOS, SipTail.P2OS)
+    wire = bytes.fromhex(SIP_MOVING_HEX)
+    assert type(_framing.sip_decode(wire[3], wire[4:-2])) is Sip

@@ -295,12 +295,19 @@ class MalformedCommand:
 def _int_arg(value: int) -> bytes:
     """ARGINT/ARGNINT encoding of a signed 16-bit value (sign-magnitude, ARIA comInt)."""
     if value >= 0:
-        return bytes((ArgType.INT,)) + _U16.pack(value)
-    return bytes((ArgType.NINT,)) + _U16.pack(-value & 0xFFFF)
+        return _INT_ARG.pack(ArgType.INT, value)
+    return _INT_ARG.pack(ArgType.NINT, -value & 0xFFFF)
+
+
+_INT_ARG = struct.Struct("<BH")
 
 
 def encode_command(command: int, value: int | None = None) -> bytes:
-    """Wire bytes of ``command`` bare (``value`` None) or with a signed 16-bit int argument."""
+    """Wire bytes of ``command`` bare (``value`` None) or with a signed 16-bit int argument;
+    ProtocolError as :class:`ClientCommand` raises it."""
+    if value is not None and 0 <= command <= 0xFF and INT16_MIN <= value <= INT16_MAX:
+        # a valid int command without building its record: the same bytes as encode()
+        return encode_frame(command, _int_arg(value))
     return ClientCommand(command, value).encode()
 
 

@@ -237,17 +237,21 @@ class Emulator:
             return
         robot = self.robot
         x, y, th = robot.true_pose
+        t = round(self.t, 6)
+        clearance = robot.clearance_mm(self.world)
+        # the least range among the latest reading of every disc (null = no echo yet)
+        least = min(self.device.last_ranges_mm, default=math.inf)
         # the line json.dumps gives for the record {"t": ..., ..., "sonar_min_mm": ...}, written
-        # directly: the same bytes at a third of the cost (the values are floats, ints,
-        # bools and None, which json writes as repr, true/false and null)
-        line = _TRUTH_LINE % (
-            _json_number(round(self.t, 6)), _json_number(x), _json_number(y), _json_number(th),
-            robot.collisions, _JSON_BOOL[robot.in_contact],
-            _JSON_BOOL[bool(robot.stall_left or robot.stall_right)],
-            # measured here, not by the host: the body's distance to the nearest solid, and
-            # the least range among the latest reading of every disc (null = no echo yet)
-            _json_rounded(robot.clearance_mm(self.world)),
-            _json_rounded(min(self.device.last_ranges_mm, default=math.inf)))
+        # directly: the same bytes at a third of the cost (json writes a finite float as its
+        # repr, bools as true/false, None as null)
+        flags = (robot.collisions, _JSON_BOOL[robot.in_contact],
+                 _JSON_BOOL[bool(robot.stall_left or robot.stall_right)])
+        if math.isfinite(t + x + y + th + clearance + least):
+            line = _TRUTH_FINITE % (t, x, y, th, *flags, round(clearance, 1), round(least, 1))
+        else:
+            line = _TRUTH_LINE % (_json_number(t), _json_number(x), _json_number(y),
+                                  _json_number(th), *flags, _json_rounded(clearance),
+                                  _json_rounded(least))
         self._truth.write(line)
 
     def close_truth(self) -> None:
@@ -276,6 +280,8 @@ TRUTH_KEYS = ("t", "x_mm", "y_mm", "th_rad", "collisions", "in_contact", "stall"
 """The keys of a ground-truth row, in the order they are written."""
 
 _TRUTH_LINE = "{" + ", ".join(f'"{k}": %s' for k in TRUTH_KEYS) + "}\n"
+# the same with every number finite: floats as %r (their repr), the three flags as %s
+_TRUTH_FINITE = _TRUTH_LINE % ("%r", "%r", "%r", "%r", "%s", "%s", "%s", "%r", "%r")
 _JSON_BOOL = {False: "false", True: "true"}
 
 

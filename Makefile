@@ -8,7 +8,7 @@ STAMP  := $(VENV)/.installed
 .PHONY: test lint demo install bench fuzz clean interop
 
 # the C sources too: an edited extension is rebuilt by the next install
-$(STAMP): pyproject.toml p2dx_maps/_raycast.c sim_device/_steps.c sim_device/_block.c \
+$(STAMP): pyproject.toml p2dx_maps/_raycast.c sim_device/_steps.c sim_device/_emulator.c \
 		p2dx_bridge/_framing.c \
 		fusion_runtime/fusion/_cycle.c p2dx_records/pyfloat.h p2dx_records/records.h
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -43,5 +43,5 @@ fuzz: $(STAMP)
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .hypothesis
-	rm -f p2dx_maps/_raycast*.so sim_device/_steps*.so sim_device/_block*.so p2dx_bridge/_framing*.so \
+	rm -f p2dx_maps/_raycast*.so sim_device/_steps*.so sim_device/_emulator*.so p2dx_bridge/_framing*.so \
 		fusion_runtime/fusion/_cycle*.so

@@ -31,8 +31,6 @@ __all__ = ["EmulatorBenchOptions", "run_emulator_bench", "amroffice_map", "emula
 
 _CRUISE_MM_S = 400
 _TURN_DEG_S = 40
-_FRONT_DISCS = (2, 3, 4, 5)
-_SIDE_DISCS = ((0, 1), (6, 7))  # left, right
 
 
 @dataclass(frozen=True, slots=True)
@@ -76,12 +74,13 @@ _TURN = {1: _command_bytes(0, _TURN_DEG_S), -1: _command_bytes(0, -_TURN_DEG_S)}
 
 
 def _wander(emu: Emulator) -> None:
-    """One client cycle: cruise, turn away from the nearer side when the front closes in."""
+    """One client cycle: cruise, turn away from the nearer side when the front closes in.
+    The client's own work is kept to a few lookups, since it is timed with the emulator."""
     r = emu.device.last_ranges_mm
-    front = min(r[d] for d in _FRONT_DISCS)
-    left = min(r[d] for d in _SIDE_DISCS[0])
-    right = min(r[d] for d in _SIDE_DISCS[1])
-    data = _CRUISE if front >= 900.0 else _TURN[1 if left > right else -1]
+    if min(r[2], r[3], r[4], r[5]) >= 900.0:  # the front discs
+        data = _CRUISE
+    else:  # away from the nearer side: left discs 0, 1; right discs 6, 7
+        data = _TURN[1 if min(r[0], r[1]) > min(r[6], r[7]) else -1]
     emu.device.receive(data, emu.t)
 
 

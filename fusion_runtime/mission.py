@@ -44,6 +44,9 @@ class MissionOptions:
     # A telemetry sink that records the JSON channels instead of McapRecorder(record), e.g. the
     # Foxglove view's MCAP writer; its owner closes it after the mission.
     record_sink: Any = None
+    # The loop keeps no wall-clock pace (lockstep with an emulator): telemetry and recordings
+    # wait for their worker rather than drop samples when it falls behind.
+    lossless_telemetry: bool = False
     # Builds the driver (default: Driver over the port); a batch run joins it to an emulator.
     make_driver: Callable[[str, DriverSettings], Driver] | None = None
     # Called once connected, before the first cycle (e.g. to tell the user which clock runs).
@@ -91,8 +94,10 @@ def driver_settings(cfg: Config) -> DriverSettings:
     )
 
 
-def _telemetry(cfg: Config, metrics: MetricsListener, recorder: Any) -> tuple[Any, list[Any]]:
-    """(inputs-capable telemetry or None, listeners) as configured; zenoh imported only here."""
+def _telemetry(cfg: Config, metrics: MetricsListener, recorder: Any,
+               lossless: bool = False) -> tuple[Any, list[Any]]:
+    """(inputs-capable telemetry or None, listeners) as configured; zenoh imported only here.
+    ``lossless``: samples wait for the publisher thread rather than drop."""
     listeners: list[Any] = []
     sinks: list[Any] = [recorder] if recorder is not None else []
     if cfg.telemetry.enabled:
@@ -106,14 +111,15 @@ def _telemetry(cfg: Config, metrics: MetricsListener, recorder: Any) -> tuple[An
             accept_commands=t.accept_commands, queue_size=t.queue_size,
             max_payload_bytes=t.max_payload_bytes, health_period_s=t.health_period_s,
         )
-        tel = ZenohTelemetry(settings, lambda: config_to_dict(cfg), metrics.snapshot, sinks)
+        tel = ZenohTelemetry(settings, lambda: config_to_dict(cfg), metrics.snapshot, sinks,
+                             lossless=lossless)
         listeners.append(tel)
         return tel, listeners
     if sinks:
         from fusion_runtime.telemetry.publisher import TelemetryFanout
 
         fan = TelemetryFanout(cfg.robot.name, sinks, queue_size=cfg.telemetry.queue_size,
-                              health_period_s=cfg.telemetry.health_period_s)
+                              health_period_s=cfg.telemetry.health_period_s, lossless=lossless)
         listeners.append(fan)
         return fan, listeners
     return None, listeners
@@ -132,7 +138,7 @@ def run_mission(opts: MissionOptions) -> MissionOutcome:
         from fusion_runtime.telemetry.recorder import McapRecorder
 
         recorder = McapRecorder(opts.record)
-    tel, tel_listeners = _telemetry(cfg, metrics, recorder)
+    tel, tel_listeners = _telemetry(cfg, metrics, recorder, opts.lossless_telemetry)
     if tel is not None:
         # The publisher thread must not hold the GIL for CPython's default 5 ms slices while
         # a SIP is waiting: hand it back to the control loop within half a millisecond.

@@ -14,8 +14,10 @@ from __future__ import annotations
 
 import enum
 import math
+import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 from p2dx_bridge.commands import (
     ClientCommand,
@@ -38,6 +40,14 @@ from p2dx_bridge.sip import (
 from p2dx_bridge.sync import Sync2Reply
 from sim_device.robot import DiffDriveRobot
 from sim_device.sonar import SonarArray
+
+_sip_values: Callable[..., tuple[Any, ...] | None] | None
+try:  # the SIP's raw values in C (sim_device/_emulator.c), built by the install if it can
+    from sim_device._emulator import sip_values as _sip_values
+except ImportError:  # pragma: no cover - without a compiler the Python values are sent
+    _sip_values = None
+if os.environ.get("P2DX_PYTHON_EMULATOR", "") not in ("", "0"):
+    _sip_values = None
 
 __all__ = ["DeviceState", "DeviceSettings", "ArcosDevice", "RESET_NOTICE"]
 
@@ -164,18 +174,21 @@ class ArcosDevice:
         if isinstance(cmd, MalformedCommand):
             self.counters.malformed += 1
             return
+        command = cmd.command
         if self.state is DeviceState.READY:
-            if cmd.command == Command.OPEN:
+            if command == Command.OPEN:
                 self._open(now)
             return
-        self.counters.commands += 1
-        self.counters.by_command[cmd.command] = self.counters.by_command.get(cmd.command, 0) + 1
-        self.cycle_commands.append(cmd.command)
+        counters = self.counters
+        counters.commands += 1
+        by_command = counters.by_command
+        by_command[command] = by_command.get(command, 0) + 1
+        self.cycle_commands.append(command)
         if self._watchdog_tripped:
             self._revive()
-        handler = _COMMANDS.get(cmd.command)
+        handler = _COMMANDS.get(command)
         if handler is None:
-            self.counters.ignored += 1
+            counters.ignored += 1
             return
         handler(self, cmd)
 
@@ -269,43 +282,29 @@ class ArcosDevice:
         ``t_s`` is the controller's clock (s since power-up), sent as uC TIME in ms."""
         p = self.params
         robot = self.robot
+        sonar_on = self.sonar.enabled
+        readings = self.sonar.take_new()[:_MAX_SONAR_PER_SIP] if sonar_on else []
         x, y, th = robot.odometry_pose
         left, right = robot.wheel_speeds
-        sonar_on = self.sonar.enabled
-        sonar: list[tuple[int, int]] = []
-        if sonar_on:
-            last, conv, max_raw = self.last_ranges_mm, p.range_conv, self._max_raw_range
-            for disc, rng in self.sonar.take_new()[:_MAX_SONAR_PER_SIP]:
-                last[disc] = rng
-                raw = int(round(rng / conv))
-                sonar.append((disc, raw if raw < max_raw else max_raw))
+        args = (x, y, th, left, right, t_s, p.dist_conv, p.vel_conv, p.diff_conv, p.range_conv,
+                self._max_raw_range, readings, self.last_ranges_mm)
+        values = _sip_values(*args) if _sip_values is not None else None
+        moving, xpos, ypos, thpos, lvel, rvel, rotvel, uc_ms, sonar = (
+            values if values is not None else _sip_values_python(*args))
         flags = (FLAG_MOTORS if robot.motors_enabled else 0) | (
             _SONAR_ARRAY_FLAGS if sonar_on else 0)
         stall = (0x0001 if robot.stall_left else 0) | (0x0100 if robot.stall_right else 0)
-        moving = abs(left) > 0.5 or abs(right) > 0.5
-        thpos = int(round(th / (2 * math.pi / 4096))) % 4096
-        vel_conv = p.vel_conv
-        # the raw fields straight into the codec's SIP layout (no Sip record: this side
-        # computes every value in range, and the layout raises ProtocolError if one is not)
-        fixed = (
-            int(round(x / p.dist_conv)) & 0xFFFF,  # XPOS
-            int(round(y / p.dist_conv)) & 0xFFFF,  # YPOS
-            thpos if thpos < 2048 else thpos - 4096,  # THPOS
-            _clamp16(round(left / vel_conv)),  # L VEL
-            _clamp16(round(right / vel_conv)),  # R VEL
-            self.settings.battery_dv,  # BATTERY
-            stall,  # STALL AND BUMPERS
-            0,  # CONTROL
-            flags,  # FLAGS
-            0,  # COMPASS
-        )
+        battery = self.settings.battery_dv
+        # XPOS YPOS THPOS L VEL R VEL BATTERY STALL-AND-BUMPERS CONTROL FLAGS COMPASS: the raw
+        # fields straight into the codec's SIP layout (no Sip record: this side computes every
+        # value in range, and the layout raises ProtocolError if one is not)
+        fixed = (xpos, ypos, thpos, lvel, rvel, battery, stall, 0, flags, 0)
         if self.settings.tail is SipTail.ARCOS:
-            w_deg = math.degrees((right - left) / 2 * p.diff_conv)
             # GRIP ANPORT ANALOG DIGIN DIGOUT BATTERYX10 CHARGESTATE ROTVEL FAULTFLAGS LATVEL
-            # TEMPERATURE SOC
-            tail: tuple[int, ...] = (0, 0, 0, 0xFF, self._digout, self.settings.battery_dv, 0,
-                                     _clamp16(round(w_deg * 10)), 0, 0, -127, 0)
-            uc_time = (int(round(t_s * 1000.0)) & 0xFFFFFFFF) if self.settings.uc_time else None
+            # TEMPERATURE SOC, then uC TIME
+            tail: tuple[int, ...] = (0, 0, 0, 0xFF, self._digout, battery, 0, rotvel, 0, 0,
+                                     -127, 0)
+            uc_time = uc_ms if self.settings.uc_time else None
         else:
             tail, uc_time = (0, 0, 0, 0xFF, self._digout), None
         self.counters.sips += 1
@@ -349,6 +348,32 @@ class ArcosDevice:
         self._last_rotation = cmd
 
 
+_SipValues = tuple[bool, int, int, int, int, int, int, int, list[tuple[int, int]]]
+
+
+def _sip_values_python(x: float, y: float, th: float, left: float, right: float, t_s: float,
+                       dist_conv: float, vel_conv: float, diff_conv: float, range_conv: float,
+                       max_raw: int, readings: list[tuple[int, float]],
+                       last_ranges: list[float]) -> _SipValues:
+    """The raw values of a SIP: (moving, XPOS, YPOS, THPOS, L VEL, R VEL, ROTVEL, uC TIME,
+    [(disc, raw range), ...]) from the odometry pose (mm, mm, rad), the wheel speeds (mm/s),
+    the controller's clock (s) and the readings (disc, range mm) since the last SIP, which are
+    also written into ``last_ranges`` (by disc). A range past the largest raw range is sent as
+    that (no echo). In C when the extension is built (sim_device/_emulator.c), the same values."""
+    sonar: list[tuple[int, int]] = []
+    for disc, rng in readings:
+        last_ranges[disc] = rng
+        raw = int(round(rng / range_conv))
+        sonar.append((disc, raw if raw < max_raw else max_raw))
+    thpos = int(round(th / (2 * math.pi / 4096))) % 4096
+    w_deg = math.degrees((right - left) / 2 * diff_conv)
+    return (abs(left) > 0.5 or abs(right) > 0.5,
+            int(round(x / dist_conv)) & 0xFFFF, int(round(y / dist_conv)) & 0xFFFF,
+            thpos if thpos < 2048 else thpos - 4096,
+            _clamp16(round(left / vel_conv)), _clamp16(round(right / vel_conv)),
+            _clamp16(round(w_deg * 10)), int(round(t_s * 1000.0)) & 0xFFFFFFFF, sonar)
+
+
 def _clamp16(v: int) -> int:
     """A rounded value clamped to int16."""
     return -32768 if v < -32768 else (32767 if v > 32767 else v)
@@ -363,9 +388,9 @@ def _motion_allowed(dev: ArcosDevice) -> bool:
 
 
 def _vel(dev: ArcosDevice, cmd: ClientCommand) -> None:
-    dev._translation(cmd)
-    if _motion_allowed(dev):
-        dev.robot.set_velocity(float(_value(cmd)))
+    dev._last_translation = cmd
+    if dev.robot.motors_enabled and not dev._watchdog_tripped:
+        dev.robot.set_velocity(float(cmd.value or 0))
 
 
 def _move(dev: ArcosDevice, cmd: ClientCommand) -> None:
@@ -375,9 +400,9 @@ def _move(dev: ArcosDevice, cmd: ClientCommand) -> None:
 
 
 def _rvel(dev: ArcosDevice, cmd: ClientCommand) -> None:
-    dev._rotation(cmd)
-    if _motion_allowed(dev):
-        dev.robot.set_rot_velocity(float(_value(cmd)))
+    dev._last_rotation = cmd
+    if dev.robot.motors_enabled and not dev._watchdog_tripped:
+        dev.robot.set_rot_velocity(float(cmd.value or 0))
 
 
 def _head(dev: ArcosDevice, cmd: ClientCommand) -> None:

@@ -25,8 +25,8 @@ from sim_device.sonar import SonarArray
 
 _c_event_steps: Callable[[float, float, float, int, float, float, float, float],
                          tuple[int, float, float]] | None
-try:  # where a block ends, in C (sim_device/_block.c), built by the install if it can
-    from sim_device._block import event_steps as _c_event_steps
+try:  # where a block ends, in C (sim_device/_emulator.c), built by the install if it can
+    from sim_device._emulator import event_steps as _c_event_steps
 except ImportError:  # pragma: no cover - without a compiler the Python loop runs
     _c_event_steps = None
 
@@ -38,8 +38,8 @@ SonarObserver = Callable[[float, tuple[float, float, float], list[tuple[int, flo
 # Commands that end a client's cycle: in lockstep the emulator advances once one has arrived.
 LOCKSTEP_TERMINATORS = frozenset({21, 32, 9, 12, 13, 0})  # RVEL VEL2 ROTATE HEAD DHEAD PULSE
 
-# P2DX_PYTHON_SCHEDULE=1: the block's end and its sonar firings in Python (to compare)
-_PYTHON_BLOCK = os.environ.get("P2DX_PYTHON_SCHEDULE", "") not in ("", "0")
+# P2DX_PYTHON_EMULATOR=1: the block's end and its sonar firings in Python (to compare)
+_PYTHON_BLOCK = os.environ.get("P2DX_PYTHON_EMULATOR", "") not in ("", "0")
 
 STEPPINGS = ("block", "reference")
 """How a session advances the physics: in blocks between events, or step by step."""

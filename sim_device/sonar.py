@@ -17,13 +17,13 @@ import numpy as np
 from p2dx_maps.world import World
 
 _firings: Callable[..., tuple[Any, ...]] | None
-try:  # the firing schedule of a block in C (sim_device/_block.c), built by the install if it can
-    from sim_device._block import firings as _firings
+try:  # the firing schedule of a block in C (sim_device/_emulator.c), built by the install if it can
+    from sim_device._emulator import firings as _firings
 except ImportError:  # pragma: no cover - without a compiler the Python schedule runs
     _firings = None
 
-# P2DX_PYTHON_SCHEDULE=1: the Python schedule even with the C one built (to compare)
-_PYTHON_SCHEDULE = os.environ.get("P2DX_PYTHON_SCHEDULE", "") not in ("", "0")
+# P2DX_PYTHON_EMULATOR=1: the Python schedule even with the C one built (to compare)
+_PYTHON_SCHEDULE = os.environ.get("P2DX_PYTHON_EMULATOR", "") not in ("", "0")
 
 __all__ = ["SonarArray", "Reading", "SONAR_MODELS"]
 

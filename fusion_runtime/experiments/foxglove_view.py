@@ -19,8 +19,10 @@ __all__ = ["emulated_view"]
 
 def emulated_view(robot: str, emu: Emulator, world: World, origin: tuple[float, float, float], *,
                   live: tuple[str, int] | None, record: Path | None,
-                  quiet: bool = False) -> FoxgloveView | None:
+                  quiet: bool = False, lockstep: bool = False) -> FoxgloveView | None:
     """A view of ``emu``'s mission (live and/or recorded), or None when none is asked for.
+    ``lockstep``: the mission keeps no wall-clock pace, so the view holds every record (the
+    loop waits for it) rather than drop some when it falls behind.
 
     A recording without the SDK stays JSON only; this is said once on stderr.
     """
@@ -28,7 +30,7 @@ def emulated_view(robot: str, emu: Emulator, world: World, origin: tuple[float, 
         robot, live=live, record=record,
         scene=SceneSpec(walls=world.walls.tolist(), boxes=world.obstacles.tolist(), name=world.name),
         sonar_poses=[(p.x_mm, p.y_mm, p.th_deg) for p in emu.params.sonar_poses],
-        origin=origin, truth=lambda: emu.robot.true_pose,
+        origin=origin, truth=lambda: emu.robot.true_pose, lossless=lockstep,
     )
     if view is None and record is not None:
         print(f"p2dx: {record} gets the JSON channels only; for Foxglove channels: {VIZ_EXTRA_HINT}",

@@ -164,12 +164,14 @@ def run_office_mission(opts: DemoOptions,
         with _emulator_link(emu, settings, opts, tmp_dir, truth_path, counters) as (port, make_driver):
             if emu is not None:
                 view = emulated_view(cfg.robot.name, emu, world, start, live=opts.foxglove,
-                                     record=opts.record, quiet=opts.quiet)
+                                     record=opts.record, quiet=opts.quiet,
+                                     lockstep=not opts.realtime)
             mission = run_mission(MissionOptions(
                 port=port, goal_mm=goal, cfg=cfg, out_dir=out if opts.files else None,
                 record=opts.record, run_info=run_info, progress=progress, origin=start,
                 extra_listeners=[view] if view is not None else [],
                 record_sink=view.json_sink() if view is not None and opts.record else None,
+                lossless_telemetry=not opts.realtime,
                 make_driver=make_driver,
             ))
     finally:

@@ -269,6 +269,8 @@ class FoxgloveView(QueuedListener):
             the worker thread once per state sample.
         controller_names: controllers to declare up front (others are added when seen).
         queue_size: bound of the loop -> worker queue.
+        lossless: the loop waits for room in that queue rather than drop records (for a loop
+            in lockstep with an emulator, which keeps no wall-clock pace).
 
     Raises VizUnavailable without the SDK, TelemetryError if the port or file cannot be used.
     """
@@ -286,6 +288,7 @@ class FoxgloveView(QueuedListener):
         controller_names: Sequence[str] = ("corridor", "goal", "avoid", "wall"),
         queue_size: int = 512,
         server_name: str = "p2dx-fusion",
+        lossless: bool = False,
     ) -> None:
         fg = require_sdk("--foxglove" if live is not None else "--record with Foxglove channels")
         self._fg: Any = _messages_module()
@@ -302,7 +305,7 @@ class FoxgloveView(QueuedListener):
                               for i, n in enumerate("xyz")]
         self._identity = self._pose(0.0, 0.0, 0.0)
         self._truth = truth
-        super().__init__(queue_size)
+        super().__init__(queue_size, lossless)
         self._logged = 0
         self._errors = 0
         self._server: Any = None

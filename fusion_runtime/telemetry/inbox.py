@@ -1,4 +1,5 @@
-"""The loop side of a listener that works on its own thread: enqueue, never block, count drops."""
+"""The loop side of a listener that works on its own thread: enqueue, never block (or, for a
+loop with no wall clock to keep, wait), count drops."""
 
 from __future__ import annotations
 
@@ -14,19 +15,27 @@ _log = logging.getLogger(__name__)
 
 STOP = object()  # put on the queue last: the worker ends when it takes it
 
+# A lossless listener waits this long (wall s) for room in its queue before it drops a record:
+# long enough for any worker that is alive, short enough that a dead one cannot hang the loop.
+_LOSSLESS_WAIT_S = 10.0
+
 
 class QueuedListener:
     """Puts each state, cycle and command record on a bounded queue for a worker thread.
 
     A full queue drops the record and counts it in :attr:`dropped`, so the control loop never
-    waits for the listener. Subclasses create ``_queue`` and the worker that drains it, and set
-    ``_closed`` when they stop taking records.
+    waits for the listener. With ``lossless`` the loop waits for room instead (up to 10 s, then
+    it drops and counts): for a loop that keeps no wall-clock pace, such as one in lockstep with
+    an emulator, where waiting only slows the run and a recording should hold every record.
+    Subclasses create ``_queue`` and the worker that drains it, and set ``_closed`` when they
+    stop taking records.
     """
 
-    def __init__(self, queue_size: int) -> None:
+    def __init__(self, queue_size: int, lossless: bool = False) -> None:
         self._queue: queue.Queue[object] = queue.Queue(maxsize=queue_size)
         self._dropped = 0
         self._closed = False
+        self.lossless = lossless
 
     @property
     def dropped(self) -> int:
@@ -50,7 +59,10 @@ class QueuedListener:
         if self._closed:
             return
         try:
-            self._queue.put_nowait(item)
+            if self.lossless:
+                self._queue.put(item, timeout=_LOSSLESS_WAIT_S)
+            else:
+                self._queue.put_nowait(item)
         except queue.Full:
             self._dropped += 1
 

@@ -62,6 +62,7 @@ class TelemetryFanout(QueuedListener):
         health_period_s: minimum interval between health samples (s, record clock).
         housekeeping: optional callable run on the worker thread after each item / idle tick.
         idle_s: worker idle tick (s).
+        lossless: the loop waits for room in the queue rather than drop (a lockstep run).
     """
 
     def __init__(
@@ -73,9 +74,10 @@ class TelemetryFanout(QueuedListener):
         health_period_s: float = 1.0,
         housekeeping: Callable[[], None] | None = None,
         idle_s: float = 0.05,
+        lossless: bool = False,
     ) -> None:
         self.robot = validate_robot_name(robot)
-        super().__init__(queue_size)
+        super().__init__(queue_size, lossless)
         self._sinks = list(sinks)
         self._health_period_s = health_period_s
         self._last_health_t = -math.inf
@@ -202,6 +204,8 @@ class ZenohTelemetry:
         sinks: extra sinks receiving exactly what is published (e.g. McapRecorder).
         session: an already open session to use (not closed by close()); default: open one.
         goal_bound_m: bound on |x|, |y| of goal inputs (m).
+        lossless: samples wait for room in the publish queue rather than drop (for a loop in
+            lockstep with an emulator, which keeps no wall-clock pace).
 
     Raises TelemetryConfigError if the session cannot be opened (e.g. listen port in use).
     """
@@ -215,6 +219,7 @@ class ZenohTelemetry:
         *,
         session: zenoh.Session | None = None,
         goal_bound_m: float = 1000.0,
+        lossless: bool = False,
     ) -> None:
         self.robot = validate_robot_name(settings.robot)
         self._max_payload_bytes = settings.max_payload_bytes
@@ -252,6 +257,7 @@ class ZenohTelemetry:
         self._fanout = TelemetryFanout(
             self.robot, [self._zenoh_sink, *sinks], queue_size=settings.queue_size,
             health_period_s=settings.health_period_s, housekeeping=self._sync_liveliness,
+            lossless=lossless,
         )
 
     # --- loop side -------------------------------------------------------------------------

@@ -92,11 +92,14 @@ def test_the_c_free_steps_give_the_python_loops_bits(scenario: Scenario,
 
 
 def test_the_c_block_bookkeeping_is_built() -> None:
-    """The install compiles sim_device/_block.c (the block's end and its sonar firings)."""
+    """The install compiles sim_device/_emulator.c (the block's end, its sonar firings, the
+    SIP's values)."""
+    import sim_device.device as device_module
     import sim_device.emulator as emulator_module
     import sim_device.sonar as sonar_module
 
     assert sonar_module._firings is not None
+    assert device_module._sip_values is not None
     assert emulator_module._c_event_steps is not None
     assert emulator_module._event_steps is emulator_module._c_event_steps
 
@@ -104,14 +107,16 @@ def test_the_c_block_bookkeeping_is_built() -> None:
 @pytest.mark.parametrize("scenario", SCENARIOS + _EXTRA, ids=[s.name for s in SCENARIOS + _EXTRA])
 def test_the_c_block_bookkeeping_gives_the_python_loops_bits(
         scenario: Scenario, monkeypatch: pytest.MonkeyPatch) -> None:
-    """Where each block ends and which discs fire in it, in C and in Python: the same rows,
-    SIP bytes and firings exactly."""
+    """Where each block ends, which discs fire in it and the SIP's values, in C and in
+    Python: the same rows, SIP bytes and firings exactly."""
+    import sim_device.device as device_module
     import sim_device.emulator as emulator_module
     import sim_device.sonar as sonar_module
 
     with_c = scripted_rows(scenario, "block")
     monkeypatch.setattr(sonar_module, "_firings", None)
     monkeypatch.setattr(emulator_module, "_event_steps", emulator_module._event_steps_py)
+    monkeypatch.setattr(device_module, "_sip_values", None)
     python = scripted_rows(scenario, "block")
     assert with_c["rows"] == python["rows"]
     assert with_c["sip_sha256"] == python["sip_sha256"]

@@ -341,3 +341,21 @@ def test_zenoh_session_closed_and_reusable_port() -> None:
         tel.close()
     session: zenoh.Session = open_session(settings)
     session.close()
+
+
+def test_a_lossless_fanout_waits_for_a_slow_sink_and_keeps_every_record() -> None:
+    """A lockstep run's telemetry: the loop waits for room rather than drop, so a sink that
+    takes its time still gets every record, in order (the same load drops most of them
+    without ``lossless``, see above)."""
+    class SlowSink(ListSink):
+        def write(self, key: str, data: bytes, t: float) -> None:
+            time.sleep(0.002)
+            super().write(key, data, t)
+
+    slow = SlowSink()
+    fan = TelemetryFanout("r3", [slow], queue_size=4, lossless=True)
+    for i in range(60):
+        fan.on_cycle(make_cycle(cycle=i))
+    fan.close()
+    assert fan.dropped == 0 and fan.published == 60
+    assert [json.loads(d)["cycle"] for _, d, _ in slow.items] == list(range(60))

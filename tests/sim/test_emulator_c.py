@@ -12,7 +12,7 @@ import random
 import pytest
 
 from p2dx_maps.worlds import load_world
-from sim_device import _block
+from sim_device import _emulator as _block
 from sim_device import emulator as emulator_module
 from sim_device import sonar as sonar_module
 from sim_device.emulator import Emulator, EmulatorSettings
@@ -126,3 +126,60 @@ def test_the_truth_row_is_what_json_dumps_writes(state: dict) -> None:
 def test_truth_numbers_outside_the_finite_range_are_written_as_json_does() -> None:
     for v in (math.inf, -math.inf, math.nan, 0.1, -0.0, 1e300, 5):
         assert emulator_module._json_number(v) == json.dumps(v)
+
+
+def _sip_args(rng: random.Random, readings: list[tuple[int, float]],
+              last: list[float]) -> tuple:
+    def near_half(scale: float, conv: float) -> float:
+        # values whose conversion lands on .5 exactly test round-half-to-even
+        return (rng.randint(-200000, 200000) + rng.choice((0.0, 0.5, 0.25))) * conv \
+            if rng.random() < 0.5 else rng.uniform(-scale, scale)
+
+    dist, vel = rng.choice((1.0, 0.5, 0.25)), rng.choice((1.0, 0.5))
+    return (near_half(1e6, dist), near_half(1e6, dist), rng.uniform(-40.0, 40.0),
+            near_half(900.0, vel), near_half(900.0, vel), rng.uniform(0.0, 5e6), dist, vel,
+            rng.choice((0.0056, 0.0034)), rng.choice((0.268, 1.0)), rng.choice((5000, 0xFFFF)),
+            readings, last)
+
+
+def test_the_sip_values_are_the_python_values_on_random_states() -> None:
+    """Poses far from the origin (XPOS wraps), headings of many turns, wheel speeds past
+    int16 (clamped), halves that round to even, ranges past the largest raw range."""
+    from sim_device import device as device_module
+
+    rng = random.Random(21)
+    for _ in range(5000):
+        readings = [(rng.randrange(16), rng.choice((rng.uniform(100.0, 5000.0),
+                                                    (rng.randint(1, 20000) + 0.5) * 0.268)))
+                    for _ in range(rng.randint(0, 6))]
+        last_c, last_py = [math.inf] * 16, [math.inf] * 16
+        args = _sip_args(rng, readings, last_c)
+        got = _block.sip_values(*args)
+        want = device_module._sip_values_python(*args[:-1], last_py)
+        assert got == want
+        assert [type(v) for v in got[1:8]] == [int] * 7
+        assert last_c == last_py
+
+
+def test_the_sip_values_leave_what_c_cannot_hold_to_python() -> None:
+    """Not finite, or beyond a long long: None, and the Python values decide (here they
+    raise as Python's round does); a disc outside the list raises IndexError in both."""
+    from sim_device import device as device_module
+
+    base = [1000.0, 2000.0, 0.5, 100.0, 100.0, 3.0, 1.0, 1.0, 0.0056, 0.268, 5000]
+    for i, bad in ((0, math.inf), (1, math.nan), (3, 1e300), (5, math.inf)):
+        args = base[:i] + [bad] + base[i + 1:]
+        assert _block.sip_values(*args, [], [0.0] * 16) is None
+        if math.isfinite(bad):  # a huge wheel speed: Python's big int, clamped to int16
+            assert device_module._sip_values_python(*args, [], [0.0] * 16)[4] == 32767
+            continue
+        with pytest.raises((OverflowError, ValueError)):
+            device_module._sip_values_python(*args, [], [0.0] * 16)
+    assert _block.sip_values(*base, [(2, math.inf)], [0.0] * 16) is None
+    for readings in ([(16, 500.0)], [(-17, 500.0)]):
+        with pytest.raises(IndexError):
+            _block.sip_values(*base, readings, [0.0] * 16)
+        with pytest.raises(IndexError):
+            device_module._sip_values_python(*base, readings, [0.0] * 16)
+    with pytest.raises(TypeError):
+        _block.sip_values(*base, [(2, 500.0)], (0.0,) * 16)

@@ -1,11 +1,13 @@
-/* The bookkeeping of one block of the emulator's physics steps in C: where the block ends
- * (sim_device.emulator.Emulator.advance_block) and which sonar discs fire at which of its
- * steps (sim_device.sonar.SonarArray's firing schedule).
+/* The emulator's per-cycle bookkeeping in C: where a block of physics steps ends
+ * (sim_device.emulator.Emulator.advance_block), which sonar discs fire at which of its steps
+ * (sim_device.sonar.SonarArray's firing schedule), and the raw values of the SIP
+ * (sim_device.device.ArcosDevice.sip).
  *
- * Both are twins of Python loops that stay the reference: the clocks are accumulated by the
- * same additions, the firing times computed by the same float operations in the same order
- * (build with -ffp-contract=off), so a block ends at the same step and fires the same discs
- * with either. Times are simulated seconds.
+ * Each is the twin of Python code that stays the reference: the clocks are accumulated by the
+ * same additions, the firing times and raw values computed by the same float operations in the
+ * same order (build with -ffp-contract=off), rounded as Python's round() rounds (half to even,
+ * rint in the default rounding mode), so a block ends at the same step, fires the same discs
+ * and sends the same SIP with either. Times are simulated seconds, lengths mm.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -206,18 +208,106 @@ done:
     return result;
 }
 
+
+/* Python's int(round(v)) for a float, when it fits comfortably in a long long; 0 when v is
+ * not finite or too large, so that the caller leaves the case to Python. */
+static int round_half_even(double v, long long *out) {
+    if (!(fabs(v) < 9.0e18)) return 0;
+    *out = (long long)rint(v);
+    return 1;
+}
+
+static long long clamp16(long long v) { return v < -32768 ? -32768 : (v > 32767 ? 32767 : v); }
+
+/* sip_values(x, y, th, left, right, t_s, dist_conv, vel_conv, diff_conv, range_conv, max_raw,
+ *            readings, last_ranges)
+ * -> (moving, xpos, ypos, thpos, lvel, rvel, rotvel, uc_time_ms, sonar) | None:
+ * the raw SIP values of ArcosDevice.sip from the odometry pose (mm, mm, rad), the wheel speeds
+ * (mm/s) and the controller's clock (s); ``readings`` are (disc, range mm) pairs, written into
+ * ``last_ranges`` (a list indexed by disc) and returned as (disc, raw range) pairs. None when a
+ * value is not finite or out of all proportion (ArcosDevice._sip_values_python decides then). */
+static PyObject *sip_values(PyObject *module, PyObject *const *args, Py_ssize_t nargs) {
+    if (nargs != 13) {
+        PyErr_Format(PyExc_TypeError, "sip_values takes 13 arguments, got %zd", nargs);
+        return NULL;
+    }
+    double v[10];
+    for (int i = 0; i < 10; i++) {
+        v[i] = PyFloat_AsDouble(args[i]);
+        if (v[i] == -1.0 && PyErr_Occurred()) return NULL;
+    }
+    const double x = v[0], y = v[1], th = v[2], left = v[3], right = v[4], t_s = v[5];
+    const double dist_conv = v[6], vel_conv = v[7], diff_conv = v[8], range_conv = v[9];
+    const long long max_raw = PyLong_AsLongLong(args[10]);
+    if (max_raw == -1 && PyErr_Occurred()) return NULL;
+    PyObject *readings = args[11], *last = args[12];
+    if (!PyList_Check(readings) || !PyList_Check(last)) {
+        PyErr_SetString(PyExc_TypeError, "readings and last_ranges must be lists");
+        return NULL;
+    }
+    long long xpos, ypos, thpos, lvel, rvel, rotvel, uc;
+    const double w_deg = (right - left) / 2 * diff_conv * (180.0 / M_PI);  /* math.degrees */
+    if (!round_half_even(x / dist_conv, &xpos) || !round_half_even(y / dist_conv, &ypos)
+        || !round_half_even(th / (2 * M_PI / 4096), &thpos)
+        || !round_half_even(left / vel_conv, &lvel) || !round_half_even(right / vel_conv, &rvel)
+        || !round_half_even(w_deg * 10, &rotvel) || !round_half_even(t_s * 1000.0, &uc))
+        Py_RETURN_NONE;
+    const Py_ssize_t n = PyList_GET_SIZE(readings), n_last = PyList_GET_SIZE(last);
+    for (Py_ssize_t i = 0; i < n; i++) {  /* every range converts, or Python decides */
+        PyObject *pair = PyList_GET_ITEM(readings, i);
+        if (!PyTuple_Check(pair) || PyTuple_GET_SIZE(pair) != 2) {
+            PyErr_SetString(PyExc_TypeError, "each reading must be a (disc, range) tuple");
+            return NULL;
+        }
+        const double rng = PyFloat_AsDouble(PyTuple_GET_ITEM(pair, 1));
+        long long raw;
+        if (rng == -1.0 && PyErr_Occurred()) return NULL;
+        if (!round_half_even(rng / range_conv, &raw)) Py_RETURN_NONE;
+    }
+    PyObject *sonar = PyList_New(n);
+    if (sonar == NULL) return NULL;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        PyObject *pair = PyList_GET_ITEM(readings, i);
+        PyObject *disc = PyTuple_GET_ITEM(pair, 0), *rng = PyTuple_GET_ITEM(pair, 1);
+        const Py_ssize_t d = PyLong_AsSsize_t(disc);
+        if (d == -1 && PyErr_Occurred()) goto fail;
+        if (d < -n_last || d >= n_last) {
+            PyErr_SetString(PyExc_IndexError, "list assignment index out of range");
+            goto fail;
+        }
+        Py_INCREF(rng);
+        PyList_SetItem(last, d < 0 ? d + n_last : d, rng);  /* steals rng */
+        long long raw = 0;
+        round_half_even(PyFloat_AsDouble(rng) / range_conv, &raw);
+        PyObject *out = Py_BuildValue("(OL)", disc, raw < max_raw ? raw : max_raw);
+        if (out == NULL) goto fail;
+        PyList_SET_ITEM(sonar, i, out);
+    }
+    long long th_mod = thpos % 4096;  /* Python's % on ints: never negative here */
+    if (th_mod < 0) th_mod += 4096;
+    return Py_BuildValue("(OLLLLLLLN)", (fabs(left) > 0.5 || fabs(right) > 0.5) ? Py_True : Py_False,
+                         xpos & 0xFFFF, ypos & 0xFFFF, th_mod < 2048 ? th_mod : th_mod - 4096,
+                         clamp16(lvel), clamp16(rvel), clamp16(rotvel), uc & 0xFFFFFFFFLL,
+                         sonar);
+fail:
+    Py_DECREF(sonar);
+    return NULL;
+}
+
 static PyMethodDef block_methods[] = {
     {"event_steps", (PyCFunction)(void (*)(void))event_steps, METH_FASTCALL,
-     "Where a block of physics steps ends; see sim_device/_block.c."},
+     "Where a block of physics steps ends; see sim_device/_emulator.c."},
     {"firings", (PyCFunction)(void (*)(void))firings, METH_FASTCALL,
-     "The sonar discs that fire within a block of steps; see sim_device/_block.c."},
+     "The sonar discs that fire within a block of steps; see sim_device/_emulator.c."},
+    {"sip_values", (PyCFunction)(void (*)(void))sip_values, METH_FASTCALL,
+     "The raw values of the emulator's SIP; see sim_device/_emulator.c."},
     {NULL, NULL, 0, NULL},
 };
 
 static struct PyModuleDef block_module = {
-    PyModuleDef_HEAD_INIT, "_block",
-    "The emulator block's end and sonar firings in C (the same steps and discs as the Python).",
+    PyModuleDef_HEAD_INIT, "_emulator",
+    "The emulator's block end, sonar firings and SIP values in C (the same as the Python).",
     -1, block_methods, NULL, NULL, NULL, NULL,
 };
 
-PyMODINIT_FUNC PyInit__block(void) { return PyModule_Create(&block_module); }
+PyMODINIT_FUNC PyInit__emulator(void) { return PyModule_Create(&block_module); }

@@ -377,6 +377,147 @@ done:
     return result;
 }
 
+/* The records frames() and command_decode() build (bind_frame, bind_command). */
+static RecordLayout frame_layout, command_layout;
+
+static PyObject *bind_layout(RecordLayout *lay, PyObject *type, Py_ssize_t n_fields) {
+    RecordLayout fresh;
+    if (record_layout(&fresh, type) < 0) return NULL;
+    if (fresh.n_fields != n_fields) {
+        record_layout_clear(&fresh);
+        PyErr_Format(PyExc_TypeError, "%R: a record of %zd fields is needed", type, n_fields);
+        return NULL;
+    }
+    record_layout_clear(lay);
+    *lay = fresh;
+    Py_RETURN_NONE;
+}
+
+/* bind_frame(Frame): the record frames() builds (packet_id, payload). */
+static PyObject *bind_frame(PyObject *module, PyObject *type) {
+    (void)module;
+    return bind_layout(&frame_layout, type, 2);
+}
+
+/* bind_command(ClientCommand): the record command_decode() builds (command, value, text). */
+static PyObject *bind_command(PyObject *module, PyObject *type) {
+    (void)module;
+    return bind_layout(&command_layout, type, 3);
+}
+
+/* frames(buf, pos, max_count) -> (frames, pos): the whole, valid packets that follow one
+ * another from ``pos`` on, as Frame records, and where the first byte that is not one of
+ * them starts (a partial or damaged packet, garbage, the end). The decoder's loop takes what
+ * follows with scan(), as it takes everything without this. */
+static PyObject *frames(PyObject *module, PyObject *const *args, Py_ssize_t nargs) {
+    (void)module;
+    if (nargs != 3) {
+        PyErr_Format(PyExc_TypeError, "frames takes 3 arguments, got %zd", nargs);
+        return NULL;
+    }
+    if (frame_layout.type == NULL) {
+        PyErr_SetString(PyExc_RuntimeError, "frames before bind_frame");
+        return NULL;
+    }
+    Py_ssize_t pos = PyLong_AsSsize_t(args[1]);
+    if (pos == -1 && PyErr_Occurred()) return NULL;
+    const long max_count = PyLong_AsLong(args[2]);
+    if (max_count == -1 && PyErr_Occurred()) return NULL;
+    Py_buffer view;
+    if (PyObject_GetBuffer(args[0], &view, PyBUF_SIMPLE) < 0) return NULL;
+    const unsigned char *p = (const unsigned char *)view.buf;
+    const Py_ssize_t n = view.len;
+    PyObject *out = PyList_New(0), *result = NULL;
+    if (out == NULL) goto done;
+    if (pos < 0) pos = 0;
+    while (pos + 3 <= n && p[pos] == HEADER0 && p[pos + 1] == HEADER1) {
+        const long count = p[pos + 2];
+        const Py_ssize_t end = pos + 3 + count;
+        if (count < MIN_COUNT || count > max_count || end > n) break;
+        const unsigned sent = (unsigned)(p[end - 2] << 8 | p[end - 1]);
+        if (sum_words(p + pos + 3, count - 2) != sent) break;
+        PyObject *v[2] = {PyLong_FromLong(p[pos + 3]),
+                          PyBytes_FromStringAndSize((const char *)p + pos + 4, count - 3)};
+        PyObject *frame = record_new(&frame_layout, v);
+        if (frame == NULL || PyList_Append(out, frame) < 0) {
+            Py_XDECREF(frame);
+            goto done;
+        }
+        Py_DECREF(frame);
+        pos = end;
+    }
+    result = Py_BuildValue("(On)", out, pos);
+done:
+    Py_XDECREF(out);
+    PyBuffer_Release(&view);
+    return result;
+}
+
+#define ARG_INT 0x3B
+#define ARG_NINT 0x1B
+#define ARG_STR 0x2B
+#define MAX_COMMAND_TEXT 199
+
+/* command_decode(packet_id, payload) -> ClientCommand | None: commands.decode_command's
+ * reading of a client packet (bare; ARGINT/ARGNINT and a 16-bit magnitude; ARGSTR, a length
+ * and that many bytes), or None for anything it does not turn into a valid ClientCommand
+ * (a malformed argument), so that the Python decoder says why. */
+static PyObject *command_decode(PyObject *module, PyObject *const *args, Py_ssize_t nargs) {
+    (void)module;
+    if (nargs != 2) {
+        PyErr_Format(PyExc_TypeError, "command_decode takes 2 arguments, got %zd", nargs);
+        return NULL;
+    }
+    if (command_layout.type == NULL) {
+        PyErr_SetString(PyExc_RuntimeError, "command_decode before bind_command");
+        return NULL;
+    }
+    const long command = PyLong_AsLong(args[0]);
+    if (command == -1 && PyErr_Occurred()) return NULL;
+    Py_buffer view;
+    if (PyObject_GetBuffer(args[1], &view, PyBUF_SIMPLE) < 0) return NULL;
+    const unsigned char *p = (const unsigned char *)view.buf;
+    const Py_ssize_t n = view.len;
+    PyObject *value = NULL, *text = NULL, *result = NULL;
+    if (command < 0 || command > 0xFF) goto refuse;
+    if (n > 0 && (p[0] == ARG_INT || p[0] == ARG_NINT)) {
+        if (n < 3) goto refuse;
+        const long magnitude = (long)(p[1] | p[2] << 8);
+        const long v = p[0] == ARG_INT ? magnitude : -magnitude;
+        if (v < -32768 || v > 32767) goto refuse;
+        value = PyLong_FromLong(v);
+        if (value == NULL) goto done;
+    } else if (n > 0 && p[0] == ARG_STR) {
+        if (n < 2 || p[1] > n - 2 || p[1] > MAX_COMMAND_TEXT) goto refuse;
+        text = PyBytes_FromStringAndSize((const char *)p + 2, p[1]);
+        if (text == NULL) goto done;
+    } else if (n > 0) {
+        goto refuse;
+    }
+    if (value == NULL) {
+        Py_INCREF(Py_None);
+        value = Py_None;
+    }
+    if (text == NULL) {
+        Py_INCREF(Py_None);
+        text = Py_None;
+    }
+    {
+        PyObject *v[3] = {PyLong_FromLong(command), value, text};
+        value = text = NULL;  /* record_new owns them now */
+        result = record_new(&command_layout, v);
+    }
+    goto done;
+refuse:
+    Py_INCREF(Py_None);
+    result = Py_None;
+done:
+    Py_XDECREF(value);
+    Py_XDECREF(text);
+    PyBuffer_Release(&view);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"checksum", (PyCFunction)checksum, METH_O, "The ARCOS checksum of a packet body."},
     {"frame", (PyCFunction)(void (*)(void))frame, METH_FASTCALL,
@@ -385,6 +526,13 @@ static PyMethodDef methods[] = {
      "The next decoder event in a buffer: scan(buf, pos, max_count) -> (code, idx, end)."},
     {"sip_frame", (PyCFunction)(void (*)(void))sip_frame, METH_FASTCALL,
      "The wire bytes of a SIP from its raw values (sip.sip_frame's layout)."},
+    {"bind_frame", (PyCFunction)bind_frame, METH_O, "The record frames() builds: bind_frame(Frame)."},
+    {"bind_command", (PyCFunction)bind_command, METH_O,
+     "The record command_decode() builds: bind_command(ClientCommand)."},
+    {"frames", (PyCFunction)(void (*)(void))frames, METH_FASTCALL,
+     "The valid packets that follow one another from a position: frames(buf, pos, max_count)."},
+    {"command_decode", (PyCFunction)(void (*)(void))command_decode, METH_FASTCALL,
+     "The ClientCommand of a client packet, or None where the Python decoder would refuse it."},
     {"bind_sip", (PyCFunction)(void (*)(void))bind_sip, METH_FASTCALL,
      "The record types sip_decode builds: bind_sip(Sip, SonarReading, ARCOS, P2OS)."},
     {"sip_decode", (PyCFunction)(void (*)(void))sip_decode, METH_FASTCALL,

@@ -4,6 +4,7 @@ device-side decoder (ARCOS.md 1.5 and 3).
 
 from __future__ import annotations
 
+import os
 import struct
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -382,6 +383,16 @@ def _decode_str(command: int, payload: bytes) -> ClientCommand | MalformedComman
     return ClientCommand(command, text=payload[2 : 2 + length])
 
 
+_c_command_decode: Callable[[int, bytes], ClientCommand | None] | None = None
+if os.environ.get("P2DX_PYTHON_FRAMING", "") in ("", "0"):
+    try:  # the decoder in C (p2dx_bridge/_framing.c): it builds these very records
+        from p2dx_bridge._framing import bind_command as _c_bind_command
+        from p2dx_bridge._framing import command_decode as _c_command_decode
+    except ImportError:  # pragma: no cover - without a compiler the Python decoder runs
+        _c_command_decode = None
+    else:
+        _c_bind_command(ClientCommand)
+
 _ARG_DECODERS: dict[int, Callable[[int, bytes], ClientCommand | MalformedCommand]] = {
     ArgType.INT: _decode_int,
     ArgType.NINT: _decode_int,
@@ -395,7 +406,12 @@ def decode_command(frame: Frame) -> ClientCommand | MalformedCommand:
     No payload -> bare command; ``3B``/``1B`` + 2-byte LE magnitude (trailing bytes ignored);
     ``2B L chars`` (trailing NUL or other bytes ignored). A short argument or an unknown
     type byte yields MalformedCommand. Which commands take which argument is not checked.
+    In C when the extension is built (the same record); what C refuses is decoded here.
     """
+    if _c_command_decode is not None:
+        cmd = _c_command_decode(frame.packet_id, frame.payload)
+        if cmd is not None:
+            return cmd
     payload = frame.payload
     if not payload:
         return ClientCommand(frame.packet_id)

@@ -147,6 +147,14 @@ class Frame:
         return encode_frame(self.packet_id, self.payload)
 
 
+_c_frames: Callable[[bytearray, int, int], tuple[list[Frame], int]] | None = None
+if _USE_C:  # whole valid packets in a row, as Frame records built in C
+    from p2dx_bridge._framing import bind_frame as _c_bind_frame
+    from p2dx_bridge._framing import frames as _c_frames
+
+    _c_bind_frame(Frame)
+
+
 @dataclass(frozen=True, slots=True)
 class BadFrame:
     """A rejected packet: ``reason`` is ``"checksum"`` or ``"count"``.
@@ -240,7 +248,15 @@ class FrameDecoder:
         pos = 0
         max_count = self.max_count
         scan = _scan
+        run = _c_frames
         while True:
+            if run is not None and not self._garbage_run:
+                # the packets that follow one another from pos in one call: the same frames
+                # and counters as the loop below gives them one by one
+                got, pos = run(buf, pos, max_count)
+                if got:
+                    self.frames += len(got)
+                    events += got
             code, idx, end = scan(buf, pos, max_count)
             if idx > pos:
                 self._skip(pos, idx)

@@ -33,6 +33,27 @@ def test_the_c_framing_is_built_and_in_use() -> None:
     assert encode_frame(0x0B, bytes.fromhex("3B C8 00")) == VEL200
 
 
+def test_the_c_frame_runs_are_the_scan_loops_frames() -> None:
+    """frames() takes the whole valid packets that follow one another from a position and
+    stops at the first byte that is not one: a partial packet, a bad count or checksum,
+    garbage, or a count above the decoder's limit."""
+    assert framing._c_frames is not None
+    vel = VEL200
+    good = [encode_frame(k, bytes(range(k % 7))) for k in range(12)]
+    buf = bytearray(b"".join(good))
+    got, end = framing._c_frames(buf, 0, 200)
+    assert got == [framing.Frame(k, bytes(range(k % 7))) for k in range(12)] and end == len(buf)
+    assert all(type(f) is framing.Frame for f in got)
+    # garbage, a partial packet, a bad count, a bad checksum, half a header
+    for tail in (b"\x00", vel[:5], b"\xfa\xfb\x02\x00\x00", vel[:-1] + b"\x00", b"\xfa"):
+        run, end = framing._c_frames(bytearray(vel + tail + vel), 0, 200)
+        assert run == [framing.Frame(0x0B, vel[4:-2])] and end == len(vel)
+    big = encode_frame(0x20, bytes(150))
+    assert framing._c_frames(bytearray(big), 0, 100) == ([], 0)  # over this decoder's limit
+    assert framing._c_frames(bytearray(b"x" + vel), 0, 200) == ([], 0)
+    assert framing._c_frames(bytearray(b"x" + vel), 1, 200)[1] == 1 + len(vel)
+
+
 def test_the_c_checksum_and_frame_equal_the_python_ones() -> None:
     assert framing._c_checksum is not None and framing._c_frame is not None
     rng = random.Random(5)
@@ -117,7 +138,43 @@ def test_decoders_on_the_c_and_python_scans_agree_on_damaged_streams(
         cases.append((stream, cuts))
     with_c = [_decode(stream, cuts) for stream, cuts in cases]
     monkeypatch.setattr(framing, "_scan", framing._scan_python)
+    monkeypatch.setattr(framing, "_c_frames", None)  # every frame through the scan loop
     with_python = [_decode(stream, cuts) for stream, cuts in cases]
     assert with_c == with_python
+    assert all(type(e) is type(w) for c, p in zip(with_c, with_python, strict=True)
+               for e, w in zip(c[0], p[0], strict=True))
     frames, bad_checksum, bad_count = (sum(c[1][k] for c in with_c) for k in range(3))
     assert frames > 5000 and bad_checksum > 100 and bad_count > 100
+
+
+def test_the_c_command_decoder_gives_the_python_records_or_leaves_the_case_to_python() -> None:
+    """Random client payloads (bare, ARGINT, ARGNINT, ARGSTR with any length byte, unknown
+    types, truncations, magnitudes past int16): C builds the same ClientCommand the Python
+    reading does, or returns None exactly where that reading is a MalformedCommand."""
+    from p2dx_bridge import commands
+
+    assert commands._c_command_decode is not None
+    rng = random.Random(17)
+    built = refused = 0
+    for _ in range(20000):
+        kind = rng.choice((b"", b"\x3b", b"\x1b", b"\x2b", bytes((rng.getrandbits(8),))))
+        payload = kind + bytes(rng.getrandbits(8) for _ in range(rng.randrange(0, 8)))
+        if kind == b"\x2b" and len(payload) > 1 and rng.random() < 0.5:
+            length = max(0, len(payload) - 2 - rng.randrange(0, 2))  # fits, or a byte short
+            payload = payload[:1] + bytes((length,)) + payload[2:]
+        command = rng.randrange(256)
+        got = commands._c_command_decode(command, payload)
+        frame = framing.Frame(command, payload)
+        in_c = commands._c_command_decode
+        commands._c_command_decode = None  # the Python reading of the same frame
+        try:
+            want = commands.decode_command(frame)
+        finally:
+            commands._c_command_decode = in_c
+        if isinstance(want, commands.MalformedCommand):
+            assert got is None
+            refused += 1
+        else:
+            assert got == want and type(got) is commands.ClientCommand
+            built += 1
+    assert built > 5000 and refused > 2000

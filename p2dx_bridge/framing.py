@@ -257,6 +257,8 @@ class FrameDecoder:
                 if got:
                     self.frames += len(got)
                     events += got
+                if pos == len(buf):
+                    break  # all taken: the scan would find no header
             code, idx, end = scan(buf, pos, max_count)
             if idx > pos:
                 self._skip(pos, idx)

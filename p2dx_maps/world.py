@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -248,6 +249,17 @@ class World:
         if native is None:
             return None
         return native.sonar(x, y, th, mounts, discs, max_range, min_range)
+
+    @property
+    def searches_in_c(self) -> bool:
+        """True when the queries run in C (the extension is built and not switched off)."""
+        return self._native() is not None
+
+    def sonar_caster(self) -> Callable[..., list[float]] | None:
+        """The C caster behind :meth:`sonar_ranges` (the same arguments, the same answers),
+        for a caller that fires many times in a row; None without the extension."""
+        native = self._native()
+        return None if native is None else native.sonar
 
     def cast_ray_python(self, ox: float, oy: float, dx: float, dy: float,
                         max_range: float) -> tuple[float, float]:

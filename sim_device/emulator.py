@@ -171,16 +171,16 @@ class Emulator:
     def _next_body_fault_s(self) -> float:
         """Session time (s) of the next MOTORS button or wheel jam event; inf when none."""
         f = self.faults.settings
-        due = [math.inf]
+        due = math.inf
         if f.motors_off_at_s > 0 and not self._motors_off_done:
-            due.append(f.motors_off_at_s)
+            due = f.motors_off_at_s
         if f.motors_on_at_s > 0 and self._motors_off_done and not self._motors_on_done:
-            due.append(f.motors_on_at_s)
+            due = min(due, f.motors_on_at_s)
         if f.jam_at_s > 0 and not self._jam_done:
-            due.append(f.jam_at_s)
+            due = min(due, f.jam_at_s)
         if self._jam_until is not None:
-            due.append(self._jam_until)
-        return min(due)
+            due = min(due, self._jam_until)
+        return due
 
     def _body_faults(self) -> None:
         """MOTORS button and wheel jam faults, by session time (s after OPEN), once per run."""

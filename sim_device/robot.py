@@ -443,8 +443,9 @@ class DiffDriveRobot:
             lx, ly, lth, d = last[2]
             if (lx, ly, lth) == (x, y, th):
                 return d
-            reach = self._reach_mm()
-            guess = d + math.hypot(x - lx, y - ly) + reach * abs(_wrap(th - lth))
+            if not world.searches_in_c:  # the C search needs no first ring
+                reach = self._reach_mm()
+                guess = d + math.hypot(x - lx, y - ly) + reach * abs(_wrap(th - lth))
         d = world.box_clearance(x, y, th, g.front_mm, g.rear_mm, 0.5 * g.width_mm, radius_mm,
                                 guess_mm=guess)
         self._clearance_last = (world, radius_mm, (x, y, th, d))

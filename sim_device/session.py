@@ -132,12 +132,12 @@ class EmulatorSession:
     def _next_link_fault_s(self) -> float:
         """Session time (s) of the next reset or close fault; inf when none is pending."""
         f = self.emu.faults.settings
-        due = [math.inf]
+        due = math.inf
         if f.reset_after_s > 0 and not self._done_reset:
-            due.append(f.reset_after_s)
-        if f.close_after_s > 0 and not self._done_close:
-            due.append(f.close_after_s)
-        return min(due)
+            due = f.reset_after_s
+        if f.close_after_s > 0 and not self._done_close and f.close_after_s < due:
+            due = f.close_after_s
+        return due
 
     def _emit_sip(self) -> None:
         sip = self.emu.sip_bytes()

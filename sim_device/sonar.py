@@ -168,7 +168,7 @@ class SonarArray:
         x, y, th = pose
         ideal = (self.specular_miss_prob <= 0.0 and self.throwaway_prob <= 0.0
                  and self.noise_std_mm <= 0.0 and len(self._offset_list) == 1)
-        if ideal and self._offset_list[0] == 0.0:
+        if ideal and self._offset_list[0] == 0.0:  # _ideal_axis()
             # every ray in C at once when the world can (the same bits as the loop below)
             ranges = world.sonar_ranges(x, y, th, self._mount, list(discs), self.max_range_mm,
                                         self.min_range_mm)
@@ -190,6 +190,12 @@ class SonarArray:
             lo = self.min_range_mm
             return [min(max(r, lo), max_range) if r != math.inf else max_range for r, _ in hits]
         return self._random_readings(len(discs), hits)
+
+    def _ideal_axis(self) -> bool:
+        """True when a reading is one ray along the disc's axis with nothing random in it:
+        the case the world's C caster measures whole firings of."""
+        return (self.specular_miss_prob <= 0.0 and self.throwaway_prob <= 0.0
+                and self.noise_std_mm <= 0.0 and self._offset_list == [0.0])
 
     def _random_readings(self, n_discs: int, hits: list[tuple[float, float]]) -> list[float]:
         """Ranges (mm) of n_discs discs from their rays' (distance, |cos incidence|), with
@@ -240,9 +246,22 @@ class SonarArray:
             fired, self._quiet_until = _firings(t_s, dt_s, len(poses), self._bases, self._k,
                                                 self._pos, self._sequence, self.firing_period_s,
                                                 self.enabled, self._quiet_until)
+            cast = world.sonar_caster() if fired and self._ideal_axis() else None
+            if cast is None:
+                for step, t_k, discs in fired:
+                    pose = poses[step]
+                    out.append((t_k, pose, self._fire(discs, pose, world)))
+                return out
+            # the rays of each firing in one call to the world's C caster, as measure() makes it
+            mount, hi, lo, pending = self._mount, self.max_range_mm, self.min_range_mm, self._pending
             for step, t_k, discs in fired:
                 pose = poses[step]
-                out.append((t_k, pose, self._fire(discs, pose, world)))
+                ranges = cast(pose[0], pose[1], pose[2], mount, discs, hi, lo)
+                readings = list(zip(discs, ranges, strict=True))
+                for disc, rng_mm in readings:
+                    pending.pop(disc, None)
+                    pending[disc] = rng_mm
+                out.append((t_k, pose, readings))
             return out
         t = t_s
         for pose in poses:

@@ -28,6 +28,7 @@
 #include <string.h>
 
 #include "pyfloat.h" /* py_mod: Python's float % */
+#include "records.h" /* record_new: the records built without running their __init__ */
 
 #define MAX_DISCS 32
 #define N_CTRL 4
@@ -149,10 +150,24 @@ typedef struct {
     double ik, ia, ib, ikp, ikd, inv_t, inv_wd, inv_wd_dot, inv_w;
     /* the records */
     PyObject *record_cls, *output_cls;
+    RecordLayout record_lay, output_lay; /* their slots, when both are slotted records */
+    int direct;                          /* build them through the slots (else by a call) */
     PyObject *names[N_CTRL];
     PyObject *eliminated[1 << N_CTRL];   /* the eliminated names of each mask, canonical order */
     PyObject *reasons[R_COUNT];
 } Engine;
+
+/* A record from ``n`` new references (all released): through its slots with ``lay``, else by
+ * calling ``cls``. NULL values mean an error is set. */
+static PyObject *build(const RecordLayout *lay, PyObject *cls, PyObject **a, Py_ssize_t n) {
+    if (lay != NULL) return record_new(lay, a);
+    PyObject *o = NULL;
+    int ok = 1;
+    for (Py_ssize_t i = 0; i < n; i++) ok = ok && a[i] != NULL;
+    if (ok) o = PyObject_Vectorcall(cls, a, (size_t)n, NULL);
+    for (Py_ssize_t i = 0; i < n; i++) Py_XDECREF(a[i]);
+    return o;
+}
 
 /* ----------------------------------------------------------------------- perception */
 
@@ -745,13 +760,11 @@ static PyObject *engine_step(Engine *e, PyObject *const *args, Py_ssize_t nargs)
         PyObject *f = PyFloat_FromDouble(fr[k]);
         if (f == NULL) goto done;
         PyTuple_SET_ITEM(fuzzy_r, k, f);
-        PyObject *a[8] = {e->names[k], PyFloat_FromDouble(cmd[k].v),
+        PyObject *a[8] = {Py_NewRef(e->names[k]), PyFloat_FromDouble(cmd[k].v),
                           PyFloat_FromDouble(cmd[k].w), PyFloat_FromDouble(cmd[k].energy),
                           PyBool_FromLong(cmd[k].in_context), PyFloat_FromDouble(rv[k]),
                           PyFloat_FromDouble(rw[k]), PyBool_FromLong(active[k])};
-        PyObject *o = NULL;
-        if (a[1] && a[2] && a[3] && a[5] && a[6]) o = PyObject_Vectorcall(e->output_cls, a, 8, NULL);
-        for (int i = 1; i < 8; i++) Py_XDECREF(a[i]);
+        PyObject *o = build(e->direct ? &e->output_lay : NULL, e->output_cls, a, 8);
         if (o == NULL) goto done;
         PyTuple_SET_ITEM(outs, k, o);
     }
@@ -760,20 +773,14 @@ static PyObject *engine_step(Engine *e, PyObject *const *args, Py_ssize_t nargs)
         PyObject *d_r = PyFloat_FromDouble(pc.d_right), *fv = PyFloat_FromDouble(v);
         PyObject *fw = PyFloat_FromDouble(w), *tot = PyFloat_FromDouble(dec.total);
         PyObject *phase = PyLong_FromLong(e->phase), *zero = PyFloat_FromDouble(0.0);
-        PyObject *a[22] = {args[0], args[1], args[2], args[3], args[4], args[8], args[9],
-                           d_min, d_l, d_r, fuzzy_r, outs, fv, fw, tot, phase,
-                           dec.changed ? Py_True : Py_False, e->eliminated[dec.eliminated],
-                           zero, Py_False, notes, args[10]};
-        if (d_min && d_l && d_r && fv && fw && tot && phase && zero)
-            rec = PyObject_Vectorcall(e->record_cls, a, 22, NULL);
-        Py_XDECREF(d_min);
-        Py_XDECREF(d_l);
-        Py_XDECREF(d_r);
-        Py_XDECREF(fv);
-        Py_XDECREF(fw);
-        Py_XDECREF(tot);
-        Py_XDECREF(phase);
-        Py_XDECREF(zero);
+        PyObject *a[22] = {Py_NewRef(args[0]), Py_NewRef(args[1]), Py_NewRef(args[2]),
+                           Py_NewRef(args[3]), Py_NewRef(args[4]), Py_NewRef(args[8]),
+                           Py_NewRef(args[9]), d_min, d_l, d_r, Py_NewRef(fuzzy_r),
+                           Py_NewRef(outs), fv, fw, tot, phase,
+                           Py_NewRef(dec.changed ? Py_True : Py_False),
+                           Py_NewRef(e->eliminated[dec.eliminated]), zero, Py_NewRef(Py_False),
+                           Py_NewRef(notes), Py_NewRef(args[10])};
+        rec = build(e->direct ? &e->record_lay : NULL, e->record_cls, a, 22);
     }
 done:
     Py_XDECREF(outs);
@@ -957,6 +964,20 @@ static int engine_init(Engine *e, PyObject *args, PyObject *kwds) {
     }
     Py_XSETREF(e->record_cls, Py_NewRef(record_cls));
     Py_XSETREF(e->output_cls, Py_NewRef(output_cls));
+    /* the records through their slots when they are slotted dataclasses of the expected
+     * fields (CycleRecord, ControllerOutput: no __post_init__); otherwise by calling them */
+    record_layout_clear(&e->record_lay);
+    record_layout_clear(&e->output_lay);
+    e->direct = record_layout(&e->record_lay, record_cls) == 0
+                && record_layout(&e->output_lay, output_cls) == 0
+                && e->record_lay.n_fields == 22 && e->output_lay.n_fields == 8
+                && !PyObject_HasAttrString(record_cls, "__post_init__")
+                && !PyObject_HasAttrString(output_cls, "__post_init__");
+    if (!e->direct) {
+        PyErr_Clear();
+        record_layout_clear(&e->record_lay);
+        record_layout_clear(&e->output_lay);
+    }
     for (int k = 0; k < N_CTRL; k++) {
         PyObject *name = PySequence_Fast_GET_ITEM(fast, k);
         if (!PyUnicode_Check(name)) {
@@ -997,12 +1018,16 @@ static int engine_init(Engine *e, PyObject *args, PyObject *kwds) {
 static int engine_traverse(Engine *e, visitproc visit, void *arg) {
     Py_VISIT(e->record_cls);
     Py_VISIT(e->output_cls);
+    Py_VISIT((PyObject *)e->record_lay.type);
+    Py_VISIT((PyObject *)e->output_lay.type);
     return 0;
 }
 
 static int engine_clear(Engine *e) {
     Py_CLEAR(e->record_cls);
     Py_CLEAR(e->output_cls);
+    record_layout_clear(&e->record_lay);
+    record_layout_clear(&e->output_lay);
     for (int k = 0; k < N_CTRL; k++) Py_CLEAR(e->names[k]);
     for (int r = 0; r < R_COUNT; r++) Py_CLEAR(e->reasons[r]);
     for (int m = 0; m < 1 << N_CTRL; m++) Py_CLEAR(e->eliminated[m]);

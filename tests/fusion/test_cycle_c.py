@@ -248,3 +248,47 @@ def test_a_bad_engine_parameter_names_itself() -> None:
         with pytest.raises(error, match=match):
             Engine(bad, CycleRecord, ControllerOutput, ("corridor", "goal", "avoid", "wall"))
     Engine(params, CycleRecord, ControllerOutput, ("corridor", "goal", "avoid", "wall"))
+
+
+def test_the_engine_builds_records_it_cannot_fill_by_calling_their_class() -> None:
+    """The engine fills CycleRecord and ControllerOutput through their slots; classes that
+    are not slotted records (or check themselves in __post_init__) are called instead, with
+    the same values, and a check that fails there reaches the caller."""
+    import dataclasses
+
+    from fusion_runtime.fusion._cycle import Engine
+    from fusion_runtime.records import ControllerOutput
+
+    names = ("corridor", "goal", "avoid", "wall")
+    PlainRecord = dataclasses.make_dataclass(  # noqa: N806 - a class
+        "PlainRecord", [f.name for f in dataclasses.fields(CycleRecord)])
+    PlainOutput = dataclasses.make_dataclass(  # noqa: N806
+        "PlainOutput", [f.name for f in dataclasses.fields(ControllerOutput)])
+    params = FusionCore(Config(), P2DX, use_c=False)._engine_params()
+    slots, plain = Engine(params, CycleRecord, ControllerOutput, names), Engine(
+        params, PlainRecord, PlainOutput, names)
+    ranges = [900.0, 1200.0, 2500.0, 3000.0, 3100.0, 2400.0, 1100.0, 800.0] + [5000.0] * 8
+    for k in range(40):
+        args = (k, 0.1 * k, 10.0 * k, 0.0, 0.0, 200.0, 0.0, ranges, 4000.0, 500.0, -1)
+        a, b = slots.step(*args), plain.step(*args)
+        assert type(a) is CycleRecord and type(b) is PlainRecord
+        assert dataclasses.astuple(a) == dataclasses.astuple(b)
+        assert all(type(o) is ControllerOutput for o in a.controllers)
+
+    @dataclasses.dataclass(frozen=True, slots=True)
+    class Refusing:
+        name: str
+        v_mm_s: float
+        w_deg_s: float
+        energy: float
+        in_context: bool
+        covariance_v: float
+        covariance_w: float
+        active: bool
+
+        def __post_init__(self) -> None:
+            raise ValueError("refused")
+
+    with pytest.raises(ValueError, match="refused"):
+        Engine(params, CycleRecord, Refusing, names).step(
+            0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, ranges, 4000.0, 500.0, -1)

@@ -289,6 +289,23 @@ static PyObject *bind_sip(PyObject *module, PyObject *const *args, Py_ssize_t na
     Py_RETURN_NONE;
 }
 
+/* The arguments of a decoder called as name(packet_id, payload): the id, and the payload's
+ * buffer (to release); -1 with an error set when they are not that or ``lay`` is not bound. */
+static int packet_args(PyObject *const *args, Py_ssize_t nargs, const char *name,
+                       const RecordLayout *lay, long *id, Py_buffer *view) {
+    if (nargs != 2) {
+        PyErr_Format(PyExc_TypeError, "%s takes 2 arguments, got %zd", name, nargs);
+        return -1;
+    }
+    if (lay->type == NULL) {
+        PyErr_Format(PyExc_RuntimeError, "%s before its record type was bound", name);
+        return -1;
+    }
+    *id = PyLong_AsLong(args[0]);
+    if (*id == -1 && PyErr_Occurred()) return -1;
+    return PyObject_GetBuffer(args[1], view, PyBUF_SIMPLE);
+}
+
 static unsigned u16_at(const unsigned char *p) { return (unsigned)(p[0] | p[1] << 8); }
 static int s16_at(const unsigned char *p) { return (int)(short)(unsigned short)u16_at(p); }
 
@@ -297,18 +314,10 @@ static int s16_at(const unsigned char *p) { return (int)(short)(unsigned short)u
  * the reason. Every value comes from a field of its width, so the record is valid as built. */
 static PyObject *sip_decode(PyObject *module, PyObject *const *args, Py_ssize_t nargs) {
     (void)module;
-    if (nargs != 2) {
-        PyErr_Format(PyExc_TypeError, "sip_decode takes 2 arguments, got %zd", nargs);
-        return NULL;
-    }
-    if (sip_layout.type == NULL) {
-        PyErr_SetString(PyExc_RuntimeError, "sip_decode before bind_sip");
-        return NULL;
-    }
-    const long packet_type = PyLong_AsLong(args[0]);
-    if (packet_type == -1 && PyErr_Occurred()) return NULL;
+    long packet_type;
     Py_buffer view;
-    if (PyObject_GetBuffer(args[1], &view, PyBUF_SIMPLE) < 0) return NULL;
+    if (packet_args(args, nargs, "sip_decode", &sip_layout, &packet_type, &view) < 0)
+        return NULL;
     const unsigned char *p = (const unsigned char *)view.buf;
     const Py_ssize_t size = view.len;
     PyObject *result = NULL;
@@ -464,18 +473,10 @@ done:
  * (a malformed argument), so that the Python decoder says why. */
 static PyObject *command_decode(PyObject *module, PyObject *const *args, Py_ssize_t nargs) {
     (void)module;
-    if (nargs != 2) {
-        PyErr_Format(PyExc_TypeError, "command_decode takes 2 arguments, got %zd", nargs);
-        return NULL;
-    }
-    if (command_layout.type == NULL) {
-        PyErr_SetString(PyExc_RuntimeError, "command_decode before bind_command");
-        return NULL;
-    }
-    const long command = PyLong_AsLong(args[0]);
-    if (command == -1 && PyErr_Occurred()) return NULL;
+    long command;
     Py_buffer view;
-    if (PyObject_GetBuffer(args[1], &view, PyBUF_SIMPLE) < 0) return NULL;
+    if (packet_args(args, nargs, "command_decode", &command_layout, &command, &view) < 0)
+        return NULL;
     const unsigned char *p = (const unsigned char *)view.buf;
     const Py_ssize_t n = view.len;
     PyObject *value = NULL, *text = NULL, *result = NULL;

@@ -246,14 +246,9 @@ def _sip_frame_python(packet_type: int, fixed: tuple[int, ...],
     return encode_frame(packet_type, sip_payload(fixed, sonar, tail, uc_time_ms))
 
 
-def sip_frame(packet_type: int, fixed: tuple[int, ...], sonar: Sequence[tuple[int, int]],
-              tail: tuple[int, ...], uc_time_ms: int | None = None) -> bytes:
-    """The whole wire frame of a SIP of type ``packet_type`` from raw field values (the
-    arguments of :func:`sip_payload`); raises ProtocolError as encode_frame and sip_payload
-    do: for a packet id that is not a byte, a byte count over 200, a count, tail or uC TIME
-    the layout cannot carry, a value outside its field."""
-    if _c_sip_frame is None:
-        return _sip_frame_python(packet_type, fixed, sonar, tail, uc_time_ms)
+def _check_frame(packet_type: int, sonar: Sequence[tuple[int, int]], tail: tuple[int, ...],
+                 uc_time_ms: int | None) -> None:
+    """Raise the ProtocolError that says why a SIP of this shape has no frame."""
     arcos = _check_layout(len(sonar), tail, uc_time_ms)
     if not 0 <= packet_type <= 0xFF:
         raise ProtocolError(f"packet id {packet_type} is not a byte (0..255)")
@@ -263,8 +258,21 @@ def sip_frame(packet_type: int, fixed: tuple[int, ...], sonar: Sequence[tuple[in
     if count > MAX_COUNT:
         raise ProtocolError(
             f"packet 0x{packet_type:02X}: byte count {count} exceeds the limit {MAX_COUNT}")
+
+
+def sip_frame(packet_type: int, fixed: tuple[int, ...], sonar: Sequence[tuple[int, int]],
+              tail: tuple[int, ...], uc_time_ms: int | None = None) -> bytes:
+    """The whole wire frame of a SIP of type ``packet_type`` from raw field values (the
+    arguments of :func:`sip_payload`); raises ProtocolError as encode_frame and sip_payload
+    do: for a packet id that is not a byte, a byte count over 200, a count, tail or uC TIME
+    the layout cannot carry, a value outside its field."""
+    if _c_sip_frame is None:
+        return _sip_frame_python(packet_type, fixed, sonar, tail, uc_time_ms)
     try:
         return _c_sip_frame(packet_type, fixed, sonar, tail, uc_time_ms)
+    except ValueError as exc:  # C checks the shape; the Python checks say what is wrong
+        _check_frame(packet_type, sonar, tail, uc_time_ms)
+        raise ProtocolError(f"not a SIP layout: {exc}") from None
     except (OverflowError, TypeError) as exc:
         raise ProtocolError(f"SIP field out of range: {exc}") from None
 

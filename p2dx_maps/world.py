@@ -250,16 +250,19 @@ class World:
             return None
         return native.sonar(x, y, th, mounts, discs, max_range, min_range)
 
-    @property
-    def searches_in_c(self) -> bool:
-        """True when the queries run in C (the extension is built and not switched off)."""
-        return self._native() is not None
-
     def sonar_caster(self) -> Callable[..., list[float]] | None:
         """The C caster behind :meth:`sonar_ranges` (the same arguments, the same answers),
         for a caller that fires many times in a row; None without the extension."""
         native = self._native()
         return None if native is None else native.sonar
+
+    def clearance_search(self) -> Callable[..., float] | None:
+        """The C search behind :meth:`box_clearance`, for a caller that asks many times:
+        ``search(x, y, theta, front, rear, half_width, half_diag, reach)`` with ``half_diag``
+        the rectangle's half diagonal and ``reach`` the search radius plus it (mm); None
+        without the extension."""
+        native = self._native()
+        return None if native is None else native.clearance
 
     def cast_ray_python(self, ox: float, oy: float, dx: float, dy: float,
                         max_range: float) -> tuple[float, float]:

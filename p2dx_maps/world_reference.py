@@ -108,6 +108,19 @@ class ReferenceWorld(World):
             return 0.0
         return self.box_distance(x, y, theta, front, rear, half_width, idx)
 
+    def sonar_ranges(self, x: float, y: float, th: float, mounts: list[tuple[float, float, float]],
+                     discs: list[int], max_range: float, min_range: float) -> list[float] | None:
+        """None: the caller casts each ray with :meth:`cast_ray`, by brute force."""
+        return None
+
+    def sonar_caster(self) -> None:
+        """None: no grid-walking caster here."""
+        return None
+
+    def clearance_search(self) -> None:
+        """None: the caller asks :meth:`box_clearance`, by brute force."""
+        return None
+
     def collides_box(self, x: float, y: float, theta: float, front: float, rear: float,
                      half_width: float, candidates: np.ndarray | None = None) -> bool:
         """Slab test of the body against the candidates, or against every segment."""

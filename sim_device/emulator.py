@@ -125,6 +125,12 @@ class Emulator:
         self._motors_on_done = False
         self._jam_done = False
         self._jam_until: float | None = None  # session time the jam ends (inf = never)
+        f = settings.faults
+        # no MOTORS button or jam fault is configured: a block needs no body-fault bookkeeping
+        self._no_body_faults = f.motors_off_at_s <= 0 and f.motors_on_at_s <= 0 and f.jam_at_s <= 0
+        # nor a SIP stall or drop: every SIP goes out
+        self._no_sip_faults = (f.drop_rate <= 0.0
+                               and (f.stall_ms <= 0 or f.stall_every_s <= 0))
         # Observer of the sonar as cast: (t, true pose, [(disc, range mm), ...]); must be quick.
         self.on_sonar: SonarObserver | None = None
 
@@ -152,7 +158,9 @@ class Emulator:
         if not self.device.is_open or max_steps <= 0:
             return 0
         dt = self.settings.physics_dt_s
-        horizon = min(horizon_session_s, self._next_body_fault_s())
+        no_body = self._no_body_faults
+        horizon = horizon_session_s if no_body else min(horizon_session_s,
+                                                         self._next_body_fault_s())
         dev = self.device
         watchdog_s = dev.settings.watchdog_ms / 1000 if dev.watchdog_armed else math.inf
         # the clocks accumulated as step() does, up to the first event
@@ -164,8 +172,9 @@ class Emulator:
             for t_k, pose, readings in fired:
                 self.on_sonar(t_k, pose, readings)
         self.t, self.session_t = t, st
-        self._body_faults()
-        dev.check_watchdog(self.t)
+        if not no_body:
+            self._body_faults()
+        dev.check_watchdog(t)
         return n
 
     def _next_body_fault_s(self) -> float:
@@ -220,7 +229,8 @@ class Emulator:
         # and starting there keeps a lockstep run's bytes the same from one run to the next.
         sip = self.device.sip(self.t - (self._first_open_t or 0.0))
         self.write_truth()
-        if self.faults.stalled(self.session_t) or self.faults.drop_sip():
+        if not self._no_sip_faults and (self.faults.stalled(self.session_t)
+                                        or self.faults.drop_sip()):
             return None
         return sip
 

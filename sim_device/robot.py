@@ -148,6 +148,8 @@ class DiffDriveRobot:
         self.geometry = geometry
         if self.geometry.footprint not in ("box", "circle"):
             raise ValueError(f"footprint must be 'box' or 'circle', got {self.geometry.footprint!r}")
+        # how far (mm) the body reaches from the axle centre: its farthest corner
+        self._reach = math.hypot(max(geometry.front_mm, geometry.rear_mm), 0.5 * geometry.width_mm)
         self.dynamics = dynamics
         self.odometry_error = odometry_error
         self._rng = rng if rng is not None else np.random.default_rng(0)
@@ -176,6 +178,8 @@ class DiffDriveRobot:
         self._free_mm = -math.inf
         # (world, radius mm, (x mm, y mm, heading rad, clearance mm)) of the last clearance_mm
         self._clearance_last: tuple[World, float, tuple[float, float, float, float]] | None = None
+        # (world, its C clearance search or None), looked up once per world
+        self._clearance_search: tuple[World, Callable[..., float] | None] | None = None
         # (world, x mm, y mm, heading rad, body clearance mm) for the block loop's free test
         self._anchor: tuple[World, float, float, float, float] | None = None
         self._clear_motion()
@@ -439,15 +443,22 @@ class DiffDriveRobot:
         # axle's travel plus the turn times the body's reach. The bound only sizes the search.
         guess = None
         last = self._clearance_last
+        search = self._clearance_search
+        if search is None or search[0] is not world:
+            search = self._clearance_search = (world, world.clearance_search())
         if last is not None and last[0] is world and last[1] == radius_mm:
             lx, ly, lth, d = last[2]
             if (lx, ly, lth) == (x, y, th):
                 return d
-            if not world.searches_in_c:  # the C search needs no first ring
-                reach = self._reach_mm()
-                guess = d + math.hypot(x - lx, y - ly) + reach * abs(_wrap(th - lth))
-        d = world.box_clearance(x, y, th, g.front_mm, g.rear_mm, 0.5 * g.width_mm, radius_mm,
-                                guess_mm=guess)
+            if search[1] is None:  # the C search needs no first ring
+                guess = d + math.hypot(x - lx, y - ly) + self._reach * abs(_wrap(th - lth))
+        if search[1] is not None:  # World.box_clearance's C call, without its wrapper
+            reach = self._reach
+            d = search[1](x, y, th, g.front_mm, g.rear_mm, 0.5 * g.width_mm, reach,
+                          radius_mm + reach)
+        else:
+            d = world.box_clearance(x, y, th, g.front_mm, g.rear_mm, 0.5 * g.width_mm,
+                                    radius_mm, guess_mm=guess)
         self._clearance_last = (world, radius_mm, (x, y, th, d))
         return d
 
@@ -547,12 +558,6 @@ class DiffDriveRobot:
         for _ in range(n):
             self.step(dt, world)
 
-    def _block_ready(self) -> bool:
-        """True when a block of steps may run the inlined loop of :meth:`advance_steps`: the
-        targets are constant (no MOVE, no HEAD), no wheel jam, a box footprint."""
-        return (self._trans_mode == "vel" and self._rot_mode != "head" and not self.jam_forward
-                and self.geometry.footprint == "box")
-
     def advance_steps(self, n: int, dt_s: float, world: World) -> list[Pose]:
         """n steps of dt_s seconds, as n calls of :meth:`step` would make them (the same
         float operations in the same order, so the same bits); returns the true pose after
@@ -566,7 +571,9 @@ class DiffDriveRobot:
         poses: list[Pose] = []
         if n <= 0:
             return poses
-        if not self._block_ready():
+        # the inlined loop needs constant targets (no MOVE, no HEAD), no wheel jam, a box body
+        if (self._trans_mode != "vel" or self._rot_mode == "head" or self.jam_forward
+                or self.geometry.footprint != "box"):
             for _ in range(n):
                 self.step(dt_s, world)
                 poses.append(self._pose)
@@ -574,7 +581,12 @@ class DiffDriveRobot:
         v_t, w_t = self._targets()
         ta, td, ra, rd = self.trans_accel, self.trans_decel, self.rot_accel, self.rot_decel
         dyn = self.dynamics.enabled
-        p00, p01, p10, p11, g0, g1 = self._phi(dt_s) if dyn else (0.0,) * 6
+        if dyn:
+            last = self._phi_last
+            phi = last[1] if last is not None and last[0] == dt_s else self._phi(dt_s)
+            p00, p01, p10, p11, g0, g1 = phi
+        else:
+            p00 = p01 = p10 = p11 = g0 = g1 = 0.0
         track = self.geometry.track_mm
         oe = self.odometry_error
         ls, rs, otrack, noise = oe.left_scale, oe.right_scale, track * oe.track_scale, oe.noise_std
@@ -585,7 +597,7 @@ class DiffDriveRobot:
         ox, oy, oth = self._odom
         # the free steps in C when the extension is built: the same steps, the same bits
         kernel = _free_steps if noise == 0.0 and not _PYTHON_STEPS else None
-        reach = self._reach_mm()
+        reach = self._reach
         i = 0
         while i < n:
             if kernel is not None:
@@ -692,8 +704,7 @@ class DiffDriveRobot:
 
     def _reach_mm(self) -> float:
         """How far (mm) the body reaches from the axle centre: its farthest corner."""
-        g = self.geometry
-        return math.hypot(max(g.front_mm, g.rear_mm), 0.5 * g.width_mm)
+        return self._reach
 
     def _write_block_state(self, v: float, w_r: float, w0: float, w1: float, w_out: float,
                            pose: Pose, odom: Pose) -> None:

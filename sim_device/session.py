@@ -44,6 +44,10 @@ class EmulatorSession:
         self._closed_at: float | None = None  # simulated time the link was closed by a fault
         self._done_close = False  # close and reset faults happen once per run
         self._done_reset = False
+        f = emu.faults.settings
+        # no reset or close fault is configured: the steps need no link-fault bookkeeping
+        self._no_link_faults = f.reset_after_s <= 0 and f.close_after_s <= 0
+        self._no_corruption = f.corrupt_rate <= 0.0
         # Observers for measurements (must be quick): bytes as the client sent them, and
         # each SIP after it went out.
         self.on_bytes_in: Callable[[bytes], None] | None = None
@@ -65,7 +69,7 @@ class EmulatorSession:
         """Deliver ``data`` (possibly corrupted); False when a fault damaged it on the way."""
         if not data:
             return True
-        sent = self.emu.faults.corrupt(data, outgoing=True)
+        sent = data if self._no_corruption else self.emu.faults.corrupt(data, outgoing=True)
         if self.on_bytes_out is not None:
             self.on_bytes_out(sent)
         self._send_out(sent)
@@ -111,12 +115,15 @@ class EmulatorSession:
         close check happen after the block's last step, which is the step they fall on.
         "reference" runs every step through :meth:`physics_step`, as before blocks."""
         emu = self.emu
+        dev = emu.device
         block = emu.settings.stepping == "block"
+        quiet = self._no_link_faults
         done = 0
         while done < n:
             k = 0
-            if block and emu.device.is_open and self._closed_at is None:
-                k = emu.advance_block(n - done, self._next_link_fault_s())
+            if block and dev.is_open and self._closed_at is None:
+                k = emu.advance_block(n - done,
+                                      math.inf if quiet else self._next_link_fault_s())
             if k == 0:
                 self.physics_step()
                 done += 1
@@ -124,8 +131,9 @@ class EmulatorSession:
                 done += k
                 if emu.sip_due():
                     self._emit_sip()
-                self._apply_faults()
-            if until_closed and not emu.device.is_open:
+                if not quiet:
+                    self._apply_faults()
+            if until_closed and not dev.is_open:
                 break
         return done
 

@@ -103,7 +103,12 @@ class SonarArray:
         self._n_arrays = len(default)
         self._sequence: list[list[int]] = default
         self.set_sequence_lists(sequence if sequence is not None else default)
-        self._pending: dict[int, float] = {}
+        # readings since the last take_new, in firing order (a disc may fire twice)
+        self._pending: list[Reading] = []
+        # more than this many untaken readings are folded to the latest per disc
+        self._pending_cap = 4 * self.n_discs
+        # (world, its C caster or None) of the last block: see advance_steps
+        self._caster: tuple[World, Callable[..., list[float]] | None] | None = None
         self.reset(t0_s)
 
     # ----------------------------------------------------------------- configuration
@@ -114,7 +119,7 @@ class SonarArray:
         self._bases = [self._t0 + a * self.stagger_s for a in range(self._n_arrays)]
         self._k = [0] * self._n_arrays
         self._pos = [0] * self._n_arrays
-        self._pending = {}
+        self._pending = []
         self._quiet_until = -math.inf  # advance() before this time (s) fires nothing
 
     @property
@@ -246,7 +251,14 @@ class SonarArray:
             fired, self._quiet_until = _firings(t_s, dt_s, len(poses), self._bases, self._k,
                                                 self._pos, self._sequence, self.firing_period_s,
                                                 self.enabled, self._quiet_until)
-            cast = world.sonar_caster() if fired and self._ideal_axis() else None
+            if not fired:
+                return out
+            caster = self._caster
+            if caster is None or caster[0] is not world:
+                # the world's C caster, when a firing is one ray per disc: the same each block
+                caster = self._caster = (world, world.sonar_caster() if self._ideal_axis()
+                                         else None)
+            cast = caster[1]
             if cast is None:
                 for step, t_k, discs in fired:
                     pose = poses[step]
@@ -256,12 +268,12 @@ class SonarArray:
             mount, hi, lo, pending = self._mount, self.max_range_mm, self.min_range_mm, self._pending
             for step, t_k, discs in fired:
                 pose = poses[step]
-                ranges = cast(pose[0], pose[1], pose[2], mount, discs, hi, lo)
-                readings = list(zip(discs, ranges, strict=True))
-                for disc, rng_mm in readings:
-                    pending.pop(disc, None)
-                    pending[disc] = rng_mm
+                readings = list(zip(discs, cast(pose[0], pose[1], pose[2], mount, discs, hi, lo),
+                                    strict=True))
+                pending.extend(readings)
                 out.append((t_k, pose, readings))
+            if len(pending) > self._pending_cap:
+                self._pending = self.take_new()
             return out
         t = t_s
         for pose in poses:
@@ -310,14 +322,19 @@ class SonarArray:
               world: World) -> list[Reading]:
         """Measure ``discs`` at ``pose`` and keep the readings for ``take_new``."""
         readings = list(zip(discs, self.measure(discs, pose, world), strict=True))
-        pending = self._pending
-        for disc, rng_mm in readings:
-            pending.pop(disc, None)
-            pending[disc] = rng_mm
+        self._pending.extend(readings)
+        if len(self._pending) > self._pending_cap:
+            self._pending = self.take_new()
         return readings
 
     def take_new(self) -> list[Reading]:
         """Readings since the previous take, the latest per disc, oldest first."""
-        out = list(self._pending.items())
-        self._pending = {}
-        return out
+        items = self._pending
+        self._pending = []
+        if len(dict(items)) == len(items):  # each disc fired once
+            return items
+        latest: dict[int, float] = {}
+        for disc, rng_mm in items:  # a disc's latest reading, where it last fired
+            latest.pop(disc, None)
+            latest[disc] = rng_mm
+        return list(latest.items())

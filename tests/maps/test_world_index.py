@@ -250,3 +250,45 @@ def test_the_walk_visits_the_cells_along_the_ray() -> None:
     cols = [(k - row * grid.ncols) for k in keys]
     assert cols == list(range(int((50.0 - grid.x0) // 100.0), int(cols[0]) + len(cols)))
     assert len(keys) == 4  # the cell of the origin and three more up to 300 mm
+
+
+def test_the_reference_world_answers_the_emulators_queries_by_brute_force(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The emulator's sonar and truth-row clearance use a world's C shortcuts when it hands
+    them out; the brute-force world hands out none, so its own slow answers are the ones
+    measured (and the bench's brute-force row stays brute force)."""
+    from p2dx_bridge.params import params_for
+    from sim_device.robot import DiffDriveRobot
+    from sim_device.sonar import SonarArray
+
+    world = load_world("office")
+    ref = reference_of(world)
+    assert world.sonar_caster() is not None and world.clearance_search() is not None
+    assert ref.sonar_caster() is None and ref.clearance_search() is None
+    assert ref.sonar_ranges(0.0, 0.0, 0.0, [(0.0, 0.0, 0.0)], [0], 5000.0, 100.0) is None
+    calls = {"cast": 0, "clearance": 0}
+    cast, clearance = ReferenceWorld.cast_ray, ReferenceWorld.box_clearance
+
+    def counted_cast(self: ReferenceWorld, *args: float) -> tuple[float, float]:
+        calls["cast"] += 1
+        return cast(self, *args)
+
+    def counted_clearance(self: ReferenceWorld, *args: float, **kw: float | None) -> float:
+        calls["clearance"] += 1
+        return clearance(self, *args, **kw)
+
+    monkeypatch.setattr(ReferenceWorld, "cast_ray", counted_cast)
+    monkeypatch.setattr(ReferenceWorld, "box_clearance", counted_clearance)
+    x, y, th = world.start
+    robot = DiffDriveRobot(pose=(x, y, th))
+    assert robot.clearance_mm(ref) == pytest.approx(robot.clearance_mm(world), abs=1e-6)
+    assert calls["clearance"] == 1
+    mounts = [(p.x_mm, p.y_mm, p.th_deg) for p in params_for("p2dx").sonar_poses]
+    poses = [(x, y, th)] * 10
+    # one ray per reading (the emulator's default model): the case the C caster would take
+    fired = SonarArray(mounts, model="single").advance_steps(0.0, 0.01, poses, ref)
+    assert fired and calls["cast"] == sum(len(r) for _, _, r in fired)
+    indexed = SonarArray(mounts, model="single").advance_steps(0.0, 0.01, poses, world)
+    assert [[d for d, _ in r] for _, _, r in fired] == [[d for d, _ in r] for _, _, r in indexed]
+    assert [r for _, _, rs in fired for _, r in rs] == pytest.approx(
+        [r for _, _, rs in indexed for _, r in rs], abs=1e-6)

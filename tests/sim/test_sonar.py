@@ -98,6 +98,20 @@ def test_take_new_keeps_latest_reading_per_disc() -> None:
     assert abs(new[0][1] - (1334.0 / math.cos(math.radians(2.5)))) < 1.0
 
 
+def test_readings_nobody_takes_stay_bounded_and_the_latest_per_disc() -> None:
+    untaken, taken = SonarArray(P2DX_SONAR), SonarArray(P2DX_SONAR)
+    latest: dict[int, float] = {}  # what every take of ``taken`` says, folded per disc
+    for k in range(1, 201):  # 20 s of firings, the robot backing off the wall
+        pose = (-5.0 * k, 0.0, 0.0)
+        untaken.advance(0.1 * k, pose, FRONT_WALL)
+        taken.advance(0.1 * k, pose, FRONT_WALL)
+        for disc, rng_mm in taken.take_new():
+            latest.pop(disc, None)
+            latest[disc] = rng_mm
+    assert len(untaken._pending) <= 4 * untaken.n_discs  # folded as it went, not 500 readings
+    assert untaken.take_new() == list(latest.items())
+
+
 def test_polling_sequence_and_silence() -> None:
     sonar = SonarArray(P2DX_SONAR)
     sonar.set_sequence(bytes([4, 5, 12]))              # 1-based: discs 3, 4 front; 11 rear

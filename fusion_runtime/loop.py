@@ -392,9 +392,9 @@ class ControlLoop:
         ranges = st.held_ranges(t_robot, cfg.sonar_max_age_s, cfg.sonar_hold_s)
         record = self.core.step(t, x, y, th, st.v_mm_s, st.w_deg_s, ranges, target)
         vel, rvel = record.fused_v_mm_s, record.fused_w_deg_s
-        # fmax skips nan, so its reduction is nan only when every range is (the ufunc itself:
-        # ndarray.all() goes through a Python wrapper, a cost on every cycle)
-        if cfg.hold_on_stale and st.sips > 5 and math.isnan(np.fmax.reduce(ranges, initial=math.nan)):
+        # every range nan (r != r): a loop over 16 floats that stops at the first number costs
+        # a fraction of any numpy reduction on every cycle
+        if cfg.hold_on_stale and st.sips > 5 and all(r != r for r in ranges.tolist()):
             # No fresh sonar at all (stalled stream): do not act on stale data.
             vel, rvel = 0.0, 0.0
             self._stale += 1

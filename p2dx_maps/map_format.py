@@ -29,6 +29,9 @@ BUILTIN_OBSTACLE_TYPES = frozenset({"Sim.BoxObstacle", OBSTACLE_CAIRN_TYPE})
 _OBSTACLE_MAPINFO = (f"MapInfo: SectorType Name={OBSTACLE_CAIRN_TYPE} Label=Sim_BoxObstacle "
                      "Sim.Obstacle=yes")
 _HEADER_PREFIX = "2D-Map"
+# load_map's worlds by (text, name, description), least recently used first
+_PARSED: dict[tuple[str, str, str], World] = {}
+_PARSED_MAX = 8
 _DEFAULT_RESOLUTION_MM = 50.0
 _START_CAIRNS = ("RobotHome", "Dock")
 _GOAL_CAIRNS = ("Goal", "GoalWithHeading")
@@ -246,11 +249,25 @@ def parse_map(text: str, source: str = "<string>", name: str = "map",
 def load_map(path: str | Path, description: str = "") -> World:
     """Read an ARIA .map file; the world is named after the file stem.
 
+    The file is read every time; a text this process parsed recently (with the same name and
+    description) gives the same World object back, indexes and tables built: a study runs one
+    map many times, and parsing it and building its tables costs a few percent of a mission.
+    A World never changes once built, so sharing it changes no answer.
+
     Raises MapFormatError (a ValueError) for malformed content, OSError if unreadable.
     """
     p = Path(path)
-    return parse_map(p.read_text(encoding="ascii", errors="replace"), str(p), p.stem,
-                     description)
+    text = p.read_text(encoding="ascii", errors="replace")
+    key = (text, p.stem, description)
+    world = _PARSED.get(key)
+    if world is None:
+        world = parse_map(text, str(p), p.stem, description)
+        _PARSED[key] = world
+        while len(_PARSED) > _PARSED_MAX:
+            del _PARSED[next(iter(_PARSED))]  # the least recently used
+    else:
+        _PARSED[key] = _PARSED.pop(key)  # now the most recently used
+    return world
 
 
 def _fmt(value: float) -> str:

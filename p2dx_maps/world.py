@@ -54,6 +54,7 @@ class _Tables:
     tuples: list[_SegmentTuple] | None = None
     every: np.ndarray | None = None
     native: RayGrid | None = None  # the grid's tables in C, when the extension is built
+    prepared: bool = False  # World.prepare() ran: every table above is built
 
 
 def _as_segments(array: object, what: str) -> FloatArray:
@@ -170,9 +171,12 @@ class World:
     def prepare(self) -> World:
         """Build the index and the per-segment tables now rather than on the first query
         (a large map takes a fraction of a second); returns the world."""
+        if self._tables.prepared:
+            return self
         self._segment_tuples()
         for key in np.nonzero(np.diff(self.grid.starts))[0].tolist():
             self._cell_segments(key)
+        self._tables.prepared = True
         return self
 
     def _cell_segments(self, key: int) -> _CellSegments:

@@ -48,6 +48,8 @@ class EmulatorSession:
         # no reset or close fault is configured: the steps need no link-fault bookkeeping
         self._no_link_faults = f.reset_after_s <= 0 and f.close_after_s <= 0
         self._no_corruption = f.corrupt_rate <= 0.0
+        st = emu.settings
+        self._per_sip_steps = max(1, round(st.sip_period_s / st.physics_dt_s))
         # Observers for measurements (must be quick): bytes as the client sent them, and
         # each SIP after it went out.
         self.on_bytes_in: Callable[[bytes], None] | None = None
@@ -57,8 +59,7 @@ class EmulatorSession:
     @property
     def per_sip_steps(self) -> int:
         """Physics steps per SIP cycle."""
-        s = self.emu.settings
-        return max(1, round(s.sip_period_s / s.physics_dt_s))
+        return self._per_sip_steps
 
     @property
     def link_closed(self) -> bool:

@@ -46,6 +46,25 @@ def test_small_map_geometry_start_goal_obstacles(tmp_path: Path) -> None:
     assert world.segments.shape == (10, 4)
 
 
+def test_the_same_text_loads_as_the_same_world_and_an_edit_as_a_new_one(tmp_path: Path) -> None:
+    first, second = tmp_path / "a" / "small.map", tmp_path / "b" / "small.map"
+    for p in (first, second):
+        p.parent.mkdir()
+        p.write_text(SMALL)
+    world = load_map(first)
+    assert load_map(first) is world and load_map(second) is world  # same text and name
+    assert load_map(first, "another description") is not world
+    (tmp_path / "other.map").write_text(SMALL)
+    assert load_map(tmp_path / "other.map").name == "other"  # the name is the file's own
+    first.write_text(SMALL.replace("Cairn: Goal 900 800", "Cairn: Goal 700 800"))
+    edited = load_map(first)  # the file is read again every time
+    assert edited is not world and edited.goal == (700.0, 800.0)
+    first.write_text(SMALL.replace("Resolution: 100", "Resolution: x"))
+    for _ in range(2):  # a malformed text is refused each time, never remembered
+        with pytest.raises(MapFormatError, match="small.map"):
+            load_map(first)
+
+
 def test_ex_header_sensor_sections_and_defaults() -> None:
     text = "2D-Map-Ex2\nSources: laser\nlaserLineMinPos: 0 0\nlaser_LINES\n0 0 10 0\n"
     world = parse_map(text, "ex.map")

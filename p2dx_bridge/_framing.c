@@ -38,16 +38,24 @@ static PyObject *checksum(PyObject *module, PyObject *arg) {
     return PyLong_FromUnsignedLong(chk);
 }
 
+/* The argument count and the leading int argument (a packet id or type) of a call
+ * name(id, ...) that takes ``want`` arguments; -1 with TypeError or the int's error set. */
+static int id_and_count(PyObject *const *args, Py_ssize_t nargs, Py_ssize_t want,
+                        const char *name, long *id) {
+    if (nargs != want) {
+        PyErr_Format(PyExc_TypeError, "%s takes %zd arguments, got %zd", name, want, nargs);
+        return -1;
+    }
+    *id = PyLong_AsLong(args[0]);
+    return *id == -1 && PyErr_Occurred() ? -1 : 0;
+}
+
 /* frame(packet_id, payload) -> bytes: FA FB count id payload chk_hi chk_lo, with
  * count = len(payload) + 3. The caller has checked the id (0..255) and the count limit. */
 static PyObject *frame(PyObject *module, PyObject *const *args, Py_ssize_t nargs) {
     (void)module;
-    if (nargs != 2) {
-        PyErr_Format(PyExc_TypeError, "frame takes 2 arguments, got %zd", nargs);
-        return NULL;
-    }
-    const long packet_id = PyLong_AsLong(args[0]);
-    if (packet_id == -1 && PyErr_Occurred()) return NULL;
+    long packet_id;
+    if (id_and_count(args, nargs, 2, "frame", &packet_id) < 0) return NULL;
     if (packet_id < 0 || packet_id > 0xFF) {
         PyErr_Format(PyExc_ValueError, "packet id %ld is not a byte", packet_id);
         return NULL;
@@ -175,17 +183,14 @@ static int put_field(unsigned char **w, PyObject *value, const Field *f) {
 /* sip_frame(packet_type, fixed, sonar, tail, uc_time_ms) -> bytes: the whole SIP frame,
  * the layout of sip.sip_payload inside the frame of frame(). ``fixed``: the 10 values XPOS ..
  * COMPASS; ``sonar``: (disc, raw range) pairs; ``tail``: 5 (P2OS) or 12 (ARCOS) values;
- * ``uc_time_ms``: None or a u32 after an ARCOS tail. The caller has checked the packet type,
- * the reading count, the tail's length and the byte count; a value outside its field raises
+ * ``uc_time_ms``: None or a u32 after an ARCOS tail. A packet type that is not a byte, more
+ * than 127 readings, a tail of another length, uC TIME without the ARCOS tail or a byte count
+ * over the limit raise ValueError (sip.py then names which); a value outside its field raises
  * OverflowError. */
 static PyObject *sip_frame(PyObject *module, PyObject *const *args, Py_ssize_t nargs) {
     (void)module;
-    if (nargs != 5) {
-        PyErr_Format(PyExc_TypeError, "sip_frame takes 5 arguments, got %zd", nargs);
-        return NULL;
-    }
-    const long packet_type = PyLong_AsLong(args[0]);
-    if (packet_type == -1 && PyErr_Occurred()) return NULL;
+    long packet_type;
+    if (id_and_count(args, nargs, 5, "sip_frame", &packet_type) < 0) return NULL;
     PyObject *fixed = PySequence_Fast(args[1], "fixed must be a sequence");
     if (fixed == NULL) return NULL;
     PyObject *sonar = PySequence_Fast(args[2], "sonar must be a sequence");
@@ -293,16 +298,11 @@ static PyObject *bind_sip(PyObject *module, PyObject *const *args, Py_ssize_t na
  * buffer (to release); -1 with an error set when they are not that or ``lay`` is not bound. */
 static int packet_args(PyObject *const *args, Py_ssize_t nargs, const char *name,
                        const RecordLayout *lay, long *id, Py_buffer *view) {
-    if (nargs != 2) {
-        PyErr_Format(PyExc_TypeError, "%s takes 2 arguments, got %zd", name, nargs);
-        return -1;
-    }
     if (lay->type == NULL) {
         PyErr_Format(PyExc_RuntimeError, "%s before its record type was bound", name);
         return -1;
     }
-    *id = PyLong_AsLong(args[0]);
-    if (*id == -1 && PyErr_Occurred()) return -1;
+    if (id_and_count(args, nargs, 2, name, id) < 0) return -1;
     return PyObject_GetBuffer(args[1], view, PyBUF_SIMPLE);
 }
 

@@ -4,7 +4,6 @@ device-side decoder (ARCOS.md 1.5 and 3).
 
 from __future__ import annotations
 
-import os
 import struct
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -14,7 +13,7 @@ from types import MappingProxyType
 from p2dx_records import quick_init
 
 from .errors import ProtocolError
-from .framing import Frame, encode_frame
+from .framing import PYTHON_FRAMING, Frame, encode_frame
 
 __all__ = [
     "ARG_KIND",
@@ -384,7 +383,7 @@ def _decode_str(command: int, payload: bytes) -> ClientCommand | MalformedComman
 
 
 _c_command_decode: Callable[[int, bytes], ClientCommand | None] | None = None
-if os.environ.get("P2DX_PYTHON_FRAMING", "") in ("", "0"):
+if not PYTHON_FRAMING:
     try:  # the decoder in C (p2dx_bridge/_framing.c): it builds these very records
         from p2dx_bridge._framing import bind_command as _c_bind_command
         from p2dx_bridge._framing import command_decode as _c_command_decode

@@ -16,6 +16,7 @@ from p2dx_records import quick_init
 from .errors import ProtocolError
 
 __all__ = [
+    "PYTHON_FRAMING",
     "HEADER",
     "MAX_COUNT",
     "MIN_COUNT",
@@ -99,8 +100,10 @@ try:  # the same three in C (p2dx_bridge/_framing.c), built by the install if it
 except ImportError:  # pragma: no cover - an install without a C compiler
     _c_checksum = _c_frame = _c_scan = None
 
-# P2DX_PYTHON_FRAMING=1: the Python references even with the C twins built (to compare)
-_USE_C = _c_scan is not None and os.environ.get("P2DX_PYTHON_FRAMING", "") in ("", "0")
+#: P2DX_PYTHON_FRAMING=1: the codec's Python references even with its C twins built (to
+#: compare); the SIP and command codecs follow it too
+PYTHON_FRAMING = os.environ.get("P2DX_PYTHON_FRAMING", "") not in ("", "0")
+_USE_C = _c_scan is not None and not PYTHON_FRAMING
 _frame: Callable[[int, bytes], bytes] = _c_frame if _USE_C and _c_frame else _frame_python
 _scan: Callable[[bytearray, int, int], tuple[int, int, int]] = (
     _c_scan if _USE_C and _c_scan else _scan_python)

@@ -4,7 +4,6 @@
 
 from __future__ import annotations
 
-import os
 import struct
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -13,14 +12,14 @@ from enum import Enum
 from p2dx_records import quick_init
 
 from .errors import ProtocolError
-from .framing import MAX_COUNT, Frame, encode_frame
+from .framing import MAX_COUNT, PYTHON_FRAMING, Frame, encode_frame
 
 _c_sip_frame: Callable[..., bytes] | None
 try:  # the layout written in C (p2dx_bridge/_framing.c), built by the install if it can
     from p2dx_bridge._framing import sip_frame as _c_sip_frame
 except ImportError:  # pragma: no cover - without a compiler the Python layout runs
     _c_sip_frame = None
-if os.environ.get("P2DX_PYTHON_FRAMING", "") not in ("", "0"):
+if PYTHON_FRAMING:
     _c_sip_frame = None
 
 __all__ = [
@@ -354,7 +353,7 @@ except ImportError:  # pragma: no cover - without a compiler the Python decoder 
     _c_sip_decode = None
 else:
     _c_bind_sip(Sip, SonarReading, SipTail.ARCOS, SipTail.P2OS)
-if os.environ.get("P2DX_PYTHON_FRAMING", "") not in ("", "0"):
+if PYTHON_FRAMING:
     _c_sip_decode = None
 
 

@@ -14,10 +14,8 @@ from __future__ import annotations
 
 import enum
 import math
-import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
 
 from p2dx_bridge.commands import (
     ClientCommand,
@@ -38,16 +36,9 @@ from p2dx_bridge.sip import (
     sip_frame,
 )
 from p2dx_bridge.sync import Sync2Reply
+from sim_device.native import sip_values as _sip_values
 from sim_device.robot import DiffDriveRobot
 from sim_device.sonar import SonarArray
-
-_sip_values: Callable[..., tuple[Any, ...] | None] | None
-try:  # the SIP's raw values in C (sim_device/_emulator.c), built by the install if it can
-    from sim_device._emulator import sip_values as _sip_values
-except ImportError:  # pragma: no cover - without a compiler the Python values are sent
-    _sip_values = None
-if os.environ.get("P2DX_PYTHON_EMULATOR", "") not in ("", "0"):
-    _sip_values = None
 
 __all__ = ["DeviceState", "DeviceSettings", "ArcosDevice", "RESET_NOTICE"]
 

@@ -7,7 +7,6 @@ wall clock. Times are simulated seconds.
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,15 +19,9 @@ from p2dx_maps.world import World
 from p2dx_maps.worlds import load_world
 from sim_device.device import ArcosDevice, DeviceSettings
 from sim_device.faults import FaultInjector, FaultSettings
+from sim_device.native import event_steps as _c_event_steps
 from sim_device.robot import DiffDriveRobot
 from sim_device.sonar import SonarArray
-
-_c_event_steps: Callable[[float, float, float, int, float, float, float, float],
-                         tuple[int, float, float]] | None
-try:  # where a block ends, in C (sim_device/_emulator.c), built by the install if it can
-    from sim_device._emulator import event_steps as _c_event_steps
-except ImportError:  # pragma: no cover - without a compiler the Python loop runs
-    _c_event_steps = None
 
 __all__ = ["EmulatorSettings", "Emulator", "SonarObserver", "STEPPINGS"]
 
@@ -37,9 +30,6 @@ SonarObserver = Callable[[float, tuple[float, float, float], list[tuple[int, flo
 
 # Commands that end a client's cycle: in lockstep the emulator advances once one has arrived.
 LOCKSTEP_TERMINATORS = frozenset({21, 32, 9, 12, 13, 0})  # RVEL VEL2 ROTATE HEAD DHEAD PULSE
-
-# P2DX_PYTHON_EMULATOR=1: the block's end and its sonar firings in Python (to compare)
-_PYTHON_BLOCK = os.environ.get("P2DX_PYTHON_EMULATOR", "") not in ("", "0")
 
 STEPPINGS = ("block", "reference")
 """How a session advances the physics: in blocks between events, or step by step."""
@@ -125,12 +115,6 @@ class Emulator:
         self._motors_on_done = False
         self._jam_done = False
         self._jam_until: float | None = None  # session time the jam ends (inf = never)
-        f = settings.faults
-        # no MOTORS button or jam fault is configured: a block needs no body-fault bookkeeping
-        self._no_body_faults = f.motors_off_at_s <= 0 and f.motors_on_at_s <= 0 and f.jam_at_s <= 0
-        # nor a SIP stall or drop: every SIP goes out
-        self._no_sip_faults = (f.drop_rate <= 0.0
-                               and (f.stall_ms <= 0 or f.stall_every_s <= 0))
         # Observer of the sonar as cast: (t, true pose, [(disc, range mm), ...]); must be quick.
         self.on_sonar: SonarObserver | None = None
 
@@ -158,9 +142,9 @@ class Emulator:
         if not self.device.is_open or max_steps <= 0:
             return 0
         dt = self.settings.physics_dt_s
-        no_body = self._no_body_faults
-        horizon = horizon_session_s if no_body else min(horizon_session_s,
-                                                         self._next_body_fault_s())
+        body_faults = self.faults.body_faults
+        horizon = (min(horizon_session_s, self._next_body_fault_s()) if body_faults
+                   else horizon_session_s)
         dev = self.device
         watchdog_s = dev.settings.watchdog_ms / 1000 if dev.watchdog_armed else math.inf
         # the clocks accumulated as step() does, up to the first event
@@ -172,7 +156,7 @@ class Emulator:
             for t_k, pose, readings in fired:
                 self.on_sonar(t_k, pose, readings)
         self.t, self.session_t = t, st
-        if not no_body:
+        if body_faults:
             self._body_faults()
         dev.check_watchdog(t)
         return n
@@ -229,8 +213,8 @@ class Emulator:
         # and starting there keeps a lockstep run's bytes the same from one run to the next.
         sip = self.device.sip(self.t - (self._first_open_t or 0.0))
         self.write_truth()
-        if not self._no_sip_faults and (self.faults.stalled(self.session_t)
-                                        or self.faults.drop_sip()):
+        faults = self.faults
+        if faults.sip_faults and (faults.stalled(self.session_t) or faults.drop_sip()):
             return None
         return sip
 
@@ -309,8 +293,7 @@ def _json_rounded(value: float) -> str:
 
 _event_steps: Callable[[float, float, float, int, float, float, float, float],
                        tuple[int, float, float]]
-_event_steps = (_c_event_steps if _c_event_steps is not None and not _PYTHON_BLOCK
-                else _event_steps_py)
+_event_steps = _c_event_steps if _c_event_steps is not None else _event_steps_py
 
 
 def open_truth(path: str | None) -> IO[str] | None:

@@ -71,6 +71,13 @@ class FaultInjector:
         self.settings = settings
         self.rng = np.random.default_rng(seed + 7919)
         self.counters = FaultCounters()
+        s = settings
+        # the kinds of fault these settings ever inject (a setting of 0 never fires), so that a
+        # run without one skips its bookkeeping
+        self.corrupts = s.corrupt_rate > 0.0
+        self.sip_faults = s.drop_rate > 0.0 or (s.stall_ms > 0 and s.stall_every_s > 0)
+        self.link_faults = s.reset_after_s > 0 or s.close_after_s > 0
+        self.body_faults = s.motors_off_at_s > 0 or s.motors_on_at_s > 0 or s.jam_at_s > 0
 
     def corrupt(self, data: bytes, outgoing: bool) -> bytes:
         """Flip each byte with probability ``corrupt_rate`` (XOR with a non-zero mask)."""

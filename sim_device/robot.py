@@ -471,7 +471,7 @@ class DiffDriveRobot:
         # free disc around the refresh point.
         moved = math.hypot(pose[0] - self._near_xy[0], pose[1] - self._near_xy[1])
         if self._near_world is not world or self._near is None or moved > _NEAR_MOVE_MM:
-            reach = self._reach_mm()
+            reach = self._reach
             self._near = world.nearby(pose[0], pose[1], reach + 2.0 * _NEAR_MOVE_MM)
             self._near_xy = (pose[0], pose[1])
             self._near_world = world
@@ -581,12 +581,7 @@ class DiffDriveRobot:
         v_t, w_t = self._targets()
         ta, td, ra, rd = self.trans_accel, self.trans_decel, self.rot_accel, self.rot_decel
         dyn = self.dynamics.enabled
-        if dyn:
-            last = self._phi_last
-            phi = last[1] if last is not None and last[0] == dt_s else self._phi(dt_s)
-            p00, p01, p10, p11, g0, g1 = phi
-        else:
-            p00 = p01 = p10 = p11 = g0 = g1 = 0.0
+        p00, p01, p10, p11, g0, g1 = self._phi(dt_s) if dyn else (0.0,) * 6
         track = self.geometry.track_mm
         oe = self.odometry_error
         ls, rs, otrack, noise = oe.left_scale, oe.right_scale, track * oe.track_scale, oe.noise_std
@@ -679,7 +674,7 @@ class DiffDriveRobot:
         ``before`` (a clearance query) once the body has gone its clearance from it, or
         ``_ANCHOR_RETRY_MM`` when that is less: close to a wall the steps test instead."""
         g = self.geometry
-        reach = self._reach_mm()
+        reach = self._reach
         anchor = self._anchor
         if anchor is not None and anchor[0] is world:
             _, ax, ay, ath, clear = anchor
@@ -701,10 +696,6 @@ class DiffDriveRobot:
         self._anchor = (world, x, y, th, clear)
         went = math.hypot(after[0] - x, after[1] - y) + reach * abs(_wrap(after[2] - th))
         return went < clear - _ANCHOR_MARGIN_MM
-
-    def _reach_mm(self) -> float:
-        """How far (mm) the body reaches from the axle centre: its farthest corner."""
-        return self._reach
 
     def _write_block_state(self, v: float, w_r: float, w0: float, w1: float, w_out: float,
                            pose: Pose, odom: Pose) -> None:

@@ -44,10 +44,6 @@ class EmulatorSession:
         self._closed_at: float | None = None  # simulated time the link was closed by a fault
         self._done_close = False  # close and reset faults happen once per run
         self._done_reset = False
-        f = emu.faults.settings
-        # no reset or close fault is configured: the steps need no link-fault bookkeeping
-        self._no_link_faults = f.reset_after_s <= 0 and f.close_after_s <= 0
-        self._no_corruption = f.corrupt_rate <= 0.0
         st = emu.settings
         self._per_sip_steps = max(1, round(st.sip_period_s / st.physics_dt_s))
         # Observers for measurements (must be quick): bytes as the client sent them, and
@@ -70,7 +66,8 @@ class EmulatorSession:
         """Deliver ``data`` (possibly corrupted); False when a fault damaged it on the way."""
         if not data:
             return True
-        sent = data if self._no_corruption else self.emu.faults.corrupt(data, outgoing=True)
+        faults = self.emu.faults
+        sent = faults.corrupt(data, outgoing=True) if faults.corrupts else data
         if self.on_bytes_out is not None:
             self.on_bytes_out(sent)
         self._send_out(sent)
@@ -118,13 +115,13 @@ class EmulatorSession:
         emu = self.emu
         dev = emu.device
         block = emu.settings.stepping == "block"
-        quiet = self._no_link_faults
+        link_faults = emu.faults.link_faults
         done = 0
         while done < n:
             k = 0
             if block and dev.is_open and self._closed_at is None:
                 k = emu.advance_block(n - done,
-                                      math.inf if quiet else self._next_link_fault_s())
+                                      self._next_link_fault_s() if link_faults else math.inf)
             if k == 0:
                 self.physics_step()
                 done += 1
@@ -132,7 +129,7 @@ class EmulatorSession:
                 done += k
                 if emu.sip_due():
                     self._emit_sip()
-                if not quiet:
+                if link_faults:
                     self._apply_faults()
             if until_closed and not dev.is_open:
                 break

@@ -8,22 +8,12 @@ in s."""
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Callable, Sequence
-from typing import Any
 
 import numpy as np
 
 from p2dx_maps.world import World
-
-_firings: Callable[..., tuple[Any, ...]] | None
-try:  # the firing schedule of a block in C (sim_device/_emulator.c), built by the install if it can
-    from sim_device._emulator import firings as _firings
-except ImportError:  # pragma: no cover - without a compiler the Python schedule runs
-    _firings = None
-
-# P2DX_PYTHON_EMULATOR=1: the Python schedule even with the C one built (to compare)
-_PYTHON_SCHEDULE = os.environ.get("P2DX_PYTHON_EMULATOR", "") not in ("", "0")
+from sim_device.native import firings as _firings
 
 __all__ = ["SonarArray", "Reading", "SONAR_MODELS"]
 
@@ -171,9 +161,8 @@ class SonarArray:
         if len(discs) == 0:
             return []
         x, y, th = pose
-        ideal = (self.specular_miss_prob <= 0.0 and self.throwaway_prob <= 0.0
-                 and self.noise_std_mm <= 0.0 and len(self._offset_list) == 1)
-        if ideal and self._offset_list[0] == 0.0:  # _ideal_axis()
+        ideal = self._one_exact_ray()
+        if ideal and self._offset_list[0] == 0.0:
             # every ray in C at once when the world can (the same bits as the loop below)
             ranges = world.sonar_ranges(x, y, th, self._mount, list(discs), self.max_range_mm,
                                         self.min_range_mm)
@@ -196,11 +185,15 @@ class SonarArray:
             return [min(max(r, lo), max_range) if r != math.inf else max_range for r, _ in hits]
         return self._random_readings(len(discs), hits)
 
-    def _ideal_axis(self) -> bool:
-        """True when a reading is one ray along the disc's axis with nothing random in it:
-        the case the world's C caster measures whole firings of."""
+    def _one_exact_ray(self) -> bool:
+        """True when a reading is one ray per disc with nothing random in it."""
         return (self.specular_miss_prob <= 0.0 and self.throwaway_prob <= 0.0
-                and self.noise_std_mm <= 0.0 and self._offset_list == [0.0])
+                and self.noise_std_mm <= 0.0 and len(self._offset_list) == 1)
+
+    def _ideal_axis(self) -> bool:
+        """True when that ray runs along the disc's axis: the case the world's C caster
+        measures whole firings of."""
+        return self._one_exact_ray() and self._offset_list[0] == 0.0
 
     def _random_readings(self, n_discs: int, hits: list[tuple[float, float]]) -> list[float]:
         """Ranges (mm) of n_discs discs from their rays' (distance, |cos incidence|), with
@@ -247,7 +240,7 @@ class SonarArray:
         The schedule runs in C when the extension is built (the same discs at the same
         steps), else step by step."""
         out: list[tuple[float, tuple[float, float, float], list[Reading]]] = []
-        if _firings is not None and not _PYTHON_SCHEDULE:
+        if _firings is not None:
             fired, self._quiet_until = _firings(t_s, dt_s, len(poses), self._bases, self._k,
                                                 self._pos, self._sequence, self.firing_period_s,
                                                 self.enabled, self._quiet_until)
@@ -258,22 +251,13 @@ class SonarArray:
                 # the world's C caster, when a firing is one ray per disc: the same each block
                 caster = self._caster = (world, world.sonar_caster() if self._ideal_axis()
                                          else None)
-            cast = caster[1]
-            if cast is None:
-                for step, t_k, discs in fired:
-                    pose = poses[step]
-                    out.append((t_k, pose, self._fire(discs, pose, world)))
-                return out
-            # the rays of each firing in one call to the world's C caster, as measure() makes it
-            mount, hi, lo, pending = self._mount, self.max_range_mm, self.min_range_mm, self._pending
+            # with the caster, each firing's rays in one call to it, as measure() would make it
+            cast, mount, hi, lo = caster[1], self._mount, self.max_range_mm, self.min_range_mm
             for step, t_k, discs in fired:
                 pose = poses[step]
-                readings = list(zip(discs, cast(pose[0], pose[1], pose[2], mount, discs, hi, lo),
-                                    strict=True))
-                pending.extend(readings)
-                out.append((t_k, pose, readings))
-            if len(pending) > self._pending_cap:
-                self._pending = self.take_new()
+                ranges = (cast(pose[0], pose[1], pose[2], mount, discs, hi, lo)
+                          if cast is not None else self.measure(discs, pose, world))
+                out.append((t_k, pose, self._keep(discs, ranges)))
             return out
         t = t_s
         for pose in poses:
@@ -321,7 +305,12 @@ class SonarArray:
     def _fire(self, discs: list[int], pose: tuple[float, float, float],
               world: World) -> list[Reading]:
         """Measure ``discs`` at ``pose`` and keep the readings for ``take_new``."""
-        readings = list(zip(discs, self.measure(discs, pose, world), strict=True))
+        return self._keep(discs, self.measure(discs, pose, world))
+
+    def _keep(self, discs: list[int], ranges: list[float]) -> list[Reading]:
+        """The readings (disc, range mm) of one firing, kept for ``take_new``; a long untaken
+        list is folded to the latest reading per disc."""
+        readings = list(zip(discs, ranges, strict=True))
         self._pending.extend(readings)
         if len(self._pending) > self._pending_cap:
             self._pending = self.take_new()

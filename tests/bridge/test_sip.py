@@ -251,7 +251,7 @@ def test_sip_frame_in_c_refuses_each_field_out_of_range_as_the_python_layout_doe
     from p2dx_bridge import sip as sip_module
 
     rng = random.Random(12)
-    _, fixed, _, tail, _ = _random_layout(random.Random(1))
+    fixed = _random_layout(random.Random(1))[1]
     tail = tuple(0 for _ in _TAIL_BOUNDS)
     cases = []
     for i, (lo, hi) in enumerate(_FIXED_BOUNDS):

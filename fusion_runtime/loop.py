@@ -96,7 +96,8 @@ def _odometry_pose(st: RobotState) -> tuple[float, float, float]:
 
 
 def state_sample(st: RobotState, t: float,
-                 origin: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> StateSample:
+                 origin: tuple[float, float, float] = (0.0, 0.0, 0.0), mode: str = "navigate",
+                 frame: str = "odometry") -> StateSample:
     """The driver's decoded state as a listener record (pose in the world frame)."""
     x, y, th = to_world(st, origin)
     return StateSample(
@@ -113,6 +114,8 @@ def state_sample(st: RobotState, t: float,
         stall_right=bool(st.stall_right),
         motors_enabled=bool(st.motors_enabled),
         sonar_mm=tuple(st.ranges_mm.tolist()),
+        mode=mode,
+        frame=frame,
     )
 
 
@@ -139,8 +142,15 @@ class ControlLoop:
         progress: Callable[[CycleRecord, float], None] | None = None,
         origin: tuple[float, float, float] = (0.0, 0.0, 0.0),
         route: WaypointFollower | None = None,
+        collector: CollectorPacer | None = None,
+        stamp_offset_s: float = 0.0,
+        frame: str = "odometry",
     ) -> None:
         self.origin = origin
+        # what the records say: their times are mission time plus this offset (s; a service
+        # stamps every goal's records on its own clock), their poses are in this frame
+        self.stamp_offset_s = stamp_offset_s
+        self.frame = frame
         self.route = route
         self.driver = driver
         self.core = core
@@ -152,7 +162,9 @@ class ControlLoop:
         self._on_state = self._hook_table["on_state"]
         self._stale = 0  # cycles held for a late SIP stream or stale sonar
         self._last_vel = 0.0  # the VEL sent last (mm/s)
-        self._collector = CollectorPacer()
+        # the caller's collector pacer (a service that paces it across missions), or our own
+        self._owns_collector = collector is None
+        self._collector = collector if collector is not None else CollectorPacer()
         self._recovery: RecoveryTurn | None = None  # a no-progress recovery turn under way
         self._echo_memory = EchoMemory()  # the last seconds' echoes, for the turn guard
         self._standoff = GuardStandoff()  # thins the turn guard's margin in a standoff
@@ -162,15 +174,19 @@ class ControlLoop:
         self.progress = progress
         self._stop_requested: str | None = None
         self._compute = deque[float](maxlen=2000)
+        self._goal = [0.0, 0.0]
+        self._st: RobotState = driver.state  # type: ignore[assignment]  # set by begin()
+        self._t_start = 0.0
+        self._t = 0.0
+        self._sip_times: deque[float] = deque(maxlen=20)
+        self._next_health = 0.0
+        self._holding = False
+        self._reconnects = 0
         self.late = 0
         self.cycles = 0
         self.rejected_inputs: Callable[[], int] = lambda: 0
         self.safety: Safety | None = None
         self.telemetry_dropped: Callable[[], int] = lambda: 0
-
-    def request_stop(self, reason: str = "requested") -> None:
-        """Ask the loop to stop at the next cycle (thread-safe enough: one assignment)."""
-        self._stop_requested = reason
 
     def _hooks(self, method: str) -> list[Callable[..., None]]:
         """The listeners' bound ``method``s, in listener order (listeners may lack some)."""
@@ -184,7 +200,7 @@ class ControlLoop:
     def _emit_state(self, st: RobotState, t: float) -> None:
         """The SIP's state to the listeners (after the cycle's command is out)."""
         if self._on_state:
-            sample = state_sample(st, t, self.origin)
+            sample = state_sample(st, t + self.stamp_offset_s, self.origin, frame=self.frame)
             for fn in self._on_state:
                 fn(sample)
 
@@ -196,7 +212,7 @@ class ControlLoop:
                     if comp else (0.0, 0.0))
         dec = self.driver.decoder
         return HealthSample(
-            t=t,
+            t=t + self.stamp_offset_s,
             link=link,
             sip_rate_hz=rate,
             checksum_errors=dec.bad_checksum,
@@ -229,105 +245,142 @@ class ControlLoop:
 
     def run(self, goal_xy_mm: tuple[float, float]) -> RunResult:
         """Navigate to ``goal_xy_mm`` (world frame = odometry frame at connect)."""
-        cfg = self.cfg.loop
+        self.begin(goal_xy_mm)
+        stale_after_s = self.cfg.loop.stale_after_s
+        result: RunResult | None = None
+        try:
+            while result is None:
+                try:
+                    sip = self.driver.wait_sip(stale_after_s)
+                except (LinkLost, TransportError) as exc:
+                    result = self.link_lost(exc, resume=True)
+                    continue
+                result = self.step(sip is not None)
+        except KeyboardInterrupt:
+            # Ctrl-C / SIGTERM: hand back what we have; the caller stops and closes the robot.
+            result = self.interrupted()
+        finally:
+            if self._owns_collector:
+                self._collector.stop()
+        return self.finish(result)
+
+    def begin(self, goal_xy_mm: tuple[float, float]) -> None:
+        """Start a mission to ``goal_xy_mm`` on the connected driver: its safety watchdogs, its
+        time zero (the SIP ``connect`` ended with, or the last one), its listeners told."""
         goal = [float(goal_xy_mm[0]), float(goal_xy_mm[1])]
+        self._goal = goal
         self.core.set_goal((goal[0], goal[1]))
         if self.route is not None:
             self.core.start_leg(self.route.index, new_phase=False)
         st = self.driver.state
         if st is None:
             raise TransportError(f"{self.driver.url}: driver is not connected")
+        self._st = st
         self._emit("on_connected", None)
         # collections only after a command, never between a SIP and its command
-        self._collector.start()
+        if self._owns_collector:
+            self._collector.start()
         x0, y0, _ = to_world(st, self.origin)
         enable = self._send_enable if self.cfg.link.enable_motors else None
         route_mm = self.route.length_mm if self.route is not None else None
         timeout_s = mission_timeout_s(self.cfg, (x0, y0), (goal[0], goal[1]), route_mm)
-        safety = Safety(self.cfg, timeout_s, enable)
-        self.safety = safety
-        robot_clock = self.driver.robot_clock
-        t_start = robot_clock.sip_s  # the SIP connect() ended with is time zero
-        sip_times: deque[float] = deque(maxlen=20)
-        next_health = 0.0
+        self.safety = Safety(self.cfg, timeout_s, enable)
+        self._t_start = self.driver.robot_clock.sip_s
+        self._sip_times = deque(maxlen=20)
+        self._next_health = 0.0
         self._stale = 0
         self._last_vel = 0.0
-        holding = False
-        reconnects = 0
-        t = 0.0
-        result: RunResult | None = None
+        self._holding = False
+        self._reconnects = 0
+        self._t = 0.0
+
+    def _error(self) -> float:
+        """Straight-line distance from the last known pose to the goal (mm)."""
+        x, y, _ = to_world(self._st, self.origin)
+        return math.hypot(self._goal[0] - x, self._goal[1] - y)
+
+    def step(self, fresh: bool) -> RunResult | None:
+        """One turn of the loop after ``driver.wait_sip``: ``fresh`` when it returned a SIP
+        (one cycle, one command), False when the SIP stream is late (hold still once, and
+        end ``timeout`` on a wall clock past the mission's limit). A result ends the mission."""
+        robot_clock = self.driver.robot_clock
+        safety = self.safety
+        assert safety is not None
+        goal = self._goal
+        if not fresh:
+            # SIP stream late: hold still rather than act on stale state, and say so.
+            if not self._holding:
+                self.driver.drive(0, 0)
+                self._holding = True
+                self._stale += 1
+            # Without SIPs only a wall clock moves; a robot clock waits for the link.
+            if robot_clock.mode == "wall" and robot_clock.now() - self._t_start > safety.timeout_s:
+                return RunResult("timeout", self.cycles, self._error(),
+                                 f"goal not reached in {safety.timeout_s:g} s")
+            return None
+        self._holding = False
+        st = self._st
+        t_sip = self.clock()
+        t_robot = robot_clock.sip_s
+        t = t_robot - self._t_start
+        self._t = t
+        sip_times = self._sip_times
+        sip_times.append(t)
+        self._apply_inputs(goal)
+        x, y, th = to_world(st, self.origin)
+        err = math.hypot(goal[0] - x, goal[1] - y)
+        # a health sample only for someone who hears it (none in a batch study)
+        health_due = t >= self._next_health and bool(self._hook_table["on_health"])
+        if health_due:
+            self._next_health = t + self.cfg.telemetry.health_period_s
         try:
-            while result is None:
-                try:
-                    sip = self.driver.wait_sip(cfg.stale_after_s)
-                except (LinkLost, TransportError) as exc:
-                    self._emit("on_disconnected", None)
-                    t = robot_clock.now() - t_start
-                    self._emit("on_health", self._health(t, "lost", sip_times))
-                    if cfg.on_link_loss == "resume" and self.reconnect is not None and self.reconnect():
-                        reconnects += 1
-                        # The controller reset odometry on OPEN: continue from the last known pose.
-                        self.origin = to_world(st, self.origin)
-                        st = self.driver.state
-                        if st is None:
-                            raise
-                        self.core.reset()
-                        self.core.set_goal((goal[0], goal[1]))
-                        self._echo_memory.clear()
-                        self._emit("on_connected", None)
-                        continue
-                    x, y, _ = to_world(st, self.origin)
-                    err = math.hypot(goal[0] - x, goal[1] - y)
-                    result = RunResult("link_lost", self.cycles, err, str(exc))
-                    break
-                if sip is None:
-                    # SIP stream late: hold still rather than act on stale state, and say so.
-                    if not holding:
-                        self.driver.drive(0, 0)
-                        holding = True
-                        self._stale += 1
-                    # Without SIPs only a wall clock moves; a robot clock waits for the link.
-                    if robot_clock.mode == "wall" and robot_clock.now() - t_start > safety.timeout_s:
-                        x, y, _ = to_world(st, self.origin)
-                        err = math.hypot(goal[0] - x, goal[1] - y)
-                        result = RunResult("timeout", self.cycles, err,
-                                           f"goal not reached in {safety.timeout_s:g} s")
-                    continue
-                holding = False
-                t_sip = self.clock()
-                t_robot = robot_clock.sip_s
-                t = t_robot - t_start
-                sip_times.append(t)
-                self._apply_inputs(goal)
-                x, y, th = to_world(st, self.origin)
-                err = math.hypot(goal[0] - x, goal[1] - y)
-                # a health sample only for someone who hears it (none in a batch study)
-                health_due = t >= next_health and bool(self._hook_table["on_health"])
-                if health_due:
-                    next_health = t + self.cfg.telemetry.health_period_s
-                try:
-                    result = self._cycle(st, t, t_robot, t_sip, x, y, th, err, goal, safety)
-                finally:
-                    # after this cycle's command, never before it
-                    self._remember_echoes(st, t_robot)
-                    if health_due:
-                        self._emit("on_health", self._health(t, "connected", sip_times))
-                    self._collector.tick()
-        except KeyboardInterrupt:
-            # Ctrl-C / SIGTERM: hand back what we have; the caller stops and closes the robot.
-            # before the first SIP the robot is still where it started: at the origin
-            x, y, _ = to_world(st, self.origin) if st is not None else self.origin
-            result = RunResult("interrupted", self.cycles, math.hypot(goal[0] - x, goal[1] - y),
-                               "interrupted")
+            return self._cycle(st, t, t_robot, t_sip, x, y, th, err, goal, safety)
         finally:
-            self._collector.stop()
+            # after this cycle's command, never before it
+            self._remember_echoes(st, t_robot)
+            if health_due:
+                self._emit("on_health", self._health(t, "connected", sip_times))
+            self._collector.tick()
+
+    def link_lost(self, exc: Exception, resume: bool = False) -> RunResult | None:
+        """The link failed (``exc``). With ``resume`` and ``loop.on_link_loss = "resume"`` try
+        the reconnect hook and go on from the last known pose (None); else end ``link_lost``."""
+        self._emit("on_disconnected", None)
+        t = self.driver.robot_clock.now() - self._t_start
+        self._emit("on_health", self._health(t, "lost", self._sip_times))
+        if (resume and self.cfg.loop.on_link_loss == "resume" and self.reconnect is not None
+                and self.reconnect()):
+            self._reconnects += 1
+            # The controller reset odometry on OPEN: continue from the last known pose.
+            self.origin = to_world(self._st, self.origin)
+            st = self.driver.state
+            if st is None:
+                raise exc
+            self._st = st
+            self.core.reset()
+            self.core.set_goal((self._goal[0], self._goal[1]))
+            self._echo_memory.clear()
+            self._emit("on_connected", None)
+            return None
+        return RunResult("link_lost", self.cycles, self._error(), str(exc))
+
+    def interrupted(self, outcome: str = "interrupted", message: str = "interrupted") -> RunResult:
+        """The mission ended from outside (Ctrl-C, SIGTERM, or the service's cancel or
+        preemption): a result from the last known pose."""
+        return RunResult(outcome, self.cycles, self._error(), message)
+
+    def finish(self, result: RunResult) -> RunResult:
+        """Close the mission with ``result``: its times, safety report and compute figures,
+        the last health sample and the listeners told it is over."""
+        assert self.safety is not None
+        t = self._t
         result.elapsed_s = t
-        result.safety = safety.report.as_dict()
-        self._emit("on_health", self._health(t, "closed", sip_times))
+        result.safety = self.safety.report.as_dict()
+        self._emit("on_health", self._health(t, "closed", self._sip_times))
         result.compute_us = [c * 1e6 for c in self._compute]
         result.late_cycles = self.late
         result.stale_cycles = self._stale
-        result.reconnects = reconnects
+        result.reconnects = self._reconnects
         self._emit("on_disconnected", None)
         return result
 
@@ -362,8 +415,8 @@ class ControlLoop:
             self.driver.drive(vel_i, 0)
             self._last_vel = float(vel_i)
             self._emit_state(st, t)
-            self._emit("on_command", CommandSample(t=t, cycle=self.cycles, vel_mm_s=vel_i,
-                                                   rvel_deg_s=0))
+            self._emit("on_command", CommandSample(t=t + self.stamp_offset_s, cycle=self.cycles,
+                                                   vel_mm_s=vel_i, rvel_deg_s=0))
             return None
         if verdict.note == "backoff done":
             self._restart_fusion(goal)
@@ -386,8 +439,8 @@ class ControlLoop:
             self.driver.drive(0, rvel_i)
             self._last_vel = 0.0
             self._emit_state(st, t)
-            self._emit("on_command", CommandSample(t=t, cycle=self.cycles, vel_mm_s=0,
-                                                   rvel_deg_s=rvel_i))
+            self._emit("on_command", CommandSample(t=t + self.stamp_offset_s, cycle=self.cycles,
+                                                   vel_mm_s=0, rvel_deg_s=rvel_i))
             return None
         ranges = st.held_ranges(t_robot, cfg.sonar_max_age_s, cfg.sonar_hold_s)
         record = self.core.step(t, x, y, th, st.v_mm_s, st.w_deg_s, ranges, target)
@@ -419,11 +472,12 @@ class ControlLoop:
         self.cycles += 1
         # the finished record and the command sample, for whoever hears them
         if self._hook_table["on_cycle"] or self.progress is not None:
-            record = replace(record, compute_s=compute, late=late, notes=record.notes + notes)
+            record = replace(record, t=record.t + self.stamp_offset_s, compute_s=compute,
+                             late=late, notes=record.notes + notes)
             self._emit("on_cycle", record)
         if self._hook_table["on_command"]:
-            self._emit("on_command", CommandSample(t=t, cycle=record.cycle, vel_mm_s=vel_i,
-                                                   rvel_deg_s=rvel_i))
+            self._emit("on_command", CommandSample(t=t + self.stamp_offset_s, cycle=record.cycle,
+                                                   vel_mm_s=vel_i, rvel_deg_s=rvel_i))
         if self.progress is not None:
             self.progress(record, left)
         return None

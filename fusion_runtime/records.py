@@ -7,7 +7,11 @@ Units: positions mm, headings rad, linear velocity mm/s, angular velocity deg/s,
 
 from __future__ import annotations
 
+import math
+import threading
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 from p2dx_records import quick_init
 
@@ -19,6 +23,14 @@ __all__ = [
     "HealthSample",
     "GoalRequest",
     "StopRequest",
+    "NavFeedbackSample",
+    "NavResultSample",
+    "Reply",
+    "CmdVelRequest",
+    "NavGoalRequest",
+    "CancelRequest",
+    "MotorsRequest",
+    "ServiceRequest",
 ]
 
 
@@ -40,6 +52,8 @@ class StateSample:
     stall_right: bool
     motors_enabled: bool
     sonar_mm: tuple[float, ...]
+    mode: str = "navigate"  # "idle" | "teleop" | "navigate" (p2dx serve's mode)
+    frame: str = "odometry"  # "odometry" (at the first connect) | "map"
 
 
 @quick_init
@@ -119,6 +133,14 @@ class HealthSample:
     backoffs: int = 0
     recoveries: int = 0  # no-progress recovery turns so far
     turn_guards: int = 0  # commands the turn guard changed (a fused turn or a route's turn)
+    mode: str = "navigate"  # p2dx serve: "idle" | "teleop" | "navigate"
+    battery_v: float = math.nan  # V; nan before the first SIP
+    battery: str = "unknown"  # "ok" | "warning" (< 11.75 V) | "error" (< 11.0 V) | "unknown"
+    link_tries: int = 0  # connect tries since the link was lost (p2dx serve)
+    next_try_s: float = math.nan  # s until the next connect try; nan while connected
+    reconnects: int = 0  # links re-established so far
+    unobserved_mm: float = 0.0  # how far the robot may have moved unobserved (mm, a bound)
+    last_error: str = ""  # why the link went, or why the last connect try failed
 
 
 @dataclass(frozen=True, slots=True)
@@ -134,3 +156,107 @@ class StopRequest:
     """A validated stop request for the loop."""
 
     reason: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class NavFeedbackSample:
+    """One cycle of a navigation goal: pose (mm, rad, the service's frame), distance left
+    along the route (m), robot seconds since the goal started and the estimate left (s, nan
+    before the robot moved), recovery turns so far, the active waypoint (-1 = none)."""
+
+    t: float
+    goal_id: str
+    x_mm: float
+    y_mm: float
+    th_rad: float
+    distance_remaining_m: float
+    navigation_time_s: float
+    estimated_time_remaining_s: float
+    recoveries: int
+    waypoint: int = -1
+
+
+@dataclass(frozen=True, slots=True)
+class NavResultSample:
+    """How one accepted goal ended (``outcome`` one of p2dx_interface.NAV_OUTCOMES); pose mm,
+    rad (nan if never seen); ``goal`` as asked; its metrics; its run folder or None."""
+
+    t: float
+    goal_id: str
+    outcome: str
+    message: str
+    x_mm: float
+    y_mm: float
+    th_rad: float
+    goal: Mapping[str, Any]
+    error_m: float
+    navigation_time_s: float
+    metrics: Mapping[str, Any]
+    run_folder: str | None
+
+
+class Reply:
+    """The answer to a request, set once by the service loop and awaited by the interface
+    thread that asked (a query handler): ``send`` never blocks, ``wait`` blocks up to a
+    timeout (wall s) and returns None when nothing came."""
+
+    __slots__ = ("_event", "_value")
+
+    def __init__(self) -> None:
+        self._event = threading.Event()
+        self._value: dict[str, Any] | None = None
+
+    def send(self, value: dict[str, Any]) -> None:
+        """Set the answer (the first one wins)."""
+        if not self._event.is_set():
+            self._value = value
+            self._event.set()
+
+    @property
+    def done(self) -> bool:
+        """Whether an answer was sent."""
+        return self._event.is_set()
+
+    def wait(self, timeout_s: float) -> dict[str, Any] | None:
+        """The answer, or None after ``timeout_s`` wall seconds without one."""
+        return self._value if self._event.wait(timeout_s) else None
+
+
+@dataclass(frozen=True, slots=True)
+class CmdVelRequest:
+    """Teleop speeds (mm/s, deg/s) and when they arrived (host monotonic s)."""
+
+    v_mm_s: float
+    w_deg_s: float
+    received_s: float
+
+
+@dataclass(frozen=True, slots=True)
+class NavGoalRequest:
+    """A navigation goal: x, y in mm and th in rad (None: any heading) in the service's frame,
+    or a place of its map; answered through ``reply``."""
+
+    x_mm: float | None
+    y_mm: float | None
+    th_rad: float | None
+    place: str | None
+    reply: Reply
+
+
+@dataclass(frozen=True, slots=True)
+class CancelRequest:
+    """Cancel the active goal, or only the goal ``goal_id``."""
+
+    goal_id: str | None
+    reply: Reply
+
+
+@dataclass(frozen=True, slots=True)
+class MotorsRequest:
+    """Switch the motors on (True) or off; answered once the SIPs show it, or with why not."""
+
+    enable: bool
+    reply: Reply
+
+
+ServiceRequest = CmdVelRequest | NavGoalRequest | CancelRequest | MotorsRequest | StopRequest

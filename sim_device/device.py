@@ -40,7 +40,7 @@ from sim_device.native import sip_values as _sip_values
 from sim_device.robot import DiffDriveRobot
 from sim_device.sonar import SonarArray
 
-__all__ = ["DeviceState", "DeviceSettings", "ArcosDevice", "RESET_NOTICE"]
+__all__ = ["DeviceState", "DeviceSettings", "ArcosDevice", "Battery", "RESET_NOTICE"]
 
 RESET_NOTICE = encode_frame(0xFF)
 _SONAR_ARRAY_FLAGS = 0x0006  # two arrays on a DX: FLAGS bits 1 and 2
@@ -59,6 +59,30 @@ class DeviceState(enum.Enum):
 
 
 @dataclass(frozen=True, slots=True)
+class Battery:
+    """An emulated battery (``p2dx sim --battery V0[,DROP_PER_HOUR]``): ``v0`` volts at the
+    controller's power-up, dropping linearly by ``drop_v_per_h`` volts per simulated hour of
+    the controller's clock (the one uC TIME counts), never below 0 V."""
+
+    v0: float
+    drop_v_per_h: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.v0) and self.v0 >= 0.0):
+            raise ValueError(f"v0 must be a finite voltage >= 0, got {self.v0}")
+        if not (math.isfinite(self.drop_v_per_h) and self.drop_v_per_h >= 0.0):
+            raise ValueError(f"drop_v_per_h must be finite and >= 0, got {self.drop_v_per_h}")
+
+    def volts(self, t_s: float) -> float:
+        """The voltage ``t_s`` simulated seconds after power-up."""
+        return max(0.0, self.v0 - self.drop_v_per_h * t_s / 3600.0)
+
+    def decivolts(self, t_s: float) -> int:
+        """The voltage at ``t_s`` in 0.1 V (rounded), clamped to BATTERYX10's 0..65535."""
+        return int(round(min(self.volts(t_s) * 10.0, 65535.0)))
+
+
+@dataclass(frozen=True, slots=True)
 class DeviceSettings:
     """What the emulated controller reports about itself (CONFIG, SYNC2)."""
 
@@ -68,7 +92,8 @@ class DeviceSettings:
     serial_number: str = "SIM"
     sip_cycle_ms: int = 100
     watchdog_ms: int = 2000
-    battery_dv: int = 130  # 0.1 V units
+    battery_dv: int = 130  # 0.1 V units, fixed (used while ``battery`` is None)
+    battery: Battery | None = None  # a voltage that follows the clock (--battery) instead
     firmware: str = "p2dx-fusion"
     tail: SipTail = SipTail.ARCOS
     # Send uC TIME (newer ARCOS firmware; AMRISim does not): the host's robot clock reads it.
@@ -270,7 +295,8 @@ class ArcosDevice:
     # -------------------------------------------------------------- SIP output
     def sip(self, t_s: float = 0.0) -> bytes:
         """The SIP of this cycle, with the sonar readings taken since the previous one;
-        ``t_s`` is the controller's clock (s since power-up), sent as uC TIME in ms."""
+        ``t_s`` is the controller's clock (s since power-up), sent as uC TIME in ms; a
+        :class:`Battery` in the settings gives BATTERY and BATTERYX10 their voltage at ``t_s``."""
         p = self.params
         robot = self.robot
         sonar_on = self.sonar.enabled
@@ -285,7 +311,12 @@ class ArcosDevice:
         flags = (FLAG_MOTORS if robot.motors_enabled else 0) | (
             _SONAR_ARRAY_FLAGS if sonar_on else 0)
         stall = (0x0001 if robot.stall_left else 0) | (0x0100 if robot.stall_right else 0)
-        battery = self.settings.battery_dv
+        settings = self.settings
+        if settings.battery is None:
+            battery = battery_x10 = settings.battery_dv
+        else:  # BATTERYX10 is 16 bits, BATTERY one byte (25.5 V at most)
+            battery_x10 = settings.battery.decivolts(t_s)
+            battery = battery_x10 if battery_x10 < 0xFF else 0xFF
         # XPOS YPOS THPOS L VEL R VEL BATTERY STALL-AND-BUMPERS CONTROL FLAGS COMPASS: the raw
         # fields straight into the codec's SIP layout (no Sip record: this side computes every
         # value in range, and the layout raises ProtocolError if one is not)
@@ -293,8 +324,8 @@ class ArcosDevice:
         if self.settings.tail is SipTail.ARCOS:
             # GRIP ANPORT ANALOG DIGIN DIGOUT BATTERYX10 CHARGESTATE ROTVEL FAULTFLAGS LATVEL
             # TEMPERATURE SOC, then uC TIME
-            tail: tuple[int, ...] = (0, 0, 0, 0xFF, self._digout, battery, 0, rotvel, 0, 0,
-                                     -127, 0)
+            tail: tuple[int, ...] = (0, 0, 0, 0xFF, self._digout, battery_x10, 0, rotvel, 0,
+                                     0, -127, 0)
             uc_time = uc_ms if self.settings.uc_time else None
         else:
             tail, uc_time = (0, 0, 0, 0xFF, self._digout), None

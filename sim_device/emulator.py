@@ -17,7 +17,7 @@ import numpy as np
 from p2dx_bridge.params import RobotParams, params_for
 from p2dx_maps.world import World
 from p2dx_maps.worlds import load_world
-from sim_device.device import ArcosDevice, DeviceSettings
+from sim_device.device import ArcosDevice, Battery, DeviceSettings
 from sim_device.faults import FaultInjector, FaultSettings
 from sim_device.native import event_steps as _c_event_steps
 from sim_device.robot import DiffDriveRobot
@@ -55,6 +55,8 @@ class EmulatorSettings:
     faults: FaultSettings = field(default_factory=FaultSettings)
     name: str = "p2dx-sim"
     uc_time: bool = True  # SIPs carry uC TIME (the simulated clock, ms): the host's robot clock
+    # the battery's voltage on that clock (--battery); None = the fixed 13.0 V of DeviceSettings
+    battery: Battery | None = None
     # "block": the steps between two events in one go (EmulatorSession.run_steps);
     # "reference": every physics step on its own, as before blocks (tests, the bench's row)
     stepping: str = "block"
@@ -102,7 +104,8 @@ class Emulator:
             self.params,
             self.robot,
             self.sonar,
-            DeviceSettings(name=settings.name, subclass=self.params.subtype, uc_time=settings.uc_time),
+            DeviceSettings(name=settings.name, subclass=self.params.subtype, uc_time=settings.uc_time,
+                           battery=settings.battery),
         )
         self.faults = FaultInjector(settings.faults, settings.seed)
         self.t = 0.0

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import threading
 from typing import Any
@@ -11,12 +12,14 @@ from fusion_runtime.cli.errors import UsageError
 from fusion_runtime.telemetry.schema import TelemetryError
 from p2dx_bridge.errors import UnknownRobotType
 from p2dx_maps.worlds import list_worlds
+from sim_device.device import Battery
 from sim_device.emulator import Emulator, EmulatorSettings, open_truth
 from sim_device.faults import FaultSettings
 from sim_device.serve import BAUD_RATES, ServeOptions, Server, parse_hostport
 from sim_device.sonar import SONAR_MODELS
 
-__all__ = ["add_sim_arguments", "cmd_sim", "cmd_worlds", "build_server", "parse_pose"]
+__all__ = ["add_sim_arguments", "cmd_sim", "cmd_worlds", "build_server", "parse_battery",
+           "parse_pose"]
 
 
 def parse_pose(text: str) -> tuple[float, float, float]:
@@ -30,6 +33,23 @@ def parse_pose(text: str) -> tuple[float, float, float]:
         raise UsageError(f"--pose: not a number in {text!r}") from None
     th = vals[2] if len(vals) == 3 else 0.0
     return vals[0] * 1000.0, vals[1] * 1000.0, th
+
+
+def parse_battery(text: str) -> Battery:
+    """``"V0[,DROP_PER_HOUR]"`` (V, V per simulated hour) -> Battery; UsageError if bad."""
+    parts = text.split(",")
+    if len(parts) not in (1, 2):
+        raise UsageError(f"--battery: expected V0[,DROP_PER_HOUR] in volts, got {text!r}")
+    try:
+        vals = [float(p) for p in parts]
+    except ValueError:
+        raise UsageError(f"--battery: not a number in {text!r}") from None
+    v0, drop = vals[0], (vals[1] if len(vals) == 2 else 0.0)
+    if not (math.isfinite(v0) and v0 >= 0.0):
+        raise UsageError(f"--battery: the voltage must be a finite number >= 0, got {text!r}")
+    if not (math.isfinite(drop) and drop >= 0.0):
+        raise UsageError(f"--battery: the drop per hour must be a finite number >= 0, got {text!r}")
+    return Battery(v0, drop)
 
 
 def add_sonar_model_arguments(p: argparse.ArgumentParser) -> None:
@@ -64,6 +84,9 @@ def add_sim_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-dynamics", action="store_true", help="turn off the eq. (1) angular dynamics")
     p.add_argument("--no-uc-time", action="store_true",
                    help="SIPs without uC TIME, as AMRISim and older firmware (hosts then use the wall clock)")
+    p.add_argument("--battery", metavar="V0[,DROP_PER_HOUR]",
+                   help="battery voltage (V) at the first OPEN (default 13.0), dropping "
+                        "DROP_PER_HOUR volts per simulated hour (default 0)")
     p.add_argument("--corrupt", type=float, default=0.0, metavar="RATE", help="fraction of bytes flipped")
     p.add_argument("--drop", type=float, default=0.0, metavar="RATE", help="fraction of SIPs not sent")
     p.add_argument("--stall-ms", type=float, default=0.0, help="SIP stream pause (ms)")
@@ -140,6 +163,8 @@ def emulator_settings(args: argparse.Namespace) -> EmulatorSettings:
         angular_dynamics=not args.no_dynamics,
         faults=faults,
         uc_time=not args.no_uc_time,
+        battery=(parse_battery(args.battery) if getattr(args, "battery", None) is not None
+                 else None),
     )
 
 

@@ -21,7 +21,14 @@ from typing import Any, Protocol
 
 import zenoh
 
-from fusion_runtime.records import CommandSample, CycleRecord, HealthSample, StateSample
+from fusion_runtime.records import (
+    CommandSample,
+    CycleRecord,
+    HealthSample,
+    NavFeedbackSample,
+    NavResultSample,
+    StateSample,
+)
 from fusion_runtime.telemetry.inbox import STOP, QueuedListener
 from fusion_runtime.telemetry.schema import (
     INPUT_SUFFIXES,
@@ -32,6 +39,7 @@ from fusion_runtime.telemetry.schema import (
     StopInput,
     StopRequest,
     key_for,
+    to_request,
     validate_payload,
     validate_robot_name,
 )
@@ -42,6 +50,12 @@ __all__ = ["Sink", "TelemetryFanout", "ZenohTelemetry", "GoalRequest", "StopRequ
 _log = logging.getLogger(__name__)
 
 _WAKE = object()  # sentinel that only wakes the worker (liveliness changes)
+
+#: the records the fan-out publishes, each on its key (schema.OUTPUT_SUFFIXES)
+Published = (StateSample | CycleRecord | CommandSample | HealthSample | NavFeedbackSample
+             | NavResultSample)
+_RECORDS = (StateSample, CycleRecord, CommandSample, HealthSample, NavFeedbackSample,
+            NavResultSample)
 
 
 class Sink(Protocol):
@@ -119,7 +133,7 @@ class TelemetryFanout(QueuedListener):
                 item = _WAKE
             if item is STOP:
                 break
-            if isinstance(item, StateSample | CycleRecord | CommandSample | HealthSample):
+            if isinstance(item, _RECORDS):
                 try:
                     self._emit(item)
                 except Exception:  # noqa: BLE001 - a bad record must not kill the worker
@@ -130,7 +144,7 @@ class TelemetryFanout(QueuedListener):
                 except Exception:  # noqa: BLE001 - must not kill the worker
                     _log.exception("telemetry housekeeping failed")
 
-    def _emit(self, record: StateSample | CycleRecord | CommandSample | HealthSample) -> None:
+    def _emit(self, record: Published) -> None:
         suffix, build = OUTPUT_SUFFIXES[type(record)]
         payload = build(record, self.robot)
         data = payload.model_dump_json().encode()
@@ -349,7 +363,7 @@ class ZenohTelemetry:
                     full = True
                 else:
                     full = False
-                    self._inbox.append(model.to_request())
+                    self._inbox.append(to_request(model))
             if full:
                 self._reject("inbox_full", f"{sample.key_expr}: loop is not polling inputs")
 

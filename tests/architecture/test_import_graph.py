@@ -13,6 +13,8 @@ from tests.support.imports import ImportEdge, imports_of, project_modules
 # room -> the rooms it may import (besides itself). Anything not listed is forbidden.
 ALLOWED: dict[str, frozenset[str]] = {
     "p2dx_records": frozenset(),
+    "p2dx_interface": frozenset(),
+    "p2dx_client": frozenset({"p2dx_interface"}),
     "p2dx_bridge": frozenset({"p2dx_records"}),
     "p2dx_maps": frozenset(),
     "sim_device": frozenset({"p2dx_bridge", "p2dx_maps"}),
@@ -26,25 +28,33 @@ ALLOWED: dict[str, frozenset[str]] = {
     "safety": frozenset({"config"}),
     "loop": frozenset({"p2dx_bridge", "records", "fusion", "config", "safety", "waypoints",
                        "gc_pacer", "recovery", "echo_memory"}),
-    "telemetry": frozenset({"records", "config"}),
-    "report": frozenset({"p2dx_bridge", "p2dx_maps", "records", "fusion", "config", "telemetry"}),
+    "telemetry": frozenset({"p2dx_interface", "records", "config"}),
+    "report": frozenset({"p2dx_bridge", "p2dx_maps", "p2dx_interface", "records", "fusion",
+                         "config", "telemetry"}),
     "map_mission": frozenset({"p2dx_maps", "records", "fusion", "config", "waypoints",
                               "report"}),
-    "mission": frozenset({"p2dx_bridge", "p2dx_maps", "records", "waypoints", "fusion",
-                          "config", "safety", "loop", "telemetry", "report", "map_mission"}),
-    "experiments": frozenset({"p2dx_bridge", "p2dx_maps", "sim_device", "records", "waypoints",
+    "mission": frozenset({"p2dx_bridge", "p2dx_maps", "p2dx_interface", "records", "waypoints",
+                          "fusion", "config", "safety", "loop", "telemetry", "report",
+                          "map_mission"}),
+    "service": frozenset({"p2dx_bridge", "p2dx_maps", "p2dx_interface", "records", "waypoints",
+                          "fusion", "config", "safety", "loop", "gc_pacer", "recovery",
+                          "telemetry", "report", "map_mission", "mission"}),
+    "experiments": frozenset({"p2dx_interface", "p2dx_client", "service", "p2dx_bridge",
+        "p2dx_maps", "sim_device", "records", "waypoints",
                               "fusion", "config", "safety", "loop", "telemetry", "report",
                               "map_mission", "mission"}),
-    "benchmarks": frozenset({"p2dx_bridge", "p2dx_maps", "sim_device", "records", "waypoints",
+    "benchmarks": frozenset({"p2dx_interface", "p2dx_client", "service", "p2dx_bridge",
+        "p2dx_maps", "sim_device", "records", "waypoints",
                              "fusion", "config", "safety", "loop", "telemetry", "report",
                              "map_mission", "mission", "experiments"}),
-    "cli": frozenset({"p2dx_bridge", "p2dx_maps", "sim_device", "records", "waypoints",
+    "cli": frozenset({"p2dx_interface", "p2dx_client", "service", "p2dx_bridge",
+        "p2dx_maps", "sim_device", "records", "waypoints",
                       "fusion", "config", "safety", "loop", "telemetry", "report",
                       "map_mission", "mission", "experiments", "benchmarks"}),
     "fusion_runtime": frozenset(),
 }
 
-_SUBPACKAGES = ("fusion", "telemetry", "report", "experiments", "cli")
+_SUBPACKAGES = ("fusion", "telemetry", "report", "experiments", "service", "cli")
 
 
 def room_of(module: str) -> str:

@@ -10,7 +10,8 @@ from pathlib import Path
 __all__ = ["ROOT", "PACKAGES", "ImportEdge", "module_name", "project_modules", "imports_of"]
 
 ROOT = Path(__file__).resolve().parents[2]
-PACKAGES = ("p2dx_records", "p2dx_bridge", "p2dx_maps", "sim_device", "fusion_runtime", "benchmarks")
+PACKAGES = ("p2dx_records", "p2dx_interface", "p2dx_client", "p2dx_bridge", "p2dx_maps", "sim_device",
+            "fusion_runtime", "benchmarks")
 
 
 @dataclass(frozen=True, slots=True)

@@ -12,10 +12,10 @@ import pytest
 from fusion_runtime.telemetry.listen import format_sample, run_listen
 from fusion_runtime.telemetry.publisher import ZenohTelemetry
 from fusion_runtime.telemetry.schema import (
-    CommandPayload,
-    FusionPayload,
-    HealthPayload,
-    StatePayload,
+    command_payload,
+    fusion_payload,
+    health_payload,
+    state_payload,
 )
 from fusion_runtime.telemetry.session import TelemetrySettings, open_session
 from tests.support.emulated import free_port, wait_for
@@ -34,18 +34,18 @@ def _bytes(model: object) -> bytes:
 
 
 def test_text_lines_per_kind() -> None:
-    state = _bytes(StatePayload.from_record(make_state(), "p2dx"))
+    state = _bytes(state_payload(make_state(), "p2dx"))
     assert format_sample("p2dx/p2dx/state", state, False) == (
         "p2dx/p2dx/state p2dx.state/1 t=1.500 x=100 y=-20 th=28.6deg v=250 w=-3.0 "
         "batt=12.6V sonar_min=480 STALL")
-    fusion = _bytes(FusionPayload.from_record(make_cycle(), "p2dx"))
+    fusion = _bytes(fusion_payload(make_cycle(), "p2dx"))
     assert format_sample("p2dx/p2dx/fusion", fusion, False) == (
         "p2dx/p2dx/fusion p2dx.fusion/1 cycle=7 t=0.700 d_min=- R=[-,10.000,100.000,1000.000] "
         "v=280 w=-2.5 E=2.050 phase=1 active=goal,avoid,wall")
-    command = _bytes(CommandPayload.from_record(make_command(), "p2dx"))
+    command = _bytes(command_payload(make_command(), "p2dx"))
     assert format_sample("p2dx/p2dx/command", command, False) == (
         "p2dx/p2dx/command p2dx.command/1 cycle=7 t=0.700 vel=280 rvel=-3")
-    health = _bytes(HealthPayload.from_record(make_health(), "p2dx"))
+    health = _bytes(health_payload(make_health(), "p2dx"))
     assert format_sample("p2dx/p2dx/health", health, False) == (
         "p2dx/p2dx/health p2dx.health/1 link=connected sip=10.0Hz p50=400us p99=900us late=0 "
         "checksum=1 dropped=0 rejected=4")
@@ -64,7 +64,7 @@ def test_invalid_and_unknown_lines() -> None:
 
 
 def test_json_lines_carry_key_and_payload() -> None:
-    data = _bytes(CommandPayload.from_record(make_command(), "p2dx"))
+    data = _bytes(command_payload(make_command(), "p2dx"))
     line = json.loads(format_sample("p2dx/p2dx/command", data, True))
     assert line == {"key": "p2dx/p2dx/command", "payload": json.loads(data)}
 

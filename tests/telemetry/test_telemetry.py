@@ -16,13 +16,13 @@ import zenoh
 
 from fusion_runtime.telemetry.publisher import TelemetryFanout, ZenohTelemetry
 from fusion_runtime.telemetry.schema import (
-    CommandPayload,
-    FusionPayload,
     GoalRequest,
-    HealthPayload,
-    StatePayload,
     StopRequest,
     TelemetryConfigError,
+    command_payload,
+    fusion_payload,
+    health_payload,
+    state_payload,
     validate_payload,
 )
 from fusion_runtime.telemetry.session import TelemetrySettings, build_zenoh_config, open_session
@@ -119,13 +119,13 @@ def test_every_key_arrives_and_validates(rig: Rig) -> None:
     keys = {"p2dx/r1/state", "p2dx/r1/fusion", "p2dx/r1/command", "p2dx/r1/health"}
     assert wait_for(lambda: keys <= set(got))
     sub.undeclare()
-    assert validate_payload("state", got["p2dx/r1/state"]) == StatePayload.from_record(
+    assert validate_payload("state", got["p2dx/r1/state"]) == state_payload(
         make_state(), "r1")
-    assert validate_payload("fusion", got["p2dx/r1/fusion"]) == FusionPayload.from_record(
+    assert validate_payload("fusion", got["p2dx/r1/fusion"]) == fusion_payload(
         make_cycle(cycle=7), "r1")
-    assert validate_payload("command", got["p2dx/r1/command"]) == CommandPayload.from_record(
+    assert validate_payload("command", got["p2dx/r1/command"]) == command_payload(
         make_command(cycle=7), "r1")
-    assert validate_payload("health", got["p2dx/r1/health"]) == HealthPayload.from_record(
+    assert validate_payload("health", got["p2dx/r1/health"]) == health_payload(
         make_health(), "r1")
     assert rig.telemetry.dropped == 0
 

@@ -11,16 +11,17 @@ from hypothesis import strategies as st
 
 from fusion_runtime.telemetry.schema import (
     SCHEMAS,
-    CommandPayload,
-    FusionPayload,
     GoalInput,
     GoalRequest,
-    HealthPayload,
     PayloadError,
-    StatePayload,
     StopInput,
     StopRequest,
     TelemetryConfigError,
+    command_payload,
+    fusion_payload,
+    health_payload,
+    state_payload,
+    to_request,
     validate_payload,
     validate_robot_name,
 )
@@ -30,7 +31,7 @@ INF = math.inf
 
 
 def test_state_payload_maps_fields_and_non_finite_to_null() -> None:
-    p = StatePayload.from_record(make_state(), "r1")
+    p = state_payload(make_state(), "r1")
     d = json.loads(p.model_dump_json())
     assert d["schema"] == "p2dx.state/1"
     assert d["robot"] == "r1"
@@ -40,7 +41,7 @@ def test_state_payload_maps_fields_and_non_finite_to_null() -> None:
 
 
 def test_fusion_payload_active_set_and_eliminated_covariance_is_null() -> None:
-    d = json.loads(FusionPayload.from_record(make_cycle(), "p2dx").model_dump_json())
+    d = json.loads(fusion_payload(make_cycle(), "p2dx").model_dump_json())
     assert d["schema"] == "p2dx.fusion/1"
     assert d["active"] == ["goal", "avoid", "wall"]
     assert d["controllers"][0]["covariance_v"] is None
@@ -50,10 +51,10 @@ def test_fusion_payload_active_set_and_eliminated_covariance_is_null() -> None:
 
 
 @pytest.mark.parametrize(("suffix", "payload"), [
-    ("state", StatePayload.from_record(make_state(), "p2dx")),
-    ("fusion", FusionPayload.from_record(make_cycle(), "p2dx")),
-    ("command", CommandPayload.from_record(make_command(), "p2dx")),
-    ("health", HealthPayload.from_record(make_health(), "p2dx")),
+    ("state", state_payload(make_state(), "p2dx")),
+    ("fusion", fusion_payload(make_cycle(), "p2dx")),
+    ("command", command_payload(make_command(), "p2dx")),
+    ("health", health_payload(make_health(), "p2dx")),
 ])
 def test_outputs_round_trip_through_validate_payload(suffix: str, payload: object) -> None:
     data = payload.model_dump_json().encode()  # type: ignore[attr-defined]
@@ -64,7 +65,9 @@ def test_every_schema_has_a_version_and_a_json_schema() -> None:
     versions = {s: m.model_fields["schema_"].default for s, m in SCHEMAS.items()}
     assert versions == {"state": "p2dx.state/1", "fusion": "p2dx.fusion/1",
                         "command": "p2dx.command/1", "health": "p2dx.health/1",
-                        "goal": "p2dx.goal/1", "stop": "p2dx.stop/1"}
+                        "goal": "p2dx.goal/1", "stop": "p2dx.stop/1",
+                        "cmd_vel": "p2dx.cmd_vel/1", "nav/feedback": "p2dx.nav_feedback/1",
+                        "nav/result": "p2dx.nav_result/1"}
     for model in SCHEMAS.values():
         schema = model.model_json_schema()
         assert schema["additionalProperties"] is False
@@ -74,7 +77,7 @@ def test_every_schema_has_a_version_and_a_json_schema() -> None:
 def test_good_goal_becomes_request_in_mm() -> None:
     model = validate_payload("goal", b'{"x": 12, "y": 5.5}')
     assert isinstance(model, GoalInput)
-    assert model.to_request() == GoalRequest(x_mm=12000.0, y_mm=5500.0)
+    assert to_request(model) == GoalRequest(x_mm=12000.0, y_mm=5500.0)
 
 
 @pytest.mark.parametrize(("data", "kind"), [
@@ -114,9 +117,9 @@ def test_oversize_checked_before_parsing() -> None:
 
 def test_stop_inputs() -> None:
     empty = validate_payload("stop", b"{}")
-    assert isinstance(empty, StopInput) and empty.to_request() == StopRequest("")
+    assert isinstance(empty, StopInput) and to_request(empty) == StopRequest("")
     reason = validate_payload("stop", b'{"reason": "operator"}')
-    assert isinstance(reason, StopInput) and reason.to_request() == StopRequest("operator")
+    assert isinstance(reason, StopInput) and to_request(reason) == StopRequest("operator")
     for bad in (b'{"reason": 3}', b'{"why": "x"}', b'{"reason": "' + b"a" * 201 + b'"}'):
         with pytest.raises(PayloadError):
             validate_payload("stop", bad)

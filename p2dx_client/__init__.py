@@ -1,0 +1,1 @@
+"""A client of ``p2dx serve`` over Zenoh (placeholder while the package is written)."""

@@ -38,6 +38,8 @@ __all__ = [
     "RobotConfig",
     "LinkConfig",
     "LoopConfig",
+    "TeleopConfig",
+    "ServiceConfig",
     "TelemetryConfig",
     "FusionConfig",
     "InverseDynamicsConfig",
@@ -200,6 +202,48 @@ class RouteConfig(Section):
     odometry_error_ratio: float = Field(0.02, ge=0, le=1)
 
 
+class TeleopConfig(Section):
+    """Driving by hand (``p2dx serve``'s ``cmd_vel``): the deadman and the sonar limiter.
+
+    The robot stops when no command arrived for timeout_s (host seconds: the deadman watches
+    the client, whose commands come on the host's clock). Commands are clamped to v_max_mm_s
+    and w_max_deg_s. With limiter on, the forward (backward) speed is capped so the robot can
+    stop, at the controller's deceleration, stop_margin_mm short of the nearest echo in a lane
+    as wide as its body plus side_margin_mm a side; ranges are shortened by the distance
+    driven in reading_age_s (how old a held reading can be) and in one SIP cycle.
+    """
+
+    timeout_s: float = Field(0.5, gt=0, le=60)
+    v_max_mm_s: float = Field(750.0, gt=0, le=2000)
+    w_max_deg_s: float = Field(100.0, gt=0, le=360)
+    limiter: bool = True
+    stop_margin_mm: float = Field(150.0, ge=0)
+    side_margin_mm: float = Field(50.0, ge=0)
+    reading_age_s: float = Field(0.3, ge=0, le=5)
+
+
+class ServiceConfig(Section):
+    """``p2dx serve``: reconnecting, motors, goals and their results.
+
+    Connect tries are spaced reconnect_min_s, doubling up to reconnect_max_s (host s). A motors
+    request sends ENABLE up to motors_tries times, motors_sips_per_try SIPs apart, and then
+    answers with the reason. The last results_kept goal results answer ``nav/result`` queries.
+    """
+
+    reconnect_min_s: float = Field(0.5, gt=0)
+    reconnect_max_s: float = Field(30.0, gt=0, le=30)
+    motors_tries: int = Field(3, ge=1, le=20)
+    motors_sips_per_try: int = Field(5, ge=1, le=100)
+    results_kept: int = Field(1000, ge=1)
+    reply_timeout_s: float = Field(5.0, gt=0, le=60)
+
+    @model_validator(mode="after")
+    def _backoff_order(self) -> ServiceConfig:
+        if self.reconnect_max_s < self.reconnect_min_s:
+            raise ValueError("reconnect_max_s must be >= reconnect_min_s")
+        return self
+
+
 class Config(Section):
     """The whole configuration; every section has defaults."""
 
@@ -216,6 +260,8 @@ class Config(Section):
     supervisor: SupervisorConfig = SupervisorConfig()
     metrics: MetricsConfig = MetricsConfig()
     route: RouteConfig = RouteConfig()
+    teleop: TeleopConfig = TeleopConfig()
+    service: ServiceConfig = ServiceConfig()
 
 
 def _format_errors(where: str, exc: ValidationError) -> str:

@@ -184,6 +184,7 @@ class ControlLoop:
         self._reconnects = 0
         self.late = 0
         self.cycles = 0
+        self.last_compute_s = 0.0  # SIP -> command of the last fused cycle (host s)
         self.rejected_inputs: Callable[[], int] = lambda: 0
         self.safety: Safety | None = None
         self.telemetry_dropped: Callable[[], int] = lambda: 0
@@ -465,6 +466,7 @@ class ControlLoop:
         self.driver.drive(vel_i, rvel_i)
         self._last_vel = float(vel_i)
         compute = self.clock() - t_sip
+        self.last_compute_s = compute
         self._emit_state(st, t)
         self._compute.append(compute)
         late = compute > cfg.cycle_deadline_s

@@ -22,7 +22,8 @@ from p2dx_maps.route import NoRouteError, Route, RoutePlanner, route_smoothness_
 from p2dx_maps.world import Place, World
 from p2dx_maps.worlds import UnknownWorldError, load_world
 
-__all__ = ["MapMissionError", "MapMission", "plan_map_mission", "resolve_place"]
+__all__ = ["MapMissionError", "MapMission", "plan_map_mission", "plan_route", "resolve_place",
+           "load_map_world", "place_goal", "place_pose"]
 
 # A goal NAME is any Goal / GoalWithHeading / Dock cairn (or a kind a MapInfo DockType or
 # GoalType line declares): every place but the robot's home.
@@ -135,6 +136,28 @@ def _start(world: World, text: str | None) -> tuple[tuple[float, float, float], 
     return (p.x_mm, p.y_mm, math.radians(p.th_deg)), p.name
 
 
+def load_map_world(map_path: str | Path) -> World:
+    """The world of ``map_path`` (a .map file or a built-in world's name); MapMissionError
+    names the file when it cannot be read."""
+    try:
+        return load_world(str(map_path))
+    except (OSError, UnknownWorldError, MapFormatError) as exc:
+        raise MapMissionError(f"--map {map_path}: {exc}") from None
+
+
+def place_goal(world: World, name: str) -> tuple[float, float, float]:
+    """The pose (mm, mm, rad) of the goal place ``name`` (any place but the robot's home);
+    MapMissionError lists the map's places when there is none."""
+    p = resolve_place(world, name, _NOT_GOALS)
+    return p.x_mm, p.y_mm, math.radians(p.th_deg)
+
+
+def place_pose(world: World, text: str | None) -> tuple[tuple[float, float, float], str]:
+    """Where the robot stands: ``text`` a place name, "X,Y,TH" (m, m, deg), or None for the
+    map's RobotHome, else its Dock; (pose mm, mm, rad; its name)."""
+    return _start(world, text)
+
+
 def plan_map_mission(map_path: str | Path, goal: str, start: str | None,
                      cfg: Config) -> MapMission:
     """Read the map, resolve ``goal`` (NAME or "X,Y" m) and ``start`` (NAME, "X,Y,TH" in m, m,
@@ -144,20 +167,28 @@ def plan_map_mission(map_path: str | Path, goal: str, start: str | None,
     list, or no route (the message names the goal).
     """
     path = Path(map_path)
-    try:
-        world = load_world(str(path))
-    except (OSError, UnknownWorldError, MapFormatError) as exc:
-        raise MapMissionError(f"--map {map_path}: {exc}") from None
+    world = load_map_world(map_path)
     goal_xy, goal_name = _goal(world, goal)
     start_pose, start_name = _start(world, start)
+    try:
+        return plan_route(world, path, start_pose, start_name, goal_xy, goal_name, cfg)
+    except MapMissionError as exc:
+        raise MapMissionError(f"--goal {goal}: {exc}") from None
+
+
+def plan_route(world: World, map_path: Path, start_pose: tuple[float, float, float],
+               start_name: str, goal_xy: tuple[float, float], goal_name: str,
+               cfg: Config) -> MapMission:
+    """The mission from ``start_pose`` (mm, mm, rad) to ``goal_xy`` (mm) on a loaded map,
+    keeping the configured clearance. Raises MapMissionError when there is no route."""
     rc = cfg.route
     planner = RoutePlanner(world, rc.robot_radius_mm, rc.margin_mm, comfort_mm=rc.comfort_mm,
                            resolution_mm=rc.resolution_mm, extra_solids=world.forbidden)
     try:
         route = planner.plan(start_pose[:2], goal_xy, goal_name)
     except NoRouteError as exc:
-        raise MapMissionError(f"--goal {goal}: {exc}") from None
+        raise MapMissionError(str(exc)) from None
     n = len(route.points) - 1
     names = tuple(f"wp{k}" for k in range(1, n)) + (goal_name,)
-    return MapMission(path, world, start_pose, start_name, goal_xy, goal_name, route, names,
+    return MapMission(map_path, world, start_pose, start_name, goal_xy, goal_name, route, names,
                       planner.clearance_mm, rc.odometry_error_ratio * route.length_mm)

@@ -22,7 +22,7 @@ from p2dx_bridge.driver import Driver, DriverSettings
 from p2dx_bridge.errors import ConnectError, TransportError
 
 __all__ = ["MissionOptions", "MissionOutcome", "run_mission", "driver_settings", "write_failed_run",
-           "clock_info"]
+           "clock_info", "telemetry_settings"]
 
 _SWITCH_INTERVAL_S = 0.0005
 
@@ -94,6 +94,20 @@ def driver_settings(cfg: Config) -> DriverSettings:
     )
 
 
+def telemetry_settings(cfg: Config) -> Any:
+    """The Zenoh session and publisher settings of the ``telemetry`` and ``robot`` sections
+    (a TelemetrySettings; zenoh imported only here)."""
+    from fusion_runtime.telemetry.session import TelemetrySettings
+
+    t = cfg.telemetry
+    return TelemetrySettings(
+        robot=cfg.robot.name, mode=t.mode, listen=list(t.listen), connect=list(t.connect),
+        multicast_scouting=t.multicast_scouting, zenoh_config=t.zenoh_config,
+        accept_commands=t.accept_commands, queue_size=t.queue_size,
+        max_payload_bytes=t.max_payload_bytes, health_period_s=t.health_period_s,
+    )
+
+
 def _telemetry(cfg: Config, metrics: MetricsListener, recorder: Any,
                lossless: bool = False) -> tuple[Any, list[Any]]:
     """(inputs-capable telemetry or None, listeners) as configured; zenoh imported only here.
@@ -102,15 +116,8 @@ def _telemetry(cfg: Config, metrics: MetricsListener, recorder: Any,
     sinks: list[Any] = [recorder] if recorder is not None else []
     if cfg.telemetry.enabled:
         from fusion_runtime.telemetry.publisher import ZenohTelemetry
-        from fusion_runtime.telemetry.session import TelemetrySettings
 
-        t = cfg.telemetry
-        settings = TelemetrySettings(
-            robot=cfg.robot.name, mode=t.mode, listen=list(t.listen), connect=list(t.connect),
-            multicast_scouting=t.multicast_scouting, zenoh_config=t.zenoh_config,
-            accept_commands=t.accept_commands, queue_size=t.queue_size,
-            max_payload_bytes=t.max_payload_bytes, health_period_s=t.health_period_s,
-        )
+        settings = telemetry_settings(cfg)
         tel = ZenohTelemetry(settings, lambda: config_to_dict(cfg), metrics.snapshot, sinks,
                              lossless=lossless)
         listeners.append(tel)

@@ -5,6 +5,7 @@ validation. Both sides import it, the service (``fusion_runtime``) and its clien
 from p2dx_interface import keys
 from p2dx_interface.control import (
     CmdVelInput,
+    ErrorReply,
     GoalInput,
     MotorsInput,
     MotorsReply,
@@ -37,7 +38,7 @@ from p2dx_interface.validate import REPLIES, REQUESTS, SCHEMAS, validate_model, 
 __all__ = [
     "keys", "PayloadError", "TelemetryConfigError", "TelemetryError",
     "StatePayload", "ControllerPayload", "FusionPayload", "CommandPayload", "HealthPayload",
-    "MODES", "BATTERY_LEVELS", "GoalInput", "StopInput", "CmdVelInput", "MotorsInput",
+    "MODES", "BATTERY_LEVELS", "ErrorReply", "GoalInput", "StopInput", "CmdVelInput", "MotorsInput",
     "MotorsReply", "StatusInput", "StatusReply", "NavGoalInput", "NavGoalReply",
     "NavFeedbackPayload", "NavResultPayload", "NavCancelInput", "NavCancelReply",
     "NavResultQuery", "NAV_OUTCOMES", "SCHEMAS", "REQUESTS", "REPLIES", "validate_payload",

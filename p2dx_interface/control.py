@@ -15,7 +15,7 @@ from p2dx_interface.telemetry import BatteryLevel, Mode, Payload
 
 __all__ = [
     "Input", "GoalInput", "StopInput", "CmdVelInput", "MotorsInput", "MotorsReply",
-    "StatusInput", "StatusReply", "V_LIMIT_MM_S", "W_LIMIT_DEG_S", "bounded",
+    "StatusInput", "StatusReply", "ErrorReply", "V_LIMIT_MM_S", "W_LIMIT_DEG_S", "bounded",
 ]
 
 #: the largest teleop speeds taken (mm/s, deg/s): above any Pioneer's top speeds
@@ -123,3 +123,14 @@ class StatusReply(Payload):
     active_goal: str | None
     unobserved_mm: float
     counters: dict[str, Any]
+
+
+class ErrorReply(Payload):
+    """An error reply to a query (``reply_err``): the request was not taken. ``kind``:
+    ``oversized``, ``json``, ``schema`` (see PayloadError), ``unknown_goal``, ``active`` (the
+    goal has no result yet), ``busy`` (the service did not answer in time) or ``closing``."""
+
+    schema_: Literal["p2dx.error/1"] = Field(default="p2dx.error/1", alias="schema")
+    robot: str
+    kind: str
+    reason: str

@@ -133,22 +133,27 @@ def add_safety_args(p: argparse.ArgumentParser) -> None:
                         "when the SIPs carry uC TIME (auto, the default)")
 
 
-def add_telemetry_args(p: argparse.ArgumentParser) -> None:
-    """The Zenoh and recording options of `run` and `demo`."""
+def add_zenoh_args(p: argparse.ArgumentParser) -> None:
+    """The Zenoh session's options (`run`, `demo`, `serve`) and the live Foxglove view."""
     p.add_argument("--zenoh-config", metavar="FILE", help="standard Zenoh JSON5 configuration")
     p.add_argument("--connect", action="append", metavar="ENDPOINT",
                    help="Zenoh endpoint to connect to")
     p.add_argument("--listen", action="append", metavar="ENDPOINT",
                    help="Zenoh endpoint to listen on")
     p.add_argument("--no-telemetry", action="store_true", help="do not open a Zenoh session")
+    p.add_argument("--foxglove", nargs="?", const="", default=None, metavar="[HOST:]PORT",
+                   help="live Foxglove view on a WebSocket server (default 127.0.0.1:8765; "
+                        "needs the viz extra)")
+
+
+def add_telemetry_args(p: argparse.ArgumentParser) -> None:
+    """The Zenoh, input and recording options of `run` and `demo`."""
+    add_zenoh_args(p)
     p.add_argument("--accept-commands", action="store_true",
                    help="accept goal/stop inputs over Zenoh")
     p.add_argument("--record", metavar="FILE.mcap",
                    help="record every published sample as MCAP (with the viz extra: and the "
                         "Foxglove channels)")
-    p.add_argument("--foxglove", nargs="?", const="", default=None, metavar="[HOST:]PORT",
-                   help="live Foxglove view on a WebSocket server (default 127.0.0.1:8765; "
-                        "needs the viz extra)")
 
 
 def foxglove_address(args: argparse.Namespace) -> tuple[str, int] | None:

@@ -14,6 +14,7 @@ from fusion_runtime.cli.listen import add_listen_parser
 from fusion_runtime.cli.report import add_report_parser
 from fusion_runtime.cli.robot import add_robot_parsers
 from fusion_runtime.cli.run import add_run_parser
+from fusion_runtime.cli.serve import add_serve_parser
 from fusion_runtime.cli.sim import add_sim_parser
 from fusion_runtime.experiments.office import ScenarioError
 from fusion_runtime.telemetry.schema import TelemetryError
@@ -36,6 +37,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_sim_parser(sub)
     add_robot_parsers(sub)
     add_run_parser(sub)
+    add_serve_parser(sub)
     add_demo_parser(sub)
     add_report_parser(sub)
     add_listen_parser(sub)

@@ -7,7 +7,13 @@ import logging
 import queue
 import threading
 
-from fusion_runtime.records import CommandSample, CycleRecord, StateSample
+from fusion_runtime.records import (
+    CommandSample,
+    CycleRecord,
+    NavFeedbackSample,
+    NavResultSample,
+    StateSample,
+)
 
 __all__ = ["QueuedListener", "STOP"]
 
@@ -55,11 +61,11 @@ class QueuedListener:
         worker.join(timeout_s)
         return True
 
-    def _put(self, item: object) -> None:
+    def _put(self, item: object, keep: bool = False) -> None:
         if self._closed:
             return
         try:
-            if self.lossless:
+            if self.lossless or keep:
                 self._queue.put(item, timeout=_LOSSLESS_WAIT_S)
             else:
                 self._queue.put_nowait(item)
@@ -77,3 +83,11 @@ class QueuedListener:
     def on_command(self, sample: CommandSample) -> None:
         """Queue the command sent this cycle."""
         self._put(sample)
+
+    def on_nav_feedback(self, sample: NavFeedbackSample) -> None:
+        """Queue a navigation goal's feedback (every cycle of a goal)."""
+        self._put(sample)
+
+    def on_nav_result(self, sample: NavResultSample) -> None:
+        """Queue a goal's result; it waits for room rather than drop (one result per goal)."""
+        self._put(sample, keep=True)

@@ -38,6 +38,7 @@ from fusion_runtime.telemetry.schema import (
     PayloadError,
     StopInput,
     StopRequest,
+    json_safe,
     key_for,
     to_request,
     validate_payload,
@@ -196,17 +197,6 @@ def _close_all(sinks: Sequence[Sink]) -> None:
             _log.exception("closing telemetry sink %r failed", sink)
 
 
-def _json_safe(value: Any) -> Any:
-    """Replace non-finite floats by None, recursively, so json.dumps emits strict JSON."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {str(k): _json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_safe(v) for v in value]
-    return value
-
-
 class ZenohTelemetry:
     """Loop listener publishing over Zenoh; also serves config/metrics and, if enabled, inputs.
 
@@ -308,6 +298,15 @@ class ZenohTelemetry:
         """Publish on p2dx/<robot>/health at most every health_period_s."""
         self._fanout.on_health(sample)
 
+    def on_nav_feedback(self, sample: NavFeedbackSample) -> None:
+        """Publish on p2dx/<robot>/nav/feedback (queued, never blocks)."""
+        self._fanout.on_nav_feedback(sample)
+
+    def on_nav_result(self, sample: NavResultSample) -> None:
+        """Publish on p2dx/<robot>/nav/result (queued; waits for room rather than drop it:
+        every accepted goal has exactly one result)."""
+        self._fanout.on_nav_result(sample)
+
     def on_connected(self) -> None:
         """Robot link up: the worker declares the liveliness token p2dx/<robot>/alive."""
         self._want_alive = True
@@ -337,7 +336,7 @@ class ZenohTelemetry:
     def _answer(self, provider: Callable[[], dict[str, Any]]) -> Callable[[zenoh.Query], None]:
         def reply(query: zenoh.Query) -> None:
             try:
-                body = json.dumps(_json_safe(provider()), default=str)
+                body = json.dumps(json_safe(provider()), default=str)
             except Exception as exc:  # noqa: BLE001 - report to the querier, keep serving
                 query.reply_err(f"{type(exc).__name__}: {exc}")
                 return

@@ -65,6 +65,7 @@ __all__ = [
     "nav_feedback_payload",
     "nav_result_payload",
     "to_request",
+    "json_safe",
 ]
 
 
@@ -173,3 +174,14 @@ def to_request(model: GoalInput | StopInput) -> GoalRequest | StopRequest:
     if isinstance(model, GoalInput):
         return GoalRequest(x_mm=model.x * 1000.0, y_mm=model.y * 1000.0)
     return StopRequest(reason=model.reason)
+
+
+def json_safe(value: Any) -> Any:
+    """Replace non-finite floats by None, recursively, so json.dumps emits strict JSON."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_safe(v) for v in value]
+    return value

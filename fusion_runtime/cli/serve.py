@@ -1,0 +1,128 @@
+"""`p2dx serve`: the robot service that stays up, commanded over Zenoh (docs/service.md)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from fusion_runtime.cli.common import (
+    add_zenoh_args,
+    foxglove_address,
+    install_sigterm,
+    load_cfg,
+)
+from fusion_runtime.cli.errors import UsageError
+from fusion_runtime.config import Config, config_to_dict
+from fusion_runtime.map_mission import MapMissionError, load_map_world, place_pose
+from fusion_runtime.mission import telemetry_settings
+from fusion_runtime.service.service import RobotService
+from fusion_runtime.telemetry.foxglove import open_view
+from p2dx_bridge.params import params_for
+from p2dx_interface.keys import validate_robot_name
+
+__all__ = ["add_serve_parser", "cmd_serve"]
+
+
+def _config(args: argparse.Namespace) -> Config:
+    cfg = load_cfg(args)
+    if args.robot is not None:
+        try:
+            validate_robot_name(args.robot)
+        except ValueError as exc:
+            raise UsageError(f"--robot: {exc}") from None
+        cfg = cfg.model_copy(update={"robot": cfg.robot.model_copy(update={"name": args.robot})})
+    return cfg
+
+
+def cmd_serve(args: argparse.Namespace) -> int:
+    """Serve the robot until SIGTERM or Ctrl-C; 0 then (the robot stopped), 2 for a usage or
+    configuration error before anything starts."""
+    cfg = _config(args)
+    world = None
+    start = (0.0, 0.0, 0.0)
+    start_name = "odometry origin"
+    if args.map is not None:
+        try:
+            world = load_map_world(args.map)
+            start, start_name = place_pose(world, args.start)
+        except MapMissionError as exc:
+            raise UsageError(str(exc)) from None
+    elif args.start is not None:
+        raise UsageError("--start needs --map (without a map the frame is the odometry at the "
+                         "first connect)")
+    runs = Path(args.runs) if args.runs else None
+    if runs is not None:
+        try:
+            runs.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise UsageError(f"--runs {runs}: {exc.strerror or exc}") from None
+    sonar = [(p.x_mm, p.y_mm, p.th_deg) for p in params_for(cfg.robot.subtype or "p2dx").sonar_poses]
+    view = open_view(cfg.robot.name, live=foxglove_address(args), record=None, sonar_poses=sonar)
+    install_sigterm()
+    session: Any = None
+    tel: Any = None
+    api: Any = None
+    listeners: list[Any] = [view] if view is not None else []
+    try:
+        if cfg.telemetry.enabled:
+            from fusion_runtime.telemetry.publisher import ZenohTelemetry
+            from fusion_runtime.telemetry.service_api import ServiceInterface
+            from fusion_runtime.telemetry.session import open_session
+
+            settings = telemetry_settings(cfg)
+            session = open_session(settings)
+            tel = ZenohTelemetry(settings, lambda: config_to_dict(cfg), lambda: {},
+                                 session=session)
+            listeners.insert(0, tel)
+        service = RobotService(args.port, cfg, world=world,
+                               map_path=Path(args.map) if args.map else None, start=start,
+                               runs_dir=runs, listeners=listeners,
+                               inputs=lambda: api.poll() if api is not None else [])
+        if session is not None:
+            api = ServiceInterface(session, cfg.robot.name, status=service.status,
+                                   result=service.result, known_goal=service.book.known,
+                                   inbox_size=cfg.telemetry.queue_size,
+                                   max_payload_bytes=cfg.telemetry.max_payload_bytes,
+                                   reply_timeout_s=cfg.service.reply_timeout_s)
+            service.telemetry_dropped = lambda: int(tel.dropped)
+            service.rejected_inputs = lambda: int(api.rejected_total)
+        where = ", ".join(cfg.telemetry.listen) if cfg.telemetry.enabled else "off"
+        print(f"p2dx serve: robot {cfg.robot.name!r} on {args.port}; zenoh {where}; frame "
+              f"{service.frame.name}" + (f" of {args.map} from {start_name}" if world else "")
+              + (f"; run folders in {runs}" if runs is not None else ""),
+              file=sys.stderr, flush=True)
+        if view is not None and view.url is not None:
+            print(f"foxglove: live view on {view.url}", file=sys.stderr, flush=True)
+        service.run()
+    finally:
+        if api is not None:
+            api.close()
+        if tel is not None:
+            tel.close()
+        if session is not None and not session.is_closed():
+            session.close()
+        if view is not None:
+            view.close()
+    print("p2dx serve: stopped; robot stopped (VEL 0, ENABLE 0, CLOSE sent)", file=sys.stderr)
+    return 0
+
+
+def add_serve_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    """Register `p2dx serve`."""
+    s = sub.add_parser("serve", help="the robot service: stay connected, take goals, teleop and "
+                                     "motors over Zenoh, reconnect forever")
+    s.add_argument("--port", required=True, help="serial device, pty path or socket://HOST:PORT")
+    s.add_argument("--map", metavar="FILE.map",
+                   help="ARIA/Mapper3 map (or a built-in world): goals to its places, routes, "
+                        "and the map's frame")
+    s.add_argument("--start", metavar="NAME|X,Y,TH",
+                   help="with --map: where the robot stands at the first connect (m, m, deg, "
+                        "or a place); default the map's RobotHome, else its Dock")
+    s.add_argument("--robot", metavar="NAME", help="robot name in the keys (default robot.name)")
+    s.add_argument("--config", help="TOML configuration (see config/default.toml)")
+    s.add_argument("--runs", metavar="DIR",
+                   help="a run folder per goal and events.jsonl go here")
+    add_zenoh_args(s)
+    s.set_defaults(func=cmd_serve)

@@ -69,10 +69,15 @@ def cmd_serve(args: argparse.Namespace) -> int:
         if cfg.telemetry.enabled:
             from fusion_runtime.telemetry.publisher import ZenohTelemetry
             from fusion_runtime.telemetry.service_api import ServiceInterface
-            from fusion_runtime.telemetry.session import open_session
+            from fusion_runtime.telemetry.session import EndpointInUse, open_session
 
             settings = telemetry_settings(cfg)
-            session = open_session(settings)
+            try:
+                session = open_session(settings)
+            except EndpointInUse as exc:
+                # not a configuration error: the port may be free again soon (systemd retries)
+                print(f"p2dx serve: telemetry: {exc}", file=sys.stderr)
+                return 1
             tel = ZenohTelemetry(settings, lambda: config_to_dict(cfg), lambda: {},
                                  session=session)
             listeners.insert(0, tel)

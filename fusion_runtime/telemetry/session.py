@@ -20,7 +20,7 @@ import zenoh
 
 from fusion_runtime.telemetry.schema import TelemetryConfigError, validate_robot_name
 
-__all__ = ["TelemetrySettings", "SettingsLike", "build_zenoh_config", "open_session"]
+__all__ = ["TelemetrySettings", "SettingsLike", "build_zenoh_config", "open_session", "EndpointInUse"]
 
 _MODES = ("peer", "client", "router")
 
@@ -119,6 +119,10 @@ def _insert(config: zenoh.Config, key: str, value: object) -> None:
         raise TelemetryConfigError(f"Zenoh config {key} = {value!r} rejected: {exc}") from exc
 
 
+class EndpointInUse(TelemetryConfigError):
+    """A listen endpoint is taken by another process (which may be about to let it go)."""
+
+
 def open_session(settings: SettingsLike) -> zenoh.Session:
     """Open a Zenoh session for ``settings``.
 
@@ -132,7 +136,7 @@ def open_session(settings: SettingsLike) -> zenoh.Session:
         message = str(exc)
         if "in use" in message:
             busy = [ep for ep in settings.listen if ep in message] or list(settings.listen)
-            raise TelemetryConfigError(
+            raise EndpointInUse(
                 f"Zenoh listen endpoint {', '.join(busy)} is already in use "
                 "(another p2dx runtime or zenohd?); set telemetry.listen to a free port"
             ) from exc

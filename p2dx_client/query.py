@@ -16,6 +16,8 @@ M = TypeVar("M", bound=BaseModel)
 
 #: replies and samples larger than this are not parsed (bytes); a status with counters fits
 MAX_REPLY_BYTES = 65536
+#: what Zenoh itself answers (an error reply from no replier) when a query times out
+ZENOH_TIMEOUT = b"Timeout"
 
 
 def parse(model: type[M], key: str, data: bytes) -> M:
@@ -57,6 +59,8 @@ def ask(session: zenoh.Session, key: str, request: BaseModel, model: type[M],
                 return parse(model, key, sample.payload.to_bytes())
             error = reply.err
             if error is not None:
+                if error.payload.to_bytes() == ZENOH_TIMEOUT:
+                    break
                 raise _refusal(key, error)
     except zenoh.ZError as exc:
         raise ClientError(f"cannot query {key}: {exc}") from exc

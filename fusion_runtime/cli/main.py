@@ -7,6 +7,7 @@ import sys
 from collections.abc import Sequence
 
 from fusion_runtime.cli.bench import add_bench_parser
+from fusion_runtime.cli.clients import add_client_parsers
 from fusion_runtime.cli.common import join_negative_values
 from fusion_runtime.cli.demo import add_demo_parser
 from fusion_runtime.cli.errors import UsageError
@@ -16,6 +17,7 @@ from fusion_runtime.cli.robot import add_robot_parsers
 from fusion_runtime.cli.run import add_run_parser
 from fusion_runtime.cli.serve import add_serve_parser
 from fusion_runtime.cli.sim import add_sim_parser
+from fusion_runtime.cli.teleop import add_teleop_parser
 from fusion_runtime.experiments.office import ScenarioError
 from fusion_runtime.telemetry.schema import TelemetryError
 from p2dx_bridge.errors import (
@@ -42,6 +44,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_report_parser(sub)
     add_listen_parser(sub)
     add_bench_parser(sub)
+    add_client_parsers(sub)
+    add_teleop_parser(sub)
     return parser
 
 

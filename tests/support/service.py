@@ -90,7 +90,7 @@ def stop_process(proc: subprocess.Popen[str], sig: int = signal.SIGTERM,
 
 def truth_rows(path: Path) -> list[dict[str, Any]]:
     """The emulator's truth rows so far (a row being written is skipped)."""
-    rows = []
+    rows: list[dict[str, Any]] = []
     if not path.exists():
         return rows
     for line in path.read_text(encoding="utf-8").splitlines():
@@ -140,7 +140,8 @@ class ServedRobot:
         for reply in self.session.get(self.key(suffix), payload=payload, timeout=timeout_s):
             if reply.ok is not None:
                 return dict(json.loads(reply.ok.payload.to_bytes()))
-            raise QueryError(json.loads(reply.err.payload.to_bytes()))
+            err = reply.err
+            raise QueryError(json.loads(err.payload.to_bytes()) if err is not None else {})
         raise TimeoutError(f"no reply on {self.key(suffix)} within {timeout_s} s")
 
     def put(self, suffix: str, body: dict[str, Any] | bytes) -> None:

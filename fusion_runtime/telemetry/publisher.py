@@ -15,6 +15,7 @@ import logging
 import math
 import queue
 import threading
+import time
 from collections import deque
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol
@@ -96,6 +97,8 @@ class TelemetryFanout(QueuedListener):
         self._sinks = list(sinks)
         self._health_period_s = health_period_s
         self._last_health_t = -math.inf
+        self._last_health_wall = -math.inf
+        self._last_health_link = ""
         self._housekeeping = housekeeping
         self._idle_s = idle_s
         self._published = 0
@@ -113,10 +116,17 @@ class TelemetryFanout(QueuedListener):
         self._sinks.append(sink)
 
     def on_health(self, sample: HealthSample) -> None:
-        """Queue a health sample unless one was queued less than health_period_s ago."""
-        if sample.t - self._last_health_t < self._health_period_s:
+        """Queue a health sample unless one was queued less than health_period_s ago, on the
+        record clock or on the host's (the record clock stands still while no SIP comes); a
+        sample whose link state changed always goes."""
+        now = time.monotonic()
+        if (sample.link == self._last_health_link
+                and sample.t - self._last_health_t < self._health_period_s
+                and now - self._last_health_wall < self._health_period_s):
             return
         self._last_health_t = sample.t
+        self._last_health_wall = now
+        self._last_health_link = sample.link
         self._put(sample)
 
     def wake(self) -> None:

@@ -228,6 +228,10 @@ class ServiceConfig(Section):
     Connect tries are spaced reconnect_min_s, doubling up to reconnect_max_s (host s). A motors
     request sends ENABLE up to motors_tries times, motors_sips_per_try SIPs apart, and then
     answers with the reason. The last results_kept goal results answer ``nav/result`` queries.
+    When the link goes, the robot is taken to brake from its last speeds at lost_decel_mm_s2 and
+    lost_rot_decel_deg_s2: a controller that closes or resets goes back to its own default
+    limits (ARCOS's CONFIG defaults and AMRISim's: 300 mm/s², 100 °/s²), not to the ones the
+    service set; the frame moves by that braking.
     """
 
     reconnect_min_s: float = Field(0.5, gt=0)
@@ -236,6 +240,8 @@ class ServiceConfig(Section):
     motors_sips_per_try: int = Field(5, ge=1, le=100)
     results_kept: int = Field(1000, ge=1)
     reply_timeout_s: float = Field(5.0, gt=0, le=60)
+    lost_decel_mm_s2: float = Field(300.0, gt=0)
+    lost_rot_decel_deg_s2: float = Field(100.0, gt=0)
 
     @model_validator(mode="after")
     def _backoff_order(self) -> ServiceConfig:

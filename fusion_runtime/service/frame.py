@@ -70,18 +70,18 @@ class SessionFrame:
         """The robot's pose in the session's frame."""
         return to_world(st, self.origin)
 
-    def lost(self, st: RobotState | None, watchdog_s: float, decel_mm_s2: float,
-             rot_decel_deg_s2: float) -> None:
+    def lost(self, st: RobotState | None, watchdog_s: float, brake: tuple[float, float],
+             weakest: tuple[float, float]) -> None:
         """The link went after the SIP ``st`` showed: remember where the robot was, assume it
-        braked from its last speeds at once (what a CLOSE, a controller reset or the
-        emulator's close fault do), and add to the bound what it could have driven at most:
-        its last speeds until the ARCOS watchdog (``watchdog_s``) stopped it (a cut cable)."""
+        braked from its last speeds at once at ``brake`` (mm/s², deg/s²: what a CLOSE, a
+        controller reset or the emulator's close fault do), and add to the bound what it could
+        have driven at most: its last speeds until the ARCOS watchdog (``watchdog_s``) stopped
+        it (a cut cable), braking at the ``weakest`` deceleration it may have had."""
         if st is None or st.sips == 0:
             return
         self.last_pose = self.pose(st)
-        self.estimated_gap, _ = coast(st.v_mm_s, st.w_deg_s, 0.0, decel_mm_s2,
-                                      rot_decel_deg_s2)
-        _, worst = coast(st.v_mm_s, st.w_deg_s, watchdog_s, decel_mm_s2, rot_decel_deg_s2)
+        self.estimated_gap, _ = coast(st.v_mm_s, st.w_deg_s, 0.0, *brake)
+        _, worst = coast(st.v_mm_s, st.w_deg_s, watchdog_s, *weakest)
         self.unobserved_mm += worst
 
     def connected(self) -> None:

@@ -306,7 +306,10 @@ class RobotService:
         self._set_mode("idle", "link lost")
         cfg = self.driver.config
         watchdog_s = (cfg.watchdog if cfg is not None else 2000) / 1000.0
-        self.frame.lost(st, watchdog_s, self._decel(), self._rot_decel())
+        sc = self.cfg.service
+        self.frame.lost(st, watchdog_s, (sc.lost_decel_mm_s2, sc.lost_rot_decel_deg_s2),
+                        (min(sc.lost_decel_mm_s2, self._decel()),
+                         min(sc.lost_rot_decel_deg_s2, self._rot_decel())))
         self.last_error = str(exc)
         self._emit("on_disconnected", None)
         self.driver.close()

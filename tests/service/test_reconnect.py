@@ -9,8 +9,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-import pytest
-
 from tests.support.emulated import free_port, wait_for
 from tests.support.service import (
     ServedRobot,
@@ -89,9 +87,6 @@ def test_idle_reconnect_keeps_the_frame(tmp_path: Path) -> None:
         assert _lost_then_connected(r), _health_links(r)
 
 
-@pytest.mark.xfail(strict=True, reason="the frame assumes the service's SETA deceleration for "
-                   "the braking after a lost link; the emulator brakes at the robot's default "
-                   "limits, restored at CLOSE: 61 mm off, the limit is 50 mm")
 def test_reconnect_while_moving_keeps_the_frame(tmp_path: Path) -> None:
     with served_robot(tmp_path, "open_room", sim_args=FLAKY_LINK,
                       subscribe=("nav/result", "health")) as r:

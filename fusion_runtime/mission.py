@@ -179,6 +179,7 @@ def run_mission(opts: MissionOptions) -> MissionOutcome:
             driver, core, cfg, listeners,
             inputs=getattr(tel, "poll_inputs", None),
             reconnect=reconnect, progress=opts.progress, origin=opts.origin, route=opts.route,
+            frame="map" if opts.run_info.get("frame") == "map" else "odometry",
         )
         if tel is not None:
             loop.telemetry_dropped = lambda: int(getattr(tel, "dropped", 0))

@@ -26,14 +26,14 @@ from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
 from fusion_runtime.config import Config, config_to_dict
 from fusion_runtime.fusion.core import FusionCore
 from fusion_runtime.gc_pacer import CollectorPacer
-from fusion_runtime.loop import ControlLoop, LoopListener, RunResult, state_sample
+from fusion_runtime.loop import ControlLoop, RunResult, state_sample
 from fusion_runtime.map_mission import MapMissionError, place_goal, plan_route
 from fusion_runtime.mission import driver_settings
 from fusion_runtime.records import (
@@ -42,7 +42,6 @@ from fusion_runtime.records import (
     CommandSample,
     HealthSample,
     MotorsRequest,
-    NavFeedbackSample,
     NavGoalRequest,
     NavResultSample,
     ServiceRequest,
@@ -58,7 +57,7 @@ from p2dx_bridge.driver import Driver, DriverSettings
 from p2dx_bridge.errors import ConnectError, LinkLost, TransportError
 from p2dx_maps.world import World
 
-__all__ = ["RobotService", "battery_level", "ServiceListener"]
+__all__ = ["RobotService", "battery_level"]
 
 _SIGHT_MM = 5000.0  # echoes the teleop limiter considers (the sonar's reach)
 _SIP_PERIOD_S = 0.1  # a command takes effect up to one SIP cycle after its echoes (s)
@@ -77,13 +76,6 @@ def battery_level(volts: float) -> str:
     if volts < _BATTERY_WARN_V:
         return "warning"
     return "ok"
-
-
-class ServiceListener(LoopListener, Protocol):
-    """What the service calls besides the loop's events (all must return quickly)."""
-
-    def on_nav_feedback(self, sample: NavFeedbackSample) -> None: ...
-    def on_nav_result(self, sample: NavResultSample) -> None: ...
 
 
 class _GoalTap:
@@ -170,6 +162,7 @@ class RobotService:
         self._compute = deque[float](maxlen=2000)
         self._sip_times: deque[float] = deque(maxlen=20)
         self._next_health = -math.inf
+        self._next_down_health = -math.inf  # host s: health while the link is down
         self.cycles = 0
         self.telemetry_dropped: Callable[[], int] = lambda: 0
         self.rejected_inputs: Callable[[], int] = lambda: 0
@@ -606,7 +599,7 @@ class RobotService:
 
     def _health_while_down(self, now: float, force: bool = False) -> None:
         t = self.t()
-        if force or t >= self._next_health or now >= getattr(self, "_next_down_health", 0.0):
+        if force or t >= self._next_health or now >= self._next_down_health:
             self._next_down_health = now + self.cfg.telemetry.health_period_s
             self._next_health = t + self.cfg.telemetry.health_period_s
             self._emit("on_health", self._health(t, "lost"))
@@ -621,13 +614,15 @@ class RobotService:
                 self._log(f"p2dx serve: could not close the goal cleanly: {exc}")
                 self.goal = None
         self.motors.cancel("the service is stopping")
+        why = "the service is stopping"
         for req in self.inputs():
             if isinstance(req, NavGoalRequest):
-                self._refuse(req, "the service is stopping")
-            elif isinstance(req, MotorsRequest | CancelRequest):
-                req.reply.send({"robot": self.robot, "enable": getattr(req, "enable", False),
-                                "ok": False, "motors_enabled": None, "tries": 0,
-                                "canceled": None, "reason": "the service is stopping"})
+                self._refuse(req, why)
+            elif isinstance(req, MotorsRequest):
+                req.reply.send({"robot": self.robot, "enable": req.enable, "ok": False,
+                                "motors_enabled": None, "tries": 0, "reason": why})
+            elif isinstance(req, CancelRequest):
+                req.reply.send({"robot": self.robot, "canceled": None, "reason": why})
         was_up = self.driver.connected
         self.driver.close()  # VEL 0, RVEL 0, ENABLE 0, CLOSE while connected
         self._set_mode("idle", "stopping")

@@ -73,6 +73,13 @@ def load_cfg(args: argparse.Namespace) -> Config:
     changes: dict[str, Any] = {}
     if getattr(args, "no_telemetry", False):
         changes["enabled"] = False
+        given = [opt for opt, name in (("--listen", "listen"), ("--connect", "connect"),
+                                        ("--zenoh-config", "zenoh_config"),
+                                        ("--accept-commands", "accept_commands"))
+                 if getattr(args, name, None)]
+        if given:
+            raise UsageError(f"{', '.join(given)}: Zenoh options, but --no-telemetry opens no "
+                             "Zenoh session")
     if getattr(args, "zenoh_config", None):
         if not Path(args.zenoh_config).is_file():
             raise UsageError(f"--zenoh-config: no such file {args.zenoh_config}")

@@ -16,6 +16,15 @@ __all__ = ["add_report_parser", "cmd_report"]
 def cmd_report(args: argparse.Namespace) -> int:
     """Rebuild report.md and the plots; print Table 3 and the report's path."""
     src = Path(args.run)
+    if args.out and src.suffix != ".mcap":
+        raise UsageError("--out: the folder to rebuild an .mcap into; a run folder is rebuilt "
+                         "in place")
+    if not args.rosbag2:
+        given = [opt for opt, value, default in (
+            ("--rosbag2-namespace", args.rosbag2_namespace, "/RosAria"),
+            ("--rosbag2-storage", args.rosbag2_storage, "mcap")) if value != default]
+        if given:
+            raise UsageError(f"{', '.join(given)}: needs --rosbag2 DIR")
     if src.suffix == ".mcap":
         if not src.is_file():
             raise UsageError(f"{src}: no such recording")

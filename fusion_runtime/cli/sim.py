@@ -191,6 +191,11 @@ def cmd_sim(args: argparse.Namespace) -> int:
         raise UsageError(f"--tcp: {exc}") from None
     if args.no_pty and tcp is None:
         raise UsageError("--no-pty needs --tcp HOST:PORT (otherwise nothing could connect)")
+    if args.no_pty:
+        given = [opt for opt, value in (("--link", args.link), ("--baud", args.baud))
+                 if value is not None]
+        if given:
+            raise UsageError(f"{', '.join(given)}: a pty option, but --no-pty opens no pty")
     if args.speed <= 0:
         raise UsageError(f"--speed must be positive, got {args.speed}")
     if args.baud is not None and args.lockstep:

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from fusion_runtime.config import Config, config_to_dict
+from fusion_runtime.config import Config, LinkConfig, config_to_dict
 from fusion_runtime.fusion.core import FusionCore
 from fusion_runtime.loop import ControlLoop, LoopListener, RunResult
 from fusion_runtime.records import CycleRecord
@@ -67,31 +67,17 @@ class MissionOutcome:
     resyncs: int = 0
 
 
+#: the `link` keys that are DriverSettings fields of the same name and meaning
+LINK_TO_DRIVER: tuple[str, ...] = tuple(
+    name for name in LinkConfig.model_fields if name in DriverSettings.__dataclass_fields__)
+
+
 def driver_settings(cfg: Config) -> DriverSettings:
-    """Driver behaviour from the `link` and `robot` sections."""
-    link = cfg.link
-    return DriverSettings(
-        baud=link.baud,
-        sync_timeout_s=link.sync_timeout_s,
-        sync_retries=link.sync_retries,
-        config_window_s=link.config_window_s,
-        sip_timeout_s=link.sip_timeout_s,
-        pulse_interval_s=link.pulse_interval_s,
-        enable_motors=link.enable_motors,
-        sonar=link.sonar,
-        subtype=cfg.robot.subtype,
-        trans_accel_mm_s2=link.trans_accel_mm_s2,
-        trans_decel_mm_s2=link.trans_decel_mm_s2,
-        rot_accel_deg_s2=link.rot_accel_deg_s2,
-        rot_decel_deg_s2=link.rot_decel_deg_s2,
-        trans_vel_max_mm_s=link.trans_vel_max_mm_s,
-        rot_vel_max_deg_s=link.rot_vel_max_deg_s,
-        params_overrides=dict(cfg.robot.params),
-        connect_timeout_s=link.connect_timeout_s,
-        open_timeout_s=link.open_timeout_s,
-        verify_retries=link.verify_retries,
-        clock=link.clock,
-    )
+    """Driver behaviour from the `link` section (each key a DriverSettings field of the same
+    name) and the `robot` section (the subtype and parameter overrides)."""
+    link = {name: getattr(cfg.link, name) for name in LINK_TO_DRIVER}
+    return DriverSettings(**link, subtype=cfg.robot.subtype,
+                          params_overrides=dict(cfg.robot.params))
 
 
 def telemetry_settings(cfg: Config) -> Any:

@@ -123,34 +123,32 @@ def check_option_pairs(args: argparse.Namespace) -> None:
         raise UsageError("--lockstep-timeout does nothing without --lockstep")
 
 
+#: every FaultSettings field and the `p2dx sim` option that sets it (one table: the settings
+#: are built from it and their errors name the option)
+FAULT_OPTIONS: tuple[tuple[str, str], ...] = (
+    ("corrupt_rate", "--corrupt"), ("drop_rate", "--drop"), ("stall_ms", "--stall-ms"),
+    ("stall_every_s", "--stall-every"), ("close_after_s", "--close-after"),
+    ("reopen_after_s", "--reopen-after"), ("reset_after_s", "--reset-after"),
+    ("motors_off_at_s", "--motors-off-at"), ("motors_on_at_s", "--motors-on-at"),
+    ("jam_at_s", "--jam-at"), ("jam_for_s", "--jam-for"),
+)
+
+
+def _dest(option: str) -> str:
+    """argparse's attribute for ``option``."""
+    return option[2:].replace("-", "_")
+
+
 def emulator_settings(args: argparse.Namespace) -> EmulatorSettings:
     """The emulator's settings from the `p2dx sim` options; UsageError naming a bad one."""
     check_option_pairs(args)
     try:
-        faults = FaultSettings(
-            corrupt_rate=args.corrupt,
-            drop_rate=args.drop,
-            stall_ms=args.stall_ms,
-            stall_every_s=args.stall_every,
-            close_after_s=args.close_after,
-            reopen_after_s=args.reopen_after,
-            reset_after_s=args.reset_after,
-            motors_off_at_s=getattr(args, "motors_off_at", 0.0),
-            motors_on_at_s=getattr(args, "motors_on_at", 0.0),
-            jam_at_s=getattr(args, "jam_at", 0.0),
-            jam_for_s=getattr(args, "jam_for", 0.0),
-        )
+        faults = FaultSettings(**{name: getattr(args, _dest(option), 0.0)
+                                  for name, option in FAULT_OPTIONS})
     except ValueError as exc:
         text = str(exc)
-        for field, option in (("corrupt_rate", "--corrupt"), ("drop_rate", "--drop"),
-                              ("stall_ms", "--stall-ms"),
-                              ("stall_every_s", "--stall-every"), ("close_after_s", "--close-after"),
-                              ("reopen_after_s", "--reopen-after"),
-                              ("reset_after_s", "--reset-after"),
-                              ("motors_off_at_s", "--motors-off-at"),
-                              ("motors_on_at_s", "--motors-on-at"),
-                              ("jam_at_s", "--jam-at"), ("jam_for_s", "--jam-for")):
-            text = text.replace(field, option)
+        for name, option in FAULT_OPTIONS:
+            text = text.replace(name, option)
         raise UsageError(text) from None
     return EmulatorSettings(
         world=args.world,

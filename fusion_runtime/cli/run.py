@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 from typing import Any
@@ -21,7 +20,7 @@ from fusion_runtime.cli.progress import LinkRateWarning, ProgressLine, RecoveryN
 from fusion_runtime.config import Config
 from fusion_runtime.map_mission import MapMission, MapMissionError, plan_map_mission
 from fusion_runtime.mission import MissionOptions, run_mission
-from fusion_runtime.report.jsonl import to_jsonable
+from fusion_runtime.report.run_folder import write_metrics
 from fusion_runtime.safety import exit_code
 from fusion_runtime.telemetry.foxglove import VIZ_EXTRA_HINT, open_view
 from p2dx_bridge.params import params_for
@@ -96,8 +95,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         else:
             # Without a map the route's ideals are unknown: only the robot's top speed is.
             outcome.metrics["ideal"] = {"average_velocity_mm_s": cfg.metrics.v_max_mm_s}
-        text = json.dumps(to_jsonable(outcome.metrics), indent=2, sort_keys=True) + "\n"
-        (out / "metrics.json").write_text(text, encoding="utf-8")
+        write_metrics(out, outcome.metrics)
     print(f"p2dx run: {res.outcome}: {res.message}; final error {res.final_error_mm / 1000:.3f} m "
           f"after {res.cycles} cycles")
     if res.outcome == "interrupted":

@@ -23,9 +23,9 @@ from fusion_runtime.experiments.foxglove_view import emulated_view
 from fusion_runtime.mission import MissionOptions, run_mission
 from fusion_runtime.records import CycleRecord
 from fusion_runtime.report.document import write_report
-from fusion_runtime.report.jsonl import read_jsonl, to_jsonable
+from fusion_runtime.report.jsonl import read_jsonl
 from fusion_runtime.report.metrics import ideal_metrics
-from fusion_runtime.report.run_folder import truth_metrics
+from fusion_runtime.report.run_folder import truth_metrics, write_metrics
 from p2dx_bridge.driver import Driver, DriverSettings
 from p2dx_maps.route import NoRouteError, Route, ideal_route, route_smoothness_deg
 from p2dx_maps.world import World
@@ -206,8 +206,7 @@ def run_office_mission(opts: DemoOptions,
     m["emulator"] = {k: counters.get(k) for k in ("sips", "dropped_sips", "corrupted_bytes_out",
                                                   "corrupted_bytes_in")}
     if opts.files:
-        (out / "metrics.json").write_text(json.dumps(to_jsonable(m), indent=2, sort_keys=True) + "\n",
-                                          encoding="utf-8")
+        write_metrics(out, m)
         write_report(out, world.segments)
     ok = m["goal_reached"] and collisions == 0
     code = 130 if mission.result.outcome == "interrupted" else (0 if ok else 1)

@@ -10,7 +10,7 @@ from typing import Any
 
 from fusion_runtime.records import StateSample
 from fusion_runtime.report.jsonl import write_jsonl
-from fusion_runtime.report.run_folder import MetricsListener
+from fusion_runtime.report.run_folder import MetricsListener, write_metrics
 from fusion_runtime.telemetry.recorder import read_metadata, read_recording
 from p2dx_bridge.params import params_for
 
@@ -89,6 +89,5 @@ def run_folder_from_mcap(path: Path, dest: Path) -> Path:
         err = math.hypot(last["goal_x_mm"] - last["x_mm"], last["goal_y_mm"] - last["y_mm"])
         metrics["final_error_m"] = err / 1000.0
     (dest / "run.json").write_text(json.dumps(run, indent=2) + "\n", encoding="utf-8")
-    (dest / "metrics.json").write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n",
-                                       encoding="utf-8")
+    write_metrics(dest, metrics)
     return dest

@@ -15,7 +15,7 @@ from fusion_runtime.records import CommandSample, CycleRecord, HealthSample, Sta
 from fusion_runtime.report.jsonl import to_jsonable
 from fusion_runtime.report.metrics import MetricsAccumulator
 
-__all__ = ["RunFolderWriter", "MetricsListener", "truth_metrics", "moving_span"]
+__all__ = ["RunFolderWriter", "MetricsListener", "truth_metrics", "moving_span", "write_metrics"]
 
 
 class MetricsListener:
@@ -107,10 +107,16 @@ class RunFolderWriter:
     def finish(self, metrics: Mapping[str, Any]) -> Path:
         """Close the streams and write metrics.json; returns its path."""
         self.close()
-        path = self.dir / "metrics.json"
-        path.write_text(json.dumps(to_jsonable(dict(metrics)), indent=2, sort_keys=True) + "\n",
-                        encoding="utf-8")
-        return path
+        return write_metrics(self.dir, metrics)
+
+
+def write_metrics(run_dir: Path, metrics: Mapping[str, Any]) -> Path:
+    """Write (or rewrite, with what was learnt after the mission) ``run_dir/metrics.json``:
+    the one place that file is written. Returns its path."""
+    path = run_dir / "metrics.json"
+    path.write_text(json.dumps(to_jsonable(dict(metrics)), indent=2, sort_keys=True) + "\n",
+                    encoding="utf-8")
+    return path
 
 
 def moving_span(rows: Sequence[Mapping[str, Any]]) -> list[Mapping[str, Any]]:

@@ -1,5 +1,5 @@
 # p2dx-fusion: `make test` and `make demo` work on a fresh clone (they create .venv first).
-# The viz and ros extras are installed for the tests; `p2dx demo` itself runs without them.
+# The viz, ros and ros2 extras are installed for the tests; `p2dx demo` itself runs without them.
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml p2dx_maps/_raycast.c sim_device/_steps.c sim_device/_em
 		fusion_runtime/fusion/_cycle.c p2dx_records/pyfloat.h p2dx_records/records.h
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[test,bench,viz,ros]'
+	$(PY) -m pip install --quiet -e '.[test,bench,viz,ros,ros2]'
 	touch $(STAMP)
 
 install: $(STAMP)

@@ -17,7 +17,11 @@ _SOURCES = ("fusion_runtime", "p2dx_bridge", "p2dx_maps", "p2dx_records", "p2dx_
 _PATH = re.compile(r"`([A-Za-z0-9_./-]+\.(?:py|c|h|pyi|toml|json5|md|map)|[A-Za-z0-9_./]+-"
                    r"[A-Za-z0-9_.-]+\.(?:service|rules))(?::\d+(?:-\d+)?)?`")
 # Files a run writes, or that the user brings: not in the tree.
-_PRODUCED = {"report.md", "AMROffice.map", "serve.toml", "metrics.json", "run.json"}
+_PRODUCED = {"report.md", "AMROffice.map", "serve.toml", "metrics.json", "run.json",
+             "test_my_client.py"}
+# Tests that a document's example defines (docs/testing-your-client.md), not in tests/.
+_EXAMPLE_TESTS = {"test_my_client", "test_my_client_drives_forward",
+                  "test_my_client_survives_a_bad_link"}
 _OPTION = re.compile(r"(?<![\w-])(--[a-z][a-z0-9-]+)")
 _TEST = re.compile(r"\b(test_[a-z0-9_]+)\b")
 
@@ -83,5 +87,6 @@ def test_every_path_option_and_test_a_document_names_exists(doc: Path) -> None:
     missing += [f"option {o}" for o in sorted(set(_OPTION.findall(text)))
                 if o not in options and o not in _FOREIGN]
     tests = _test_names()
-    missing += [f"test {t}" for t in sorted(set(_TEST.findall(text))) if t not in tests]
+    missing += [f"test {t}" for t in sorted(set(_TEST.findall(text)))
+                if t not in tests and t not in _EXAMPLE_TESTS]
     assert not missing, f"{doc.relative_to(ROOT)} names what does not exist: {missing}"

@@ -141,6 +141,7 @@ class HealthSample:
     reconnects: int = 0  # links re-established so far
     unobserved_mm: float = 0.0  # how far the robot may have moved unobserved (mm, a bound)
     last_error: str = ""  # why the link went, or why the last connect try failed
+    ros_dropped: int = 0  # records the ROS 2 node (serve --ros2) dropped: its queue was full
 
 
 @dataclass(frozen=True, slots=True)

@@ -117,7 +117,8 @@ class HealthPayload(Payload):
     The fields after ``turn_guards`` come from ``p2dx serve``: its mode, the battery (V and
     level), the connect tries since the link went (``link_tries``, ``next_try_s`` s until the
     next), reconnects so far, and ``unobserved_mm``: how far the robot may have moved while
-    nobody watched it (0 while the link is up and nothing was missed).
+    nobody watched it (0 while the link is up and nothing was missed). ``ros_dropped``: the
+    records the ROS 2 node (``serve --ros2``) dropped because its queue was full.
     """
 
     schema_: Literal["p2dx.health/1"] = Field(default="p2dx.health/1", alias="schema")
@@ -148,3 +149,4 @@ class HealthPayload(Payload):
     reconnects: int = 0
     unobserved_mm: float = 0.0
     last_error: str = ""
+    ros_dropped: int = 0

@@ -63,6 +63,15 @@ def _loop(plan: BenchPlan) -> dict[str, Any]:
                                            floor_samples=20 if plan.quick else 300))
 
 
+def _serve(plan: BenchPlan) -> dict[str, Any]:
+    from benchmarks.serve_bench import ServeBenchOptions, run_serve_bench
+
+    if plan.quick:
+        return run_serve_bench(ServeBenchOptions(navigate_s=4.0, idle_s=2.0, teleop_s=2.0,
+                                                 floor_samples=20))
+    return run_serve_bench(ServeBenchOptions())
+
+
 def _mission(plan: BenchPlan) -> dict[str, Any]:
     from benchmarks.mission_bench import MissionBenchOptions, run_mission_bench
 
@@ -131,6 +140,7 @@ BENCHES: dict[str, Callable[[BenchPlan], dict[str, Any]]] = {
     "codec": _codec,
     "latency": _latency,
     "loop": _loop,
+    "serve": _serve,
     "mission": _mission,
     "emulator": _emulator,
     "fleet": _fleet,
@@ -214,6 +224,54 @@ def _amroffice_rows(d: dict[str, Any]) -> list[tuple[str, str]]:
     ]
 
 
+def _serve_window(w: dict[str, Any], target_ms: float | None = None,
+                  target_us: float | None = None) -> tuple[str, str]:
+    """One window's SIP->command and compute: p50 / p99, n, range, and the targets met."""
+    lat, comp = w.get("latency", {}), w.get("compute", {})
+
+    def met(value: Any, target: float | None) -> str:
+        if target is None or not isinstance(value, (int, float)) or math.isnan(value):
+            return ""
+        return ", target met" if value <= target else ", target NOT met"
+
+    return (f"{_num(lat.get('p50_ms'))} / {_num(lat.get('p99_ms'))} ms "
+            f"(n {lat.get('n')}, range {_num(lat.get('min_ms'))}..{_num(lat.get('max_ms'))}"
+            f"{met(lat.get('p99_ms'), target_ms)})",
+            f"{_num(comp.get('p50_us'))} / {_num(comp.get('p99_us'))} µs "
+            f"(n {comp.get('n')}, range {_num(comp.get('min_us'))}..{_num(comp.get('max_us'))}"
+            f"{met(comp.get('p99_us'), target_us)})")
+
+
+def _serve_rows(d: dict[str, Any]) -> list[tuple[str, str]]:
+    windows = d.get("windows", {})
+    t = d.get("targets", {})
+    nav_lat, nav_comp = _serve_window(windows.get("navigate", {}), t.get("p99_ms"),
+                                      t.get("compute_p99_us"))
+    rows = [("serve navigate: SIP->command p50 / p99 (target p99 <= 2 ms)", nav_lat),
+            ("serve navigate: compute p50 / p99 (target p99 <= 500 µs)", nav_comp)]
+    for name in ("idle", "teleop"):
+        if name in windows:
+            lat, comp = _serve_window(windows[name])
+            rows.append((f"  {name}: SIP->command p50 / p99", lat))
+            rows.append((f"  {name}: compute p50 / p99", comp))
+    nav = windows.get("navigate", {})
+    goals = d.get("goals", {})
+    health = d.get("health", {})
+    rows += [
+        ("  navigate cycles (other mode) / goals sent",
+         f"{nav.get('cycles_in_mode')} ({nav.get('cycles_other_mode')}) / {goals.get('sent')} "
+         f"{goals.get('outcomes')}"),
+        ("  client received, telemetry dropped",
+         f"{sum(d.get('samples_received', {}).values())} samples, "
+         f"dropped {d.get('telemetry_dropped')}, missed SIPs {d.get('missed')}"),
+        ("  published health, all modes, p50 / p99",
+         f"{_num(health.get('cycle_p50_us'))} / {_num(health.get('cycle_p99_us'))} µs"),
+        ("  machine floor paced, p50 / p99",
+         f"{_num(_floor(d, 'paced_p50_us'))} / {_num(_floor(d, 'paced_p99_us'))} µs"),
+    ]
+    return rows
+
+
 _ROWS: dict[str, Callable[[dict[str, Any]], list[tuple[str, str]]]] = {
     "fuzzy": lambda d: [
         ("fuzzy ours (R1..R4)", _med(d, "ours_us")),
@@ -254,6 +312,7 @@ _ROWS: dict[str, Callable[[dict[str, Any]], list[tuple[str, str]]]] = {
         ("  the same once per 100 ms, p50 / p99",
          f"{_num(_floor(d, 'paced_p50_us'))} / {_num(_floor(d, 'paced_p99_us'))} µs"),
     ],
+    "serve": _serve_rows,
     "mission": lambda d: [
         (f"lockstep mission {d.get('world')} (target >= 100x)", _med(d, "speedup")),
         ("  runtime loop alone (emulator thread)", _med(d, "loop_speedup")),

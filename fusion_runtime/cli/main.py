@@ -19,6 +19,7 @@ from fusion_runtime.cli.serve import add_serve_parser
 from fusion_runtime.cli.sim import add_sim_parser
 from fusion_runtime.cli.teleop import add_teleop_parser
 from fusion_runtime.experiments.office import ScenarioError
+from fusion_runtime.ros2.available import Ros2Unavailable
 from fusion_runtime.telemetry.schema import TelemetryError
 from p2dx_bridge.errors import (
     ConnectError,
@@ -57,6 +58,7 @@ _FAILURES: tuple[tuple[type[BaseException], int, str], ...] = (
     (PortOpenError, 2, ""),
     (UnknownRobotType, 2, ""),
     (TelemetryError, 2, "telemetry: "),
+    (Ros2Unavailable, 2, ""),
     (TransportError, 1, "link failed: "),  # the link failed while in use
     (ConnectError, 1, ""),
     (LinkLost, 1, "link lost: "),

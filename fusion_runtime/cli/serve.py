@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import re
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -17,12 +19,15 @@ from fusion_runtime.cli.errors import UsageError
 from fusion_runtime.config import Config, config_to_dict
 from fusion_runtime.map_mission import MapMissionError, load_map_world, place_pose
 from fusion_runtime.mission import telemetry_settings
+from fusion_runtime.records import ServiceRequest
 from fusion_runtime.service.service import RobotService
 from fusion_runtime.telemetry.foxglove import open_view
 from p2dx_bridge.params import params_for
 from p2dx_interface.keys import validate_robot_name
 
 __all__ = ["add_serve_parser", "cmd_serve"]
+
+_NAMESPACE = re.compile(r"^/$|^(/[A-Za-z_][A-Za-z0-9_]*)+$")
 
 
 def _config(args: argparse.Namespace) -> Config:
@@ -36,10 +41,41 @@ def _config(args: argparse.Namespace) -> Config:
     return cfg
 
 
+def _ros_options(args: argparse.Namespace) -> None:
+    """Check --ros-namespace and --ros-domain, and that the ros2 extra is there for --ros2."""
+    if not args.ros2:
+        if args.ros_namespace is not None or args.ros_domain is not None:
+            raise UsageError("--ros-namespace and --ros-domain need --ros2")
+        return
+    if args.ros_namespace is not None and not _NAMESPACE.match(args.ros_namespace):
+        raise UsageError(f"--ros-namespace {args.ros_namespace!r}: a ROS namespace is / or "
+                         "/name[/name...] (letters, digits, _; not starting with a digit)")
+    if args.ros_domain is not None and not 0 <= args.ros_domain <= 232:
+        raise UsageError(f"--ros-domain {args.ros_domain}: a ROS domain id is 0..232 "
+                         "(0..101 are safe on every host)")
+    from fusion_runtime.ros2.available import require_rclpy
+
+    require_rclpy("--ros2")
+
+
+def _merged(*sources: Callable[[], list[ServiceRequest]]) -> Callable[[], list[ServiceRequest]]:
+    """One inputs callable draining every source, in order (Zenoh first, then ROS)."""
+    def poll() -> list[ServiceRequest]:
+        out: list[ServiceRequest] = []
+        for source in sources:
+            got = source()
+            if got:
+                out.extend(got)
+        return out
+
+    return poll
+
+
 def cmd_serve(args: argparse.Namespace) -> int:
     """Serve the robot until SIGTERM or Ctrl-C; 0 then (the robot stopped), 2 for a usage or
     configuration error before anything starts."""
     cfg = _config(args)
+    _ros_options(args)
     world = None
     start = (0.0, 0.0, 0.0)
     start_name = "odometry origin"
@@ -58,12 +94,14 @@ def cmd_serve(args: argparse.Namespace) -> int:
             runs.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise UsageError(f"--runs {runs}: {exc.strerror or exc}") from None
-    sonar = [(p.x_mm, p.y_mm, p.th_deg) for p in params_for(cfg.robot.subtype or "p2dx").sonar_poses]
+    params = params_for(cfg.robot.subtype or "p2dx")
+    sonar = [(p.x_mm, p.y_mm, p.th_deg) for p in params.sonar_poses]
     view = open_view(cfg.robot.name, live=foxglove_address(args), record=None, sonar_poses=sonar)
     install_sigterm()
     session: Any = None
     tel: Any = None
     api: Any = None
+    ros: Any = None
     listeners: list[Any] = [view] if view is not None else []
     try:
         if cfg.telemetry.enabled:
@@ -81,10 +119,24 @@ def cmd_serve(args: argparse.Namespace) -> int:
             tel = ZenohTelemetry(settings, lambda: config_to_dict(cfg), lambda: {},
                                  session=session)
             listeners.insert(0, tel)
+        if args.ros2:
+            from fusion_runtime.ros2.bridge import DEFAULT_NAMESPACE, RosBridge
+
+            ros = RosBridge(cfg.robot.name, params.sonar_poses,
+                            min_range_mm=params.sonar_min_range_mm,
+                            max_range_mm=params.sonar_max_range_mm,
+                            namespace=args.ros_namespace or DEFAULT_NAMESPACE,
+                            domain_id=args.ros_domain, world=world,
+                            reply_timeout_s=cfg.service.reply_timeout_s,
+                            queue_size=cfg.telemetry.queue_size,
+                            inbox_size=cfg.telemetry.queue_size)
+            ros.start()
+            listeners.append(ros)
         service = RobotService(args.port, cfg, world=world,
                                map_path=Path(args.map) if args.map else None, start=start,
                                runs_dir=runs, listeners=listeners,
-                               inputs=lambda: api.poll() if api is not None else [])
+                               inputs=_merged(lambda: api.poll() if api is not None else [],
+                                              lambda: ros.poll() if ros is not None else []))
         if session is not None:
             api = ServiceInterface(session, cfg.robot.name, status=service.status,
                                    result=service.result, known_goal=service.book.known,
@@ -92,7 +144,10 @@ def cmd_serve(args: argparse.Namespace) -> int:
                                    max_payload_bytes=cfg.telemetry.max_payload_bytes,
                                    reply_timeout_s=cfg.service.reply_timeout_s)
             service.telemetry_dropped = lambda: int(tel.dropped)
-            service.rejected_inputs = lambda: int(api.rejected_total)
+        service.rejected_inputs = lambda: ((int(api.rejected_total) if api is not None else 0)
+                                           + (int(ros.rejected_total) if ros is not None else 0))
+        if ros is not None:
+            service.ros_dropped = lambda: int(ros.dropped)
         where = ", ".join(cfg.telemetry.listen) if cfg.telemetry.enabled else "off"
         print(f"p2dx serve: robot {cfg.robot.name!r} on {args.port}; zenoh {where}; frame "
               f"{service.frame.name}" + (f" of {args.map} from {start_name}" if world else "")
@@ -102,6 +157,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
             print(f"foxglove: live view on {view.url}", file=sys.stderr, flush=True)
         service.run()
     finally:
+        if ros is not None:
+            ros.close()
         if api is not None:
             api.close()
         if tel is not None:
@@ -130,4 +187,11 @@ def add_serve_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[t
     s.add_argument("--runs", metavar="DIR",
                    help="a run folder per goal and events.jsonl go here")
     add_zenoh_args(s)
+    s.add_argument("--ros2", action="store_true",
+                   help="also be a ROS 2 node (RosAria's topics and services; needs the ros2 "
+                        "extra; docs/ros2.md)")
+    s.add_argument("--ros-namespace", metavar="NS",
+                   help="with --ros2: the node's namespace (default /RosAria)")
+    s.add_argument("--ros-domain", type=int, metavar="N",
+                   help="with --ros2: the ROS domain id (default ROS_DOMAIN_ID, else 0)")
     s.set_defaults(func=cmd_serve)

@@ -166,6 +166,7 @@ class RobotService:
         self.cycles = 0
         self.telemetry_dropped: Callable[[], int] = lambda: 0
         self.rejected_inputs: Callable[[], int] = lambda: 0
+        self.ros_dropped: Callable[[], int] = lambda: 0
 
     # ------------------------------------------------------------ the outside
     def stop(self) -> None:
@@ -595,7 +596,7 @@ class RobotService:
             link_tries=self._tries,
             next_try_s=max(0.0, self._next_try - now) if link != "connected" else math.nan,
             reconnects=self.reconnects, unobserved_mm=self.frame.unobserved_mm,
-            last_error=self.last_error)
+            last_error=self.last_error, ros_dropped=self.ros_dropped())
 
     def _health_while_down(self, now: float, force: bool = False) -> None:
         t = self.t()

@@ -132,6 +132,7 @@ def health_payload(h: HealthSample, robot: str) -> HealthPayload:
         turn_guards=h.turn_guards, mode=h.mode, battery_v=_finite(h.battery_v),
         battery=h.battery, link_tries=h.link_tries, next_try_s=_finite(h.next_try_s),
         reconnects=h.reconnects, unobserved_mm=h.unobserved_mm, last_error=h.last_error,
+        ros_dropped=h.ros_dropped,
     )
 
 

@@ -39,6 +39,7 @@ ALLOWED: dict[str, frozenset[str]] = {
     "service": frozenset({"p2dx_bridge", "p2dx_maps", "p2dx_interface", "records", "waypoints",
                           "fusion", "config", "safety", "loop", "gc_pacer", "recovery",
                           "telemetry", "report", "map_mission", "mission"}),
+    "ros2": frozenset({"p2dx_bridge", "p2dx_maps", "records", "config"}),
     "experiments": frozenset({"p2dx_interface", "p2dx_client", "service", "p2dx_bridge",
         "p2dx_maps", "sim_device", "records", "waypoints",
                               "fusion", "config", "safety", "loop", "telemetry", "report",
@@ -50,11 +51,11 @@ ALLOWED: dict[str, frozenset[str]] = {
     "cli": frozenset({"p2dx_interface", "p2dx_client", "service", "p2dx_bridge",
         "p2dx_maps", "sim_device", "records", "waypoints",
                       "fusion", "config", "safety", "loop", "telemetry", "report",
-                      "map_mission", "mission", "experiments", "benchmarks"}),
+                      "map_mission", "mission", "experiments", "benchmarks", "ros2"}),
     "fusion_runtime": frozenset(),
 }
 
-_SUBPACKAGES = ("fusion", "telemetry", "report", "experiments", "service", "cli")
+_SUBPACKAGES = ("fusion", "telemetry", "report", "experiments", "service", "ros2", "cli")
 
 
 def room_of(module: str) -> str:

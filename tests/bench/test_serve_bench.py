@@ -1,0 +1,43 @@
+"""`p2dx bench --only serve`'s figures are real numbers: a short session (emulator on a pty,
+the service in its own process, a Zenoh client) yields samples in every window. No timing
+thresholds: the figures are judged in BENCHMARKS.md, not here."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from benchmarks.serve_bench import WINDOWS, ServeBenchOptions, run_serve_bench
+
+
+def _real(p50: float, p99: float, n: int) -> bool:
+    return n > 0 and math.isfinite(p50) and math.isfinite(p99) and p99 >= p50 > 0.0
+
+
+@pytest.mark.timeout(180)
+def test_a_quick_serve_session_has_real_figures() -> None:
+    res = run_serve_bench(ServeBenchOptions(navigate_s=3.0, idle_s=1.5, teleop_s=1.5,
+                                            floor_samples=5))
+    assert set(res["windows"]) == set(WINDOWS)
+    for name, w in res["windows"].items():
+        lat, comp = w["latency"], w["compute"]
+        assert _real(lat["p50_ms"], lat["p99_ms"], lat["n"]), (name, lat)
+        assert _real(comp["p50_us"], comp["p99_us"], comp["n"]), (name, comp)
+        assert lat["max_ms"] >= lat["p99_ms"] and lat["min_ms"] <= lat["p50_ms"], (name, lat)
+        assert comp["n"] == w["cycles_in_mode"] > 0, (name, w)
+    # the headline figures are the navigate window's
+    nav = res["windows"]["navigate"]
+    assert res["p99_ms"] == nav["latency"]["p99_ms"]
+    assert res["compute_p99_us"] == nav["compute"]["p99_us"]
+    assert _real(res["p50_ms"], res["p99_ms"], res["samples"])
+    assert _real(res["compute_p50_us"], res["compute_p99_us"], res["compute_samples"])
+    assert set(res["targets_met"]) == {"p99_ms", "compute_p99_us"}
+    # everything was on: the client heard every telemetry key of a navigating service
+    heard = nav["samples_received"]
+    for key in ("state", "fusion", "command", "health", "nav/feedback"):
+        assert heard.get(key, 0) > 0, (key, heard)
+    assert res["goals"]["sent"] >= 1
+    assert res["cycles"] > 0
+    health = res["health"]
+    assert health["cycles"] > 0 and health["cycle_p99_us"] >= health["cycle_p50_us"] > 0.0

@@ -5,7 +5,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: test lint demo install bench fuzz clean interop
+.PHONY: test test-pure lint demo install bench fuzz clean interop
 
 # the C sources too: an edited extension is rebuilt by the next install
 $(STAMP): pyproject.toml p2dx_maps/_raycast.c sim_device/_steps.c sim_device/_emulator.c \
@@ -20,6 +20,10 @@ install: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest tests
+
+# every C twin's Python reference (P2DX_PURE_PYTHON=1): the same results, bit for bit
+test-pure: $(STAMP)
+	P2DX_PURE_PYTHON=1 $(PY) -m pytest -q tests/bridge tests/sim tests/fusion tests/maps tests/runtime
 
 # ruff (pyflakes, pycodestyle, isort, bugbear, pyupgrade) over the tree; mypy over the packages,
 # with the protocol and the paper's core held to --strict.

@@ -17,6 +17,17 @@ before it ends, so that the window's cycles are navigate-mode cycles; how many w
 counted). The emulator and the client run in this process, the service in a spawned process,
 wired as ``p2dx serve`` wires it (fusion_runtime/cli/serve.py). Each compute sample is tagged
 there with the service's mode and the host's monotonic clock, which both processes share.
+
+The ROS 2 variant (``p2dx bench --only serve_ros2``, :attr:`ServeBenchOptions.ros2`) runs the
+same windows with the service also a ROS 2 node, as ``p2dx serve --ros2`` wires it
+(:class:`fusion_runtime.ros2.bridge.RosBridge` a listener and a request source, on its own
+ROS_DOMAIN_ID), and an rclpy subscriber in a third (spawned) process subscribed to everything
+the node publishes (pose, sonar_pointcloud2, sonar/range_0..15, battery_voltage, motors_state,
+/diagnostics, map). The windows start once that subscriber has received every per-SIP topic
+(DDS discovery done, the point cloud and the ranges really published). Added figures: the
+messages received per topic and per window, the pose's delay (receive wall time minus its
+stamp, i.e. the bridge's queue, the message building and DDS) and what the node dropped
+(health's ``ros_dropped``).
 """
 
 from __future__ import annotations
@@ -28,7 +39,7 @@ import queue
 import tempfile
 import threading
 import time
-from collections import Counter, deque
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -40,12 +51,18 @@ from benchmarks.stats import percentile
 from sim_device.emulator import Emulator, EmulatorSettings
 from sim_device.serve import ServeOptions
 
-__all__ = ["ServeBenchOptions", "run_serve_bench", "service_process", "WINDOWS"]
+__all__ = ["ServeBenchOptions", "run_serve_bench", "service_process", "ros_subscriber_process",
+           "ROS_TOPICS", "WINDOWS"]
 
 #: the measured windows, in the order they run
 WINDOWS = ("idle", "teleop", "navigate")
 
 _TARGETS = {"p99_ms": 2.0, "compute_p99_us": 500.0}
+
+#: what the ROS 2 subscriber listens to besides sonar/range_N (names under the namespace, but
+#: /diagnostics); ``map`` is published only with a map, which the benchmark's service has not
+ROS_TOPICS = ("pose", "sonar_pointcloud2", "battery_voltage", "motors_state", "/diagnostics",
+              "map")
 
 
 @dataclass(frozen=True, slots=True)
@@ -62,32 +79,22 @@ class ServeBenchOptions:
     floor_samples: int = 100  # paced samples of the machine-floor work after the session
     robot: str = "serve-bench"
     connect_timeout_s: float = 30.0
-
-
-class _TaggedCompute(deque[float]):
-    """The service's compute deque, also logging (host monotonic s, mode, compute s) for each
-    cycle, so that a window's cycles can be told apart by mode."""
-
-    def __init__(self, service: Any, maxlen: int | None) -> None:
-        super().__init__(maxlen=maxlen)
-        self._service = service
-        self.log: list[tuple[float, str, float]] = []
-
-    def append(self, x: float) -> None:
-        super().append(x)
-        self.log.append((time.monotonic(), self._service.mode, x))
+    ros2: bool = False  # also a ROS 2 node, with an rclpy subscriber to everything it publishes
+    ros_domain: int = 60  # the node's and the subscriber's ROS_DOMAIN_ID
+    ros_namespace: str = "/RosAria"
+    discovery_timeout_s: float = 30.0  # until the subscriber has every per-SIP topic
 
 
 def service_process(port: str, zenoh_port: int, runs_dir: str, robot: str, stop: Any,
-                    results: Any) -> None:
-    """The service with its Zenoh telemetry and inputs, as `p2dx serve` wires them, until
-    ``stop`` is set; then its tagged compute samples and counters go on ``results``."""
-    from fusion_runtime.config import Config, config_to_dict
-    from fusion_runtime.mission import telemetry_settings
+                    results: Any, ros: tuple[int, str] | None = None) -> None:
+    """The service with its Zenoh telemetry and inputs, as `p2dx serve` wires them
+    (ZenohSide), until ``stop`` is set; then its compute samples, tagged with the time and
+    the mode, and its counters go on ``results``. With ``ros`` (domain id, namespace) it is
+    also the ROS 2 node of ``p2dx serve --ros2``, wired as there."""
+    from fusion_runtime.config import Config
     from fusion_runtime.service.service import RobotService
-    from fusion_runtime.telemetry.publisher import ZenohTelemetry
-    from fusion_runtime.telemetry.service_api import ServiceInterface
-    from fusion_runtime.telemetry.session import open_session
+    from fusion_runtime.service.zenoh_side import ZenohSide
+    from p2dx_bridge.params import params_for
 
     cfg = Config()
     cfg = cfg.model_copy(update={
@@ -95,26 +102,29 @@ def service_process(port: str, zenoh_port: int, runs_dir: str, robot: str, stop:
         "telemetry": cfg.telemetry.model_copy(update={
             "enabled": True, "listen": (f"tcp/127.0.0.1:{zenoh_port}",)}),
     })
-    settings = telemetry_settings(cfg)
-    session = open_session(settings)
-    tel = ZenohTelemetry(settings, lambda: config_to_dict(cfg), lambda: {}, session=session)
-    api: Any = None
+    zside = ZenohSide(cfg)
     lines: list[str] = []
+    tagged: list[tuple[float, str, float]] = []
+    bridge: Any = None
     try:
-        service = RobotService(port, cfg, runs_dir=Path(runs_dir), listeners=[tel],
-                               inputs=lambda: api.poll() if api is not None else [],
-                               log=lines.append)
-        api = ServiceInterface(session, robot, status=service.status, result=service.result,
-                               known_goal=service.book.known,
-                               inbox_size=cfg.telemetry.queue_size,
-                               max_payload_bytes=cfg.telemetry.max_payload_bytes,
-                               reply_timeout_s=cfg.service.reply_timeout_s)
-        service.telemetry_dropped = lambda: int(tel.dropped)
-        service.rejected_inputs = lambda: int(api.rejected_total)
-        # RobotService keeps its per-cycle compute in this private deque (health's
-        # cycle_p50_us / cycle_p99_us); the tagged one keeps the same values, with the mode
-        tagged = _TaggedCompute(service, service._compute.maxlen)
-        service._compute = tagged
+        if ros is not None:
+            from fusion_runtime.ros2.bridge import RosBridge
+
+            params = params_for(cfg.robot.subtype or "p2dx")
+            bridge = RosBridge(cfg.robot.name, params.sonar_poses,
+                               min_range_mm=params.sonar_min_range_mm,
+                               max_range_mm=params.sonar_max_range_mm,
+                               namespace=ros[1], domain_id=ros[0],
+                               reply_timeout_s=cfg.service.reply_timeout_s,
+                               queue_size=cfg.telemetry.queue_size,
+                               inbox_size=cfg.telemetry.queue_size, log=lines.append)
+            bridge.start()
+        listeners: list[Any] = [zside.telemetry] + ([bridge] if bridge is not None else [])
+        service = RobotService(port, cfg, runs_dir=Path(runs_dir), listeners=listeners,
+                               sources=[bridge] if bridge is not None else [],
+                               telemetry=zside.telemetry, ros=bridge, log=lines.append)
+        zside.attach(service)
+        service.on_compute = lambda mode, s: tagged.append((time.monotonic(), mode, s))
 
         def stop_when_asked() -> None:
             stop.wait()
@@ -122,15 +132,97 @@ def service_process(port: str, zenoh_port: int, runs_dir: str, robot: str, stop:
 
         threading.Thread(target=stop_when_asked, name="bench-stop", daemon=True).start()
         service.run()
-        results.put({"compute": tagged.log, "cycles": service.cycles,
-                     "telemetry_dropped": int(tel.dropped),
-                     "rejected_inputs": int(api.rejected_total), "log": lines[-20:]})
+        ros_counters = None
+        if bridge is not None:
+            bridge.close()
+            ros_counters = {"dropped": int(bridge.dropped), "published": int(bridge.published),
+                            "publish_errors": int(bridge.publish_errors),
+                            "rejected": bridge.rejected}
+        results.put({"compute": tagged, "cycles": service.cycles,
+                     "telemetry_dropped": int(zside.telemetry.dropped),
+                     "rejected_inputs": int(zside.interface.rejected_total),
+                     "ros": ros_counters, "log": lines[-20:]})
     finally:
-        if api is not None:
-            api.close()
-        tel.close()
-        if not session.is_closed():
-            session.close()
+        if bridge is not None:
+            bridge.close()  # idempotent
+        zside.close()
+
+
+def ros_subscriber_process(domain: int, namespace: str, ranges: int, first_pose: Any,
+                           all_seen: Any, stop: Any, results: Any) -> None:
+    """An rclpy node on ``domain`` subscribed to everything the service's node publishes
+    (:data:`ROS_TOPICS` and ``sonar/range_0..ranges-1``), until ``stop`` is set. Sets
+    ``first_pose`` at the first pose and ``all_seen`` once every topic published per SIP, the
+    latched motors_state and /diagnostics have each arrived once; then puts on ``results``,
+    per topic, the host monotonic times of the messages and, for pose, the delay of each
+    (receive wall time minus its stamp, s)."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from nav_msgs.msg import OccupancyGrid, Odometry
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from rclpy.signals import SignalHandlerOptions
+    from sensor_msgs.msg import PointCloud2, Range
+    from std_msgs.msg import Bool, Float64
+
+    ns = namespace.rstrip("/")
+    latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                         reliability=ReliabilityPolicy.RELIABLE)
+    times: dict[str, list[float]] = {}
+    pose_delay: list[tuple[float, float]] = []
+    t_start = time.monotonic()
+    t_first_pose = math.nan
+    t_all = math.nan
+    want = {"pose", "sonar_pointcloud2", "battery_voltage", "motors_state", "/diagnostics",
+            *(f"sonar/range_{i}" for i in range(ranges))}
+
+    def counter(name: str) -> Any:
+        got = times.setdefault(name, [])
+
+        def take(msg: Any) -> None:
+            nonlocal t_first_pose, t_all
+            now = time.monotonic()
+            got.append(now)
+            if name == "pose":
+                st = msg.header.stamp
+                pose_delay.append((now, time.time() - (st.sec + st.nanosec * 1e-9)))
+                if not first_pose.is_set():
+                    t_first_pose = now - t_start
+                    first_pose.set()
+            if math.isnan(t_all) and all(times.get(k) for k in want):
+                t_all = now - t_start
+                all_seen.set()
+        return take
+
+    context = rclpy.Context()
+    rclpy.init(args=["serve-bench-subscriber"], context=context, domain_id=domain,
+               signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node("serve_bench_subscriber", context=context,
+                             start_parameter_services=False)
+    try:
+        node.create_subscription(Odometry, f"{ns}/pose", counter("pose"), 10)
+        node.create_subscription(PointCloud2, f"{ns}/sonar_pointcloud2",
+                                 counter("sonar_pointcloud2"), 10)
+        node.create_subscription(Float64, f"{ns}/battery_voltage", counter("battery_voltage"),
+                                 10)
+        node.create_subscription(Bool, f"{ns}/motors_state", counter("motors_state"), latched)
+        node.create_subscription(DiagnosticArray, "/diagnostics", counter("/diagnostics"), 10)
+        node.create_subscription(OccupancyGrid, f"{ns}/map", counter("map"), latched)
+        for i in range(ranges):
+            node.create_subscription(Range, f"{ns}/sonar/range_{i}",
+                                     counter(f"sonar/range_{i}"), 10)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.05)
+        executor.shutdown()
+        results.put({"times": times, "pose_delay": pose_delay,
+                     "first_pose_s": t_first_pose, "all_seen_s": t_all,
+                     "missing": sorted(k for k in want if not times.get(k))})
+    finally:
+        node.destroy_node()
+        if context.ok():
+            context.shutdown()
 
 
 class _Listener:
@@ -183,6 +275,14 @@ def _spread(values: list[float], unit: str) -> dict[str, Any]:
             f"p99_{unit}": percentile(values, 99.0),
             f"min_{unit}": min(values) if values else math.nan,
             f"max_{unit}": max(values) if values else math.nan}
+
+
+def _ros_window(w: _Window, sub: dict[str, Any]) -> dict[str, Any]:
+    """The ROS messages the subscriber received within the window, per topic, and the
+    pose's delay (ms)."""
+    counts = {k: sum(1 for t in ts if w.t0 <= t < w.t1) for k, ts in sub["times"].items()}
+    delay = [d * 1e3 for t, d in sub["pose_delay"] if w.t0 <= t < w.t1]
+    return {"received": counts, "pose_delay": _spread(delay, "ms")}
 
 
 def _window_figures(w: _Window, compute: list[tuple[float, str, float]]) -> dict[str, Any]:
@@ -280,11 +380,51 @@ class _Session:
         return {"sent": len(handles), "outcomes": dict(outcomes)}
 
 
-def run_serve_bench(opts: ServeBenchOptions) -> dict[str, Any]:
-    """Emulator and client here (real time), the service in a spawned process; figures in ms
-    and µs, the navigate window's at the top level as in the ``loop`` benchmark.
+def _stop_process(proc: Any) -> None:
+    proc.join(10)
+    if proc.is_alive():
+        proc.terminate()
+        proc.join(5)
 
-    Raises RuntimeError when the service never commanded the robot or reported nothing.
+
+def _ros_ranges() -> int:
+    """The sonar discs of the service's robot (one sonar/range_N topic each)."""
+    from fusion_runtime.config import Config
+    from p2dx_bridge.params import params_for
+
+    return len(params_for(Config().robot.subtype or "p2dx").sonar_poses)
+
+
+def _ros_figures(opts: ServeBenchOptions, sub: dict[str, Any], ros: dict[str, Any],
+                 health: dict[str, Any], windows: dict[str, Any], ranges: int,
+                 wait_s: float) -> dict[str, Any]:
+    """The ROS side of a session: what the subscriber received, what the node dropped."""
+    received = {k: len(v) for k, v in sub["times"].items()}
+    rng = [received.get(f"sonar/range_{i}", 0) for i in range(ranges)]
+    return {
+        "domain": opts.ros_domain, "namespace": opts.ros_namespace,
+        "received": received,
+        "received_total": sum(received.values()),
+        "ranges_min_max": [min(rng), max(rng)] if rng else [0, 0],
+        "windows": {name: w["ros"] for name, w in windows.items()},
+        "first_pose_s": sub["first_pose_s"], "all_seen_s": sub["all_seen_s"],
+        "discovery_wait_s": wait_s,
+        "missing_at_end": sub["missing"],
+        "ros_dropped": int(ros["dropped"]),
+        "health_ros_dropped": health.get("ros_dropped"),
+        "published": int(ros["published"]),
+        "publish_errors": int(ros["publish_errors"]),
+        "rejected": ros["rejected"],
+    }
+
+
+def run_serve_bench(opts: ServeBenchOptions) -> dict[str, Any]:
+    """Emulator and client here (real time), the service in a spawned process (and with
+    ``opts.ros2`` the ROS 2 subscriber in another); figures in ms and µs, the navigate
+    window's at the top level as in the ``loop`` benchmark.
+
+    Raises RuntimeError when the service never commanded the robot or reported nothing, or
+    (ROS 2) when no pose reached the subscriber.
     """
     from p2dx_interface import keys
 
@@ -296,18 +436,38 @@ def run_serve_bench(opts: ServeBenchOptions) -> dict[str, Any]:
     stop = ctx.Event()
     zport = free_port()
     report: dict[str, Any] | None = None
+    sub_report: dict[str, Any] | None = None
     robot: Any = None
+    ros_proc: Any = None
+    ranges = _ros_ranges() if opts.ros2 else 0
+    ros_stop, ros_results = ctx.Event(), ctx.Queue()
+    first_pose, all_seen = ctx.Event(), ctx.Event()
+    wait_s = math.nan
     with tempfile.TemporaryDirectory(prefix="p2dx-serve-bench-") as tmp:
+        ros_arg = (opts.ros_domain, opts.ros_namespace) if opts.ros2 else None
         proc = ctx.Process(target=service_process,
-                           args=(server.pty_path, zport, tmp, opts.robot, stop, results))
+                           args=(server.pty_path, zport, tmp, opts.robot, stop, results,
+                                 ros_arg))
         proc.start()
         try:
+            if opts.ros2:
+                ros_proc = ctx.Process(target=ros_subscriber_process,
+                                       args=(opts.ros_domain, opts.ros_namespace, ranges,
+                                             first_pose, all_seen, ros_stop, ros_results))
+                ros_proc.start()
             deadline = time.monotonic() + opts.connect_timeout_s
             robot = _connect(opts.robot, f"tcp/127.0.0.1:{zport}", deadline)
             listener = _Listener(opts.robot)
             sub = robot.session.declare_subscriber(keys.key_for(opts.robot, "**"), listener)
             if not listener.wait_mode("idle", max(0.0, deadline - time.monotonic())):
                 raise RuntimeError(f"serve bench: no state from the service on {server.pty_path}")
+            if opts.ros2:
+                t_wait = time.monotonic()
+                if not first_pose.wait(opts.discovery_timeout_s):
+                    raise RuntimeError("serve bench: no ROS 2 pose reached the subscriber "
+                                       f"within {opts.discovery_timeout_s:g} s")
+                all_seen.wait(max(0.0, opts.discovery_timeout_s - (time.monotonic() - t_wait)))
+                wait_s = time.monotonic() - t_wait
             time.sleep(1.0)  # settle after the connect
             bench = _Session(server, robot, listener)
             bench.idle(opts.idle_s)
@@ -316,19 +476,26 @@ def run_serve_bench(opts: ServeBenchOptions) -> dict[str, Any]:
             health = dict(listener.health)
             received = listener.snapshot()
             sub.undeclare()
+            if ros_proc is not None:
+                ros_stop.set()
+                try:
+                    sub_report = ros_results.get(timeout=20.0)
+                except queue.Empty:
+                    raise RuntimeError("serve bench: the ROS 2 subscriber reported "
+                                       "nothing") from None
             stop.set()
             try:
                 report = results.get(timeout=20.0)
             except queue.Empty:
                 raise RuntimeError("serve bench: the service reported nothing") from None
         finally:
+            ros_stop.set()
             stop.set()
             if robot is not None:
                 robot.close()
-            proc.join(10)
-            if proc.is_alive():
-                proc.terminate()
-                proc.join(5)
+            if ros_proc is not None:
+                _stop_process(ros_proc)
+            _stop_process(proc)
             server.stop()
             th.join(5)
             server.close()
@@ -336,6 +503,9 @@ def run_serve_bench(opts: ServeBenchOptions) -> dict[str, Any]:
     if not server.snapshot().first_command_ns:
         raise RuntimeError("serve bench: the service sent no command")
     windows = {w.name: _window_figures(w, report["compute"]) for w in bench.windows}
+    if sub_report is not None:
+        for w in bench.windows:
+            windows[w.name]["ros"] = _ros_window(w, sub_report)
     nav = windows["navigate"]
     out: dict[str, Any] = {
         "p50_ms": nav["latency"]["p50_ms"], "p99_ms": nav["latency"]["p99_ms"],
@@ -348,16 +518,26 @@ def run_serve_bench(opts: ServeBenchOptions) -> dict[str, Any]:
         "telemetry_dropped": report["telemetry_dropped"],
         "rejected_inputs": report["rejected_inputs"],
         "samples_received": received,
-        "health": {k: health.get(k) for k in ("cycle_p50_us", "cycle_p99_us", "cycles")},
-        "listeners": "Zenoh telemetry + service inputs + run folders + client on p2dx/<robot>/**",
+        "health": {k: health.get(k) for k in ("cycle_p50_us", "cycle_p99_us", "cycles",
+                                               "ros_dropped")},
+        "listeners": "Zenoh telemetry + service inputs + run folders + client on p2dx/<robot>/**"
+                     + (" + ROS 2 node + rclpy subscriber to all its topics" if opts.ros2
+                        else ""),
         "targets": dict(_TARGETS),
         "targets_met": {"p99_ms": nav["latency"]["p99_ms"] <= _TARGETS["p99_ms"],
                         "compute_p99_us": nav["compute"]["p99_us"] <= _TARGETS["compute_p99_us"]},
         "floor": machine_floor(opts.floor_samples),
     }
+    if sub_report is not None:
+        out["ros2"] = _ros_figures(opts, sub_report, report["ros"], health, windows, ranges,
+                                   wait_s)
     return out
 
 
 if __name__ == "__main__":
+    import sys
+
     print(json.dumps(run_serve_bench(ServeBenchOptions(navigate_s=5, idle_s=2, teleop_s=2,
-                                                       floor_samples=10)), indent=1))
+                                                       floor_samples=10,
+                                                       ros2="--ros2" in sys.argv[1:])),
+                     indent=1))

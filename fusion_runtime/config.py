@@ -269,11 +269,28 @@ class Config(Section):
     teleop: TeleopConfig = TeleopConfig()
     service: ServiceConfig = ServiceConfig()
 
+    @model_validator(mode="after")
+    def _protected_are_controllers(self) -> Config:
+        known = set(self.fusion.controller_names) | set(CONTROLLER_NAMES)
+        bad = [n for n in self.supervisor.never_eliminate if n not in known]
+        if bad:
+            raise ValueError(f"supervisor.never_eliminate: unknown controller names {bad} "
+                             f"(fusion.controllers: {list(self.fusion.controller_names)})")
+        return self
+
+
+def _key(loc: tuple[int | str, ...]) -> str:
+    """A dotted key path with list positions as ``[k]``: ``fusion.controllers[4]``."""
+    out = ""
+    for part in loc:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out
+
 
 def _format_errors(where: str, exc: ValidationError) -> str:
     lines = []
     for err in exc.errors():
-        key = ".".join(str(p) for p in err["loc"])
+        key = _key(err["loc"])
         msg = "unknown key" if err["type"] == "extra_forbidden" else err["msg"]
         lines.append(f"{where}: {key}: {msg}" if key else f"{where}: {msg}")
     return "\n".join(lines)
@@ -313,8 +330,7 @@ def with_overrides(cfg: Config, **sections: dict[str, Any]) -> Config:
         try:
             update[name] = type(section).model_validate({**section.model_dump(), **given})
         except ValidationError as exc:
-            lines = [f"{name}.{'.'.join(str(p) for p in e['loc'])}: {e['msg']}"
-                     for e in exc.errors()]
+            lines = [f"{_key((name, *e['loc']))}: {e['msg']}" for e in exc.errors()]
             raise ConfigError("\n".join(lines)) from exc
     return cfg.model_copy(update=update) if update else cfg
 

@@ -24,6 +24,7 @@ from fusion_runtime.records import (
     CycleRecord,
     GoalRequest,
     HealthSample,
+    LoopTelemetry,
     StateSample,
     StopRequest,
 )
@@ -137,7 +138,7 @@ class ControlLoop:
         cfg: Config,
         listeners: Sequence[LoopListener] = (),
         clock: Callable[[], float] = time.perf_counter,
-        inputs: Callable[[], list[GoalRequest | StopRequest]] | None = None,
+        telemetry: LoopTelemetry | None = None,
         reconnect: Callable[[], bool] | None = None,
         progress: Callable[[CycleRecord, float], None] | None = None,
         origin: tuple[float, float, float] = (0.0, 0.0, 0.0),
@@ -169,7 +170,7 @@ class ControlLoop:
         self._echo_memory = EchoMemory()  # the last seconds' echoes, for the turn guard
         self._standoff = GuardStandoff()  # thins the turn guard's margin in a standoff
         self.clock = clock
-        self.inputs = inputs
+        self.telemetry = telemetry
         self.reconnect = reconnect
         self.progress = progress
         self._stop_requested: str | None = None
@@ -185,9 +186,7 @@ class ControlLoop:
         self.late = 0
         self.cycles = 0
         self.last_compute_s = 0.0  # SIP -> command of the last fused cycle (host s)
-        self.rejected_inputs: Callable[[], int] = lambda: 0
         self.safety: Safety | None = None
-        self.telemetry_dropped: Callable[[], int] = lambda: 0
 
     def _hooks(self, method: str) -> list[Callable[..., None]]:
         """The listeners' bound ``method``s, in listener order (listeners may lack some)."""
@@ -223,8 +222,8 @@ class ControlLoop:
             cycle_p99_us=float(p99),
             late_cycles=self.late,
             cycles=self.cycles,
-            telemetry_dropped=self.telemetry_dropped(),
-            rejected_inputs=self.rejected_inputs(),
+            telemetry_dropped=self.telemetry.dropped if self.telemetry is not None else 0,
+            rejected_inputs=self.telemetry.rejected_total if self.telemetry is not None else 0,
             motors=self.safety.report.motors if self.safety else "on",
             motors_wait_s=self.safety.report.motors_wait_s if self.safety else 0.0,
             stalls=self.safety.report.stalls if self.safety else 0,
@@ -234,9 +233,9 @@ class ControlLoop:
         )
 
     def _apply_inputs(self, goal: list[float]) -> None:
-        if self.inputs is None:
+        if self.telemetry is None:
             return
-        for req in self.inputs():
+        for req in self.telemetry.poll_inputs():
             if isinstance(req, GoalRequest):
                 goal[0], goal[1] = req.x_mm, req.y_mm
                 self.core.set_goal((req.x_mm, req.y_mm))

@@ -22,7 +22,7 @@ from p2dx_bridge.driver import Driver, DriverSettings
 from p2dx_bridge.errors import ConnectError, TransportError
 
 __all__ = ["MissionOptions", "MissionOutcome", "run_mission", "driver_settings", "write_failed_run",
-           "clock_info", "telemetry_settings"]
+           "clock_info", "fusion_cycle_info", "telemetry_settings"]
 
 _SWITCH_INTERVAL_S = 0.0005
 
@@ -148,7 +148,8 @@ def run_mission(opts: MissionOptions) -> MissionOutcome:
         listeners: list[Any] = [metrics, *tel_listeners, *opts.extra_listeners]
         run_info = {"robot": {"name": info.name, "class": info.robot_class, "subclass": info.subclass},
                     "sonar_poses": poses, "goal": list(opts.goal_mm), "config": config_to_dict(cfg),
-                    "clock": clock_info(driver), **opts.run_info}
+                    "clock": clock_info(driver), "fusion_cycle": fusion_cycle_info(core),
+                    **opts.run_info}
         if opts.on_connected is not None:
             opts.on_connected(driver)
         if recorder is not None:
@@ -163,13 +164,10 @@ def run_mission(opts: MissionOptions) -> MissionOutcome:
 
         loop = ControlLoop(
             driver, core, cfg, listeners,
-            inputs=getattr(tel, "poll_inputs", None),
+            telemetry=tel,
             reconnect=reconnect, progress=opts.progress, origin=opts.origin, route=opts.route,
             frame="map" if opts.run_info.get("frame") == "map" else "odometry",
         )
-        if tel is not None:
-            loop.telemetry_dropped = lambda: int(getattr(tel, "dropped", 0))
-            loop.rejected_inputs = lambda: int(getattr(tel, "rejected_total", 0))
         result = loop.run(opts.goal_mm)
     finally:
         driver.close()
@@ -187,14 +185,20 @@ def run_mission(opts: MissionOptions) -> MissionOutcome:
     snap["reconnects"] = result.reconnects
     snap["safety"] = dict(result.safety)
     snap["clock"] = clock_info(driver)
+    snap["fusion_cycle"] = fusion_cycle_info(core)
     if driver.info is not None:
         snap["connect"] = {"tries": driver.info.tries, "sync_packets": driver.info.attempts,
                            "resent": driver.info.resent, "unverified": list(driver.info.unverified)}
-    rejected = int(getattr(tel, "rejected_total", 0) or 0) if tel is not None else 0
+    rejected = tel.rejected_total if tel is not None else 0
     dec = driver.decoder
-    return MissionOutcome(result, snap, int(getattr(tel, "dropped", 0) or 0), rejected,
+    return MissionOutcome(result, snap, tel.dropped if tel is not None else 0, rejected,
                           sips=driver.sips_total, bad_checksum=driver.bad_checksum_total,
                           bad_count=driver.bad_count_total, resyncs=dec.resyncs)
+
+
+def fusion_cycle_info(core: FusionCore) -> dict[str, str]:
+    """Which fusion cycle ran the mission (C or Python) and why, for run.json and metrics.json."""
+    return {"engine": core.engine, "reason": core.engine_reason}
 
 
 def clock_info(driver: Driver) -> dict[str, Any]:

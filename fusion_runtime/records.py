@@ -11,7 +11,7 @@ import math
 import threading
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 from p2dx_records import quick_init
 
@@ -31,6 +31,9 @@ __all__ = [
     "CancelRequest",
     "MotorsRequest",
     "ServiceRequest",
+    "RequestSource",
+    "Dropping",
+    "LoopTelemetry",
 ]
 
 
@@ -261,3 +264,30 @@ class MotorsRequest:
 
 
 ServiceRequest = CmdVelRequest | NavGoalRequest | CancelRequest | MotorsRequest | StopRequest
+
+
+class RequestSource(Protocol):
+    """Where a service's requests come from (the Zenoh interface, the ROS 2 node): drained
+    once per SIP, with the count of what it refused before the loop saw it."""
+
+    def poll(self) -> list[ServiceRequest]: ...
+
+    @property
+    def rejected_total(self) -> int: ...
+
+
+class Dropping(Protocol):
+    """A listener with a bounded queue: how many records it dropped."""
+
+    @property
+    def dropped(self) -> int: ...
+
+
+class LoopTelemetry(Dropping, Protocol):
+    """What a mission's loop asks of its telemetry: the goal and stop inputs received since
+    the last call, what it refused, and what it dropped."""
+
+    def poll_inputs(self) -> list[GoalRequest | StopRequest]: ...
+
+    @property
+    def rejected_total(self) -> int: ...

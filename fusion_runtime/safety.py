@@ -232,11 +232,6 @@ class Safety:
         return Verdict("end", "stalled",
                        f"wheels stalled for {loop.stall_time_s:g} s while driving forward {why}")
 
-    @property
-    def backing_off(self) -> bool:
-        """True while a backoff is under way."""
-        return self._backoff_from is not None
-
     # ---------------------------------------------------------------- progress
     def _progress(self, t: float, err: float) -> Verdict:
         loop = self.loop

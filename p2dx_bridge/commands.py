@@ -13,7 +13,7 @@ from types import MappingProxyType
 from p2dx_records import quick_init
 
 from .errors import ProtocolError
-from .framing import PYTHON_FRAMING, Frame, encode_frame
+from .framing import FRAMING, Frame, encode_frame
 
 __all__ = [
     "ARG_KIND",
@@ -383,14 +383,9 @@ def _decode_str(command: int, payload: bytes) -> ClientCommand | MalformedComman
 
 
 _c_command_decode: Callable[[int, bytes], ClientCommand | None] | None = None
-if not PYTHON_FRAMING:
-    try:  # the decoder in C (p2dx_bridge/_framing.c): it builds these very records
-        from p2dx_bridge._framing import bind_command as _c_bind_command
-        from p2dx_bridge._framing import command_decode as _c_command_decode
-    except ImportError:  # pragma: no cover - without a compiler the Python decoder runs
-        _c_command_decode = None
-    else:
-        _c_bind_command(ClientCommand)
+if FRAMING.module is not None:  # the decoder in C (p2dx_bridge/_framing.c) builds these records
+    _c_command_decode = FRAMING.module.command_decode
+    FRAMING.module.bind_command(ClientCommand)
 
 _ARG_DECODERS: dict[int, Callable[[int, bytes], ClientCommand | MalformedCommand]] = {
     ArgType.INT: _decode_int,

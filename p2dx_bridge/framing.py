@@ -6,16 +6,17 @@ number of bytes after itself (id + payload + 2 checksum bytes) and must be 3..20
 
 from __future__ import annotations
 
-import os
 import struct
 from collections.abc import Callable
 from dataclasses import dataclass
 
 from p2dx_records import quick_init
+from p2dx_records.accel import load
 
 from .errors import ProtocolError
 
 __all__ = [
+    "FRAMING",
     "PYTHON_FRAMING",
     "HEADER",
     "MAX_COUNT",
@@ -90,20 +91,20 @@ def _scan_python(buf: bytearray, pos: int, max_count: int) -> tuple[int, int, in
     return (SCAN_FRAME if ok else SCAN_BAD_CHECKSUM), idx, end
 
 
-_c_checksum: Callable[[bytes | bytearray | memoryview], int] | None
-_c_frame: Callable[[int, bytes], bytes] | None
-_c_scan: Callable[[bytearray, int, int], tuple[int, int, int]] | None
-try:  # the same three in C (p2dx_bridge/_framing.c), built by the install if it can
-    from p2dx_bridge._framing import checksum as _c_checksum
-    from p2dx_bridge._framing import frame as _c_frame
-    from p2dx_bridge._framing import scan as _c_scan
-except ImportError:  # pragma: no cover - an install without a C compiler
-    _c_checksum = _c_frame = _c_scan = None
-
-#: P2DX_PYTHON_FRAMING=1: the codec's Python references even with its C twins built (to
-#: compare); the SIP and command codecs follow it too
-PYTHON_FRAMING = os.environ.get("P2DX_PYTHON_FRAMING", "") not in ("", "0")
-_USE_C = _c_scan is not None and not PYTHON_FRAMING
+#: the codec's byte work in C (p2dx_bridge/_framing.c), built by the install if it can; None
+#: without it or with P2DX_PURE_PYTHON=1 (or P2DX_PYTHON_FRAMING=1): the Python references run,
+#: and the SIP and command codecs follow it too
+FRAMING = load("p2dx_bridge._framing", alias="P2DX_PYTHON_FRAMING")
+#: the codec's Python references run
+PYTHON_FRAMING = FRAMING.module is None
+_c_checksum: Callable[[bytes | bytearray | memoryview], int] | None = None
+_c_frame: Callable[[int, bytes], bytes] | None = None
+_c_scan: Callable[[bytearray, int, int], tuple[int, int, int]] | None = None
+if FRAMING.module is not None:
+    _c_checksum = FRAMING.module.checksum
+    _c_frame = FRAMING.module.frame
+    _c_scan = FRAMING.module.scan
+_USE_C = _c_scan is not None
 _frame: Callable[[int, bytes], bytes] = _c_frame if _USE_C and _c_frame else _frame_python
 _scan: Callable[[bytearray, int, int], tuple[int, int, int]] = (
     _c_scan if _USE_C and _c_scan else _scan_python)
@@ -151,11 +152,9 @@ class Frame:
 
 
 _c_frames: Callable[[bytearray, int, int], tuple[list[Frame], int]] | None = None
-if _USE_C:  # whole valid packets in a row, as Frame records built in C
-    from p2dx_bridge._framing import bind_frame as _c_bind_frame
-    from p2dx_bridge._framing import frames as _c_frames
-
-    _c_bind_frame(Frame)
+if FRAMING.module is not None:  # whole valid packets in a row, as Frame records built in C
+    _c_frames = FRAMING.module.frames
+    FRAMING.module.bind_frame(Frame)
 
 
 @dataclass(frozen=True, slots=True)

@@ -12,15 +12,11 @@ from enum import Enum
 from p2dx_records import quick_init
 
 from .errors import ProtocolError
-from .framing import MAX_COUNT, PYTHON_FRAMING, Frame, encode_frame
+from .framing import FRAMING, MAX_COUNT, Frame, encode_frame
 
-_c_sip_frame: Callable[..., bytes] | None
-try:  # the layout written in C (p2dx_bridge/_framing.c), built by the install if it can
-    from p2dx_bridge._framing import sip_frame as _c_sip_frame
-except ImportError:  # pragma: no cover - without a compiler the Python layout runs
-    _c_sip_frame = None
-if PYTHON_FRAMING:
-    _c_sip_frame = None
+# the layout written in C (p2dx_bridge/_framing.c), when the framing's C twin is in use
+_c_sip_frame: Callable[..., bytes] | None = (
+    FRAMING.module.sip_frame if FRAMING.module is not None else None)
 
 __all__ = [
     "FLAG_MOTORS",
@@ -345,16 +341,10 @@ def _decode_sip_payload_python(packet_type: int, payload: bytes) -> Sip:
     raise ProtocolError(f"SIP tail truncated: {rest} bytes after the sonar list, need 5 or 16")
 
 
-_c_sip_decode: Callable[[int, bytes], Sip | None] | None
-try:  # the decoder in C (p2dx_bridge/_framing.c): it builds these very records
-    from p2dx_bridge._framing import bind_sip as _c_bind_sip
-    from p2dx_bridge._framing import sip_decode as _c_sip_decode
-except ImportError:  # pragma: no cover - without a compiler the Python decoder runs
-    _c_sip_decode = None
-else:
-    _c_bind_sip(Sip, SonarReading, SipTail.ARCOS, SipTail.P2OS)
-if PYTHON_FRAMING:
-    _c_sip_decode = None
+_c_sip_decode: Callable[[int, bytes], Sip | None] | None = None
+if FRAMING.module is not None:  # the decoder in C (p2dx_bridge/_framing.c) builds these records
+    _c_sip_decode = FRAMING.module.sip_decode
+    FRAMING.module.bind_sip(Sip, SonarReading, SipTail.ARCOS, SipTail.P2OS)
 
 
 def decode_sip(frame: Frame) -> Sip:

@@ -51,8 +51,6 @@ class ByteLink(Protocol):
     def is_serial(self) -> bool: ...
     def read(self, timeout_s: float = 0.05) -> bytes: ...
     def write(self, data: bytes) -> None: ...
-    def set_baud(self, baud: int) -> None: ...
-    def flush_input(self) -> None: ...
     def close(self) -> None: ...
 
 
@@ -150,21 +148,6 @@ class Link:
             self._port.write(data)
         except (serial.SerialException, OSError, TypeError, AttributeError) as exc:
             raise TransportError(f"{self.url}: {exc}") from exc
-
-    def set_baud(self, baud: int) -> None:
-        """Change the local baud rate (serial links only)."""
-        if baud not in LINK_BAUDS:
-            raise TransportError(f"{self.url}: unsupported baud {baud}")
-        if self.is_serial:
-            self._port.baudrate = baud
-        self.baud = baud
-
-    def flush_input(self) -> None:
-        """Discard bytes already received and not yet read."""
-        try:
-            self._port.reset_input_buffer()
-        except (serial.SerialException, OSError, AttributeError):
-            pass
 
     def close(self) -> None:
         """Close the link; never raises."""

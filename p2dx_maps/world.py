@@ -11,7 +11,6 @@ World frame: x/y in mm, heading in rad counter-clockwise."""
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
@@ -20,23 +19,23 @@ import numpy as np
 from numpy.typing import NDArray
 
 from p2dx_maps.segment_grid import MARGIN_MM, SegmentGrid
+from p2dx_records.accel import load
 
 if TYPE_CHECKING:
     from p2dx_maps._raycast import RayGrid
 
-_NativeRayGrid: type[RayGrid] | None
-try:  # the ray walk and the body clearance in C (p2dx_maps/_raycast.c), built by the install
-    from p2dx_maps._raycast import RayGrid as _NativeRayGrid  # when a compiler is there
-except ImportError:  # without it the Python walk and search below answer
-    _NativeRayGrid = None
+# the ray walk and the body clearance in C (p2dx_maps/_raycast.c), built by the install when a
+# compiler is there; without it, or with P2DX_PURE_PYTHON=1 (or P2DX_PYTHON_RAYS=1), the Python
+# walk and search below answer
+RAYCAST = load("p2dx_maps._raycast", alias="P2DX_PYTHON_RAYS")
+_NativeRayGrid: type[RayGrid] | None = (
+    RAYCAST.module.RayGrid if RAYCAST.module is not None else None)
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["World", "Place", "box_segments", "FloatArray"]
+__all__ = ["World", "Place", "box_segments", "FloatArray", "RAYCAST"]
 
 _PARALLEL_EPS = 1e-12
-# P2DX_PYTHON_RAYS=1: rays and body clearances in Python even with the C built (to compare)
-_PYTHON_RAYS = os.environ.get("P2DX_PYTHON_RAYS", "") not in ("", "0")
 _SMALL_WORLD = 64  # segments up to which distance queries skip the grid
 _FEW = 24  # up to this many candidates, a plain loop beats numpy's per-call overhead
 _CellSegments = list[tuple[int, float, float, float, float]]  # (index, ax, ay, ex, ey) mm
@@ -150,7 +149,7 @@ class World:
         if tables.grid is None:
             grid = tables.grid = SegmentGrid(self.segments)
             tables.len2 = self._len2.tolist()
-            if _NativeRayGrid is not None and not _PYTHON_RAYS:
+            if _NativeRayGrid is not None:
                 a, e = self._a, self._e
                 tables.native = _NativeRayGrid(
                     grid.x0, grid.y0, grid.x1, grid.y1, grid.cell_mm, grid.ncols, grid.nrows,
@@ -163,7 +162,7 @@ class World:
 
     def _native(self) -> RayGrid | None:
         """The grid's tables in C (built with the index on first use), or None without the
-        extension or with P2DX_PYTHON_RAYS=1."""
+        extension or with P2DX_PURE_PYTHON=1."""
         if self._tables.grid is None:
             self.grid  # noqa: B018 - builds the index, and its C tables with it
         return self._tables.native
@@ -248,7 +247,7 @@ class World:
         ray along each disc's axis (``mounts[d]`` = its x mm, y mm, heading rad in the robot
         frame), a miss read as ``max_range``, a hit clamped to [min_range, max_range]. In C,
         the same bits as casting the rays one by one with :meth:`cast_ray`; None without the
-        extension (or with P2DX_PYTHON_RAYS=1), for the caller to cast them itself."""
+        extension (or with P2DX_PURE_PYTHON=1), for the caller to cast them itself."""
         native = self._native()
         if native is None:
             return None

@@ -89,12 +89,6 @@ class BatchLink(LinkEvents):
         self._check()
         self.session.feed(bytes(data))
 
-    def set_baud(self, baud: int) -> None:
-        self.baud = baud
-
-    def flush_input(self) -> None:
-        self._rx.clear()
-
     def close(self) -> None:
         """The host let go of the port (the controller keeps running)."""
         self._open = False

@@ -17,10 +17,9 @@ from __future__ import annotations
 import importlib
 import logging
 import math
-import queue
-import threading
 from typing import Any
 
+from p2dx_records.worker import QueuedWorker
 from sim_device.emulator import Emulator
 
 __all__ = ["SimFoxgloveView", "SIM_TOPICS"]
@@ -33,11 +32,10 @@ SIM_TOPICS = {
     "truth_pose": "/sim/truth/pose",
     "rays": "/sim/sonar/rays",
 }
-_STOP = object()
 _SCENE = object()
 
 
-class SimFoxgloveView:
+class SimFoxgloveView(QueuedWorker):
     """Serve an emulator's truth on a Foxglove WebSocket server until close().
 
     Raises ImportError without the SDK; the SDK's own error if the port is taken.
@@ -57,9 +55,8 @@ class SimFoxgloveView:
         self._discs = [(p.x_mm, p.y_mm, math.radians(p.th_deg)) for p in poses]
         self._max_range = float(emu.params.sonar_max_range_mm)
         self._rays: dict[int, tuple[float, float, float, float, bool]] = {}
-        self._queue: queue.Queue[object] = queue.Queue(maxsize=queue_size)
+        super().__init__(queue_size, "sim-foxglove")
         self._period = pose_period_s
-        self.dropped = 0
         self._ctx = fg.Context()
         self._map = ch.SceneUpdateChannel(SIM_TOPICS["map"], context=self._ctx)
         self._tf = ch.FrameTransformsChannel(SIM_TOPICS["tf"], context=self._ctx)
@@ -76,9 +73,8 @@ class SimFoxgloveView:
                                        server_listener=Resend())
         self.host = host
         self.port = int(self._server.port)
-        self._closed = False
-        self._thread = threading.Thread(target=self._run, name="sim-foxglove", daemon=True)
-        self._thread.start()
+        self.put(_SCENE)  # the map first, once the worker starts
+        self.start_worker()
         emu.on_sonar = self._on_sonar
 
     @property
@@ -86,33 +82,27 @@ class SimFoxgloveView:
         return f"ws://{self.host}:{self.port}"
 
     def _put(self, item: object) -> None:
-        try:
-            self._queue.put_nowait(item)
-        except queue.Full:
-            self.dropped += 1
+        self.put(item)
 
     def _on_sonar(self, t: float, pose: tuple[float, float, float],
                   readings: list[tuple[int, float]]) -> None:
         self._put((t, pose, list(readings)))
 
     # ---------------------------------------------------------------- worker
-    def _run(self) -> None:
-        self._emit_scene()
-        while True:
-            try:
-                item = self._queue.get(timeout=self._period)
-            except queue.Empty:
-                item = None
-            if item is _STOP:
-                break
-            try:
-                if item is _SCENE:
-                    self._emit_scene()
-                elif isinstance(item, tuple):
-                    self._emit_rays(*item)
-                self._emit_pose()
-            except Exception:  # noqa: BLE001 - the view must not take the emulator down
-                _log.exception("sim foxglove view failed to log")
+    def wait_s(self) -> float:
+        """The true pose is sent at least this often (s)."""
+        return self._period
+
+    def take(self, item: object) -> None:
+        """The map, a firing's rays or nothing new, then the true pose (worker thread)."""
+        try:
+            if item is _SCENE:
+                self._emit_scene()
+            elif isinstance(item, tuple):
+                self._emit_rays(*item)
+            self._emit_pose()
+        except Exception:  # noqa: BLE001 - the view must not take the emulator down
+            _log.exception("sim foxglove view failed to log")
 
     def _stamp(self, t: float) -> tuple[Any, int]:
         ns = max(0, int(round(t * 1e9)))
@@ -180,12 +170,7 @@ class SimFoxgloveView:
         """Stop observing, flush, stop the server. Idempotent."""
         if self._closed:
             return
-        self._closed = True
         if self.emu.on_sonar == self._on_sonar:
             self.emu.on_sonar = None
-        try:
-            self._queue.put(_STOP, timeout=2.0)
-        except queue.Full:
-            pass
-        self._thread.join(2.0)
+        self.stop_worker(2.0)
         self._server.stop()

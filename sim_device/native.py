@@ -1,25 +1,27 @@
 """The emulator's C twins (``sim_device/_emulator.c``): where a block ends, the sonar's firing
 schedule of a block, and the SIP's raw values. Each is None when the extension is not built
-(an install without a C compiler) or when ``P2DX_PYTHON_EMULATOR=1`` asks for the Python
-references, which then run instead (to compare)."""
+(an install without a C compiler) or when ``P2DX_PURE_PYTHON=1`` (or ``P2DX_PYTHON_EMULATOR=1``)
+asks for the Python references, which then run instead (to compare)."""
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable
 from typing import Any
 
-__all__ = ["PYTHON_EMULATOR", "event_steps", "firings", "sip_values"]
+from p2dx_records.accel import load
 
-#: P2DX_PYTHON_EMULATOR=1: the Python references even with the C twins built
-PYTHON_EMULATOR = os.environ.get("P2DX_PYTHON_EMULATOR", "") not in ("", "0")
+__all__ = ["EMULATOR", "PYTHON_EMULATOR", "event_steps", "firings", "sip_values"]
+
+#: the extension, or None with the reason (p2dx_records.accel)
+EMULATOR = load("sim_device._emulator", alias="P2DX_PYTHON_EMULATOR")
+#: the Python references run (the extension not built, or turned off)
+PYTHON_EMULATOR = EMULATOR.module is None
 
 event_steps: Callable[[float, float, float, int, float, float, float, float],
                       tuple[int, float, float]] | None = None
 firings: Callable[..., tuple[Any, ...]] | None = None
 sip_values: Callable[..., tuple[Any, ...] | None] | None = None
-if not PYTHON_EMULATOR:
-    try:  # built by the install if it can
-        from sim_device._emulator import event_steps, firings, sip_values
-    except ImportError:  # pragma: no cover - without a compiler the Python references run
-        event_steps = firings = sip_values = None
+if EMULATOR.module is not None:
+    event_steps = EMULATOR.module.event_steps
+    firings = EMULATOR.module.firings
+    sip_values = EMULATOR.module.sip_values

@@ -6,7 +6,6 @@ Units inside: mm, mm/s, mm/s^2, rad, rad/s; the setters take deg and deg/s where
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
@@ -16,14 +15,16 @@ from scipy.linalg import expm
 from threadpoolctl import threadpool_limits
 
 from p2dx_maps.world import World
+from p2dx_records.accel import load
 
-_free_steps: Callable[..., tuple[Any, ...]] | None
-try:  # the free steps of a block in C (sim_device/_steps.c), built by the install if it can
-    from sim_device._steps import free_steps as _free_steps
-except ImportError:  # without it the Python loop runs every step, with the same bits
-    _free_steps = None
+# the free steps of a block in C (sim_device/_steps.c), built by the install if it can; without
+# it, or with P2DX_PURE_PYTHON=1 (or P2DX_PYTHON_STEPS=1), the Python loop runs every step, with
+# the same bits
+STEPS = load("sim_device._steps", alias="P2DX_PYTHON_STEPS")
+_free_steps: Callable[..., tuple[Any, ...]] | None = (
+    STEPS.module.free_steps if STEPS.module is not None else None)
 
-__all__ = ["RobotGeometry", "MotionLimits", "AngularDynamics", "OdometryError",
+__all__ = ["STEPS", "RobotGeometry", "MotionLimits", "AngularDynamics", "OdometryError",
            "DiffDriveRobot"]
 
 _NEAR_MOVE_MM = 300.0  # collision broad phase: refresh the nearby segments after this travel
@@ -33,8 +34,6 @@ _NEAR_MOVE_MM = 300.0  # collision broad phase: refresh the nearby segments afte
 _ANCHOR_RADIUS_MM = 600.0
 _ANCHOR_MARGIN_MM = 1.0
 _ANCHOR_RETRY_MM = 40.0
-# P2DX_PYTHON_STEPS=1: every step of a block in Python even with the C steps built (to compare)
-_PYTHON_STEPS = os.environ.get("P2DX_PYTHON_STEPS", "") not in ("", "0")
 Pose = tuple[float, float, float]
 _Phi = tuple[float, float, float, float, float, float]
 # Discretisations of eq. (1) by (a, b, k, dt rounded to 1e-12 s), shared by every robot of the
@@ -591,7 +590,7 @@ class DiffDriveRobot:
         x, y, th = self._pose
         ox, oy, oth = self._odom
         # the free steps in C when the extension is built: the same steps, the same bits
-        kernel = _free_steps if noise == 0.0 and not _PYTHON_STEPS else None
+        kernel = _free_steps if noise == 0.0 else None
         reach = self._reach
         i = 0
         while i < n:

@@ -148,11 +148,6 @@ class PtyEndpoint:
             return None
         return self._line_t + 1.0 / self._rate
 
-    @property
-    def queued(self) -> int:
-        """Bytes waiting for the line."""
-        return len(self._queue)
-
     def _raw_write(self, data: bytes) -> None:
         try:
             os.write(self.master, data)

@@ -72,6 +72,17 @@ def _serve(plan: BenchPlan) -> dict[str, Any]:
     return run_serve_bench(ServeBenchOptions())
 
 
+def _serve_ros2(plan: BenchPlan) -> dict[str, Any]:
+    """``serve`` with the service also a ROS 2 node and an rclpy subscriber to everything it
+    publishes (about 70 s; quick about 25 s). Needs the ros2 extra."""
+    from benchmarks.serve_bench import ServeBenchOptions, run_serve_bench
+
+    if plan.quick:
+        return run_serve_bench(ServeBenchOptions(navigate_s=4.0, idle_s=2.0, teleop_s=2.0,
+                                                 floor_samples=20, ros2=True))
+    return run_serve_bench(ServeBenchOptions(ros2=True))
+
+
 def _mission(plan: BenchPlan) -> dict[str, Any]:
     from benchmarks.mission_bench import MissionBenchOptions, run_mission_bench
 
@@ -141,6 +152,7 @@ BENCHES: dict[str, Callable[[BenchPlan], dict[str, Any]]] = {
     "latency": _latency,
     "loop": _loop,
     "serve": _serve,
+    "serve_ros2": _serve_ros2,
     "mission": _mission,
     "emulator": _emulator,
     "fleet": _fleet,
@@ -150,8 +162,9 @@ BENCHES: dict[str, Callable[[BenchPlan], dict[str, Any]]] = {
     "suite": _suite,
 }
 
-#: run only when named (`--only suite` or `--suite`): minutes of missions, not a speed figure.
-OPT_IN: frozenset[str] = frozenset({"suite"})
+#: run only when named (`--only suite` or `--suite`): minutes of missions, not a speed figure;
+#: `--only serve_ros2`: about 70 s more, and it needs the ros2 extra (rclpy).
+OPT_IN: frozenset[str] = frozenset({"suite", "serve_ros2"})
 
 
 def run_benches(names: list[str], plan: BenchPlan,
@@ -242,18 +255,18 @@ def _serve_window(w: dict[str, Any], target_ms: float | None = None,
             f"{met(comp.get('p99_us'), target_us)})")
 
 
-def _serve_rows(d: dict[str, Any]) -> list[tuple[str, str]]:
+def _serve_rows(d: dict[str, Any], name: str = "serve") -> list[tuple[str, str]]:
     windows = d.get("windows", {})
     t = d.get("targets", {})
     nav_lat, nav_comp = _serve_window(windows.get("navigate", {}), t.get("p99_ms"),
                                       t.get("compute_p99_us"))
-    rows = [("serve navigate: SIP->command p50 / p99 (target p99 <= 2 ms)", nav_lat),
-            ("serve navigate: compute p50 / p99 (target p99 <= 500 µs)", nav_comp)]
-    for name in ("idle", "teleop"):
-        if name in windows:
-            lat, comp = _serve_window(windows[name])
-            rows.append((f"  {name}: SIP->command p50 / p99", lat))
-            rows.append((f"  {name}: compute p50 / p99", comp))
+    rows = [(f"{name} navigate: SIP->command p50 / p99 (target p99 <= 2 ms)", nav_lat),
+            (f"{name} navigate: compute p50 / p99 (target p99 <= 500 µs)", nav_comp)]
+    for window in ("idle", "teleop"):
+        if window in windows:
+            lat, comp = _serve_window(windows[window])
+            rows.append((f"  {window}: SIP->command p50 / p99", lat))
+            rows.append((f"  {window}: compute p50 / p99", comp))
     nav = windows.get("navigate", {})
     goals = d.get("goals", {})
     health = d.get("health", {})
@@ -270,6 +283,28 @@ def _serve_rows(d: dict[str, Any]) -> list[tuple[str, str]]:
          f"{_num(_floor(d, 'paced_p50_us'))} / {_num(_floor(d, 'paced_p99_us'))} µs"),
     ]
     return rows
+
+
+def _serve_ros2_rows(d: dict[str, Any]) -> list[tuple[str, str]]:
+    """``serve``'s rows, then what the ROS 2 subscriber received and what the node dropped."""
+    ros = d.get("ros2", {})
+    rx = ros.get("received", {})
+    lo, hi = ros.get("ranges_min_max", [None, None])
+    nav = ros.get("windows", {}).get("navigate", {})
+    delay = nav.get("pose_delay", {})
+    return [
+        *_serve_rows(d, "serve_ros2"),
+        ("  ROS received: pose / cloud / battery",
+         f"{rx.get('pose')} / {rx.get('sonar_pointcloud2')} / {rx.get('battery_voltage')}"),
+        ("  ROS received: range_N (min..max) / diag",
+         f"{lo}..{hi} / {rx.get('/diagnostics')}, motors_state {rx.get('motors_state')}, "
+         f"map {rx.get('map')}; {ros.get('received_total')} in all"),
+        ("  ROS navigate pose delay p50 / p99",
+         f"{_num(delay.get('p50_ms'))} / {_num(delay.get('p99_ms'))} ms (n {delay.get('n')})"),
+        ("  ROS dropped (node / health), errors",
+         f"{ros.get('ros_dropped')} / {ros.get('health_ros_dropped')}, publish errors "
+         f"{ros.get('publish_errors')}, first pose after {_num(ros.get('first_pose_s'))} s"),
+    ]
 
 
 _ROWS: dict[str, Callable[[dict[str, Any]], list[tuple[str, str]]]] = {
@@ -313,6 +348,7 @@ _ROWS: dict[str, Callable[[dict[str, Any]], list[tuple[str, str]]]] = {
          f"{_num(_floor(d, 'paced_p50_us'))} / {_num(_floor(d, 'paced_p99_us'))} µs"),
     ],
     "serve": _serve_rows,
+    "serve_ros2": _serve_ros2_rows,
     "mission": lambda d: [
         (f"lockstep mission {d.get('world')} (target >= 100x)", _med(d, "speedup")),
         ("  runtime loop alone (emulator thread)", _med(d, "loop_speedup")),

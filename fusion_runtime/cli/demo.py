@@ -20,6 +20,7 @@ from fusion_runtime.cli.progress import ProgressLine
 from fusion_runtime.cli.sim import add_sonar_model_arguments, sonar_model_settings
 from fusion_runtime.experiments.common_objective import run_common_objective
 from fusion_runtime.experiments.office import DemoOptions, run_office_mission
+from fusion_runtime.fusion.core import engine_line
 from fusion_runtime.report.document import format_table3
 
 __all__ = ["add_demo_parser", "cmd_demo", "run_demo"]
@@ -29,6 +30,8 @@ def run_demo(opts: DemoOptions) -> int:
     """Run the scenario, print Table 3 and where the run folder is; the mission's exit code."""
     if opts.scenario == "common-objective":
         return run_common_objective(opts)
+    if opts.cfg is not None:
+        print(engine_line(opts.cfg), file=sys.stderr, flush=True)
     progress = ProgressLine(enabled=not opts.quiet)
     try:
         res = run_office_mission(opts, progress=progress)

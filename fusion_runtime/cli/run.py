@@ -18,6 +18,7 @@ from fusion_runtime.cli.common import (
 from fusion_runtime.cli.errors import UsageError
 from fusion_runtime.cli.progress import LinkRateWarning, ProgressLine, RecoveryNote
 from fusion_runtime.config import Config
+from fusion_runtime.fusion.core import engine_line
 from fusion_runtime.map_mission import MapMission, MapMissionError, plan_map_mission
 from fusion_runtime.mission import MissionOptions, run_mission
 from fusion_runtime.report.run_folder import write_metrics
@@ -73,7 +74,8 @@ def cmd_run(args: argparse.Namespace) -> int:
                           origin=mission.start if mission is not None else (0.0, 0.0, 0.0),
                           run_info=mission.run_info(cfg) if mission is not None else {},
                           extra_listeners=listeners,
-                          on_connected=lambda d: print(f"clock: {d.robot_clock.describe()}",
+                          on_connected=lambda d: print(f"clock: {d.robot_clock.describe()}\n"
+                                                       f"{engine_line(cfg)}",
                                                        file=sys.stderr, flush=True),
                           record_sink=view.json_sink() if view is not None and record else None)
     try:

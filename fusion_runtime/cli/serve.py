@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import re
 import sys
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -16,11 +15,11 @@ from fusion_runtime.cli.common import (
     load_cfg,
 )
 from fusion_runtime.cli.errors import UsageError
-from fusion_runtime.config import Config, config_to_dict
+from fusion_runtime.config import Config
+from fusion_runtime.fusion.core import engine_line
 from fusion_runtime.map_mission import MapMissionError, load_map_world, place_pose
-from fusion_runtime.mission import telemetry_settings
-from fusion_runtime.records import ServiceRequest
 from fusion_runtime.service.service import RobotService
+from fusion_runtime.service.zenoh_side import ZenohSide
 from fusion_runtime.telemetry.foxglove import open_view
 from p2dx_bridge.params import params_for
 from p2dx_interface.keys import validate_robot_name
@@ -58,19 +57,6 @@ def _ros_options(args: argparse.Namespace) -> None:
     require_rclpy("--ros2")
 
 
-def _merged(*sources: Callable[[], list[ServiceRequest]]) -> Callable[[], list[ServiceRequest]]:
-    """One inputs callable draining every source, in order (Zenoh first, then ROS)."""
-    def poll() -> list[ServiceRequest]:
-        out: list[ServiceRequest] = []
-        for source in sources:
-            got = source()
-            if got:
-                out.extend(got)
-        return out
-
-    return poll
-
-
 def cmd_serve(args: argparse.Namespace) -> int:
     """Serve the robot until SIGTERM or Ctrl-C; 0 then (the robot stopped), 2 for a usage or
     configuration error before anything starts."""
@@ -98,27 +84,20 @@ def cmd_serve(args: argparse.Namespace) -> int:
     sonar = [(p.x_mm, p.y_mm, p.th_deg) for p in params.sonar_poses]
     view = open_view(cfg.robot.name, live=foxglove_address(args), record=None, sonar_poses=sonar)
     install_sigterm()
-    session: Any = None
-    tel: Any = None
-    api: Any = None
+    zside: ZenohSide | None = None
     ros: Any = None
     listeners: list[Any] = [view] if view is not None else []
     try:
         if cfg.telemetry.enabled:
-            from fusion_runtime.telemetry.publisher import ZenohTelemetry
-            from fusion_runtime.telemetry.service_api import ServiceInterface
-            from fusion_runtime.telemetry.session import EndpointInUse, open_session
+            from fusion_runtime.telemetry.session import EndpointInUse
 
-            settings = telemetry_settings(cfg)
             try:
-                session = open_session(settings)
+                zside = ZenohSide(cfg)
             except EndpointInUse as exc:
                 # not a configuration error: the port may be free again soon (systemd retries)
                 print(f"p2dx serve: telemetry: {exc}", file=sys.stderr)
                 return 1
-            tel = ZenohTelemetry(settings, lambda: config_to_dict(cfg), lambda: {},
-                                 session=session)
-            listeners.insert(0, tel)
+            listeners.insert(0, zside.telemetry)
         if args.ros2:
             from fusion_runtime.ros2.bridge import DEFAULT_NAMESPACE, RosBridge
 
@@ -135,19 +114,10 @@ def cmd_serve(args: argparse.Namespace) -> int:
         service = RobotService(args.port, cfg, world=world,
                                map_path=Path(args.map) if args.map else None, start=start,
                                runs_dir=runs, listeners=listeners,
-                               inputs=_merged(lambda: api.poll() if api is not None else [],
-                                              lambda: ros.poll() if ros is not None else []))
-        if session is not None:
-            api = ServiceInterface(session, cfg.robot.name, status=service.status,
-                                   result=service.result, known_goal=service.book.known,
-                                   inbox_size=cfg.telemetry.queue_size,
-                                   max_payload_bytes=cfg.telemetry.max_payload_bytes,
-                                   reply_timeout_s=cfg.service.reply_timeout_s)
-            service.telemetry_dropped = lambda: int(tel.dropped)
-        service.rejected_inputs = lambda: ((int(api.rejected_total) if api is not None else 0)
-                                           + (int(ros.rejected_total) if ros is not None else 0))
-        if ros is not None:
-            service.ros_dropped = lambda: int(ros.dropped)
+                               sources=[ros] if ros is not None else [],
+                               telemetry=zside.telemetry if zside is not None else None, ros=ros)
+        if zside is not None:
+            zside.attach(service)
         where = ", ".join(cfg.telemetry.listen) if cfg.telemetry.enabled else "off"
         print(f"p2dx serve: robot {cfg.robot.name!r} on {args.port}; zenoh {where}; frame "
               f"{service.frame.name}" + (f" of {args.map} from {start_name}" if world else "")
@@ -155,16 +125,13 @@ def cmd_serve(args: argparse.Namespace) -> int:
               file=sys.stderr, flush=True)
         if view is not None and view.url is not None:
             print(f"foxglove: live view on {view.url}", file=sys.stderr, flush=True)
+        print(engine_line(cfg), file=sys.stderr, flush=True)
         service.run()
     finally:
         if ros is not None:
             ros.close()
-        if api is not None:
-            api.close()
-        if tel is not None:
-            tel.close()
-        if session is not None and not session.is_closed():
-            session.close()
+        if zside is not None:
+            zside.close()
         if view is not None:
             view.close()
     print("p2dx serve: stopped; robot stopped (VEL 0, ENABLE 0, CLOSE sent)", file=sys.stderr)

@@ -1,8 +1,10 @@
 """Fusion methods behind one interface: the DIF (default) and four baselines for comparison.
 
-Each fuser takes, per controller in the canonical order (corridor, goal, avoid, wall), the tuple
-``(v mm/s, w deg/s, R_v, R_w)`` (R = inf: not active) and returns (v, w); each channel is fused
-separately. With no active controller on a channel every method holds its last output (0 at
+Each fuser takes, per controller in the configured order (default corridor, goal, avoid, wall),
+the tuple ``(v mm/s, w deg/s, R_v, R_w)`` (R = inf: not active) and returns (v, w); each channel
+is fused separately. ``fusion.method`` names a built-in below or a ``FuserFactory`` elsewhere
+(``module:Class`` or an entry point of ``p2dx_fusion.fusion_methods``, docs/extending.md).
+With no active controller on a channel every method holds its last output (0 at
 start). Methods:
 * ``dif``      decentralized information filter (``information_filter``), with optional memory.
 * ``weighted`` inverse-covariance weights, no memory: sum(z/R)/sum(1/R).
@@ -20,10 +22,13 @@ from collections.abc import Callable, Sequence
 from typing import Protocol
 
 from fusion_runtime.fusion.information_filter import DecentralizedInformationFilter
-from fusion_runtime.fusion.settings import CONTROLLER_NAMES, CoreSettings
+from fusion_runtime.fusion.plugin_spec import METHOD_GROUP, load_spec
+from fusion_runtime.fusion.settings import METHOD_NAMES, CoreSettings, priority_order
 
 __all__ = [
     "Fuser",
+    "FuserFactory",
+    "Outputs",
     "WeightedFuser",
     "WinnerFuser",
     "MeanFuser",
@@ -36,15 +41,32 @@ _INF = math.inf
 
 
 class Fuser(Protocol):
-    """Fuses controller outputs into one (v, w)."""
+    """A fusion method: the controllers' commands of one cycle in, one (v, w) out.
+
+    ``fuse(outputs)``: ``outputs`` holds, per configured controller in configured order,
+    ``(v mm/s, w deg/s, R_v, R_w)``: the command and its covariance per channel
+    (dimensionless, > 0; ``inf`` = not active this cycle: out of context or eliminated).
+    Returns (v mm/s, w deg/s); the core clips them to the controllers' bounds afterwards. With
+    nothing active on a channel the built-ins hold their last output (0 at start).
+
+    ``reset()``: forget any state (a new mission, a recovery).
+    """
 
     def fuse(self, outputs: Outputs) -> tuple[float, float]:
-        """``outputs``: (v, w, R_v, R_w) per controller, canonical order."""
+        """(v mm/s, w deg/s) from (v, w, R_v, R_w) per controller, configured order."""
         ...
 
     def reset(self) -> None:
         """Forget any state."""
         ...
+
+
+class FuserFactory(Protocol):
+    """What ``fusion.method = "module:Class"`` names: called once per core with the core's
+    settings (every section, read-only) and the configured controllers' names, in the order
+    ``fuse`` gets their outputs."""
+
+    def __call__(self, cfg: CoreSettings, names: tuple[str, ...]) -> Fuser: ...
 
 
 class _Held:
@@ -142,16 +164,24 @@ class PriorityFuser(_Held):
         return num / den if den > 0.0 else math.nan
 
 
-def make_fuser(cfg: CoreSettings) -> Fuser:
-    """Build the fuser named by ``cfg.fusion.method``."""
+def make_fuser(cfg: CoreSettings, names: tuple[str, ...] | None = None) -> Fuser:
+    """Build the fuser named by ``cfg.fusion.method`` for the controllers ``names`` (default:
+    ``cfg.fusion.controller_names``). Raises PluginError for a method that names nothing."""
     method = cfg.fusion.method
+    names = cfg.fusion.controller_names if names is None else names
     factories: dict[str, Callable[[], Fuser]] = {
         "dif": lambda: DecentralizedInformationFilter(cfg.dif),
         "weighted": WeightedFuser,
         "winner": WinnerFuser,
         "mean": MeanFuser,
         "priority": lambda: PriorityFuser(
-            [CONTROLLER_NAMES.index(n) for n in cfg.fusion.priority], cfg.fusion.priority_r_half
+            priority_order(cfg.fusion.priority, names), cfg.fusion.priority_r_half
         ),
     }
-    return factories[method]()
+    if method in factories:
+        return factories[method]()
+    factory = load_spec(method, METHOD_GROUP, METHOD_NAMES)
+    if not callable(factory):
+        raise TypeError(f"fusion.method {method!r} is not a fusion method class")
+    fuser: Fuser = factory(cfg, names)
+    return fuser

@@ -8,12 +8,25 @@ the core only needs an object with those sections, described by ``CoreSettings``
 from __future__ import annotations
 
 import math
-from typing import Literal, Protocol
+from typing import Annotated, Literal, Protocol
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
+
+from fusion_runtime.fusion.plugin_spec import CONTROLLER_GROUP, METHOD_GROUP, PluginError, load_spec
 
 __all__ = [
     "CONTROLLER_NAMES",
+    "METHOD_NAMES",
+    "controller_name",
+    "priority_order",
     "CoreSettings",
     "Section",
     "FusionConfig",
@@ -31,6 +44,8 @@ __all__ = [
 
 #: Canonical controller order everywhere (R1..R4 of the paper).
 CONTROLLER_NAMES: tuple[str, str, str, str] = ("corridor", "goal", "avoid", "wall")
+#: The built-in fusion methods (docs/fusion.md).
+METHOD_NAMES: tuple[str, ...] = ("dif", "weighted", "winner", "mean", "priority")
 
 
 class Section(BaseModel):
@@ -53,18 +68,79 @@ def _discs(values: tuple[int, ...]) -> tuple[int, ...]:
     return values
 
 
-class FusionConfig(Section):
-    """Which fusion method; the priority order and strength scale of the ``priority`` method."""
+def controller_name(spec: str) -> str:
+    """The name a configured controller's records carry: the built-in name, or the ``name``
+    attribute of the class ``spec`` names. Raises PluginError for a spec that names nothing
+    usable as a controller."""
+    obj = load_spec(spec, CONTROLLER_GROUP, CONTROLLER_NAMES)
+    if obj is None:
+        return spec
+    name = getattr(obj, "name", None)
+    if not callable(obj) or not isinstance(name, str) or not name:
+        raise PluginError(f"{spec!r} is not a controller class (it needs a str attribute 'name' "
+                          "and to be called with the controllers section)")
+    missing = [m for m in ("command", "covariance") if not callable(getattr(obj, m, None))]
+    if missing:
+        raise PluginError(f"{spec!r} is not a controller: no {' and no '.join(missing)} method")
+    return name
 
-    method: Literal["dif", "winner", "mean", "priority", "weighted"] = "dif"
+
+def _controller_spec(spec: str) -> str:
+    controller_name(spec)
+    return spec
+
+
+def _method_spec(spec: str) -> str:
+    obj = load_spec(spec, METHOD_GROUP, METHOD_NAMES)
+    if obj is not None and not callable(obj):
+        raise PluginError(f"{spec!r} is not a fusion method class")
+    return spec
+
+
+def priority_order(priority: tuple[str, ...], names: tuple[str, ...]) -> tuple[int, ...]:
+    """Indices into ``names`` (the configured controllers' names) in priority order: those
+    ``priority`` lists first, in its order, then the others in configured order."""
+    listed = [names.index(n) for n in priority if n in names]
+    return tuple(listed + [k for k in range(len(names)) if k not in listed])
+
+
+class FusionConfig(Section):
+    """Which controllers, in which order; which fusion method; the priority order and strength
+    scale of the ``priority`` method.
+
+    ``controllers`` and ``method`` take a built-in name, ``"module:Class"`` or the name of an
+    entry point (groups ``p2dx_fusion.controllers`` / ``p2dx_fusion.fusion_methods``); they are
+    imported when the configuration is validated (docs/extending.md).
+    """
+
+    controllers: tuple[Annotated[str, AfterValidator(_controller_spec)], ...] = Field(
+        CONTROLLER_NAMES, min_length=1)
+    method: Annotated[str, AfterValidator(_method_spec)] = "dif"
     priority: tuple[str, ...] = ("avoid", "wall", "corridor", "goal")
     priority_r_half: float = Field(1.0, gt=0)  # R at which a controller's strength is 1/2
 
+    @property
+    def controller_names(self) -> tuple[str, ...]:
+        """The configured controllers' names, in configured order."""
+        return tuple(controller_name(s) for s in self.controllers)
+
+    @field_validator("controllers")
+    @classmethod
+    def _unique(cls, v: tuple[str, ...]) -> tuple[str, ...]:
+        names = [controller_name(s) for s in v]
+        twice = sorted({n for n in names if names.count(n) > 1})
+        if twice:
+            raise ValueError(f"two controllers named {twice}")
+        return v
+
     @field_validator("priority")
     @classmethod
-    def _is_permutation(cls, v: tuple[str, ...]) -> tuple[str, ...]:
-        if sorted(v) != sorted(CONTROLLER_NAMES):
-            raise ValueError(f"must be a permutation of {list(CONTROLLER_NAMES)}, got {list(v)}")
+    def _is_permutation(cls, v: tuple[str, ...], info: ValidationInfo) -> tuple[str, ...]:
+        specs = info.data.get("controllers", CONTROLLER_NAMES)  # absent: it failed already
+        names = [controller_name(s) for s in specs]
+        if len(set(v)) != len(v) or not set(v) <= set(names) | set(CONTROLLER_NAMES):
+            raise ValueError(f"must be a permutation of {names} or of part of it (built-in "
+                             f"names not configured are skipped), got {list(v)}")
         return v
 
 
@@ -210,15 +286,9 @@ class SupervisorConfig(Section):
     growth_eps: float = Field(1e-3, ge=0)  # low-passed dV must exceed this to count as growth
     gradual_cycles: int = Field(5, ge=1)
     lowpass_alpha: float = Field(0.3, gt=0, le=1)
+    # names of configured controllers; built-in names not configured are skipped (checked
+    # against fusion.controllers by the whole configuration and by FusionCore)
     never_eliminate: tuple[str, ...] = ("goal",)
-
-    @field_validator("never_eliminate")
-    @classmethod
-    def _names(cls, v: tuple[str, ...]) -> tuple[str, ...]:
-        bad = [n for n in v if n not in CONTROLLER_NAMES]
-        if bad:
-            raise ValueError(f"unknown controller names {bad}")
-        return v
 
 
 class CoreSettings(Protocol):

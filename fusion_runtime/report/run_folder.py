@@ -5,15 +5,14 @@ from __future__ import annotations
 
 import json
 import math
-import queue
-import threading
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, cast
 
 from fusion_runtime.records import CommandSample, CycleRecord, HealthSample, StateSample
 from fusion_runtime.report.jsonl import to_jsonable
 from fusion_runtime.report.metrics import MetricsAccumulator
+from p2dx_records.worker import QueuedWorker
 
 __all__ = ["RunFolderWriter", "MetricsListener", "truth_metrics", "moving_span", "write_metrics"]
 
@@ -39,7 +38,7 @@ def _line(fh: IO[str], obj: Any) -> None:
     fh.write("\n")
 
 
-class RunFolderWriter:
+class RunFolderWriter(QueuedWorker):
     """Streams cycles.jsonl, states.jsonl, commands.jsonl and health.jsonl; ``finish`` writes
     metrics.json.
 
@@ -57,29 +56,20 @@ class RunFolderWriter:
             name: (self.dir / f"{name}.jsonl").open("w", encoding="utf-8")
             for name in ("cycles", "states", "commands", "health")
         }
-        self._queue: queue.Queue[tuple[str, object] | None] = queue.Queue(maxsize=queue_size)
-        self.dropped = 0
+        super().__init__(queue_size, "run-folder")
         self.write_errors = 0
-        self._closed = False
-        self._thread = threading.Thread(target=self._run, name="run-folder", daemon=True)
-        self._thread.start()
+        self.start_worker()
 
     def _put(self, name: str, record: object) -> None:
-        try:
-            self._queue.put_nowait((name, record))
-        except queue.Full:
-            self.dropped += 1
+        self.put((name, record))
 
-    def _run(self) -> None:
-        while True:
-            item = self._queue.get()
-            if item is None:  # close() asked the writer to stop
-                return
-            name, record = item
-            try:
-                _line(self._files[name], record)
-            except (OSError, ValueError, TypeError):
-                self.write_errors += 1
+    def take(self, item: object) -> None:
+        """Write one record as a JSON line of its stream (on the writer thread)."""
+        name, record = cast(tuple[str, object], item)
+        try:
+            _line(self._files[name], record)
+        except (OSError, ValueError, TypeError):
+            self.write_errors += 1
 
     def on_state(self, sample: StateSample) -> None:
         self._put("states", sample)
@@ -95,11 +85,8 @@ class RunFolderWriter:
 
     def close(self) -> None:
         """Write what is queued, stop the writer thread and close the files. Idempotent."""
-        if self._closed:
+        if not self.stop_worker(timeout_s=60.0):  # every queued record is written first
             return
-        self._closed = True
-        self._queue.put(None)
-        self._thread.join()
         for fh in self._files.values():
             if not fh.closed:
                 fh.close()

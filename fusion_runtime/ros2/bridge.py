@@ -27,13 +27,12 @@ from __future__ import annotations
 
 import logging
 import math
-import queue
 import sys
 import threading
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, cast
 
 from fusion_runtime.records import (
     CancelRequest,
@@ -51,6 +50,7 @@ from fusion_runtime.ros2.occupancy import rasterize
 from fusion_runtime.ros2.units import m_to_mm, quaternion_to_yaw, twist_to_cmd_vel
 from p2dx_bridge.params import SonarPose
 from p2dx_maps.world import World
+from p2dx_records.worker import QueuedWorker
 
 __all__ = ["RosBridge", "DEFAULT_NAMESPACE", "NODE_NAME", "GOAL_FRAMES"]
 
@@ -62,11 +62,10 @@ NODE_NAME = "p2dx"
 #: localization: the odometry frame and the map frame are the same frame here)
 GOAL_FRAMES = ("map", "odom", "")
 
-_STOP = object()
 _EXECUTOR_THREADS = 4  # service callbacks waiting at once (a motors request waits for SIPs)
 
 
-class RosBridge:
+class RosBridge(QueuedWorker):
     """The service's ROS 2 node.
 
     Args:
@@ -103,8 +102,7 @@ class RosBridge:
         self.reply_timeout_s = reply_timeout_s
         self.goal_bound_m = goal_bound_m
         self._log_line = log or (lambda line: print(line, file=sys.stderr, flush=True))
-        self._queue: queue.Queue[Any] = queue.Queue(maxsize=queue_size)
-        self._dropped = 0
+        super().__init__(queue_size, "ros2-publisher")
         self._inbox: deque[ServiceRequest] = deque()
         self._inbox_size = inbox_size
         self._lock = threading.Lock()
@@ -112,7 +110,6 @@ class RosBridge:
         self.initialpose_ignored = 0
         self.published = 0
         self.publish_errors = 0
-        self._closed = False
         self._started = False
         self._motors_shown: bool | None = None
         self._stall = (False, False)
@@ -123,14 +120,8 @@ class RosBridge:
         self._pubs: dict[str, Any] = {}
         self._ranges: list[Any] = []
         self._spin_thread: threading.Thread | None = None
-        self._worker: threading.Thread | None = None
 
     # ------------------------------------------------------------ counters
-    @property
-    def dropped(self) -> int:
-        """Records dropped because the publishing queue was full."""
-        return self._dropped
-
     @property
     def rejected_total(self) -> int:
         """ROS inputs refused before they reached the loop (bad values, unknown frame, full
@@ -222,10 +213,8 @@ class RosBridge:
         self._executor = executor
         self._spin_thread = threading.Thread(target=self._spin, name="ros2-executor",
                                              daemon=True)
-        self._worker = threading.Thread(target=self._publish_loop, name="ros2-publisher",
-                                        daemon=True)
         self._spin_thread.start()
-        self._worker.start()
+        self.start_worker()
         self._started = True
         domain = context.get_domain_id()
         self._log(f"ROS 2 node {self.fully_qualified_name} on domain {domain}: "
@@ -247,12 +236,7 @@ class RosBridge:
 
     # ------------------------------------------------------------ loop side (never blocks)
     def _put(self, item: Any) -> None:
-        if self._closed:
-            return
-        try:
-            self._queue.put_nowait(item)
-        except queue.Full:
-            self._dropped += 1
+        self.put(item)  # full: dropped and counted (``dropped``), the loop never waits
 
     def on_state(self, sample: StateSample) -> None:
         """Queue a state sample (every SIP)."""
@@ -272,23 +256,20 @@ class RosBridge:
         return items
 
     # ------------------------------------------------------------ publishing thread
-    def _publish_loop(self) -> None:
-        while True:
-            item = self._queue.get()
-            if item is _STOP:
-                return
-            record, stamp = item
-            try:
-                if isinstance(record, StateSample):
-                    self._publish_state(record, stamp)
-                elif isinstance(record, HealthSample):
-                    self._pubs["diagnostics"].publish(messages.diagnostics(
-                        record, self._stall, stamp, self.node_name, self.robot))
-                    self.published += 1
-            except Exception as exc:  # noqa: BLE001 - a bad message must not end publishing
-                self.publish_errors += 1
-                if self.publish_errors == 1 and not self._closed:
-                    self._log(f"publishing failed (logged once): {type(exc).__name__}: {exc}")
+    def take(self, item: object) -> None:
+        """Publish one state or health record (on the publishing thread)."""
+        record, stamp = cast(tuple[object, float], item)
+        try:
+            if isinstance(record, StateSample):
+                self._publish_state(record, stamp)
+            elif isinstance(record, HealthSample):
+                self._pubs["diagnostics"].publish(messages.diagnostics(
+                    record, self._stall, stamp, self.node_name, self.robot))
+                self.published += 1
+        except Exception as exc:  # noqa: BLE001 - a bad message must not end publishing
+            self.publish_errors += 1
+            if self.publish_errors == 1 and not self._closed:
+                self._log(f"publishing failed (logged once): {type(exc).__name__}: {exc}")
 
     def _publish_state(self, s: StateSample, stamp: float) -> None:
         from std_msgs.msg import Bool, Float64
@@ -423,17 +404,11 @@ class RosBridge:
     def close(self, timeout_s: float = 5.0) -> None:
         """Stop the publishing thread (after what is queued), the executor and the node.
         Idempotent."""
-        if self._closed:
-            return
-        self._closed = True
         if not self._started:
+            self._closed = True
             return
-        try:
-            self._queue.put(_STOP, timeout=timeout_s)
-        except queue.Full:
-            pass
-        if self._worker is not None:
-            self._worker.join(timeout_s)
+        if not self.stop_worker(timeout_s):
+            return
         if self._executor is not None:
             self._executor.shutdown(timeout_sec=timeout_s)
         if self._spin_thread is not None:

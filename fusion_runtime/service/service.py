@@ -35,15 +35,17 @@ from fusion_runtime.fusion.core import FusionCore
 from fusion_runtime.gc_pacer import CollectorPacer
 from fusion_runtime.loop import ControlLoop, RunResult, state_sample
 from fusion_runtime.map_mission import MapMissionError, place_goal, plan_route
-from fusion_runtime.mission import driver_settings
+from fusion_runtime.mission import driver_settings, fusion_cycle_info
 from fusion_runtime.records import (
     CancelRequest,
     CmdVelRequest,
     CommandSample,
+    Dropping,
     HealthSample,
     MotorsRequest,
     NavGoalRequest,
     NavResultSample,
+    RequestSource,
     ServiceRequest,
 )
 from fusion_runtime.report.run_folder import MetricsListener, RunFolderWriter
@@ -119,7 +121,8 @@ class RobotService:
                  map_path: Path | None = None,
                  start: tuple[float, float, float] = (0.0, 0.0, 0.0),
                  runs_dir: Path | None = None, listeners: Sequence[Any] = (),
-                 inputs: Callable[[], list[ServiceRequest]] | None = None,
+                 sources: Sequence[RequestSource] = (),
+                 telemetry: Dropping | None = None, ros: Dropping | None = None,
                  make_driver: Callable[[str, DriverSettings], Driver] | None = None,
                  log: Callable[[str], None] | None = None,
                  host_clock: Callable[[], float] = time.monotonic,
@@ -136,7 +139,9 @@ class RobotService:
         self._hooks = {name: [f for f in (getattr(x, name, None) for x in self.listeners) if f]
                        for name in ("on_state", "on_command", "on_health", "on_connected",
                                     "on_disconnected", "on_nav_feedback", "on_nav_result")}
-        self.inputs = inputs or (lambda: [])
+        self.sources = list(sources)
+        self.telemetry = telemetry
+        self.ros = ros
         self.driver = (make_driver or Driver)(port, driver_settings(cfg))
         self._log = log or (lambda line: print(line, file=sys.stderr, flush=True))
         self.clock = host_clock
@@ -160,15 +165,31 @@ class RobotService:
         self.last_error = ""
         self._holding = False
         self._compute = deque[float](maxlen=2000)
+        # called with (mode, SIP -> command s) after each cycle's command (a benchmark)
+        self.on_compute: Callable[[str, float], None] | None = None
         self._sip_times: deque[float] = deque(maxlen=20)
         self._next_health = -math.inf
         self._next_down_health = -math.inf  # host s: health while the link is down
         self.cycles = 0
-        self.telemetry_dropped: Callable[[], int] = lambda: 0
-        self.rejected_inputs: Callable[[], int] = lambda: 0
-        self.ros_dropped: Callable[[], int] = lambda: 0
 
     # ------------------------------------------------------------ the outside
+    def add_source(self, source: RequestSource) -> None:
+        """Take requests from ``source`` too (one built after the service, on its readers)."""
+        self.sources.append(source)
+
+    def _poll(self) -> list[ServiceRequest]:
+        """Every source's requests since the last call, source by source."""
+        if len(self.sources) == 1:
+            return self.sources[0].poll()
+        out: list[ServiceRequest] = []
+        for source in self.sources:
+            out += source.poll()
+        return out
+
+    def _rejected(self) -> int:
+        """Inputs the sources refused before the loop saw them."""
+        return sum(source.rejected_total for source in self.sources)
+
     def stop(self) -> None:
         """Ask ``run`` to return after the current SIP (thread-safe: one assignment)."""
         self._stopping = True
@@ -207,8 +228,8 @@ class RobotService:
                 "deadman_stops": self.teleop.deadman_stops, "motors_refused": self.motors.refused,
                 "sips": self.driver.sips_total, "checksum_errors": self.driver.bad_checksum_total,
                 "cycles": self.cycles, "events": self.events.count,
-                "telemetry_dropped": self.telemetry_dropped(),
-                "rejected_inputs": self.rejected_inputs(),
+                "telemetry_dropped": _dropped(self.telemetry),
+                "rejected_inputs": self._rejected(),
             },
         }
 
@@ -323,7 +344,7 @@ class RobotService:
             self._on_lost(exc)
             return
         t_sip = self.clock()
-        requests = self.inputs()
+        requests = self._poll()
         later: list[ServiceRequest] = []
         for req in requests:
             if isinstance(req, CmdVelRequest):
@@ -339,7 +360,7 @@ class RobotService:
             cycles = goal.loop.cycles
             result = goal.loop.step(fresh)
             if goal.loop.cycles > cycles:
-                self._compute.append(goal.loop.last_compute_s)
+                self._record_compute(goal.loop.last_compute_s)
             if result is not None:
                 self._end_goal(result)
             elif fresh:
@@ -348,7 +369,7 @@ class RobotService:
             self._holding = False
             vel, rvel = self._manual_command(st)
             self.driver.drive(vel, rvel)
-            self._compute.append(self.clock() - t_sip)
+            self._record_compute(self.clock() - t_sip)
             sample = state_sample(st, t, self.frame.origin, self.mode, self.frame.name)
             self._emit("on_state", sample)
             if self.mode == "teleop":
@@ -367,6 +388,12 @@ class RobotService:
             self._next_health = t + self.cfg.telemetry.health_period_s
             self._emit("on_health", self._health(t, "connected"))
         self._collector.tick()
+
+    def _record_compute(self, compute_s: float) -> None:
+        """One cycle's SIP -> command time (host s), for health and the ``on_compute`` hook."""
+        self._compute.append(compute_s)
+        if self.on_compute is not None:
+            self.on_compute(self.mode, compute_s)
 
     def _manual_command(self, st: Any) -> tuple[int, int]:
         """This SIP's command in idle or teleop (mm/s, deg/s): the deadman first."""
@@ -495,7 +522,9 @@ class RobotService:
         run_dir = self.runs_dir / goal_id if self.runs_dir is not None else None
         follower = mission.follower(cfg) if mission is not None else None
         origin = self.frame.origin
+        core = FusionCore(cfg, self._poses)
         run_info: dict[str, Any] = {
+            "fusion_cycle": fusion_cycle_info(core),
             "goal": list(goal_xy), "goal_id": goal_id, "asked": asked,
             "config": config_to_dict(cfg), "sonar_poses": self._poses, "frame": self.frame.name,
             "service": {"robot": self.robot, "port": self.port},
@@ -506,7 +535,6 @@ class RobotService:
         listeners: list[Any] = [metrics, self._tap]
         if writer is not None:
             listeners.insert(0, writer)
-        core = FusionCore(cfg, self._poses)
         t = self.t()
         loop = ControlLoop(self.driver, core, cfg, listeners, route=follower, origin=origin,
                            collector=self._collector, stamp_offset_s=t, frame=self.frame.name)
@@ -554,7 +582,7 @@ class RobotService:
     def _answer_while_down(self) -> None:
         """While the link is down: refuse goals and motors with the reason, drop teleop."""
         why = f"link lost: {self.last_error or 'not connected yet'}"
-        for req in self.inputs():
+        for req in self._poll():
             if isinstance(req, NavGoalRequest):
                 self._refuse(req, why)
             elif isinstance(req, MotorsRequest):
@@ -587,8 +615,8 @@ class RobotService:
             t=t, link=link, sip_rate_hz=rate if link == "connected" else 0.0,
             checksum_errors=dec.bad_checksum, resyncs=dec.resyncs,
             skipped_bytes=dec.skipped_bytes, cycle_p50_us=float(p50), cycle_p99_us=float(p99),
-            late_cycles=0, cycles=self.cycles, telemetry_dropped=self.telemetry_dropped(),
-            rejected_inputs=self.rejected_inputs(), motors=motors,
+            late_cycles=0, cycles=self.cycles, telemetry_dropped=_dropped(self.telemetry),
+            rejected_inputs=self._rejected(), motors=motors,
             stalls=report.stalls if report else 0, backoffs=report.backoffs if report else 0,
             recoveries=report.recoveries if report else 0,
             turn_guards=report.turn_guards if report else 0, mode=self.mode,
@@ -596,7 +624,7 @@ class RobotService:
             link_tries=self._tries,
             next_try_s=max(0.0, self._next_try - now) if link != "connected" else math.nan,
             reconnects=self.reconnects, unobserved_mm=self.frame.unobserved_mm,
-            last_error=self.last_error, ros_dropped=self.ros_dropped())
+            last_error=self.last_error, ros_dropped=_dropped(self.ros))
 
     def _health_while_down(self, now: float, force: bool = False) -> None:
         t = self.t()
@@ -616,7 +644,7 @@ class RobotService:
                 self.goal = None
         self.motors.cancel("the service is stopping")
         why = "the service is stopping"
-        for req in self.inputs():
+        for req in self._poll():
             if isinstance(req, NavGoalRequest):
                 self._refuse(req, why)
             elif isinstance(req, MotorsRequest):
@@ -630,6 +658,11 @@ class RobotService:
         self.events.write(self.t(), "stopped", robot_stopped=was_up)
         self._emit("on_disconnected", None)
         self.events.close()
+
+
+def _dropped(listener: Dropping | None) -> int:
+    """What ``listener`` dropped (0 without one)."""
+    return listener.dropped if listener is not None else 0
 
 
 def _asked(req: NavGoalRequest) -> dict[str, Any]:

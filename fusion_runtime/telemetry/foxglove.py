@@ -22,7 +22,6 @@ from __future__ import annotations
 import json
 import logging
 import math
-import queue
 import struct
 import sys
 import threading
@@ -32,8 +31,9 @@ from pathlib import Path
 from typing import Any
 
 from fusion_runtime.records import CommandSample, CycleRecord, HealthSample, StateSample
-from fusion_runtime.telemetry.inbox import STOP, QueuedListener
+from fusion_runtime.telemetry.inbox import QueuedListener
 from fusion_runtime.telemetry.schema import SCHEMAS, TelemetryError, key_suffix
+from p2dx_records.worker import IDLE
 
 __all__ = [
     "VizUnavailable",
@@ -305,7 +305,7 @@ class FoxgloveView(QueuedListener):
                               for i, n in enumerate("xyz")]
         self._identity = self._pose(0.0, 0.0, 0.0)
         self._truth = truth
-        super().__init__(queue_size, lossless)
+        super().__init__(queue_size, lossless, name="foxglove-view")
         self._logged = 0
         self._errors = 0
         self._server: Any = None
@@ -352,8 +352,8 @@ class FoxgloveView(QueuedListener):
         # The worker builds messages in Python: it must hand the GIL back to the control loop
         # within half a millisecond when a SIP is waiting, not after CPython's default 5 ms.
         sys.setswitchinterval(min(sys.getswitchinterval(), _SWITCH_INTERVAL_S))
-        self._thread = threading.Thread(target=self._run, name="foxglove-view", daemon=True)
-        self._thread.start()
+        self._held: StateSample | None = None
+        self.start_worker()
         if scene is not None:
             self._put(_RESEND_SCENE)
 
@@ -403,29 +403,32 @@ class FoxgloveView(QueuedListener):
                 return
             self._rec.json_channel(key).log(data, log_time=max(0, int(round(t * 1e9))))
 
-    def _run(self) -> None:
-        # A state arrives before the loop computes and sends its command: holding it until the
-        # cycle record (sent after the command) keeps this thread off the GIL while the loop
-        # works. A state with no cycle after it (a held or stale cycle) waits _HOLD_S at most.
-        held: StateSample | None = None
-        while True:
-            try:
-                item = self._queue.get(timeout=_HOLD_S if held is not None else None)
-            except queue.Empty:
-                item = None
-            if isinstance(item, StateSample) and held is None:
-                held = item
-                continue
-            if held is not None:
-                self._handle(held)
-                held = None
-                if isinstance(item, StateSample):
-                    held = item
-                    continue
-            if item is STOP:
-                break
-            if item is not None:
-                self._handle(item)
+    # A state arrives before the loop computes and sends its command: holding it until the
+    # cycle record (sent after the command) keeps this thread off the GIL while the loop
+    # works. A state with no cycle after it (a held or stale cycle) waits _HOLD_S at most.
+    def wait_s(self) -> float | None:
+        """Wait at most _HOLD_S while a state is held, else for the next item."""
+        return _HOLD_S if self._held is not None else None
+
+    def take(self, item: object) -> None:
+        """Hold a state until the next item, then build the messages of both."""
+        if isinstance(item, StateSample) and self._held is None:
+            self._held = item
+            return
+        if self._held is not None:
+            held, self._held = self._held, None
+            self._handle(held)
+            if isinstance(item, StateSample):
+                self._held = item
+                return
+        if item is not IDLE:
+            self._handle(item)
+
+    def at_stop(self) -> None:
+        """The state still held, at the end."""
+        if self._held is not None:
+            held, self._held = self._held, None
+            self._handle(held)
 
     def _handle(self, item: object) -> None:
         try:
@@ -595,7 +598,7 @@ class FoxgloveView(QueuedListener):
     # --- end ---------------------------------------------------------------------------------
     def close(self, timeout_s: float = 5.0) -> None:
         """Log what is queued, stop the server, finish the MCAP file. Idempotent."""
-        if not self._stop_worker(self._thread, timeout_s, "foxglove view"):
+        if not self.stop_worker(timeout_s):
             return
         self._shutdown_sdk()
         if self._dropped:

@@ -3,10 +3,6 @@ loop with no wall clock to keep, wait), count drops."""
 
 from __future__ import annotations
 
-import logging
-import queue
-import threading
-
 from fusion_runtime.records import (
     CommandSample,
     CycleRecord,
@@ -14,63 +10,23 @@ from fusion_runtime.records import (
     NavResultSample,
     StateSample,
 )
+from p2dx_records.worker import STOP, QueuedWorker
 
 __all__ = ["QueuedListener", "STOP"]
 
-_log = logging.getLogger(__name__)
-
-STOP = object()  # put on the queue last: the worker ends when it takes it
-
-# A lossless listener waits this long (wall s) for room in its queue before it drops a record:
-# long enough for any worker that is alive, short enough that a dead one cannot hang the loop.
-_LOSSLESS_WAIT_S = 10.0
 
 
-class QueuedListener:
-    """Puts each state, cycle and command record on a bounded queue for a worker thread.
+class QueuedListener(QueuedWorker):
+    """A loop listener whose work runs on its own thread: each state, cycle, command and
+    navigation record is one ``put`` (p2dx_records.worker: never blocking the loop, dropping
+    and counting when full; waiting instead when ``lossless``, for a loop that keeps no
+    wall-clock pace, and always for a goal's result)."""
 
-    A full queue drops the record and counts it in :attr:`dropped`, so the control loop never
-    waits for the listener. With ``lossless`` the loop waits for room instead (up to 10 s, then
-    it drops and counts): for a loop that keeps no wall-clock pace, such as one in lockstep with
-    an emulator, where waiting only slows the run and a recording should hold every record.
-    Subclasses create ``_queue`` and the worker that drains it, and set ``_closed`` when they
-    stop taking records.
-    """
-
-    def __init__(self, queue_size: int, lossless: bool = False) -> None:
-        self._queue: queue.Queue[object] = queue.Queue(maxsize=queue_size)
-        self._dropped = 0
-        self._closed = False
-        self.lossless = lossless
-
-    @property
-    def dropped(self) -> int:
-        """Records dropped because the queue was full."""
-        return self._dropped
-
-    def _stop_worker(self, worker: threading.Thread, timeout_s: float, what: str) -> bool:
-        """Stop taking records, queue :data:`STOP` behind what is queued and wait up to
-        ``timeout_s`` for ``worker``. False when already closed (close is idempotent)."""
-        if self._closed:
-            return False
-        self._closed = True
-        try:
-            self._queue.put(STOP, timeout=timeout_s)
-        except queue.Full:
-            _log.warning("%s queue still full at close; stopping anyway", what)
-        worker.join(timeout_s)
-        return True
+    def __init__(self, queue_size: int, lossless: bool = False, name: str = "listener") -> None:
+        super().__init__(queue_size, name, lossless=lossless)
 
     def _put(self, item: object, keep: bool = False) -> None:
-        if self._closed:
-            return
-        try:
-            if self.lossless or keep:
-                self._queue.put(item, timeout=_LOSSLESS_WAIT_S)
-            else:
-                self._queue.put_nowait(item)
-        except queue.Full:
-            self._dropped += 1
+        self.put(item, keep)
 
     def on_state(self, sample: StateSample) -> None:
         """Queue a state sample (every SIP)."""

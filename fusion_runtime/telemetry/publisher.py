@@ -13,7 +13,6 @@ from __future__ import annotations
 import json
 import logging
 import math
-import queue
 import threading
 import time
 from collections import deque
@@ -30,7 +29,7 @@ from fusion_runtime.records import (
     NavResultSample,
     StateSample,
 )
-from fusion_runtime.telemetry.inbox import STOP, QueuedListener
+from fusion_runtime.telemetry.inbox import QueuedListener
 from fusion_runtime.telemetry.schema import (
     INPUT_SUFFIXES,
     OUTPUT_SUFFIXES,
@@ -93,7 +92,7 @@ class TelemetryFanout(QueuedListener):
         lossless: bool = False,
     ) -> None:
         self.robot = validate_robot_name(robot)
-        super().__init__(queue_size, lossless)
+        super().__init__(queue_size, lossless, name=f"telemetry-{robot}")
         self._sinks = list(sinks)
         self._health_period_s = health_period_s
         self._last_health_t = -math.inf
@@ -103,13 +102,21 @@ class TelemetryFanout(QueuedListener):
         self._idle_s = idle_s
         self._published = 0
         self._sink_errors = 0
-        self._thread = threading.Thread(target=self._run, name=f"telemetry-{robot}", daemon=True)
-        self._thread.start()
+        self.start_worker()
 
     @property
     def published(self) -> int:
         """Samples handed to the sinks."""
         return self._published
+
+    def poll_inputs(self) -> list[GoalRequest | StopRequest]:
+        """A fan-out without a session takes no inputs (LoopTelemetry)."""
+        return []
+
+    @property
+    def rejected_total(self) -> int:
+        """Nothing is refused where nothing is taken (LoopTelemetry)."""
+        return 0
 
     def add_sink(self, sink: Sink) -> None:
         """Attach one more sink (before samples flow, ideally)."""
@@ -131,29 +138,21 @@ class TelemetryFanout(QueuedListener):
 
     def wake(self) -> None:
         """Make the worker run housekeeping soon (best effort, never blocks)."""
-        try:
-            self._queue.put_nowait(_WAKE)
-        except queue.Full:
-            pass  # the worker is busy and runs housekeeping after each item anyway
+        self.nudge(_WAKE)  # when full: the worker is busy and runs housekeeping after each item
 
-    def _run(self) -> None:
-        while True:
+    def wait_s(self) -> float:
+        """The worker's idle tick (s): housekeeping runs at least this often."""
+        return self._idle_s
+
+    def take(self, item: object) -> None:
+        """Publish a record on the worker thread, then run the housekeeping."""
+        if isinstance(item, _RECORDS):
             try:
-                item = self._queue.get(timeout=self._idle_s)
-            except queue.Empty:
-                item = _WAKE
-            if item is STOP:
-                break
-            if isinstance(item, _RECORDS):
-                try:
-                    self._emit(item)
-                except Exception:  # noqa: BLE001 - a bad record must not kill the worker
-                    _log.exception("telemetry could not publish %r", type(item).__name__)
-            if self._housekeeping is not None:
-                try:
-                    self._housekeeping()
-                except Exception:  # noqa: BLE001 - must not kill the worker
-                    _log.exception("telemetry housekeeping failed")
+                self._emit(item)
+            except Exception:  # noqa: BLE001 - a bad record must not stop the housekeeping
+                _log.exception("telemetry could not publish %r", type(item).__name__)
+        if self._housekeeping is not None:
+            self._housekeeping()
 
     def _emit(self, record: Published) -> None:
         suffix, build = OUTPUT_SUFFIXES[type(record)]
@@ -172,7 +171,7 @@ class TelemetryFanout(QueuedListener):
 
     def close(self, timeout_s: float = 2.0) -> None:
         """Publish what is queued, stop the worker, close the sinks. Idempotent."""
-        if not self._stop_worker(self._thread, timeout_s, "telemetry"):
+        if not self.stop_worker(timeout_s):
             return
         _close_all(self._sinks)
 

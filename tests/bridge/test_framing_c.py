@@ -1,7 +1,8 @@
 """The C framing core (p2dx_bridge/_framing.c) against its Python references in framing.py:
 the same checksum, the same wire bytes, the same scan at every position of damaged buffers,
 and decoders that give the same events and counters on damaged streams fed in random chunks.
-The ARCOS.md byte cases of test_framing.py run on whichever is in use (the C one here)."""
+The ARCOS.md byte cases of test_framing.py run on whichever is in use (the C one here).
+Under P2DX_PURE_PYTHON=1 the comparisons still run: the fixture puts the built C back in."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import random
 
 import pytest
 
-from p2dx_bridge import framing
+from p2dx_bridge import commands, framing
 from p2dx_bridge.framing import (
     SCAN_BAD_CHECKSUM,
     SCAN_BAD_COUNT,
@@ -19,13 +20,35 @@ from p2dx_bridge.framing import (
     FrameDecoder,
     encode_frame,
 )
+from p2dx_records.accel import built, pure_python
 
 VEL200 = bytes.fromhex("FA FB 06 0B 3B C8 00 D3 3B")  # ARCOS.md 10: VEL 200
+_C = built("p2dx_bridge._framing")
+
+
+@pytest.fixture(autouse=True)
+def _c_framing(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The built C twins in place, even where P2DX_PURE_PYTHON=1 turned them off."""
+    if framing.FRAMING.in_use or _C is None:
+        return
+    _C.bind_frame(framing.Frame)
+    _C.bind_command(commands.ClientCommand)
+    for name, value in (("_c_scan", _C.scan), ("_c_frame", _C.frame),
+                        ("_c_checksum", _C.checksum), ("_c_frames", _C.frames),
+                        ("_scan", _C.scan), ("_frame", _C.frame), ("_checksum", _C.checksum)):
+        monkeypatch.setattr(framing, name, value)
+    monkeypatch.setattr(commands, "_c_command_decode", _C.command_decode)
 
 
 def test_the_c_framing_is_built_and_in_use() -> None:
     """The install compiles p2dx_bridge/_framing.c (the Python references would give the same
-    bytes, slower): a missing extension fails here rather than going unnoticed."""
+    bytes, slower): a missing extension fails here rather than going unnoticed. Under
+    P2DX_PURE_PYTHON=1 it is built and not in use."""
+    assert _C is not None
+    if pure_python():
+        assert not framing.FRAMING.in_use and "P2DX_PURE_PYTHON" in framing.FRAMING.reason
+        return
+    assert framing.FRAMING.in_use
     assert framing._c_scan is not None and framing._c_frame is not None
     assert framing._scan is framing._c_scan
     assert framing._frame is framing._c_frame
@@ -151,8 +174,6 @@ def test_the_c_command_decoder_gives_the_python_records_or_leaves_the_case_to_py
     """Random client payloads (bare, ARGINT, ARGNINT, ARGSTR with any length byte, unknown
     types, truncations, magnitudes past int16): C builds the same ClientCommand the Python
     reading does, or returns None exactly where that reading is a MalformedCommand."""
-    from p2dx_bridge import commands
-
     assert commands._c_command_decode is not None
     rng = random.Random(17)
     built = refused = 0

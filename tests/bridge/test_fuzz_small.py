@@ -31,7 +31,9 @@ def test_small_run_recovers_every_sentinel() -> None:
         assert rep.sentinels_recovered == rep.sentinels
         assert rep.clean_recovered >= rep.clean
         assert rep.bad_frames > 0
-    assert attempt >= 1
+    # the quiet gap, OPEN and CLOSE leave whatever the fuzz left half open: CLOSE returns the
+    # device to its wait state (ARCOS.md 2.2), so the first attempt's SYNC0/1/2 succeed
+    assert attempt == 1
 
 
 def test_mutations_break_the_frame() -> None:
@@ -47,8 +49,10 @@ def test_mutations_break_the_frame() -> None:
 def test_handshake_after_open_session() -> None:
     emu = Emulator(EmulatorSettings(world="open_room"))
     assert handshake(emu) == 1
-    # Now READY (after SYNC2): the next handshake must still work.
-    assert handshake(emu) in (1, 2)
+    # Now READY (after SYNC2): the attempt's OPEN opens a session and its CLOSE returns the
+    # device to the wait state (ARCOS.md 2.2), so the next handshake succeeds at once too.
+    assert handshake(emu) == 1
+    assert handshake(emu) == 1
 
 
 def test_handshake_failure_is_reported() -> None:

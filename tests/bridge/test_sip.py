@@ -26,6 +26,21 @@ SIP_MOVING_HEX = (
 )
 
 
+
+@pytest.fixture(autouse=True)
+def _c_sip(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The built C SIP codec in place, even where P2DX_PURE_PYTHON=1 turned it off."""
+    from p2dx_bridge import framing
+    from p2dx_bridge import sip as sip_module
+    from p2dx_records.accel import built
+
+    c_framing = built("p2dx_bridge._framing")
+    if framing.FRAMING.in_use or c_framing is None:
+        return
+    c_framing.bind_sip(sip_module.Sip, sip_module.SonarReading, sip_module.SipTail.ARCOS,
+                       sip_module.SipTail.P2OS)
+    monkeypatch.setattr(sip_module, "_c_sip_decode", c_framing.sip_decode)
+
 def _sip(**changes: object) -> Sip:
     base = Sip(0x32, 0, 0, 0, 0, 0, 130, 0, 0, 0x1F, 0, (), 7, 1, 2, 0xFF, 0xFF)
     return dataclasses.replace(base, **changes)  # type: ignore[arg-type]
@@ -209,12 +224,15 @@ def test_sip_frame_writes_the_reference_sip_in_c_and_in_python() -> None:
     """The whole frame from raw values, in C (built by the install) and in the Python layout,
     is ARCOS.md's moving SIP."""
     from p2dx_bridge import sip as sip_module
+    from p2dx_records.accel import built
 
-    assert sip_module._c_sip_frame is not None
+    c_framing = built("p2dx_bridge._framing")
+    assert c_framing is not None
     wire = bytes.fromhex(SIP_MOVING_HEX)
     fixed = (1190, 0x7DAD, 1024, 200, 200, 130, 0, 0, 0x1F, 0)
     tail = (0, 0, 0, 0xFF, 0xFF, 130, 0, 0, 0, 0, -127, 0)
     readings = [(3, 5597), (12, 14925)]
+    assert c_framing.sip_frame(0x33, fixed, readings, tail, None) == wire
     assert sip_module.sip_frame(0x33, fixed, readings, tail) == wire
     assert sip_module._sip_frame_python(0x33, fixed, readings, tail) == wire
 

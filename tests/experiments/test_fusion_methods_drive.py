@@ -66,5 +66,9 @@ def test_unknown_method_is_rejected() -> None:
         [sys.executable, "-m", "benchmarks.suite", "--methods", "dif,nope", "--out", "/dev/null"],
         cwd=ROOT, capture_output=True, text=True, timeout=30,
     )
-    assert proc.returncode != 0
-    assert "--methods: unknown method nope" in proc.stderr
+    assert proc.returncode == 2  # argparse's usage error, before any mission runs
+    assert proc.stdout == ""
+    assert proc.stderr.startswith("usage: python -m benchmarks.suite ")
+    assert proc.stderr.splitlines()[-1] == (
+        "python -m benchmarks.suite: error: --methods: unknown method nope; "
+        f"known: {', '.join(METHODS)}")

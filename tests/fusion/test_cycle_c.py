@@ -1,13 +1,15 @@
 """The control cycle in C (fusion_runtime/fusion/_cycle.c) against the Python blocks it
 mirrors: the same records, field by field and bit for bit, over random and recorded inputs
 and every configuration branch (fusion methods, DIF memory, inverse dynamics, both abrupt
-modes, protected controllers), across new legs and resets."""
+modes, protected controllers), across new legs and resets. The C reproduces CPython 3.11's
+math.hypot: on another Python the C cycle is not used and these comparisons are skipped."""
 
 from __future__ import annotations
 
 import math
 import random
 import struct
+import sys
 from collections.abc import Iterator
 from dataclasses import fields
 from typing import Any
@@ -21,7 +23,8 @@ from fusion_runtime.fusion import core as core_module
 # the install builds the extension (make install); without it these tests fail, as those of
 # the other C twins do, rather than pass by skipping
 from fusion_runtime.fusion._cycle import hypot as c_hypot
-from fusion_runtime.fusion.core import FusionCore
+from fusion_runtime.fusion.controllers import ControllerCommand
+from fusion_runtime.fusion.core import FusionCore, fusion_engine
 from fusion_runtime.fusion.settings import (
     DifConfig,
     FusionConfig,
@@ -30,7 +33,11 @@ from fusion_runtime.fusion.settings import (
 )
 from fusion_runtime.records import CycleRecord
 from p2dx_bridge.params import params_for
+from p2dx_records.accel import built, pure_python
 from tests.support.sonar_geometry import P2DX, ray_ranges
+
+pytestmark = pytest.mark.skipif(sys.version_info[:2] != (3, 11),
+                                reason="the C cycle reproduces CPython 3.11's math.hypot")
 
 BREAKPOINTS = (500.0, 900.0, 1500.0, 2500.0, 4000.0)
 
@@ -225,7 +232,45 @@ def test_the_c_cycle_refuses_what_the_python_one_refuses() -> None:
 def test_the_default_core_is_the_c_one_unless_turned_off() -> None:
     core = FusionCore(Config(), P2DX)
     assert core.uses_c is core_module.C_CORE
-    assert core_module.C_CORE  # the install builds the extension (make install)
+    assert built("fusion_runtime.fusion._cycle") is not None  # the install builds it
+    if pure_python():
+        assert not core.uses_c and core.engine == "python"
+        assert core.engine_reason == "the C cycle is disabled by P2DX_PURE_PYTHON=1"
+    else:
+        assert core_module.C_CORE and core.engine == "c"
+
+
+def test_the_c_cycle_runs_only_what_it_implements() -> None:
+    """A controller or a method the C does not have, or the four in another order: the
+    Python cycle, and the reason names it; use_c=True refuses them."""
+    five = Config(fusion=FusionConfig(
+        controllers=("corridor", "goal", "avoid", "wall", "tests.fusion.test_cycle_c:Idle")))
+    core = FusionCore(five, P2DX)
+    assert core.engine == "python" and core.names[-1] == "idle"
+    assert core.describe_engine() == ("fusion cycle: python (controller "
+                                      "'tests.fusion.test_cycle_c:Idle' is not in the C cycle)")
+    rec = core.step(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, np.full(16, 1000.0), (3000.0, 0.0))
+    assert [c.name for c in rec.controllers][-1] == "idle" and not rec.controllers[-1].active
+    reordered = Config(fusion=FusionConfig(controllers=("goal", "corridor", "avoid", "wall")))
+    assert fusion_engine(reordered)[0] == "python"
+    assert "not the C cycle's corridor, goal, avoid, wall" in fusion_engine(reordered)[1]
+    with pytest.raises(RuntimeError, match="cannot run this configuration"):
+        FusionCore(five, P2DX, use_c=True)
+
+
+class Idle:
+    """A controller that is never in context (for the engine choice)."""
+
+    name = "idle"
+
+    def __init__(self, cfg: object) -> None:
+        pass
+
+    def command(self, percept: object, pose: object, goal: object) -> ControllerCommand:
+        return ControllerCommand(0.0, 0.0, 0.0, False)
+
+    def covariance(self, percept: object, fuzzy_r: object) -> tuple[float, float]:
+        return 1.0, 1.0
 
 
 def test_a_bad_engine_parameter_names_itself() -> None:

@@ -14,7 +14,7 @@ import pytest
 
 from p2dx_maps.map_format import parse_map
 from p2dx_maps.segment_grid import SegmentGrid
-from p2dx_maps.world import World
+from p2dx_maps.world import RAYCAST, World
 from p2dx_maps.world_gen import random_office
 from p2dx_maps.world_reference import ReferenceWorld, reference_of
 from p2dx_maps.worlds import load_world
@@ -76,6 +76,7 @@ def _close(a: object, b: object) -> None:
     np.testing.assert_allclose(np.asarray(a, dtype=float), np.asarray(b, dtype=float),
                                rtol=1e-12, atol=1e-9)
 
+_RAYCAST = RAYCAST  # the ray walk's C twin as p2dx_maps.world loaded it
 
 @pytest.fixture(scope="module", params=WORLDS, ids=[name for name, _ in WORLDS])
 def pair(request: pytest.FixtureRequest) -> tuple[World, ReferenceWorld]:
@@ -107,17 +108,33 @@ def test_the_c_ray_walk_is_built() -> None:
     """The install compiles p2dx_maps/_raycast.c (gcc and the Python headers are part of the
     setup): a missing extension would only make the emulator slower, so it is caught here."""
     import p2dx_maps.world as world_module
+    from p2dx_records.accel import built
 
-    assert world_module._NativeRayGrid is not None
-    if not world_module._PYTHON_RAYS:  # P2DX_PYTHON_RAYS=1 asks for the Python walk
+    assert built("p2dx_maps._raycast") is not None
+    if world_module.RAYCAST.in_use:  # P2DX_PURE_PYTHON=1 asks for the Python walk
+        assert world_module._NativeRayGrid is not None
         assert WORLDS[0][1].prepare()._tables.native is not None
 
 
-def test_the_c_ray_walk_gives_the_python_walks_bits(pair: tuple[World, ReferenceWorld]) -> None:
+def test_the_c_ray_walk_gives_the_python_walks_bits(pair: tuple[World, ReferenceWorld],
+                                                    monkeypatch: pytest.MonkeyPatch) -> None:
     """Ray by ray, the walk in C and the walk in Python give the same distance and the same
     cosine, to the last bit: from anywhere around the world and just beside its segments, in
-    every direction and along the axes, with short, long and unbounded ranges."""
+    every direction and along the axes, with short, long and unbounded ranges (with the built
+    C put back in under P2DX_PURE_PYTHON=1)."""
+    import p2dx_maps.world as world_module
+    from p2dx_records.accel import built
+
     world = pair[0]
+    if not world_module.RAYCAST.in_use:
+        c_rays = built("p2dx_maps._raycast")
+        if c_rays is None:
+            pytest.skip("p2dx_maps._raycast is not built")
+        monkeypatch.setattr(world_module, "_NativeRayGrid", c_rays.RayGrid)
+        w = world
+        world = World(w.name, w.walls, w.obstacles, w.start, w.goal, w.description, w.places,
+                      w.forbidden)  # its tables built afresh, with the C grid
+        assert world._native() is not None
     poses = _poses(world, 6 * _n(world), 3)
     hits = 0
     for k, (x, y, th) in enumerate(poses.tolist()):
@@ -205,6 +222,8 @@ def test_the_c_clearance_agrees_with_the_python_search(
     assert min(kinds.values()) > 0, kinds
 
 
+@pytest.mark.skipif(not _RAYCAST.in_use,
+                    reason="the C walk is not in use (P2DX_PURE_PYTHON=1 or not built)")
 def test_the_c_clearance_far_outside_the_grid_and_with_no_limit() -> None:
     """Centres outside the grid's box, within the reach of a segment and beyond it, and an
     unbounded radius (every segment counts): the C search gives the Python answer; a centre
@@ -252,6 +271,8 @@ def test_the_walk_visits_the_cells_along_the_ray() -> None:
     assert len(keys) == 4  # the cell of the origin and three more up to 300 mm
 
 
+@pytest.mark.skipif(not _RAYCAST.in_use,
+                    reason="the C walk is not in use (P2DX_PURE_PYTHON=1 or not built)")
 def test_the_reference_world_answers_the_emulators_queries_by_brute_force(
         monkeypatch: pytest.MonkeyPatch) -> None:
     """The emulator's sonar and truth-row clearance use a world's C shortcuts when it hands

@@ -88,7 +88,7 @@ def test_bad_literal_and_robot_name(tmp_path: Path) -> None:
     lines = str(ei.value).splitlines()
     assert len(lines) == 2
     assert lines[0].startswith(f"{p}: robot.name: String should match pattern")
-    assert lines[1].startswith(f"{p}: fusion.method: Input should be 'dif'")
+    assert lines[1].startswith(f"{p}: fusion.method: Value error, 'vote' is no built-in (dif, ")
 
 
 def test_invalid_toml_and_missing_file(tmp_path: Path) -> None:

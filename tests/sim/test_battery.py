@@ -22,6 +22,7 @@ from p2dx_bridge.framing import Frame, FrameDecoder
 from p2dx_bridge.sip import Sip, decode_sip
 from sim_device.emulator import Emulator
 from sim_device.session import EmulatorSession
+from tests.support.c_twins import use_built_c
 from tests.support.emulated import wait_until
 from tests.support.rawclient import OPEN_INT1, PULSE, SYNC0, SYNC1, SYNC2
 
@@ -53,6 +54,8 @@ def _volts(v0: float, drop_per_h: float, t_s: float) -> float:
 @pytest.fixture(params=["native", "python"])
 def sip_path(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
     """Both ways a SIP is built: the C twins, and the Python references they stand in for."""
+    if request.param == "native":  # the built C, even under P2DX_PURE_PYTHON=1
+        use_built_c(monkeypatch, "emulator", "framing")
     if request.param == "python":
         monkeypatch.setattr(device_module, "_sip_values", None)
         monkeypatch.setattr(sip_codec, "_c_sip_frame", None)

@@ -8,6 +8,7 @@ import pytest
 
 from p2dx_bridge.commands import Command
 from sim_device.faults import FaultSettings
+from tests.support.c_twins import use_built_c
 from tests.support.scripted_run import (
     COLUMNS,
     SCENARIOS,
@@ -72,8 +73,10 @@ def test_the_c_free_steps_are_built() -> None:
     """The install compiles sim_device/_steps.c (a missing extension would only make the
     emulator slower, so it is caught here)."""
     import sim_device.robot as robot_module
+    from p2dx_records.accel import built, pure_python
 
-    assert robot_module._free_steps is not None
+    assert built("sim_device._steps") is not None
+    assert (robot_module._free_steps is None) is pure_python()  # P2DX_PURE_PYTHON=1: not in use
 
 
 @pytest.mark.parametrize("scenario", SCENARIOS + _EXTRA, ids=[s.name for s in SCENARIOS + _EXTRA])
@@ -83,6 +86,7 @@ def test_the_c_free_steps_give_the_python_loops_bits(scenario: Scenario,
     rows and SIP bytes exactly (no tolerance): walls touched, stalls, faults and eq. (1) on."""
     import sim_device.robot as robot_module
 
+    use_built_c(monkeypatch, "steps")
     with_c = scripted_rows(scenario, "block")
     monkeypatch.setattr(robot_module, "_free_steps", None)
     python = scripted_rows(scenario, "block")
@@ -97,7 +101,12 @@ def test_the_c_block_bookkeeping_is_built() -> None:
     import sim_device.device as device_module
     import sim_device.emulator as emulator_module
     import sim_device.sonar as sonar_module
+    from p2dx_records.accel import built, pure_python
 
+    assert built("sim_device._emulator") is not None
+    if pure_python():  # P2DX_PURE_PYTHON=1: built, not in use
+        assert sonar_module._firings is None and device_module._sip_values is None
+        return
     assert sonar_module._firings is not None
     assert device_module._sip_values is not None
     assert emulator_module._c_event_steps is not None
@@ -113,6 +122,7 @@ def test_the_c_block_bookkeeping_gives_the_python_loops_bits(
     import sim_device.emulator as emulator_module
     import sim_device.sonar as sonar_module
 
+    use_built_c(monkeypatch, "emulator")
     with_c = scripted_rows(scenario, "block")
     monkeypatch.setattr(sonar_module, "_firings", None)
     monkeypatch.setattr(emulator_module, "_event_steps", emulator_module._event_steps_py)

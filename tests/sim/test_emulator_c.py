@@ -17,6 +17,7 @@ from sim_device import emulator as emulator_module
 from sim_device import sonar as sonar_module
 from sim_device.emulator import Emulator, EmulatorSettings
 from sim_device.sonar import SonarArray
+from tests.support.c_twins import use_built_c
 
 
 def test_event_steps_ends_where_the_python_loop_does() -> None:
@@ -47,6 +48,7 @@ def test_firings_are_the_python_schedules(seed: int, monkeypatch: pytest.MonkeyP
     """Blocks of random length at random gaps, with the firing order, the sonar switch and
     resets changed between them: the same (time, pose, readings) and the same state."""
     world = load_world("office")
+    use_built_c(monkeypatch, "emulator")
     c_side, py_side = _pair(seed)
     rng = random.Random(100 + seed)
     t = c_side._t0 - rng.uniform(0.0, 0.2)
@@ -58,6 +60,7 @@ def test_firings_are_the_python_schedules(seed: int, monkeypatch: pytest.MonkeyP
         monkeypatch.setattr(sonar_module, "_firings", None)
         want = py_side.advance_steps(t, dt, poses, world)
         monkeypatch.undo()
+        use_built_c(monkeypatch, "emulator")
         assert got == want
         assert (c_side._k, c_side._pos, c_side.quiet_until) == (
             py_side._k, py_side._pos, py_side.quiet_until)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import socket
@@ -332,15 +333,48 @@ def test_fanout_survives_a_failing_sink() -> None:
     assert [json.loads(d)["cycle"] for _, d, _ in good.items] == [7, 8]
 
 
+def _port_is_free(port: int) -> bool:
+    """True when a plain TCP socket can listen on 127.0.0.1:port (no listener holds it)."""
+    with socket.socket() as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # TIME_WAIT is not a holder
+        try:
+            s.bind(("127.0.0.1", port))
+            s.listen()
+        except OSError:
+            return False
+    return True
+
+
+def _has_peers(session: zenoh.Session) -> bool:
+    return bool(session.info.peers_zid())
+
+
 def test_zenoh_session_closed_and_reusable_port() -> None:
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    port = free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
     settings = TelemetrySettings(listen=[endpoint])
-    for _ in range(2):  # the port is released by close(): a second open works
-        tel = ZenohTelemetry(settings, dict, dict)
+    for i in range(2):  # the port is released by close(): a second open works
+        tel = ZenohTelemetry(settings, functools.partial(dict, open=i), dict)
+        session: zenoh.Session = tel._session
+        assert not session.is_closed() and not _port_is_free(port)
+        # it listens on that very port: a peer connecting there gets the config it serves
+        peer = open_session(TelemetrySettings(listen=[], connect=[endpoint]))
+        try:
+            assert wait_for(functools.partial(_has_peers, peer))
+            got = [json.loads(r.ok.payload.to_bytes())
+                   for r in peer.get("p2dx/p2dx/config", timeout=3.0) if r.ok is not None]
+            assert got == [{"open": i}]
+        finally:
+            peer.close()
         tel.close()
-        tel.close()
-    session: zenoh.Session = open_session(settings)
-    session.close()
+        assert session.is_closed()
+        tel.close()  # idempotent: no error, still closed
+        assert session.is_closed()
+        assert wait_for(lambda: _port_is_free(port), timeout=2.0)
+    plain = open_session(settings)
+    assert not plain.is_closed() and not _port_is_free(port)
+    plain.close()
+    assert plain.is_closed() and wait_for(lambda: _port_is_free(port), timeout=2.0)
 
 
 def test_a_lossless_fanout_waits_for_a_slow_sink_and_keeps_every_record() -> None:

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 
-from fusion_runtime.fusion.controllers.base import ControllerCommand, Pose, clip
+from fusion_runtime.fusion.controllers.base import ControllerCommand, FuzzyR, Pose, clip
 from fusion_runtime.fusion.perception import Percept
 from fusion_runtime.fusion.settings import ControllersConfig
 
@@ -32,10 +32,12 @@ class AvoidController:
     """Obstacle avoidance from the front sonars' echoes."""
 
     name = "avoid"
-    __slots__ = ("_infl", "_half", "_clear", "_slow", "_stop", "_safe", "_k", "_v_max", "_w_max")
+    __slots__ = ("_r_v", "_r_w", "_infl", "_half", "_clear", "_slow", "_stop", "_safe", "_k",
+                 "_v_max", "_w_max")
 
     def __init__(self, cfg: ControllersConfig) -> None:
         a = cfg.avoid
+        self._r_v, self._r_w = a.r_scale_v, a.r_scale_w
         self._infl = a.influence_mm
         self._half = a.path_half_width_mm
         self._clear = a.pass_clearance_mm
@@ -69,6 +71,11 @@ class AvoidController:
             if d < best_d and d < limit:
                 best, best_d = (px, py), d
         return best
+
+    def covariance(self, percept: Percept, fuzzy_r: FuzzyR) -> tuple[float, float]:
+        """R3 of the fuzzy block (Table 2), scaled per channel by r_scale_v / r_scale_w."""
+        r = fuzzy_r[2]
+        return r * self._r_v, r * self._r_w
 
     def command(self, percept: Percept, pose: Pose, goal: tuple[float, float]) -> ControllerCommand:
         """Steer onto the tangent of the clearance circle of the obstacle in the path."""

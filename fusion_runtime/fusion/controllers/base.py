@@ -1,7 +1,8 @@
-"""Common controller protocol, the command record, the pose type and small angle helpers.
+"""The controller protocol, the command record, the pose type and small angle helpers.
 
 Every controller maps (percept, pose, goal) to a ``ControllerCommand``: v (mm/s), w (deg/s,
-CCW positive), its normalized Lyapunov energy V >= 0 and whether it is in context.
+CCW positive), its normalized Lyapunov energy V >= 0 and whether it is in context; and gives
+the covariance (R_v, R_w) the fusion weighs its command with (docs/extending.md).
 """
 
 from __future__ import annotations
@@ -13,8 +14,8 @@ from typing import Protocol
 from fusion_runtime.fusion.perception import Percept
 from p2dx_records import quick_init
 
-__all__ = ["Pose", "ControllerCommand", "Controller", "wrap_angle", "clip", "Heading", "toward_goal",
-           "REVERSE_MARGIN_RAD"]
+__all__ = ["Pose", "ControllerCommand", "Controller", "FuzzyR", "wrap_angle", "clip", "Heading",
+           "toward_goal", "REVERSE_MARGIN_RAD"]
 
 _TWO_PI = 2.0 * math.pi
 #: toward_goal keeps the sense the robot faces unless the other is this much closer (rad)
@@ -42,8 +43,34 @@ class ControllerCommand:
     in_context: bool
 
 
+#: The fuzzy block's R1..R4 (corridor, goal, avoid, wall) of a cycle: dimensionless, normalized
+#: (the singletons of ``fuzzy.singletons``, 0.01 .. 100 by default)
+FuzzyR = tuple[float, float, float, float]
+
+
 class Controller(Protocol):
-    """What the fusion core needs from a controller."""
+    """One controller of the architecture, as ``FusionCore`` runs it each cycle.
+
+    A class named in ``fusion.controllers`` is called once with the ``controllers`` section
+    (``ControllersConfig``: the output bounds ``v_max_mm_s``, ``w_max_deg_s`` and the built-ins'
+    gains) and must give:
+
+    ``name``: unique among the configured controllers; the records, the supervisor's
+    ``never_eliminate`` and ``fusion.priority`` use it.
+
+    ``command(percept, pose, goal)``: this cycle's ``ControllerCommand``. ``percept``: the
+    sonar's distances and structures (mm, rad, robot frame: x forward, y left); ``pose``: mm,
+    mm, rad in the odometry frame; ``goal``: (x_mm, y_mm) in the same frame. The command's
+    ``v_mm_s`` is mm/s (forward +) and ``w_deg_s`` deg/s (CCW +), each within the bounds;
+    ``energy`` is the law's Lyapunov function V >= 0 (dimensionless, of the order of 1 away
+    from its set point), which the supervisor watches for growth; ``in_context`` False keeps
+    the command out of the fusion this cycle (and out of the total energy).
+
+    ``covariance(percept, fuzzy_r)``: the (R_v, R_w) the fusion weighs the command with, per
+    channel, dimensionless and > 0 on the fuzzy block's scale (``fuzzy_r``: R1..R4 of this
+    cycle, ``FuzzyR``); lower is more trusted, ``inf`` never fused. Asked only while the
+    controller is in context and not eliminated.
+    """
 
     name: str
 
@@ -51,6 +78,10 @@ class Controller(Protocol):
         self, percept: Percept, pose: Pose, goal: tuple[float, float]
     ) -> ControllerCommand:
         """Compute this cycle's command; ``goal`` is (x_mm, y_mm) in the odometry frame."""
+        ...
+
+    def covariance(self, percept: Percept, fuzzy_r: FuzzyR) -> tuple[float, float]:
+        """(R_v, R_w) for this cycle's command (dimensionless, > 0; inf: not fused)."""
         ...
 
 

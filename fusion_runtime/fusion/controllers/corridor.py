@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 
-from fusion_runtime.fusion.controllers.base import ControllerCommand, Pose, clip, toward_goal
+from fusion_runtime.fusion.controllers.base import ControllerCommand, FuzzyR, Pose, clip, toward_goal
 from fusion_runtime.fusion.controllers.wall import line_energy
 from fusion_runtime.fusion.perception import Percept
 from fusion_runtime.fusion.settings import ControllersConfig
@@ -27,10 +27,11 @@ class CorridorController:
     """In context only when the percept holds a corridor that leads toward the goal."""
 
     name = "corridor"
-    __slots__ = ("_e0", "_k", "_v", "_w_max", "_release", "_handover")
+    __slots__ = ("_r_v", "_r_w", "_e0", "_k", "_v", "_w_max", "_release", "_handover")
 
     def __init__(self, cfg: ControllersConfig) -> None:
         c = cfg.corridor
+        self._r_v, self._r_w = c.r_scale_v, c.r_scale_w
         self._e0 = c.e0_mm
         self._k = c.k_psi
         self._v = min(c.v_mm_s, cfg.v_max_mm_s)
@@ -42,6 +43,11 @@ class CorridorController:
         """The law's constants as the C cycle reads them (mm, 1/s, mm/s, deg/s, rad)."""
         return {"corridor_e0": self._e0, "corridor_k": self._k, "corridor_v": self._v,
                 "release": self._release, "handover": self._handover}
+
+    def covariance(self, percept: Percept, fuzzy_r: FuzzyR) -> tuple[float, float]:
+        """R1 of the fuzzy block (Table 1), scaled per channel by r_scale_v / r_scale_w."""
+        r = fuzzy_r[0]
+        return r * self._r_v, r * self._r_w
 
     def command(self, percept: Percept, pose: Pose, goal: tuple[float, float]) -> ControllerCommand:
         """Steer onto the corridor axis."""

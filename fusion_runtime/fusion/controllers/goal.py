@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 
-from fusion_runtime.fusion.controllers.base import ControllerCommand, Pose, clip, wrap_angle
+from fusion_runtime.fusion.controllers.base import ControllerCommand, FuzzyR, Pose, clip, wrap_angle
 from fusion_runtime.fusion.perception import Percept
 from fusion_runtime.fusion.settings import ControllersConfig
 
@@ -23,10 +23,11 @@ class GoalController:
     """Always in context (the paper's goal seeking is never out of context)."""
 
     name = "goal"
-    __slots__ = ("_k_rho", "_k_a", "_rho0", "_stop", "_v_max", "_w_max", "_cos_full")
+    __slots__ = ("_r_v", "_r_w", "_k_rho", "_k_a", "_rho0", "_stop", "_v_max", "_w_max", "_cos_full")
 
     def __init__(self, cfg: ControllersConfig) -> None:
         g = cfg.goal
+        self._r_v, self._r_w = g.r_scale_v, g.r_scale_w
         self._k_rho = g.k_rho_mm
         self._k_a = g.k_alpha
         self._rho0 = g.rho0_mm
@@ -45,6 +46,11 @@ class GoalController:
         """V = 1/2 (rho/rho0)^2 + 1/2 alpha^2 (rho mm, alpha rad)."""
         r = rho / self._rho0
         return 0.5 * (r * r + alpha * alpha)
+
+    def covariance(self, percept: Percept, fuzzy_r: FuzzyR) -> tuple[float, float]:
+        """R2 of the fuzzy block (Table 2), scaled per channel by r_scale_v / r_scale_w."""
+        r = fuzzy_r[1]
+        return r * self._r_v, r * self._r_w
 
     def command(self, percept: Percept, pose: Pose, goal: tuple[float, float]) -> ControllerCommand:
         """Drive toward ``goal`` (mm); stops inside ``stop_radius_mm``."""

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 
-from fusion_runtime.fusion.controllers.base import ControllerCommand, Pose, clip, toward_goal
+from fusion_runtime.fusion.controllers.base import ControllerCommand, FuzzyR, Pose, clip, toward_goal
 from fusion_runtime.fusion.perception import Percept, WallEstimate
 from fusion_runtime.fusion.settings import ControllersConfig
 
@@ -34,10 +34,11 @@ class WallController:
     """Follows the nearer of the two side walls; out of context when none within max_dist_mm."""
 
     name = "wall"
-    __slots__ = ("_d_ref", "_e0", "_k", "_max", "_v", "_w_max", "_release", "_handover")
+    __slots__ = ("_r_v", "_r_w", "_d_ref", "_e0", "_k", "_max", "_v", "_w_max", "_release", "_handover")
 
     def __init__(self, cfg: ControllersConfig) -> None:
         w = cfg.wall
+        self._r_v, self._r_w = w.r_scale_v, w.r_scale_w
         self._d_ref = w.d_ref_mm
         self._e0 = w.e0_mm
         self._k = w.k_psi
@@ -59,6 +60,11 @@ class WallController:
                 if best is None or wall.distance_mm < best.distance_mm:
                     best = wall
         return best
+
+    def covariance(self, percept: Percept, fuzzy_r: FuzzyR) -> tuple[float, float]:
+        """R4 of the fuzzy block (Table 2), scaled per channel by r_scale_v / r_scale_w."""
+        r = fuzzy_r[3]
+        return r * self._r_v, r * self._r_w
 
     def command(self, percept: Percept, pose: Pose, goal: tuple[float, float]) -> ControllerCommand:
         """Hold ``d_ref_mm`` to the nearer wall, parallel to it."""

@@ -4,7 +4,6 @@ metrics, telemetry, recording), stop the robot, and gather the results."""
 from __future__ import annotations
 
 import json
-import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,7 +23,6 @@ from p2dx_bridge.errors import ConnectError, TransportError
 __all__ = ["MissionOptions", "MissionOutcome", "run_mission", "driver_settings", "write_failed_run",
            "clock_info", "fusion_cycle_info", "telemetry_settings"]
 
-_SWITCH_INTERVAL_S = 0.0005
 
 
 @dataclass(slots=True)
@@ -132,10 +130,6 @@ def run_mission(opts: MissionOptions) -> MissionOutcome:
 
         recorder = McapRecorder(opts.record)
     tel, tel_listeners = _telemetry(cfg, metrics, recorder, opts.lossless_telemetry)
-    if tel is not None:
-        # The publisher thread must not hold the GIL for CPython's default 5 ms slices while
-        # a SIP is waiting: hand it back to the control loop within half a millisecond.
-        sys.setswitchinterval(min(sys.getswitchinterval(), _SWITCH_INTERVAL_S))
     try:
         try:
             info = driver.connect()

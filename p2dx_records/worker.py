@@ -16,15 +16,20 @@ from __future__ import annotations
 
 import logging
 import queue
+import sys
 import threading
 from collections.abc import Callable
 
-__all__ = ["QueuedWorker", "STOP", "IDLE"]
+__all__ = ["QueuedWorker", "STOP", "IDLE", "SWITCH_INTERVAL_S"]
 
 _log = logging.getLogger(__name__)
 
 STOP = object()  # put on the queue last: the worker ends when it takes it
 IDLE = object()  # what ``take`` gets when the idle period passed with nothing queued
+
+# A worker thread must hand the GIL back within half a millisecond when the producer (a
+# control loop with a SIP waiting) wants it, not after CPython's default 5 ms slice.
+SWITCH_INTERVAL_S = 0.0005
 
 # How long a lossless or kept put waits for room (wall s): long enough for any live worker,
 # short enough that a dead one cannot hang the producer.
@@ -53,7 +58,10 @@ class QueuedWorker:
         return self._dropped
 
     def start_worker(self) -> None:
-        """Start the worker thread (once the subclass is set up)."""
+        """Start the worker thread (once the subclass is set up), with the process's thread
+        switch interval at most SWITCH_INTERVAL_S so the worker never keeps the producer
+        waiting for the GIL for long."""
+        sys.setswitchinterval(min(sys.getswitchinterval(), SWITCH_INTERVAL_S))
         self._thread.start()
 
     def put(self, item: object, keep: bool = False) -> bool:

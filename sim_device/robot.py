@@ -205,14 +205,6 @@ class DiffDriveRobot:
         """Measured (encoder) wheel speeds (left, right) mm/s over the last step."""
         return self.wheel_left_mm_s, self.wheel_right_mm_s
 
-    @property
-    def is_moving(self) -> bool:
-        return abs(self.wheel_left_mm_s) > 1e-6 or abs(self.wheel_right_mm_s) > 1e-6
-
-    def set_true_pose(self, pose: Pose) -> None:
-        """Place the robot (world frame) without touching odometry."""
-        self._pose = (float(pose[0]), float(pose[1]), _wrap(float(pose[2])))
-
     def reset_odometry(self) -> None:
         """SETO / OPEN: odometry pose back to (0, 0, 0)."""
         self._odom = (0.0, 0.0, 0.0)

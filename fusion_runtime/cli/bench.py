@@ -416,18 +416,24 @@ def _parse_only(text: str | None) -> list[str]:
     return names
 
 
+_FLEET_MAX = 60  # the largest fleet the full fleet benchmark tries
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     """Run the benchmarks and print them; exit 0 (figures, not pass/fail), 2 on bad options."""
     names = _parse_only(args.only)
     if args.suite and "suite" not in names:
         names.append("suite")
-    if args.fleet_max < 1:
+    if args.fleet_max is not None and args.fleet_max < 1:
         raise UsageError(f"--fleet-max: must be >= 1, got {args.fleet_max}")
+    if args.fleet_max is not None and args.quick:
+        raise UsageError("--fleet-max: --quick runs a fleet of 2 only; give one or the other")
     if args.jobs is not None and args.jobs < 1:
         raise UsageError(f"--jobs: must be >= 1, got {args.jobs}")
     if (args.jobs is not None or args.dask is not None) and "suite" not in names:
         raise UsageError("--jobs and --dask apply to the suite: add --suite (or --only suite)")
-    plan = BenchPlan(quick=args.quick, fleet_max=args.fleet_max, suite_jobs=args.jobs,
+    plan = BenchPlan(quick=args.quick, fleet_max=args.fleet_max or _FLEET_MAX,
+                     suite_jobs=args.jobs,
                      suite_dask=args.dask)
 
     def _progress(name: str) -> None:
@@ -447,8 +453,8 @@ def add_bench_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[t
     p.add_argument("--quick", action="store_true", help="fewer repetitions, fleet N=2 (< 60 s)")
     p.add_argument("--json", action="store_true", help="one JSON object with every figure")
     p.add_argument("--only", metavar="NAME[,NAME]", help=f"subset of: {', '.join(BENCHES)}")
-    p.add_argument("--fleet-max", type=int, default=60, metavar="N",
-                   help="largest fleet size tried (default 60)")
+    p.add_argument("--fleet-max", type=int, default=None, metavar="N",
+                   help=f"largest fleet size tried (default {_FLEET_MAX}; not with --quick)")
     p.add_argument("--suite", action="store_true",
                    help="also run the fusion-method scenario suite (minutes; quick: 3 offices)")
     from benchmarks.executors import add_executor_arguments

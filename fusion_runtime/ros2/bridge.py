@@ -30,7 +30,6 @@ import math
 import sys
 import threading
 import time
-from collections import deque
 from collections.abc import Callable, Sequence
 from typing import Any, cast
 
@@ -50,6 +49,7 @@ from fusion_runtime.ros2.occupancy import rasterize
 from fusion_runtime.ros2.units import m_to_mm, quaternion_to_yaw, twist_to_cmd_vel
 from p2dx_bridge.params import SonarPose
 from p2dx_maps.world import World
+from p2dx_records.inbox import Inbox
 from p2dx_records.worker import QueuedWorker
 
 __all__ = ["RosBridge", "DEFAULT_NAMESPACE", "NODE_NAME", "GOAL_FRAMES"]
@@ -103,10 +103,7 @@ class RosBridge(QueuedWorker):
         self.goal_bound_m = goal_bound_m
         self._log_line = log or (lambda line: print(line, file=sys.stderr, flush=True))
         super().__init__(queue_size, "ros2-publisher")
-        self._inbox: deque[ServiceRequest] = deque()
-        self._inbox_size = inbox_size
-        self._lock = threading.Lock()
-        self._rejected: dict[str, int] = {}
+        self._inbox: Inbox[ServiceRequest] = Inbox(inbox_size)
         self.initialpose_ignored = 0
         self.published = 0
         self.publish_errors = 0
@@ -126,14 +123,12 @@ class RosBridge(QueuedWorker):
     def rejected_total(self) -> int:
         """ROS inputs refused before they reached the loop (bad values, unknown frame, full
         inbox); ``/initialpose`` messages are counted apart (:attr:`initialpose_ignored`)."""
-        with self._lock:
-            return sum(self._rejected.values())
+        return self._inbox.rejected_total
 
     @property
     def rejected(self) -> dict[str, int]:
         """Refusals by kind."""
-        with self._lock:
-            return dict(self._rejected)
+        return self._inbox.rejected
 
     @property
     def fully_qualified_name(self) -> str:
@@ -248,12 +243,7 @@ class RosBridge(QueuedWorker):
 
     def poll(self) -> list[ServiceRequest]:
         """The requests received from ROS since the last call, oldest first."""
-        if not self._inbox:
-            return []
-        with self._lock:
-            items = list(self._inbox)
-            self._inbox.clear()
-        return items
+        return self._inbox.drain()
 
     # ------------------------------------------------------------ publishing thread
     def take(self, item: object) -> None:
@@ -293,22 +283,14 @@ class RosBridge(QueuedWorker):
 
     # ------------------------------------------------------------ executor threads
     def _count(self, kind: str, message: str) -> None:
-        with self._lock:
-            n = self._rejected.get(kind, 0) + 1
-            self._rejected[kind] = n
-        if n == 1:
+        if self._inbox.refuse(kind) == 1:
             self._log(f"refused an input ({kind}, logged once per kind): {message}")
 
     def _push(self, req: ServiceRequest) -> bool:
-        with self._lock:
-            if self._closed or len(self._inbox) >= self._inbox_size:
-                full = True
-            else:
-                self._inbox.append(req)
-                full = False
-        if full:
+        if self._closed or not self._inbox.push(req):
             self._count("busy", "the service's inbox is full")
-        return not full
+            return False
+        return True
 
     def _ask(self, req: ServiceRequest, reply: Reply) -> dict[str, Any] | None:
         """Hand ``req`` to the loop and wait for its answer; None when the inbox is full or

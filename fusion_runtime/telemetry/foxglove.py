@@ -23,7 +23,6 @@ import json
 import logging
 import math
 import struct
-import sys
 import threading
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -31,7 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from fusion_runtime.records import CommandSample, CycleRecord, HealthSample, StateSample
-from fusion_runtime.telemetry.inbox import QueuedListener
+from fusion_runtime.telemetry.listener import QueuedListener
 from fusion_runtime.telemetry.schema import SCHEMAS, TelemetryError, key_suffix
 from p2dx_records.worker import IDLE
 
@@ -73,7 +72,6 @@ _PATH_STEP_M = 0.05  # a path point every 5 cm of travel
 _PATH_MAX = 4000
 _PATH_PERIOD_S = 0.5  # the paths are sent at most twice a (record-clock) second
 _GOAL_PERIOD_S = 1.0
-_SWITCH_INTERVAL_S = 0.0005
 _HOLD_S = 0.02  # longest wait for the cycle that follows a state
 
 _FUSED_SCHEMA: dict[str, Any] = {
@@ -349,9 +347,6 @@ class FoxgloveView(QueuedListener):
         except Exception:
             self._shutdown_sdk()
             raise
-        # The worker builds messages in Python: it must hand the GIL back to the control loop
-        # within half a millisecond when a SIP is waiting, not after CPython's default 5 ms.
-        sys.setswitchinterval(min(sys.getswitchinterval(), _SWITCH_INTERVAL_S))
         self._held: StateSample | None = None
         self.start_worker()
         if scene is not None:

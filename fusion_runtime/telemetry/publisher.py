@@ -13,9 +13,7 @@ from __future__ import annotations
 import json
 import logging
 import math
-import threading
 import time
-from collections import deque
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
@@ -29,7 +27,7 @@ from fusion_runtime.records import (
     NavResultSample,
     StateSample,
 )
-from fusion_runtime.telemetry.inbox import QueuedListener
+from fusion_runtime.telemetry.listener import QueuedListener
 from fusion_runtime.telemetry.schema import (
     INPUT_SUFFIXES,
     OUTPUT_SUFFIXES,
@@ -45,6 +43,7 @@ from fusion_runtime.telemetry.schema import (
     validate_robot_name,
 )
 from fusion_runtime.telemetry.session import SettingsLike, open_session
+from p2dx_records.inbox import Inbox
 
 __all__ = ["Sink", "TelemetryFanout", "ZenohTelemetry", "GoalRequest", "StopRequest"]
 
@@ -245,10 +244,7 @@ class ZenohTelemetry:
         except Exception:
             _close_all(sinks)  # they were handed to us: do not leave a half-written recording
             raise
-        self._inbox: deque[GoalRequest | StopRequest] = deque()
-        self._inbox_limit = settings.queue_size
-        self._inbox_lock = threading.Lock()
-        self._rejected: dict[str, int] = {}
+        self._inbox: Inbox[GoalRequest | StopRequest] = Inbox(settings.queue_size)
         self._want_alive = False
         self._token: zenoh.LivelinessToken | None = None
         self._alive_key = key_for(self.robot, "alive")
@@ -282,14 +278,12 @@ class ZenohTelemetry:
     @property
     def rejected(self) -> dict[str, int]:
         """Rejected inputs per reason kind (oversized, json, schema, inbox_full)."""
-        with self._inbox_lock:
-            return dict(self._rejected)
+        return self._inbox.rejected
 
     @property
     def rejected_total(self) -> int:
         """All rejected inputs (HealthSample.rejected_inputs)."""
-        with self._inbox_lock:
-            return sum(self._rejected.values())
+        return self._inbox.rejected_total
 
     def on_state(self, sample: StateSample) -> None:
         """Publish on p2dx/<robot>/state (queued, never blocks)."""
@@ -328,10 +322,7 @@ class ZenohTelemetry:
 
     def poll_inputs(self) -> list[GoalRequest | StopRequest]:
         """Drain the validated inputs received since the last call (oldest first)."""
-        with self._inbox_lock:
-            items = list(self._inbox)
-            self._inbox.clear()
-        return items
+        return self._inbox.drain()
 
     # --- Zenoh side --------------------------------------------------------------------------
     def _sync_liveliness(self) -> None:
@@ -366,22 +357,13 @@ class ZenohTelemetry:
                 return
             if not isinstance(model, (GoalInput, StopInput)):
                 return  # unreachable with INPUT_SUFFIXES; keeps the types honest
-            with self._inbox_lock:
-                if len(self._inbox) >= self._inbox_limit:
-                    full = True
-                else:
-                    full = False
-                    self._inbox.append(to_request(model))
-            if full:
+            if not self._inbox.push(to_request(model)):
                 self._reject("inbox_full", f"{sample.key_expr}: loop is not polling inputs")
 
         return handle
 
     def _reject(self, kind: str, message: str) -> None:
-        with self._inbox_lock:
-            count = self._rejected.get(kind, 0) + 1
-            self._rejected[kind] = count
-        if count == 1:
+        if self._inbox.refuse(kind) == 1:
             _log.warning("rejected telemetry input (%s, logged once per kind): %s", kind, message)
 
     def close(self) -> None:

@@ -15,9 +15,7 @@ from __future__ import annotations
 
 import logging
 import math
-import threading
 import time
-from collections import deque
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
@@ -41,6 +39,7 @@ from p2dx_interface.errors import PayloadError
 from p2dx_interface.keys import key_for, validate_robot_name
 from p2dx_interface.nav import NavCancelInput, NavGoalInput, NavResultQuery
 from p2dx_interface.validate import REPLIES, REQUESTS, validate_model
+from p2dx_records.inbox import Inbox
 
 __all__ = ["ServiceInterface"]
 
@@ -75,14 +74,11 @@ class ServiceInterface:
         self._status = status
         self._result = result
         self._known_goal = known_goal
-        self._inbox: deque[ServiceRequest] = deque()
-        self._inbox_size = inbox_size
-        self._lock = threading.Lock()
+        self._inbox: Inbox[ServiceRequest] = Inbox(inbox_size)
         self._max = max_payload_bytes
         self._bound = goal_bound_m
         self._reply_timeout_s = reply_timeout_s
         self._clock = clock
-        self._rejected: dict[str, int] = {}
         self._closed = False
         self._pool = ThreadPoolExecutor(_WORKERS, thread_name_prefix=f"serve-api-{robot}")
         self._declared: list[Any] = []
@@ -99,40 +95,26 @@ class ServiceInterface:
     # --- loop side ---------------------------------------------------------------------------
     def poll(self) -> list[ServiceRequest]:
         """The requests received since the last call, oldest first."""
-        with self._lock:
-            if not self._inbox:
-                return []
-            items = list(self._inbox)
-            self._inbox.clear()
-        return items
+        return self._inbox.drain()
 
     @property
     def rejected_total(self) -> int:
         """Inputs and queries refused before they reached the loop."""
-        with self._lock:
-            return sum(self._rejected.values())
+        return self._inbox.rejected_total
 
     @property
     def rejected(self) -> dict[str, int]:
         """Refusals by kind (oversized, json, schema, busy, ...)."""
-        with self._lock:
-            return dict(self._rejected)
+        return self._inbox.rejected
 
     # --- Zenoh side --------------------------------------------------------------------------
     def _count(self, kind: str, message: str) -> None:
-        with self._lock:
-            n = self._rejected.get(kind, 0) + 1
-            self._rejected[kind] = n
-        if n == 1:
+        if self._inbox.refuse(kind) == 1:
             _log.warning("p2dx serve refused an input (%s, logged once per kind): %s", kind,
                          message)
 
     def _push(self, req: ServiceRequest) -> bool:
-        with self._lock:
-            if self._closed or len(self._inbox) >= self._inbox_size:
-                return False
-            self._inbox.append(req)
-            return True
+        return self._inbox.push(req)
 
     def _on_cmd_vel(self, sample: zenoh.Sample) -> None:
         try:
@@ -233,10 +215,10 @@ class ServiceInterface:
     def close(self) -> None:
         """Undeclare everything and stop the workers (queries in flight get their answer or
         ``busy``). Idempotent."""
-        with self._lock:
-            if self._closed:
-                return
-            self._closed = True
+        if self._closed:
+            return
+        self._closed = True
+        self._inbox.close()
         for entity in self._declared:
             try:
                 entity.undeclare()

@@ -7,6 +7,7 @@ from __future__ import annotations
 import re
 import threading
 
+from p2dx_records.inbox import Inbox
 from p2dx_records.worker import IDLE, QueuedWorker
 from tests.support.imports import project_modules
 
@@ -60,3 +61,20 @@ def test_no_module_writes_its_own_worker_loop() -> None:
            and re.search(r"while True:\s*\n\s*(try:\s*\n\s*)?item = self\._queue\.get",
                          path.read_text(encoding="utf-8"))]
     assert own == [], f"worker loops outside p2dx_records.worker: {own}"
+
+
+def test_an_inbox_holds_up_to_its_limit_and_counts_refusals_by_kind() -> None:
+    box: Inbox[int] = Inbox(2)
+    assert box.push(1) and box.push(2) and not box.push(3)
+    assert box.refuse("busy") == 1 and box.refuse("busy") == 2 and box.refuse("schema") == 1
+    assert box.rejected == {"busy": 2, "schema": 1} and box.rejected_total == 3
+    assert box.drain() == [1, 2] and box.drain() == []
+    box.close()
+    assert not box.push(4) and box.drain() == []
+
+
+def test_no_module_keeps_its_own_request_inbox() -> None:
+    own = [name for name, path in project_modules().items()
+           if name.startswith(("fusion_runtime", "sim_device", "p2dx_"))
+           and re.search(r"self\._inbox\s*(:[^=]*)?=\s*deque", path.read_text(encoding="utf-8"))]
+    assert own == [], f"request inboxes outside p2dx_records.inbox: {own}"

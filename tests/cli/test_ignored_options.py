@@ -19,6 +19,7 @@ from fusion_runtime.cli.main import main
     (["report", "/tmp/p2dx-no-run", "--out", "/tmp/p2dx-no-out"], "--out"),
     (["report", "/tmp/p2dx-no-run", "--rosbag2-storage", "sqlite3"], "--rosbag2-storage"),
     (["report", "/tmp/p2dx-no-run", "--rosbag2-namespace", "/r1"], "--rosbag2-namespace"),
+    (["bench", "--quick", "--fleet-max", "3"], "--fleet-max"),
 ])
 def test_an_option_that_would_do_nothing_is_refused(argv: list[str], named: str,
                                                     capsys: pytest.CaptureFixture[str]) -> None:

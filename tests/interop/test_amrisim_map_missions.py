@@ -18,6 +18,9 @@ MODEL = "p3dx-nolaser"
 GOALS = ("room1", "room2", "room4", "Outside")
 
 
+# AMRISim runs in real time: a mission takes minutes, and the run's own 900 s limit is the one
+# that should end it, not pytest-timeout's default 120 s.
+@pytest.mark.timeout(960)
 @pytest.mark.parametrize("goal", GOALS)
 def test_p2dx_run_map_reaches_the_named_goal_from_the_dock(goal: str, tmp_path: Path) -> None:
     office = amrisim_dir() / "AMROffice.map"

@@ -22,7 +22,8 @@ from p2dx_maps.route import NoRouteError, Route, RoutePlanner, route_smoothness_
 from p2dx_maps.world import Place, World
 from p2dx_maps.worlds import UnknownWorldError, load_world
 
-__all__ = ["MapMissionError", "MapMission", "plan_map_mission", "plan_route", "resolve_place",
+__all__ = ["MapMissionError", "MapMission", "plan_map_mission", "plan_route", "route_planner",
+           "resolve_place",
            "load_map_world", "place_goal", "place_pose"]
 
 # A goal NAME is any Goal / GoalWithHeading / Dock cairn (or a kind a MapInfo DockType or
@@ -176,14 +177,23 @@ def plan_map_mission(map_path: str | Path, goal: str, start: str | None,
         raise MapMissionError(f"--goal {goal}: {exc}") from None
 
 
+def route_planner(world: World, cfg: Config) -> RoutePlanner:
+    """The planner of ``world`` keeping the ``route`` section's clearance (its grid is built
+    here: a service that plans goal after goal builds it once)."""
+    rc = cfg.route
+    return RoutePlanner(world, rc.robot_radius_mm, rc.margin_mm, comfort_mm=rc.comfort_mm,
+                        resolution_mm=rc.resolution_mm, extra_solids=world.forbidden)
+
+
 def plan_route(world: World, map_path: Path, start_pose: tuple[float, float, float],
                start_name: str, goal_xy: tuple[float, float], goal_name: str,
-               cfg: Config) -> MapMission:
+               cfg: Config, planner: RoutePlanner | None = None) -> MapMission:
     """The mission from ``start_pose`` (mm, mm, rad) to ``goal_xy`` (mm) on a loaded map,
-    keeping the configured clearance. Raises MapMissionError when there is no route."""
+    keeping the configured clearance (``planner``: one already built for ``world`` and
+    ``cfg``). Raises MapMissionError when there is no route."""
     rc = cfg.route
-    planner = RoutePlanner(world, rc.robot_radius_mm, rc.margin_mm, comfort_mm=rc.comfort_mm,
-                           resolution_mm=rc.resolution_mm, extra_solids=world.forbidden)
+    if planner is None:
+        planner = route_planner(world, cfg)
     try:
         route = planner.plan(start_pose[:2], goal_xy, goal_name)
     except NoRouteError as exc:

@@ -34,7 +34,7 @@ from fusion_runtime.config import Config, config_to_dict
 from fusion_runtime.fusion.core import FusionCore
 from fusion_runtime.gc_pacer import CollectorPacer
 from fusion_runtime.loop import ControlLoop, RunResult, state_sample
-from fusion_runtime.map_mission import MapMissionError, place_goal, plan_route
+from fusion_runtime.map_mission import MapMissionError, place_goal, plan_route, route_planner
 from fusion_runtime.mission import driver_settings, fusion_cycle_info
 from fusion_runtime.records import (
     CancelRequest,
@@ -57,6 +57,7 @@ from fusion_runtime.service.teleop import Teleop
 from p2dx_bridge.commands import Command
 from p2dx_bridge.driver import Driver, DriverSettings
 from p2dx_bridge.errors import ConnectError, LinkLost, TransportError
+from p2dx_maps.route import RoutePlanner
 from p2dx_maps.world import World
 
 __all__ = ["RobotService", "battery_level"]
@@ -152,6 +153,7 @@ class RobotService:
                                    cfg.service.motors_sips_per_try, cfg.link.enable_motors)
         self.book = GoalBook(cfg.service.results_kept)
         self.goal: ActiveGoal | None = None
+        self._planner: RoutePlanner | None = None  # the map's, built at the first goal
         self.mode = "idle"
         self._stopping = False
         self._collector = CollectorPacer()
@@ -171,6 +173,7 @@ class RobotService:
         self._next_health = -math.inf
         self._next_down_health = -math.inf  # host s: health while the link is down
         self.cycles = 0
+        self.late_cycles = 0  # cycles whose command came after loop.cycle_deadline_s
 
     # ------------------------------------------------------------ the outside
     def add_source(self, source: RequestSource) -> None:
@@ -390,8 +393,11 @@ class RobotService:
         self._collector.tick()
 
     def _record_compute(self, compute_s: float) -> None:
-        """One cycle's SIP -> command time (host s), for health and the ``on_compute`` hook."""
+        """One cycle's SIP -> command time (host s), for health, the late cycles (past
+        ``loop.cycle_deadline_s``) and the ``on_compute`` hook."""
         self._compute.append(compute_s)
+        if compute_s > self.cfg.loop.cycle_deadline_s:
+            self.late_cycles += 1
         if self.on_compute is not None:
             self.on_compute(self.mode, compute_s)
 
@@ -490,9 +496,11 @@ class RobotService:
         pose = self.frame.pose(st)
         mission = None
         if self.world is not None and self.map_path is not None:
+            if self._planner is None:
+                self._planner = route_planner(self.world, self.cfg)  # once: its grid is costly
             try:
                 mission = plan_route(self.world, self.map_path, pose, "here", goal_xy,
-                                     goal_name, self.cfg)
+                                     goal_name, self.cfg, self._planner)
             except MapMissionError as exc:
                 self._refuse(req, f"unreachable: {exc}")
                 return
@@ -615,7 +623,8 @@ class RobotService:
             t=t, link=link, sip_rate_hz=rate if link == "connected" else 0.0,
             checksum_errors=dec.bad_checksum, resyncs=dec.resyncs,
             skipped_bytes=dec.skipped_bytes, cycle_p50_us=float(p50), cycle_p99_us=float(p99),
-            late_cycles=0, cycles=self.cycles, telemetry_dropped=_dropped(self.telemetry),
+            late_cycles=self.late_cycles, cycles=self.cycles,
+            telemetry_dropped=_dropped(self.telemetry),
             rejected_inputs=self._rejected(), motors=motors,
             stalls=report.stalls if report else 0, backoffs=report.backoffs if report else 0,
             recoveries=report.recoveries if report else 0,

@@ -43,7 +43,7 @@ bench: $(STAMP)
 	$(VENV)/bin/p2dx bench
 
 fuzz: $(STAMP)
-	$(PY) -m benchmarks.fuzz_decoders --frames 1000000
+	$(PY) -m p2dx_benchmarks.fuzz_decoders --frames 1000000
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .hypothesis

@@ -32,42 +32,42 @@ class BenchPlan:
 
 
 def _fuzzy(plan: BenchPlan) -> dict[str, Any]:
-    from benchmarks.fuzzy_bench import FuzzyBenchOptions, run_fuzzy_bench
+    from p2dx_benchmarks.fuzzy_bench import FuzzyBenchOptions, run_fuzzy_bench
 
     return run_fuzzy_bench(FuzzyBenchOptions(rounds=3) if plan.quick else FuzzyBenchOptions())
 
 
 def _cycle(plan: BenchPlan) -> dict[str, Any]:
-    from benchmarks.cycle_bench import CycleBenchOptions, run_cycle_bench
+    from p2dx_benchmarks.cycle_bench import CycleBenchOptions, run_cycle_bench
 
     return run_cycle_bench(CycleBenchOptions(rounds=3, paced_cycles=20) if plan.quick
                            else CycleBenchOptions())
 
 
 def _codec(plan: BenchPlan) -> dict[str, Any]:
-    from benchmarks.codec_bench import CodecBenchOptions, run_codec_bench
+    from p2dx_benchmarks.codec_bench import CodecBenchOptions, run_codec_bench
 
     return run_codec_bench(CodecBenchOptions(rounds=3) if plan.quick else CodecBenchOptions())
 
 
 def _latency(plan: BenchPlan) -> dict[str, Any]:
-    from benchmarks.latency_bench import LatencyBenchOptions, run_latency_bench
+    from p2dx_benchmarks.latency_bench import LatencyBenchOptions, run_latency_bench
 
     return run_latency_bench(LatencyBenchOptions(seconds=3.0 if plan.quick else 20.0))
 
 
 def _loop(plan: BenchPlan) -> dict[str, Any]:
-    from benchmarks.loop_bench import LoopBenchOptions, run_loop_bench
+    from p2dx_benchmarks.loop_bench import LoopBenchOptions, run_loop_bench
 
     return run_loop_bench(LoopBenchOptions(seconds=4.0 if plan.quick else 30.0,
                                            floor_samples=20 if plan.quick else 300))
 
 
 def _serve(plan: BenchPlan) -> dict[str, Any]:
-    from benchmarks.serve_bench import ServeBenchOptions, run_serve_bench
+    from p2dx_benchmarks.serve_bench import ServeBenchOptions, run_serve_bench
 
     if plan.quick:
-        return run_serve_bench(ServeBenchOptions(navigate_s=4.0, idle_s=2.0, teleop_s=2.0,
+        return run_serve_bench(ServeBenchOptions(navigate_s=4.0, idle_s=2.0, teleop_s=2.0, preempt_s=3.0,
                                                  floor_samples=20))
     return run_serve_bench(ServeBenchOptions())
 
@@ -75,16 +75,16 @@ def _serve(plan: BenchPlan) -> dict[str, Any]:
 def _serve_ros2(plan: BenchPlan) -> dict[str, Any]:
     """``serve`` with the service also a ROS 2 node and an rclpy subscriber to everything it
     publishes (about 70 s; quick about 25 s). Needs the ros2 extra."""
-    from benchmarks.serve_bench import ServeBenchOptions, run_serve_bench
+    from p2dx_benchmarks.serve_bench import ServeBenchOptions, run_serve_bench
 
     if plan.quick:
-        return run_serve_bench(ServeBenchOptions(navigate_s=4.0, idle_s=2.0, teleop_s=2.0,
+        return run_serve_bench(ServeBenchOptions(navigate_s=4.0, idle_s=2.0, teleop_s=2.0, preempt_s=3.0,
                                                  floor_samples=20, ros2=True))
     return run_serve_bench(ServeBenchOptions(ros2=True))
 
 
 def _mission(plan: BenchPlan) -> dict[str, Any]:
-    from benchmarks.mission_bench import MissionBenchOptions, run_mission_bench
+    from p2dx_benchmarks.mission_bench import MissionBenchOptions, run_mission_bench
 
     if plan.quick:
         return run_mission_bench(MissionBenchOptions(
@@ -93,7 +93,7 @@ def _mission(plan: BenchPlan) -> dict[str, Any]:
 
 
 def _fleet(plan: BenchPlan) -> dict[str, Any]:
-    from benchmarks.fleet_bench import FleetBenchOptions, run_fleet_bench
+    from p2dx_benchmarks.fleet_bench import FleetBenchOptions, run_fleet_bench
 
     if plan.quick:
         return run_fleet_bench(FleetBenchOptions(sizes=(2,), fleet_max=2, seconds=3.0))
@@ -101,13 +101,13 @@ def _fleet(plan: BenchPlan) -> dict[str, Any]:
 
 
 def _memory(plan: BenchPlan) -> dict[str, Any]:
-    from benchmarks.memory_bench import MemoryBenchOptions, run_memory_bench
+    from p2dx_benchmarks.memory_bench import MemoryBenchOptions, run_memory_bench
 
     return run_memory_bench(MemoryBenchOptions(seconds=3.0 if plan.quick else 8.0))
 
 
 def _emulator(plan: BenchPlan) -> dict[str, Any]:
-    from benchmarks.emulator_bench import EmulatorBenchOptions, run_emulator_bench
+    from p2dx_benchmarks.emulator_bench import EmulatorBenchOptions, run_emulator_bench
 
     opts = (EmulatorBenchOptions(sim_seconds=5.0, amroffice_seconds=5.0, reference_seconds=2.0,
                                  repeats=2) if plan.quick else EmulatorBenchOptions())
@@ -115,21 +115,21 @@ def _emulator(plan: BenchPlan) -> dict[str, Any]:
 
 
 def _foxglove(plan: BenchPlan) -> dict[str, Any]:
-    from benchmarks.foxglove_bench import FoxgloveBenchOptions, run_foxglove_bench
+    from p2dx_benchmarks.foxglove_bench import FoxgloveBenchOptions, run_foxglove_bench
 
     return run_foxglove_bench(FoxgloveBenchOptions(rounds=2, cycles=300) if plan.quick
                               else FoxgloveBenchOptions())
 
 
 def _route(plan: BenchPlan) -> dict[str, Any]:
-    from benchmarks.route_bench import RouteBenchOptions, run_route_bench
+    from p2dx_benchmarks.route_bench import RouteBenchOptions, run_route_bench
 
     return run_route_bench(RouteBenchOptions(repeats=2 if plan.quick else 7))
 
 
 def _suite(plan: BenchPlan) -> dict[str, Any]:
-    from benchmarks.executors import ExecutorError
-    from benchmarks.suite import METHODS, WALL_CLOCK_KEY, SuiteOptions, suite_results
+    from p2dx_benchmarks.executors import ExecutorError
+    from p2dx_benchmarks.suite import METHODS, WALL_CLOCK_KEY, SuiteOptions, suite_results
 
     opts = SuiteOptions(methods=METHODS, jobs=plan.suite_jobs, dask=plan.suite_dask)
     if plan.quick:
@@ -138,7 +138,7 @@ def _suite(plan: BenchPlan) -> dict[str, Any]:
         res = suite_results(opts, progress=False)
     except ExecutorError as exc:
         raise UsageError(str(exc)) from None
-    # the per-mission rows belong in `python -m benchmarks.suite --out`
+    # the per-mission rows belong in `python -m p2dx_benchmarks.suite --out`
     del res["runs"]
     del res[WALL_CLOCK_KEY]["per_run_wall_s"]
     return res
@@ -262,7 +262,7 @@ def _serve_rows(d: dict[str, Any], name: str = "serve") -> list[tuple[str, str]]
                                       t.get("compute_p99_us"))
     rows = [(f"{name} navigate: SIP->command p50 / p99 (target p99 <= 2 ms)", nav_lat),
             (f"{name} navigate: compute p50 / p99 (target p99 <= 500 µs)", nav_comp)]
-    for window in ("idle", "teleop"):
+    for window in ("idle", "teleop", "preempt"):
         if window in windows:
             lat, comp = _serve_window(windows[window])
             rows.append((f"  {window}: SIP->command p50 / p99", lat))
@@ -457,7 +457,7 @@ def add_bench_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[t
                    help=f"largest fleet size tried (default {_FLEET_MAX}; not with --quick)")
     p.add_argument("--suite", action="store_true",
                    help="also run the fusion-method scenario suite (minutes; quick: 3 offices)")
-    from benchmarks.executors import add_executor_arguments
+    from p2dx_benchmarks.executors import add_executor_arguments
 
     add_executor_arguments(p, "suite: ")
     p.set_defaults(func=cmd_bench)

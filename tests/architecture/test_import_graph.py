@@ -45,14 +45,14 @@ ALLOWED: dict[str, frozenset[str]] = {
         "p2dx_maps", "sim_device", "records", "waypoints",
                               "fusion", "config", "safety", "loop", "telemetry", "report",
                               "map_mission", "mission"}),
-    "benchmarks": frozenset({"p2dx_interface", "p2dx_client", "service", "ros2", "p2dx_bridge",
+    "p2dx_benchmarks": frozenset({"p2dx_interface", "p2dx_client", "service", "ros2", "p2dx_bridge",
         "p2dx_maps", "sim_device", "records", "waypoints",
                              "fusion", "config", "safety", "loop", "telemetry", "report",
                              "map_mission", "mission", "experiments"}),
     "cli": frozenset({"p2dx_interface", "p2dx_client", "service", "p2dx_bridge",
         "p2dx_maps", "sim_device", "records", "waypoints",
                       "fusion", "config", "safety", "loop", "telemetry", "report",
-                      "map_mission", "mission", "experiments", "benchmarks", "ros2"}),
+                      "map_mission", "mission", "experiments", "p2dx_benchmarks", "ros2"}),
     "fusion_runtime": frozenset(),
 }
 

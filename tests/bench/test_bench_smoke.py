@@ -47,7 +47,7 @@ def _latency(d: dict[str, Any], seconds: float) -> None:
 
 
 def _fuzzy() -> None:
-    from benchmarks.fuzzy_bench import FuzzyBenchOptions, run_fuzzy_bench
+    from p2dx_benchmarks.fuzzy_bench import FuzzyBenchOptions, run_fuzzy_bench
 
     d = run_fuzzy_bench(FuzzyBenchOptions(rounds=1, ours_per_round=200, simpful_per_round=2,
                                           skfuzzy_per_round=1))
@@ -61,7 +61,7 @@ def _fuzzy() -> None:
 
 
 def _cycle() -> None:
-    from benchmarks.cycle_bench import CycleBenchOptions, run_cycle_bench
+    from p2dx_benchmarks.cycle_bench import CycleBenchOptions, run_cycle_bench
 
     d = run_cycle_bench(CycleBenchOptions(rounds=1, cycles=100, paced_cycles=5))
     p50, p99 = _summary(d["p50_us"], "us", 1), _summary(d["p99_us"], "us", 1)
@@ -71,7 +71,7 @@ def _cycle() -> None:
 
 
 def _codec() -> None:
-    from benchmarks.codec_bench import CodecBenchOptions, run_codec_bench
+    from p2dx_benchmarks.codec_bench import CodecBenchOptions, run_codec_bench
 
     d = run_codec_bench(CodecBenchOptions(rounds=1, sips=100, commands=200))
     _summary(d["sips_per_s"], "SIP/s", 1)
@@ -81,7 +81,7 @@ def _codec() -> None:
 
 
 def _latency_bench() -> None:
-    from benchmarks.latency_bench import LatencyBenchOptions, run_latency_bench
+    from p2dx_benchmarks.latency_bench import LatencyBenchOptions, run_latency_bench
 
     d = run_latency_bench(LatencyBenchOptions(seconds=1.0))
     _latency(d, 1.0)
@@ -89,7 +89,7 @@ def _latency_bench() -> None:
 
 
 def _loop() -> None:
-    from benchmarks.loop_bench import LoopBenchOptions, run_loop_bench
+    from p2dx_benchmarks.loop_bench import LoopBenchOptions, run_loop_bench
 
     d = run_loop_bench(LoopBenchOptions(seconds=1.0, floor_samples=5))
     _latency(d, 1.0)
@@ -104,7 +104,7 @@ def _loop() -> None:
 
 
 def _mission() -> None:
-    from benchmarks.mission_bench import MissionBenchOptions, run_mission_bench
+    from p2dx_benchmarks.mission_bench import MissionBenchOptions, run_mission_bench
 
     d = run_mission_bench(MissionBenchOptions(world="corridor", goal_mm=(2000.0, 0.0),
                                               repeats=1, max_robot_s=20.0))
@@ -122,7 +122,7 @@ def _mission() -> None:
 
 
 def _emulator() -> None:
-    from benchmarks.emulator_bench import EmulatorBenchOptions, run_emulator_bench
+    from p2dx_benchmarks.emulator_bench import EmulatorBenchOptions, run_emulator_bench
 
     d = run_emulator_bench(EmulatorBenchOptions(sim_seconds=0.5, amroffice_seconds=0.5,
                                                 reference_seconds=0.3, repeats=1))
@@ -137,7 +137,7 @@ def _emulator() -> None:
 
 
 def _fleet() -> None:
-    from benchmarks.fleet_bench import FleetBenchOptions, run_fleet_bench
+    from p2dx_benchmarks.fleet_bench import FleetBenchOptions, run_fleet_bench
 
     d = run_fleet_bench(FleetBenchOptions(sizes=(1,), fleet_max=1, seconds=1.0))
     assert [s["n"] for s in d["stages"]] == [1]
@@ -152,7 +152,7 @@ def _fleet() -> None:
 
 
 def _memory() -> None:
-    from benchmarks.memory_bench import MemoryBenchOptions, run_memory_bench
+    from p2dx_benchmarks.memory_bench import MemoryBenchOptions, run_memory_bench
 
     d = run_memory_bench(MemoryBenchOptions(seconds=1.0))
     assert d["seconds"] == 1.0 and d["telemetry"] is True
@@ -162,7 +162,7 @@ def _memory() -> None:
 
 
 def _foxglove() -> None:
-    from benchmarks.foxglove_bench import FoxgloveBenchOptions, run_foxglove_bench
+    from p2dx_benchmarks.foxglove_bench import FoxgloveBenchOptions, run_foxglove_bench
 
     d = run_foxglove_bench(FoxgloveBenchOptions(rounds=1, cycles=60))
     if "error" in d:
@@ -175,7 +175,7 @@ def _foxglove() -> None:
 
 
 def _route() -> None:
-    from benchmarks.route_bench import RouteBenchOptions, run_route_bench
+    from p2dx_benchmarks.route_bench import RouteBenchOptions, run_route_bench
     from p2dx_maps.worlds import load_world
 
     d = run_route_bench(RouteBenchOptions(map_path="office", repeats=1))

@@ -13,9 +13,9 @@ from typing import Any
 
 import pytest
 
-import benchmarks.emulator_bench as emulator_bench
-from benchmarks.emulator_bench import EmulatorBenchOptions, amroffice_map, run_emulator_bench
+import p2dx_benchmarks.emulator_bench as emulator_bench
 from fusion_runtime.cli.bench import format_table
+from p2dx_benchmarks.emulator_bench import EmulatorBenchOptions, amroffice_map, run_emulator_bench
 from sim_device.emulator import Emulator
 from sim_device.session import EmulatorSession
 

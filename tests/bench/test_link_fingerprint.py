@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from benchmarks.link_fingerprint import link_fingerprint, main
+from p2dx_benchmarks.link_fingerprint import link_fingerprint, main
 from sim_device.device import ArcosDevice
 
 

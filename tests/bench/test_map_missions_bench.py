@@ -1,4 +1,4 @@
-"""The map-mission benchmark (benchmarks/map_missions.py) on the two-room test map: a run is
+"""The map-mission benchmark (p2dx_benchmarks/map_missions.py) on the two-room test map: a run is
 the same when run again (the batch link), it reaches the goal, and the table and the command
 line say what was run."""
 
@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from benchmarks.map_missions import format_map_suite, main, run_map_mission, run_map_suite
+from p2dx_benchmarks.map_missions import format_map_suite, main, run_map_mission, run_map_suite
 
 TWO_ROOMS = Path(__file__).resolve().parents[1] / "maps" / "data" / "two_rooms.map"
 

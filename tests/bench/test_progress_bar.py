@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import io
 
-from benchmarks.progress_bar import ProgressBar, format_duration
+from p2dx_benchmarks.progress_bar import ProgressBar, format_duration
 
 
 class _Clock:

@@ -8,7 +8,7 @@ import math
 
 import pytest
 
-from benchmarks.serve_bench import WINDOWS, ServeBenchOptions, run_serve_bench
+from p2dx_benchmarks.serve_bench import WINDOWS, ServeBenchOptions, run_serve_bench
 
 
 def _real(p50: float, p99: float, n: int) -> bool:
@@ -17,7 +17,7 @@ def _real(p50: float, p99: float, n: int) -> bool:
 
 @pytest.mark.timeout(180)
 def test_a_quick_serve_session_has_real_figures() -> None:
-    res = run_serve_bench(ServeBenchOptions(navigate_s=3.0, idle_s=1.5, teleop_s=1.5,
+    res = run_serve_bench(ServeBenchOptions(navigate_s=3.0, idle_s=1.5, teleop_s=1.5, preempt_s=2.0,
                                             floor_samples=5))
     assert set(res["windows"]) == set(WINDOWS)
     for name, w in res["windows"].items():
@@ -47,7 +47,7 @@ def test_a_quick_serve_session_has_real_figures() -> None:
 def test_a_quick_ros2_serve_session_has_real_figures() -> None:
     """`p2dx bench --only serve_ros2`: the same windows with the service also a ROS 2 node and
     an rclpy subscriber (its own process, domain 61) to everything the node publishes."""
-    res = run_serve_bench(ServeBenchOptions(navigate_s=3.0, idle_s=1.5, teleop_s=1.5,
+    res = run_serve_bench(ServeBenchOptions(navigate_s=3.0, idle_s=1.5, teleop_s=1.5, preempt_s=2.0,
                                             floor_samples=5, ros2=True, ros_domain=61))
     assert set(res["windows"]) == set(WINDOWS)
     for name, w in res["windows"].items():

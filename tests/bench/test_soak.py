@@ -1,4 +1,4 @@
-"""The soak benchmark (benchmarks/soak.py), briefly: three 60 s sessions of the built-in office
+"""The soak benchmark (p2dx_benchmarks/soak.py), briefly: three 60 s sessions of the built-in office
 (every fault of a session fires: motors off and on, a jam, the close), a seeded client on
 `p2dx serve`; every accepted goal gets its result, and the service neither exits nor fails
 its SIGTERM."""
@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from benchmarks.soak import Faults, SoakOptions, format_report, main, run_soak
+from p2dx_benchmarks.soak import Faults, SoakOptions, format_report, main, run_soak
 
 pytestmark = pytest.mark.timeout(120)
 

@@ -10,7 +10,7 @@ from typing import Any
 
 import pytest
 
-from benchmarks.suite import WALL_CLOCK_KEY, SuiteOptions, suite_results
+from p2dx_benchmarks.suite import WALL_CLOCK_KEY, SuiteOptions, suite_results
 
 
 def _seeded(results: dict[str, Any]) -> str:

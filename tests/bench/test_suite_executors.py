@@ -14,13 +14,13 @@ from typing import Any
 
 import pytest
 
-from benchmarks.executors import (
+from p2dx_benchmarks.executors import (
     ExecutorError,
     ProcessExecutor,
     SerialExecutor,
     open_executor,
 )
-from benchmarks.suite import WALL_CLOCK_KEY, SuiteOptions, mission_specs, suite_results
+from p2dx_benchmarks.suite import WALL_CLOCK_KEY, SuiteOptions, mission_specs, suite_results
 from tests.support.suite_stub import fake_mission
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -109,7 +109,7 @@ def test_unreachable_scheduler_is_a_clear_error() -> None:
     (["--dask", " "], "--dask: give a scheduler address"),
 ])
 def test_suite_cli_rejects_bad_options_with_exit_2(argv: list[str], message: str) -> None:
-    proc = subprocess.run([sys.executable, "-m", "benchmarks.suite", *argv, "--out", "/dev/null"],
+    proc = subprocess.run([sys.executable, "-m", "p2dx_benchmarks.suite", *argv, "--out", "/dev/null"],
                           cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
     assert message in proc.stderr

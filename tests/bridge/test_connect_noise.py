@@ -9,7 +9,7 @@ from contextlib import contextmanager
 
 import pytest
 
-from benchmarks.faults import connect_once
+from p2dx_benchmarks.faults import connect_once
 from p2dx_bridge.commands import Command
 from p2dx_bridge.driver import Driver, DriverSettings
 from p2dx_bridge.errors import ConnectError

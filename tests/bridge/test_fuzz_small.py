@@ -7,7 +7,7 @@ import random
 
 import pytest
 
-from benchmarks.fuzz_decoders import (
+from p2dx_benchmarks.fuzz_decoders import (
     GUARD,
     HOST_SENTINEL,
     MUTATIONS,

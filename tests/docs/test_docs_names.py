@@ -12,7 +12,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 DOCS = sorted([ROOT / "README.md", ROOT / "BENCHMARKS.md", *(ROOT / "docs").glob("*.md")])
 _SOURCES = ("fusion_runtime", "p2dx_bridge", "p2dx_maps", "p2dx_records", "p2dx_interface",
-            "p2dx_client", "sim_device", "benchmarks", "tests", "config", ".ci")
+            "p2dx_client", "sim_device", "p2dx_benchmarks", "tests", "config", ".ci")
 
 _PATH = re.compile(r"`([A-Za-z0-9_./-]+\.(?:py|c|h|pyi|toml|json5|md|map)|[A-Za-z0-9_./]+-"
                    r"[A-Za-z0-9_.-]+\.(?:service|rules))(?::\d+(?:-\d+)?)?`")
@@ -58,7 +58,7 @@ def _files() -> tuple[str, ...]:
 @cache
 def _our_options() -> frozenset[str]:
     found: set[str] = set()
-    for top in ("fusion_runtime", "benchmarks", "sim_device", "tests"):
+    for top in ("fusion_runtime", "p2dx_benchmarks", "sim_device", "tests"):
         for path in (ROOT / top).rglob("*.py"):
             found.update(re.findall(r"[\"'](--[a-z][a-z0-9-]+)[\"']", path.read_text("utf-8")))
     return frozenset(found)

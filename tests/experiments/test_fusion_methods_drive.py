@@ -1,5 +1,5 @@
 """Every fusion method drives the robot through the real emulator, and the scenario suite
-(`python -m benchmarks.suite`) runs end to end and writes its JSON."""
+(`python -m p2dx_benchmarks.suite`) runs end to end and writes its JSON."""
 
 from __future__ import annotations
 
@@ -10,9 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from benchmarks.suite import METHODS
 from fusion_runtime.config import Config
 from fusion_runtime.experiments.office import DemoOptions, run_office_mission
+from p2dx_benchmarks.suite import METHODS
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -41,7 +41,7 @@ def test_suite_cli_writes_both_methods(tmp_path: Path) -> None:
     out = tmp_path / "suite.json"
     md = tmp_path / "suite.md"
     proc = subprocess.run(
-        [sys.executable, "-m", "benchmarks.suite", "--offices", "1", "--methods", "dif,mean",
+        [sys.executable, "-m", "p2dx_benchmarks.suite", "--offices", "1", "--methods", "dif,mean",
          "--jobs", "1", "--out", str(out), "--markdown", str(md)],
         cwd=ROOT, capture_output=True, text=True, timeout=400,
     )
@@ -63,12 +63,12 @@ def test_suite_cli_writes_both_methods(tmp_path: Path) -> None:
 
 def test_unknown_method_is_rejected() -> None:
     proc = subprocess.run(
-        [sys.executable, "-m", "benchmarks.suite", "--methods", "dif,nope", "--out", "/dev/null"],
+        [sys.executable, "-m", "p2dx_benchmarks.suite", "--methods", "dif,nope", "--out", "/dev/null"],
         cwd=ROOT, capture_output=True, text=True, timeout=30,
     )
     assert proc.returncode == 2  # argparse's usage error, before any mission runs
     assert proc.stdout == ""
-    assert proc.stderr.startswith("usage: python -m benchmarks.suite ")
+    assert proc.stderr.startswith("usage: python -m p2dx_benchmarks.suite ")
     assert proc.stderr.splitlines()[-1] == (
-        "python -m benchmarks.suite: error: --methods: unknown method nope; "
+        "python -m p2dx_benchmarks.suite: error: --methods: unknown method nope; "
         f"known: {', '.join(METHODS)}")

@@ -191,7 +191,7 @@ def test_the_c_cycle_reads_the_p3dx_geometry_too() -> None:
 
 def test_the_c_cycle_on_a_recorded_mission() -> None:
     """The cycles of an office mission on the batch link, replayed through both cores."""
-    from benchmarks.cycle_bench import CycleBenchOptions, corridor_inputs
+    from p2dx_benchmarks.cycle_bench import CycleBenchOptions, corridor_inputs
 
     inputs = corridor_inputs(1500, CycleBenchOptions())
     cfg = Config()

@@ -9,9 +9,9 @@ import random
 
 import pytest
 
-from benchmarks.fuzzy_bench import build_simpful, random_inputs, simpful_evaluate
 from fusion_runtime.config import FuzzyConfig
 from fusion_runtime.fusion.fuzzy import FuzzyCovariances
+from p2dx_benchmarks.fuzzy_bench import build_simpful, random_inputs, simpful_evaluate
 
 TOL = 1e-9
 

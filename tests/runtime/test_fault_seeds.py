@@ -1,9 +1,9 @@
-"""A handful of seeded runs of the fault suite (benchmarks/faults.py): the office mission in
+"""A handful of seeded runs of the fault suite (p2dx_benchmarks/faults.py): the office mission in
 lockstep on the batch link (the pty's bytes and fault injection in one process), each ending
 with the outcome its fault calls for. On a pty the same seed can end differently on a loaded
 machine, because the loop's hold when SIPs are late is on the wall clock; on the batch link a
 seed is one run, the one the sweep's figures in docs/reliability.md come from. The long sweep
-is the benchmark (`python -m benchmarks.faults --seeds 50`), not a test."""
+is the benchmark (`python -m p2dx_benchmarks.faults --seeds 50`), not a test."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from benchmarks.faults import MIXES, OPT_IN_MIXES, run_one
+from p2dx_benchmarks.faults import MIXES, OPT_IN_MIXES, run_one
 
 _MIX = {m.name: m for m in MIXES}
 

@@ -11,7 +11,7 @@ __all__ = ["ROOT", "PACKAGES", "ImportEdge", "module_name", "project_modules", "
 
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGES = ("p2dx_records", "p2dx_interface", "p2dx_client", "p2dx_bridge", "p2dx_maps", "sim_device",
-            "fusion_runtime", "benchmarks")
+            "fusion_runtime", "p2dx_benchmarks")
 
 
 @dataclass(frozen=True, slots=True)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import time
 from typing import Any
 
-from benchmarks.suite_mission import INDEXES, MissionSpec
+from p2dx_benchmarks.suite_mission import INDEXES, MissionSpec
 
 __all__ = ["fake_mission"]
 

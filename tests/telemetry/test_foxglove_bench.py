@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from benchmarks.foxglove_bench import FoxgloveBenchOptions, run_foxglove_bench
+from p2dx_benchmarks.foxglove_bench import FoxgloveBenchOptions, run_foxglove_bench
 
 pytest.importorskip("foxglove")
 

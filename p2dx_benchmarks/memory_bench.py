@@ -12,7 +12,7 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-from benchmarks.fleet_bench import free_port
+from p2dx_benchmarks.fleet_bench import free_port
 
 __all__ = ["MemoryBenchOptions", "run_memory_bench"]
 

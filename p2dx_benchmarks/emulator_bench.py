@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from benchmarks.stats import summarize
+from p2dx_benchmarks.stats import summarize
 from p2dx_bridge.commands import Command, encode_command
 from p2dx_bridge.framing import encode_frame
 from p2dx_maps.world_reference import reference_of
@@ -136,7 +136,7 @@ def run_emulator_bench(opts: EmulatorBenchOptions) -> dict[str, Any]:
 
 
 def _main() -> None:
-    """Print the figures (python -m benchmarks.emulator_bench)."""
+    """Print the figures (python -m p2dx_benchmarks.emulator_bench)."""
     res = run_emulator_bench(EmulatorBenchOptions(repeats=3))
     for name, fig in (("office", res), ("amroffice", res["amroffice"])):
         if "cost_ms_per_sim_s" in fig:

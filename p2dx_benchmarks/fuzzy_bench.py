@@ -13,9 +13,9 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from benchmarks.stats import ratio, summarize
 from fusion_runtime.config import FuzzyConfig
 from fusion_runtime.fusion.fuzzy import SETS, TABLE_1, TABLE_2, FuzzyCovariances
+from p2dx_benchmarks.stats import ratio, summarize
 
 __all__ = [
     "FuzzyBenchOptions",

@@ -12,8 +12,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from benchmarks.stats import percentile, summarize
 from fusion_runtime.records import CommandSample, ControllerOutput, CycleRecord, StateSample
+from p2dx_benchmarks.stats import percentile, summarize
 from p2dx_bridge.params import params_for
 
 __all__ = ["FoxgloveBenchOptions", "run_foxglove_bench"]

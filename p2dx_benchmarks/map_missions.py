@@ -3,8 +3,8 @@
 depends only on its map, goal, seed and configuration. Figures only; nothing here passes or
 fails.
 
-    python -m benchmarks.map_missions --map AMROffice.map --seeds 10
-    python -m benchmarks.map_missions --map AMROffice.map --goals room1,Outside --seeds 20 \\
+    python -m p2dx_benchmarks.map_missions --map AMROffice.map --seeds 10
+    python -m p2dx_benchmarks.map_missions --map AMROffice.map --goals room1,Outside --seeds 20 \\
         --compare turn_guard                 # the same runs with loop.turn_guard = false
 
 Seed 0 is the emulator as `p2dx sim` starts it (exact odometry, no sonar noise); seed k > 0
@@ -148,9 +148,9 @@ def _goal_names(map_path: Path) -> list[str]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Command line: ``--map FILE --seeds N [--goals a,b] [--compare KEY]``."""
-    from benchmarks.emulator_bench import amroffice_map
+    from p2dx_benchmarks.emulator_bench import amroffice_map
 
-    p = argparse.ArgumentParser(prog="python -m benchmarks.map_missions",
+    p = argparse.ArgumentParser(prog="python -m p2dx_benchmarks.map_missions",
                                 description="map missions on the batch link, many seeds")
     p.add_argument("--map", help="the .map file (default: AMROffice.map from $AMRISIM)")
     p.add_argument("--goals", help="comma-separated goal names (default: every Goal cairn)")

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from typing import Any
 
-from benchmarks.latency_bench import LatencyLog, TimedServer, latency_summary
+from p2dx_benchmarks.latency_bench import LatencyLog, TimedServer, latency_summary
 from sim_device.emulator import Emulator, EmulatorSettings
 from sim_device.serve import ServeOptions
 

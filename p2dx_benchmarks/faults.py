@@ -1,11 +1,11 @@
 """Fault benchmarks: seeded connects under line noise, and the fault suite (the office mission in
 lockstep for many seeds and fault mixes). Figures only; nothing here passes or fails.
 
-    python -m benchmarks.faults --connects 200          # connect success n/200
-    python -m benchmarks.faults --seeds 50              # fault suite, every mix
-    python -m benchmarks.faults --seeds 5 --mix corrupt,motors_wait
-    python -m benchmarks.faults --seeds 100 --mix harsh,harsh_no_recovery   # opt-in mixes
-    python -m benchmarks.faults --seeds 100 --mix corrupt,corrupt_no_guard
+    python -m p2dx_benchmarks.faults --connects 200          # connect success n/200
+    python -m p2dx_benchmarks.faults --seeds 50              # fault suite, every mix
+    python -m p2dx_benchmarks.faults --seeds 5 --mix corrupt,motors_wait
+    python -m p2dx_benchmarks.faults --seeds 100 --mix harsh,harsh_no_recovery   # opt-in mixes
+    python -m p2dx_benchmarks.faults --seeds 100 --mix corrupt,corrupt_no_guard
 
 Times: ``elapsed`` is the mission's simulated time (s) as the runtime saw it; ``wall`` is wall
 time (s) for the whole run including connect and report.
@@ -224,7 +224,7 @@ def run_one(mix: Mix, seed: int, out_root: Path, link: str = "pty", files: bool 
     t0 = time.monotonic()
     world_arg = world
     if world == "random":
-        from benchmarks.suite_mission import random_office_map
+        from p2dx_benchmarks.suite_mission import random_office_map
 
         out_root.mkdir(parents=True, exist_ok=True)
         map_path = out_root / f"random_office_{seed}.map"
@@ -313,7 +313,7 @@ def _median(values: Sequence[float]) -> float:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Command line: ``--connects N`` and/or ``--seeds N [--mix a,b]``."""
-    p = argparse.ArgumentParser(prog="python -m benchmarks.faults", description=__doc__)
+    p = argparse.ArgumentParser(prog="python -m p2dx_benchmarks.faults", description=__doc__)
     p.add_argument("--connects", type=int, default=0, help="seeded connects under noise")
     p.add_argument("--corrupt", type=float, default=0.01, help="connects: byte flip rate")
     p.add_argument("--drop", type=float, default=0.05, help="connects: SIP drop rate")

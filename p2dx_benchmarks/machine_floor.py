@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.stats import percentile
+from p2dx_benchmarks.stats import percentile
 
 __all__ = ["fixed_work", "machine_floor"]
 

@@ -10,9 +10,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from benchmarks.stats import percentile, summarize
 from fusion_runtime.config import Config
 from fusion_runtime.fusion.core import FusionCore
+from p2dx_benchmarks.stats import percentile, summarize
 from p2dx_bridge.params import SonarPose, params_for
 
 __all__ = ["CycleBenchOptions", "CycleInput", "corridor_inputs", "run_cycle_bench"]

@@ -1,7 +1,7 @@
 """The fusion methods against each other on a scenario suite: the office experiment plus N
 seeded random offices, each run through the real emulator (batch link: lockstep, in memory) for every method.
 
-``python -m benchmarks.suite [--offices N] [--methods dif,winner,...] [--jobs N]
+``python -m p2dx_benchmarks.suite [--offices N] [--methods dif,winner,...] [--jobs N]
 [--dask ADDRESS|local] [--out FILE] [--markdown FILE]``. Success = goal reached and zero
 collisions; the Table 3 indexes are summarized (mean, p5, p95) over the successful runs of each
 method. The missions run serially, on local processes or on a Dask cluster, and give the same
@@ -20,10 +20,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from benchmarks.executors import ExecutorError, add_executor_arguments, open_executor
-from benchmarks.progress_bar import ProgressBar
-from benchmarks.stats import percentile
-from benchmarks.suite_mission import (
+from p2dx_benchmarks.executors import ExecutorError, add_executor_arguments, open_executor
+from p2dx_benchmarks.progress_bar import ProgressBar
+from p2dx_benchmarks.stats import percentile
+from p2dx_benchmarks.suite_mission import (
     BUDGET_FACTOR,
     BUDGET_MIN_S,
     INDEXES,
@@ -224,7 +224,7 @@ def suite_results(opts: SuiteOptions, progress: bool = True,
 def main(argv: Sequence[str] | None = None) -> int:
     """CLI entry point; exit 0 once the figures are written (the suite passes or fails nothing),
     2 on bad options or an executor that cannot be opened."""
-    ap = argparse.ArgumentParser(prog="python -m benchmarks.suite", description=__doc__,
+    ap = argparse.ArgumentParser(prog="python -m p2dx_benchmarks.suite", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--offices", type=int, default=50, help="random offices, seeds 0..N-1")
     ap.add_argument("--methods", default=",".join(METHODS), help="comma-separated methods")

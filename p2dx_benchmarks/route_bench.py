@@ -11,8 +11,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from benchmarks.stats import summarize
 from fusion_runtime.config import RouteConfig
+from p2dx_benchmarks.stats import summarize
 from p2dx_maps.route import NoRouteError, RoutePlanner
 from p2dx_maps.world import World
 from p2dx_maps.worlds import load_world

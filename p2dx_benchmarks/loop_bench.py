@@ -6,7 +6,7 @@ Two figures, both from the same run:
   byte read), the latency the robot feels;
 - the loop's own compute time per cycle (SIP decoded -> command written), p50 and p99.
 The emulator runs in this process; the mission in a spawned process, as `p2dx run` would.
-After the mission, the machine's floor (benchmarks/machine_floor.py): a fixed 30 µs piece of
+After the mission, the machine's floor (p2dx_benchmarks/machine_floor.py): a fixed 30 µs piece of
 work timed back to back and once per 100 ms, so that the loop's tail can be read against what
 the machine gives any paced work.
 """
@@ -22,9 +22,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from benchmarks.latency_bench import TimedServer, latency_summary
-from benchmarks.machine_floor import machine_floor
-from benchmarks.stats import percentile
+from p2dx_benchmarks.latency_bench import TimedServer, latency_summary
+from p2dx_benchmarks.machine_floor import machine_floor
+from p2dx_benchmarks.stats import percentile
 from sim_device.emulator import Emulator, EmulatorSettings
 from sim_device.serve import ServeOptions
 

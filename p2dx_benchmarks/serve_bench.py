@@ -3,10 +3,10 @@ everything on: Zenoh telemetry (state, fusion, command, health, nav/feedback, na
 service's inputs (cmd_vel, nav/goal, ...), a run folder per goal and ``events.jsonl``, and a
 client subscribed to ``p2dx/<robot>/**`` that counts what it receives.
 
-The same two figures as the ``loop`` benchmark (benchmarks/loop_bench.py), per window of the
+The same two figures as the ``loop`` benchmark (p2dx_benchmarks/loop_bench.py), per window of the
 service's modes:
 - SIP in -> command out as the emulator sees it (last SIP byte written -> first VEL/RVEL byte
-  read: :class:`benchmarks.latency_bench.TimedServer`), the latency the robot feels;
+  read: :class:`p2dx_benchmarks.latency_bench.TimedServer`), the latency the robot feels;
 - the service's own compute per cycle (what ``RobotService`` keeps for health's
   ``cycle_p50_us``/``cycle_p99_us``: SIP decoded -> command written), p50 and p99.
 
@@ -44,10 +44,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from benchmarks.fleet_bench import free_port
-from benchmarks.latency_bench import LatencyLog, TimedServer
-from benchmarks.machine_floor import machine_floor
-from benchmarks.stats import percentile
+from p2dx_benchmarks.fleet_bench import free_port
+from p2dx_benchmarks.latency_bench import LatencyLog, TimedServer
+from p2dx_benchmarks.machine_floor import machine_floor
+from p2dx_benchmarks.stats import percentile
 from sim_device.emulator import Emulator, EmulatorSettings
 from sim_device.serve import ServeOptions
 
@@ -55,7 +55,7 @@ __all__ = ["ServeBenchOptions", "run_serve_bench", "service_process", "ros_subsc
            "ROS_TOPICS", "WINDOWS"]
 
 #: the measured windows, in the order they run
-WINDOWS = ("idle", "teleop", "navigate")
+WINDOWS = ("idle", "teleop", "navigate", "preempt")
 
 _TARGETS = {"p99_ms": 2.0, "compute_p99_us": 500.0}
 
@@ -73,7 +73,12 @@ class ServeBenchOptions:
     idle_s: float = 10.0
     teleop_s: float = 10.0
     world: str = "office"
-    goals_mm: tuple[tuple[float, float], ...] = ((6000.0, 0.0), (1000.0, 0.0))  # the corridor
+    # the navigate window (the targets'): the office mission, as the loop benchmark drives it
+    goals_mm: tuple[tuple[float, float], ...] = ((12000.0, 5000.0),)
+    # the preempt window: goals up and down the corridor, each preempting the last 0.5 m
+    # before its end (U-turns: the turn guard checks most cycles)
+    preempt_s: float = 20.0
+    preempt_goals_mm: tuple[tuple[float, float], ...] = ((6000.0, 0.0), (1000.0, 0.0))
     preempt_m: float = 0.5  # the next goal is sent when the active one is this close (m)
     teleop_mm_s: float = 300.0  # along the office corridor, under the sonar limiter
     floor_samples: int = 100  # paced samples of the machine-floor work after the session
@@ -350,7 +355,7 @@ class _Session:
             raise RuntimeError("serve bench: the service stayed in teleop")
 
     def navigate(self, seconds: float, goals: tuple[tuple[float, float], ...],
-                 preempt_m: float) -> dict[str, Any]:
+                 preempt_m: float, name: str = "navigate") -> dict[str, Any]:
         """Goals one after another for ``seconds``: the next one is sent when the active one
         has ended or is within ``preempt_m`` of its goal (it then preempts it)."""
         handles = []
@@ -373,7 +378,7 @@ class _Session:
             fb = active.feedback(timeout_s=min(0.05, max(0.0, end - time.monotonic())))
             if active.done or (fb is not None and fb.distance_remaining_m < preempt_m):
                 active = send()
-        self.end("navigate")
+        self.end(name)
         self.robot.cancel()
         time.sleep(0.3)  # the last results arrive
         outcomes = Counter(h.result.outcome for h in handles if h.result is not None)
@@ -473,6 +478,9 @@ def run_serve_bench(opts: ServeBenchOptions) -> dict[str, Any]:
             bench.idle(opts.idle_s)
             bench.teleop(opts.teleop_s, opts.teleop_mm_s)
             goals = bench.navigate(opts.navigate_s, opts.goals_mm, opts.preempt_m)
+            if opts.preempt_s > 0:
+                goals["preempt"] = bench.navigate(opts.preempt_s, opts.preempt_goals_mm,
+                                                  opts.preempt_m, name="preempt")
             health = dict(listener.health)
             received = listener.snapshot()
             sub.undeclare()

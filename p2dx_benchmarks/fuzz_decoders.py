@@ -1,4 +1,4 @@
-"""Decoder fuzz harness (`python -m benchmarks.fuzz_decoders --frames N`): random and mutated
+"""Decoder fuzz harness (`python -m p2dx_benchmarks.fuzz_decoders --frames N`): random and mutated
 ARCOS frames in random chunks into both sides — host (FrameDecoder + decode_server_packet) and
 device (FrameDecoder + decode_command, and a whole ArcosDevice inside an Emulator).
 
@@ -277,7 +277,7 @@ def run_fuzz(opts: FuzzOptions) -> tuple[FuzzReport, FuzzReport, int]:
 
 def main(argv: list[str] | None = None) -> int:
     """CLI: prints one line per side and the handshake result; exit 1 on a failure."""
-    ap = argparse.ArgumentParser(prog="python -m benchmarks.fuzz_decoders")
+    ap = argparse.ArgumentParser(prog="python -m p2dx_benchmarks.fuzz_decoders")
     ap.add_argument("--frames", type=int, default=1_000_000, help="frames per side")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--corrupt", type=float, default=0.3, help="fraction of frames corrupted")

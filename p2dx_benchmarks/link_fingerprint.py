@@ -3,9 +3,9 @@ every fusion method, then fault mixes for a few seeds. Two trees (or one tree wi
 ``P2DX_PYTHON_*`` switches) that print the same fingerprint sent and received the same bytes in
 the same order, so a change meant only to be faster can be checked to change nothing else.
 
-    python -m benchmarks.link_fingerprint                 # office + 2 random offices, 5 mixes x 2 seeds
-    P2DX_PYTHON_EMULATOR=1 python -m benchmarks.link_fingerprint
-    python -m benchmarks.link_fingerprint --offices 5 --seeds 3 --mixes 8
+    python -m p2dx_benchmarks.link_fingerprint                 # office + 2 random offices, 5 mixes x 2 seeds
+    P2DX_PYTHON_EMULATOR=1 python -m p2dx_benchmarks.link_fingerprint
+    python -m p2dx_benchmarks.link_fingerprint --offices 5 --seeds 3 --mixes 8
 
 The fingerprint is a BLAKE2b digest (8 bytes, hex) over each read and write of the driver's
 side of the link, in order, tagged R or W, and the row each suite mission reports.
@@ -22,8 +22,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from benchmarks import faults
-from benchmarks.suite_mission import MissionSpec, Scenario, run_one
+from p2dx_benchmarks import faults
+from p2dx_benchmarks.suite_mission import MissionSpec, Scenario, run_one
 from sim_device.batch import BatchLink
 
 __all__ = ["link_fingerprint", "main"]
@@ -56,7 +56,7 @@ def _hashing(digest: Any) -> Iterator[None]:
 
 def link_fingerprint(offices: int = 2, seeds: int = 2, mixes: int = 5) -> str:
     """The fingerprint of the office and ``offices`` random offices with every method, then
-    the first ``mixes`` fault mixes (benchmarks.faults.MIXES) for seeds 0..``seeds``-1."""
+    the first ``mixes`` fault mixes (p2dx_benchmarks.faults.MIXES) for seeds 0..``seeds``-1."""
     digest = hashlib.blake2b(digest_size=8)
     scenarios = [Scenario("office", 0, False)]
     scenarios += [Scenario(f"random_office_{s}", s, True) for s in range(offices)]
@@ -74,7 +74,7 @@ def link_fingerprint(offices: int = 2, seeds: int = 2, mixes: int = 5) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Print the fingerprint; 2 on bad options."""
-    ap = argparse.ArgumentParser(prog="python -m benchmarks.link_fingerprint",
+    ap = argparse.ArgumentParser(prog="python -m p2dx_benchmarks.link_fingerprint",
                                  description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--offices", type=int, default=2, help="random offices, seeds 0..N-1")

@@ -1,9 +1,9 @@
 """Soak: `p2dx serve` for many simulated hours under recurring faults, driven by a seeded
 client. Figures only; nothing here passes or fails.
 
-    python -m benchmarks.soak --sim-hours 24 --map /path/to/AMROffice.map
-    python -m benchmarks.soak --sim-hours 4 --seed 2 --json --out /tmp/soak
-    python -m benchmarks.soak --sim-hours 0.05 --map office --session-s 60   # a smoke
+    python -m p2dx_benchmarks.soak --sim-hours 24 --map /path/to/AMROffice.map
+    python -m p2dx_benchmarks.soak --sim-hours 4 --seed 2 --json --out /tmp/soak
+    python -m p2dx_benchmarks.soak --sim-hours 0.05 --map office --session-s 60   # a smoke
 
 The emulator runs in lockstep (`p2dx sim --lockstep`: simulated time runs as fast as the
 service answers) on a pty, and `p2dx serve --map MAP` (own loopback port, ``--runs
@@ -764,7 +764,7 @@ def format_report(r: dict[str, Any]) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Command line: ``--sim-hours H [--map FILE] [--seed N] [--json] [--out DIR]``."""
-    p = argparse.ArgumentParser(prog="python -m benchmarks.soak",
+    p = argparse.ArgumentParser(prog="python -m p2dx_benchmarks.soak",
                                 description="p2dx serve for many simulated hours under faults")
     p.add_argument("--sim-hours", type=float, default=24.0, help="service time to run (h)")
     p.add_argument("--map", help="a .map file or a built-in world (default "

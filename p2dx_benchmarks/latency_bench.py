@@ -11,7 +11,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
-from benchmarks.stats import percentile
+from p2dx_benchmarks.stats import percentile
 from p2dx_bridge.commands import Command
 from p2dx_bridge.framing import Frame, FrameDecoder
 from sim_device.emulator import Emulator, EmulatorSettings

@@ -9,7 +9,7 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-from benchmarks.stats import summarize
+from p2dx_benchmarks.stats import summarize
 from p2dx_bridge.commands import Command, encode_command
 from p2dx_bridge.framing import Frame, FrameDecoder
 from p2dx_bridge.sip import SIP_MOVING, Sip, SonarReading, decode_sip, encode_sip

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from benchmarks.stats import summarize
 from fusion_runtime.config import Config
+from p2dx_benchmarks.stats import summarize
 
 __all__ = ["MissionBenchOptions", "run_mission_bench"]
 

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import sys
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -57,6 +59,16 @@ def _ros_options(args: argparse.Namespace) -> None:
     require_rclpy("--ros2")
 
 
+_TEARDOWN_S = 10.0  # wall s the Zenoh and ROS teardown may take after the robot is stopped
+
+
+def _exit_stuck() -> None:
+    """The teardown hung: say so and exit 0 (the robot was stopped before it began)."""
+    print(f"p2dx serve: closing the Zenoh/ROS sessions took over {_TEARDOWN_S:g} s; exiting "
+          "anyway (the robot was stopped)", file=sys.stderr, flush=True)
+    os._exit(0)
+
+
 def cmd_serve(args: argparse.Namespace) -> int:
     """Serve the robot until SIGTERM or Ctrl-C; 0 then (the robot stopped), 2 for a usage or
     configuration error before anything starts."""
@@ -85,6 +97,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
     view = open_view(cfg.robot.name, live=foxglove_address(args), record=None, sonar_poses=sonar)
     install_sigterm()
     zside: ZenohSide | None = None
+    ran = False  # the service ran, and stopped the robot
     ros: Any = None
     listeners: list[Any] = [view] if view is not None else []
     try:
@@ -127,7 +140,15 @@ def cmd_serve(args: argparse.Namespace) -> int:
             print(f"foxglove: live view on {view.url}", file=sys.stderr, flush=True)
         print(engine_line(cfg), file=sys.stderr, flush=True)
         service.run()
+        ran = True
     finally:
+        # The robot is stopped and its link closed by now; closing the Zenoh and ROS sides
+        # must not keep the process from exiting (a query in flight at close was seen to
+        # hold it past systemd's stop timeout): past _TEARDOWN_S it exits anyway.
+        if ran:
+            guard = threading.Timer(_TEARDOWN_S, _exit_stuck)
+            guard.daemon = True
+            guard.start()
         if ros is not None:
             ros.close()
         if zside is not None:

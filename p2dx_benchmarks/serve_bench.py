@@ -59,6 +59,9 @@ WINDOWS = ("idle", "teleop", "navigate", "preempt")
 
 _TARGETS = {"p99_ms": 2.0, "compute_p99_us": 500.0}
 
+#: the service's mode in each window (the preempt window navigates too)
+_MODE_OF_WINDOW = {"preempt": "navigate"}
+
 #: what the ROS 2 subscriber listens to besides sonar/range_N (names under the namespace, but
 #: /diagnostics); ``map`` is published only with a map, which the benchmark's service has not
 ROS_TOPICS = ("pose", "sonar_pointcloud2", "battery_voltage", "motors_state", "/diagnostics",
@@ -293,7 +296,8 @@ def _ros_window(w: _Window, sub: dict[str, Any]) -> dict[str, Any]:
 def _window_figures(w: _Window, compute: list[tuple[float, str, float]]) -> dict[str, Any]:
     lat_ms = [x / 1e6 for x in w.log1.latencies_ns[len(w.log0.latencies_ns):]]
     inside = [(mode, s) for t, mode, s in compute if w.t0 <= t < w.t1]
-    mine = [s * 1e6 for mode, s in inside if mode == w.name]
+    mode_of_window = _MODE_OF_WINDOW.get(w.name, w.name)
+    mine = [s * 1e6 for mode, s in inside if mode == mode_of_window]
     latency = _spread(lat_ms, "ms")
     latency.update({"missed": w.log1.missed - w.log0.missed,
                     "late": sum(1 for x in lat_ms if x > 100.0)})

@@ -18,7 +18,7 @@ _PATH = re.compile(r"`([A-Za-z0-9_./-]+\.(?:py|c|h|pyi|toml|json5|md|map)|[A-Za-
                    r"[A-Za-z0-9_.-]+\.(?:service|rules))(?::\d+(?:-\d+)?)?`")
 # Files a run writes, or that the user brings: not in the tree.
 _PRODUCED = {"report.md", "AMROffice.map", "serve.toml", "metrics.json", "run.json",
-             "test_my_client.py", "keep_right.py", "keep_right.toml", "median_fuser.py"}
+             "test_my_client.py", "keep_right.toml"}
 # Tests that a document's example defines (docs/testing-your-client.md), not in tests/.
 _EXAMPLE_TESTS = {"test_my_client", "test_my_client_drives_forward",
                   "test_my_client_survives_a_bad_link"}

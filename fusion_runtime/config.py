@@ -39,6 +39,7 @@ __all__ = [
     "LinkConfig",
     "LoopConfig",
     "TeleopConfig",
+    "LocalizationConfig",
     "ServiceConfig",
     "TelemetryConfig",
     "FusionConfig",
@@ -202,6 +203,76 @@ class RouteConfig(Section):
     odometry_error_ratio: float = Field(0.02, ge=0, le=1)
 
 
+class LocalizationConfig(Section):
+    """Sonar Monte Carlo localization on the map (``--localization mcl``; docs/localization.md).
+    Its random draws come from ``seed``.
+
+    Particles: ``particles`` at the start; with kld on, each resampling keeps as many as
+    Fox's KLD bound asks (kld_err, kld_z over bins of kld_bin_mm and kld_bin_deg) within
+    min_particles..max_particles. The start spread is start_std_mm and start_std_deg (1 sigma);
+    global localization spreads global_particles over the map's free space. An update runs
+    after update_min_mm of travel or update_min_deg of turn, with the readings of the last
+    readings_kept firings. Motion noise (amcl's odom_alpha1..4): alpha_rot_rot rad of turn
+    per rad turned, alpha_rot_trans rad per mm, alpha_trans_trans mm per mm, alpha_trans_rot
+    mm per rad. The sensor model is the likelihood field (or the beam model with
+    model = "beam"): the distance from a reading's echo to the nearest line on a grid of
+    field_resolution_mm, scored sigma_hit_mm, with z_hit / z_rand mixing a hit with a random
+    reading; readings of no echo are left out. The log likelihood of a particle is the sum
+    over readings times beam_weight (readings are not independent), or a smaller exponent if
+    that would leave an effective sample below min_ess_ratio of the particles (tempering: a
+    wide spread is not collapsed onto one hypothesis by one scan). Recovery adds random
+    particles when the short-term likelihood per echo falls below the long-term one (amcl's
+    recovery_alpha_slow and _fast) or below recovery_quality, up to recovery_max_share of
+    the set: the best fits to the readings among recovery_candidates poses drawn, a share
+    recovery_near of them within recovery_radius_mm of the estimate, the rest over the whole
+    free space.
+    """
+
+    particles: int = Field(500, ge=10, le=100_000)
+    seed: int = 0
+    kld: bool = True
+    min_particles: int = Field(200, ge=10)
+    max_particles: int = Field(5000, ge=10, le=100_000)
+    kld_err: float = Field(0.01, gt=0, lt=1)
+    kld_z: float = Field(2.33, gt=0)
+    kld_bin_mm: float = Field(200.0, gt=0)
+    kld_bin_deg: float = Field(10.0, gt=0)
+    start_std_mm: float = Field(100.0, ge=0)
+    start_std_deg: float = Field(5.0, ge=0)
+    global_particles: int = Field(20_000, ge=100, le=200_000)
+    update_min_mm: float = Field(200.0, ge=0)
+    update_min_deg: float = Field(20.0, ge=0)
+    readings_kept: int = Field(32, ge=1, le=512)
+    alpha_rot_rot: float = Field(0.05, ge=0)
+    alpha_rot_trans: float = Field(0.0001, ge=0)
+    alpha_trans_trans: float = Field(0.05, ge=0)
+    alpha_trans_rot: float = Field(20.0, ge=0)
+    model: Literal["field", "beam"] = "field"
+    field_resolution_mm: float = Field(50.0, ge=10, le=500)
+    sigma_hit_mm: float = Field(100.0, gt=0)
+    z_hit: float = Field(0.85, ge=0, le=1)
+    z_rand: float = Field(0.15, ge=0, le=1)
+    z_short: float = Field(0.05, ge=0, le=1)
+    z_max: float = Field(0.05, ge=0, le=1)
+    lambda_short_per_mm: float = Field(0.001, gt=0)
+    beam_weight: float = Field(0.5, gt=0, le=1)
+    min_ess_ratio: float = Field(0.1, ge=0, le=1)
+    recovery_alpha_slow: float = Field(0.001, ge=0, le=1)
+    recovery_alpha_fast: float = Field(0.1, ge=0, le=1)
+    recovery_quality: float = Field(0.6, ge=0, le=1)
+    recovery_max_share: float = Field(0.25, ge=0, le=1)
+    recovery_candidates: int = Field(2000, ge=1, le=100_000)
+    recovery_near: float = Field(0.5, ge=0, le=1)
+    recovery_radius_mm: float = Field(3000.0, gt=0)
+
+    @model_validator(mode="after")
+    def _bounds_in_order(self) -> LocalizationConfig:
+        if self.min_particles > self.max_particles:
+            raise ValueError(f"min_particles ({self.min_particles}) is above max_particles "
+                             f"({self.max_particles})")
+        return self
+
+
 class TeleopConfig(Section):
     """Driving by hand (``p2dx serve``'s ``cmd_vel``): the deadman and the sonar limiter.
 
@@ -268,6 +339,7 @@ class Config(Section):
     route: RouteConfig = RouteConfig()
     teleop: TeleopConfig = TeleopConfig()
     service: ServiceConfig = ServiceConfig()
+    localization: LocalizationConfig = LocalizationConfig()
 
     @model_validator(mode="after")
     def _protected_are_controllers(self) -> Config:

@@ -25,6 +25,7 @@ from fusion_runtime.records import (
     GoalRequest,
     HealthSample,
     LoopTelemetry,
+    PoseCorrector,
     StateSample,
     StopRequest,
 )
@@ -33,6 +34,7 @@ from fusion_runtime.recovery import (
     Body,
     GuardStandoff,
     RecoveryTurn,
+    clear_behind,
     guard_turn,
     is_tight_turn,
     plan_turn,
@@ -98,9 +100,20 @@ def _odometry_pose(st: RobotState) -> tuple[float, float, float]:
 
 def state_sample(st: RobotState, t: float,
                  origin: tuple[float, float, float] = (0.0, 0.0, 0.0), mode: str = "navigate",
-                 frame: str = "odometry") -> StateSample:
-    """The driver's decoded state as a listener record (pose in the world frame)."""
+                 frame: str = "odometry", localizer: PoseCorrector | None = None,
+                 odometry_origin: tuple[float, float, float] | None = None) -> StateSample:
+    """The driver's decoded state as a listener record (pose in the world frame; with a
+    ``localizer``, the pose it corrected, its covariance, and the dead-reckoned position
+    through ``odometry_origin``, the origin before any correction)."""
     x, y, th = to_world(st, origin)
+    cov: tuple[float, ...] = ()
+    source = "odometry"
+    ox = oy = math.nan
+    if localizer is not None:
+        xx, xy, yy, _, _, tt = localizer.covariance()
+        source, cov = localizer.source, (xx, xy, yy, tt)
+        if odometry_origin is not None:
+            ox, oy, _ = to_world(st, odometry_origin)
     return StateSample(
         t=t,
         x_mm=x,
@@ -117,6 +130,10 @@ def state_sample(st: RobotState, t: float,
         sonar_mm=tuple(st.ranges_mm.tolist()),
         mode=mode,
         frame=frame,
+        pose_source=source,
+        pose_cov=cov,
+        odom_x_mm=ox,
+        odom_y_mm=oy,
     )
 
 
@@ -146,8 +163,16 @@ class ControlLoop:
         collector: CollectorPacer | None = None,
         stamp_offset_s: float = 0.0,
         frame: str = "odometry",
+        localizer: PoseCorrector | None = None,
+        feed_localizer: bool = True,
     ) -> None:
         self.origin = origin
+        # fed after each cycle's command (unless its owner feeds it, as a service does across
+        # its goals); its corrections move ``origin`` (the map pose of the odometry origin)
+        self.localizer = localizer
+        self._feeds = localizer if feed_localizer else None
+        # the origin dead reckoning would have (moved by reconnects, never by corrections)
+        self.odometry_origin = origin
         # what the records say: their times are mission time plus this offset (s; a service
         # stamps every goal's records on its own clock), their poses are in this frame
         self.stamp_offset_s = stamp_offset_s
@@ -167,6 +192,7 @@ class ControlLoop:
         self._owns_collector = collector is None
         self._collector = collector if collector is not None else CollectorPacer()
         self._recovery: RecoveryTurn | None = None  # a no-progress recovery turn under way
+        self._turn_after_backoff = False  # a recovery backing out of a wedge, turn to follow
         self._echo_memory = EchoMemory()  # the last seconds' echoes, for the turn guard
         self._standoff = GuardStandoff()  # thins the turn guard's margin in a standoff
         self.clock = clock
@@ -200,7 +226,9 @@ class ControlLoop:
     def _emit_state(self, st: RobotState, t: float) -> None:
         """The SIP's state to the listeners (after the cycle's command is out)."""
         if self._on_state:
-            sample = state_sample(st, t + self.stamp_offset_s, self.origin, frame=self.frame)
+            sample = state_sample(st, t + self.stamp_offset_s, self.origin, frame=self.frame,
+                                  localizer=self.localizer,
+                                  odometry_origin=self.odometry_origin)
             for fn in self._on_state:
                 fn(sample)
 
@@ -338,6 +366,10 @@ class ControlLoop:
         finally:
             # after this cycle's command, never before it
             self._remember_echoes(st, t_robot)
+            if self._feeds is not None:
+                corrected = self._feeds.observe(st)
+                if corrected is not None:
+                    self.origin = corrected
             if health_due:
                 self._emit("on_health", self._health(t, "connected", sip_times))
             self._collector.tick()
@@ -353,10 +385,13 @@ class ControlLoop:
             self._reconnects += 1
             # The controller reset odometry on OPEN: continue from the last known pose.
             self.origin = to_world(self._st, self.origin)
+            self.odometry_origin = to_world(self._st, self.odometry_origin)
             st = self.driver.state
             if st is None:
                 raise exc
             self._st = st
+            if self._feeds is not None:
+                self._feeds.odometry_restarted(self.origin, st)
             self.core.reset()
             self.core.set_goal((self._goal[0], self._goal[1]))
             self._echo_memory.clear()
@@ -420,6 +455,10 @@ class ControlLoop:
             return None
         if verdict.note == "backoff done":
             self._restart_fusion(goal)
+            if self._turn_after_backoff:
+                # backed out of a wedge: the recovery turn it had no room for, if there is now
+                self._turn_after_backoff = False
+                self._plan_recovery_turn(st, t, t_robot, x, y, th, target)
         turn = self._recovery_rate(st, t, t_robot, goal) if self._recovery is not None else None
         notes: tuple[str, ...] = ()
         guard_on = cfg.turn_guard
@@ -548,18 +587,32 @@ class ControlLoop:
     def _start_recovery(self, st: RobotState, t: float, t_robot: float, x: float, y: float,
                         th: float, target: tuple[float, float]) -> Verdict:
         """No progress for a window: plan a turn on the spot to the open heading nearest
-        ``target`` (mm) whose sweep clears the sonar echoes. Drive on with it planned, or end
-        ``no_progress``."""
+        ``target`` (mm) whose sweep clears the sonar echoes and drive on with it; with no
+        turn clear, reverse out of the wedge when the way back is clear (the turn is tried
+        again after it); else end ``no_progress``."""
+        if self._plan_recovery_turn(st, t, t_robot, x, y, th, target):
+            return Verdict("drive", note="recovery turn")
+        safety = self.safety
+        assert safety is not None
+        if clear_behind(self._echoes(st, t_robot), self._body(st),
+                        self.cfg.loop.backoff_distance_mm):
+            self._turn_after_backoff = True
+            return safety.back_off(t, x, y, "no progress, no turn clear: backing off")
+        return Verdict("end", "no_progress",
+                       "no progress toward the goal, and neither a turn to face it nor the way "
+                       "back is clear of the sonar echoes")
+
+    def _plan_recovery_turn(self, st: RobotState, t: float, t_robot: float, x: float, y: float,
+                            th: float, target: tuple[float, float]) -> bool:
+        """Plan the recovery turn toward ``target`` (mm) if one is clear now; whether it was."""
         body = self._body(st)
         bearing = math.atan2(target[1] - y, target[0] - x) - th
         turn = plan_turn(self._echoes(st, t_robot), bearing, body)
         if turn is None:
-            return Verdict("end", "no_progress",
-                           "no progress toward the goal, and no turn to face it is clear of "
-                           "the sonar echoes")
-        self._recovery = RecoveryTurn(st.th_unwrapped_rad, turn, self.cfg.route.turn_w_deg_s, t,
-                                      body)
-        return Verdict("drive", note="recovery turn")
+            return False
+        self._recovery = RecoveryTurn(st.th_unwrapped_rad, turn, self.cfg.route.turn_w_deg_s,
+                                      t, body)
+        return True
 
     def _recovery_rate(self, st: RobotState, t: float, t_robot: float,
                        goal: list[float]) -> float | None:

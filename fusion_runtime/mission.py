@@ -12,13 +12,14 @@ from typing import Any
 from fusion_runtime.config import Config, LinkConfig, config_to_dict
 from fusion_runtime.fusion.core import FusionCore
 from fusion_runtime.loop import ControlLoop, LoopListener, RunResult
-from fusion_runtime.records import CycleRecord
+from fusion_runtime.records import CycleRecord, PoseCorrector
 from fusion_runtime.report.jsonl import to_jsonable
 from fusion_runtime.report.run_folder import MetricsListener, RunFolderWriter
 from fusion_runtime.safety import exit_code
 from fusion_runtime.waypoints import WaypointFollower
 from p2dx_bridge.driver import Driver, DriverSettings
 from p2dx_bridge.errors import ConnectError, TransportError
+from p2dx_bridge.params import RobotParams
 
 __all__ = ["MissionOptions", "MissionOutcome", "run_mission", "driver_settings", "write_failed_run",
            "clock_info", "fusion_cycle_info", "telemetry_settings"]
@@ -49,6 +50,9 @@ class MissionOptions:
     make_driver: Callable[[str, DriverSettings], Driver] | None = None
     # Called once connected, before the first cycle (e.g. to tell the user which clock runs).
     on_connected: Callable[[Driver], None] | None = None
+    # Builds the localizer once the robot's parameters are known (a map mission's, None =
+    # dead reckoning); the loop feeds it after each command.
+    make_localizer: Callable[[RobotParams], PoseCorrector] | None = None
 
 
 @dataclass(slots=True)
@@ -139,10 +143,12 @@ def run_mission(opts: MissionOptions) -> MissionOutcome:
             raise
         poses = [(p.x_mm, p.y_mm, p.th_deg) for p in info.params.sonar_poses]
         core = FusionCore(cfg, poses)
+        localizer = opts.make_localizer(info.params) if opts.make_localizer is not None else None
         listeners: list[Any] = [metrics, *tel_listeners, *opts.extra_listeners]
         run_info = {"robot": {"name": info.name, "class": info.robot_class, "subclass": info.subclass},
                     "sonar_poses": poses, "goal": list(opts.goal_mm), "config": config_to_dict(cfg),
                     "clock": clock_info(driver), "fusion_cycle": fusion_cycle_info(core),
+                    "pose_source": localizer.source if localizer is not None else "odometry",
                     **opts.run_info}
         if opts.on_connected is not None:
             opts.on_connected(driver)
@@ -161,6 +167,7 @@ def run_mission(opts: MissionOptions) -> MissionOutcome:
             telemetry=tel,
             reconnect=reconnect, progress=opts.progress, origin=opts.origin, route=opts.route,
             frame="map" if opts.run_info.get("frame") == "map" else "odometry",
+            localizer=localizer,
         )
         result = loop.run(opts.goal_mm)
     finally:
@@ -180,6 +187,8 @@ def run_mission(opts: MissionOptions) -> MissionOutcome:
     snap["safety"] = dict(result.safety)
     snap["clock"] = clock_info(driver)
     snap["fusion_cycle"] = fusion_cycle_info(core)
+    if localizer is not None:
+        snap["localization"] = localizer.stats()
     if driver.info is not None:
         snap["connect"] = {"tries": driver.info.tries, "sync_packets": driver.info.attempts,
                            "resent": driver.info.resent, "unverified": list(driver.info.unverified)}

@@ -30,10 +30,12 @@ __all__ = [
     "NavGoalRequest",
     "CancelRequest",
     "MotorsRequest",
+    "InitialPoseRequest",
     "ServiceRequest",
     "RequestSource",
     "Dropping",
     "LoopTelemetry",
+    "PoseCorrector",
 ]
 
 
@@ -57,6 +59,12 @@ class StateSample:
     sonar_mm: tuple[float, ...]
     mode: str = "navigate"  # "idle" | "teleop" | "navigate" (p2dx serve's mode)
     frame: str = "odometry"  # "odometry" (at the first connect) | "map"
+    pose_source: str = "odometry"  # "odometry" (dead reckoning) | "mcl" (localized on the map)
+    # the localized pose's covariance (xx, xy, yy mm^2; th th rad^2); () without localization
+    pose_cov: tuple[float, ...] = ()
+    # with localization: where dead reckoning alone would put the robot (mm, same frame)
+    odom_x_mm: float = math.nan
+    odom_y_mm: float = math.nan
 
 
 @quick_init
@@ -263,7 +271,21 @@ class MotorsRequest:
     reply: Reply
 
 
-ServiceRequest = CmdVelRequest | NavGoalRequest | CancelRequest | MotorsRequest | StopRequest
+@dataclass(frozen=True, slots=True)
+class InitialPoseRequest:
+    """Where the robot is (map frame: x, y mm, th rad), give or take std_xy_mm and
+    std_th_rad (1 sigma): localization starts again there."""
+
+    x_mm: float
+    y_mm: float
+    th_rad: float
+    std_xy_mm: float
+    std_th_rad: float
+    reply: Reply
+
+
+ServiceRequest = (CmdVelRequest | NavGoalRequest | CancelRequest | MotorsRequest | StopRequest
+                  | InitialPoseRequest)
 
 
 class RequestSource(Protocol):
@@ -281,6 +303,25 @@ class Dropping(Protocol):
 
     @property
     def dropped(self) -> int: ...
+
+
+class PoseCorrector(Protocol):
+    """A localizer the loop feeds after each cycle's command (fusion_runtime.localization):
+    it answers the map pose (mm, mm, rad) of the odometry origin when it has a new estimate."""
+
+    source: str
+
+    def observe(self, st: Any) -> tuple[float, float, float] | None: ...
+
+    def odometry_restarted(self, origin: tuple[float, float, float], st: Any,
+                           unobserved_mm: float = 0.0) -> None: ...
+
+    def set_pose(self, pose: tuple[float, float, float], std_xy_mm: float,
+                 std_th_rad: float) -> None: ...
+
+    def covariance(self) -> tuple[float, float, float, float, float, float]: ...
+
+    def stats(self) -> dict[str, Any]: ...
 
 
 class LoopTelemetry(Dropping, Protocol):

@@ -56,6 +56,7 @@ _HEADING_STEP_RAD = math.radians(10.0)  # headings tried, outward from the goal'
 _HEADINGS = 18  # steps each way: up to 180 deg off the bearing
 _OPEN_REACH_MM = 1000.0  # a heading is open when its lane is free this far past the front
 BODY_MARGIN_MM = 50.0  # the clearance (mm) a turn keeps to every echo
+REVERSE_SIDE_MM = 20.0  # a straight reverse: how much wider than the body its lane is a side
 # A fused command whose arc is tighter than this radius (mm) is a turn for the guard: its
 # corners sweep more than its axle moves (the rear corners reach 368 mm on a P2DX).
 GUARD_RADIUS_MM = 400.0
@@ -122,6 +123,19 @@ def open_ahead(points: FloatArray, heading_rad: float, body: Body, reach_mm: flo
     across = -s * points[:, 0] + c * points[:, 1]
     lane = ((along > 0.0) & (along < body.front_mm + reach_mm)
             & (np.abs(across) < body.half_width_mm + body.margin_mm))
+    return not bool(lane.any())
+
+
+def clear_behind(points: FloatArray, body: Body, distance_mm: float,
+                 side_mm: float = REVERSE_SIDE_MM) -> bool:
+    """True if no echo (robot frame) lies in the lane the body would reverse straight through
+    for ``distance_mm`` behind its rear (``body.margin_mm`` past that). A straight line keeps
+    every point beside the body as far from its side as it is, so the lane is only ``side_mm``
+    wider than the body a side (the sonar's noise), not the turn's margin."""
+    if points.size == 0:
+        return True
+    lane = ((points[:, 0] < 0.0) & (points[:, 0] > -(body.rear_mm + distance_mm + body.margin_mm))
+            & (np.abs(points[:, 1]) < body.half_width_mm + side_mm))
     return not bool(lane.any())
 
 

@@ -232,6 +232,16 @@ class Safety:
         return Verdict("end", "stalled",
                        f"wheels stalled for {loop.stall_time_s:g} s while driving forward {why}")
 
+    def back_off(self, t: float, x_mm: float, y_mm: float, why: str) -> Verdict:
+        """Start reversing ``loop.backoff_distance_mm`` from (x, y) mm now (``t`` s): the
+        no-progress recovery's answer when no turn is clear. The checks that follow carry it
+        on and end it with a ``drive`` verdict noted "backoff done"."""
+        self.report.backoffs += 1
+        self._backoff_from = (x_mm, y_mm)
+        self._backoff_t0 = t
+        self.report.events.append({"t": round(t, 3), "event": "backoff", "why": why})
+        return Verdict("backoff", vel_mm_s=-self.loop.backoff_speed_mm_s, note=why)
+
     # ---------------------------------------------------------------- progress
     def _progress(self, t: float, err: float) -> Verdict:
         loop = self.loop

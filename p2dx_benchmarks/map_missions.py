@@ -46,14 +46,35 @@ class MapRun:
     collisions: int
     turn_guards: int
     final_error_mm: float
+    # by the emulator's truth: the published pose's error at each SIP (p95, max) and the
+    # true distance from the goal at the end, all mm
+    pose_error_p95_mm: float = math.nan
+    pose_error_max_mm: float = math.nan
+    true_goal_error_mm: float = math.nan
+
+
+class _PoseError:
+    """Listener: the published pose against the emulator's true pose at every state."""
+
+    def __init__(self, emu: Any) -> None:
+        self.emu = emu
+        self.errors: list[float] = []
+
+    def on_state(self, s: Any) -> None:
+        x, y, _ = self.emu.robot.true_pose
+        self.errors.append(math.hypot(s.x_mm - x, s.y_mm - y))
 
 
 def run_map_mission(map_path: Path, goal: str, seed: int, loop: dict[str, Any] | None = None,
-                    model: str = "p3dx", out_dir: Path | None = None) -> MapRun:
-    """The mission from the map's home to ``goal`` (a cairn name or X,Y in m) with the default
-    configuration, telemetry off, ``loop`` overriding [loop] keys; ``out_dir``: write its run
-    folder there."""
+                    model: str = "p3dx", out_dir: Path | None = None, *,
+                    start: str | None = None, localization: str = "off",
+                    odometry_bias: tuple[float, float, float] = (1.0, 1.0, 1.0)) -> MapRun:
+    """The mission from ``start`` (default the map's home) to ``goal`` (a cairn name or X,Y
+    in m) with the default configuration, telemetry off, ``loop`` overriding [loop] keys;
+    ``out_dir``: write its run folder there. ``localization`` "mcl" localizes on the map;
+    ``odometry_bias`` is the emulator's systematic odometry error (left, right, track)."""
     from fusion_runtime.config import Config
+    from fusion_runtime.localization import localizer_factory
     from fusion_runtime.map_mission import plan_map_mission
     from fusion_runtime.mission import MissionOptions, run_mission
     from p2dx_bridge.driver import Driver, DriverSettings
@@ -65,14 +86,19 @@ def run_map_mission(map_path: Path, goal: str, seed: int, loop: dict[str, Any] |
         "telemetry": cfg.telemetry.model_copy(update={"enabled": False}),
         "loop": cfg.loop.model_copy(update=loop or {}),
     })
-    mission = plan_map_mission(map_path, goal, None, cfg)
+    mission = plan_map_mission(map_path, goal, start, cfg)
     sx, sy, sth = mission.start
     noisy = seed > 0
     emu = Emulator(EmulatorSettings(world=str(map_path), pose=(sx, sy, math.degrees(sth)),
                                     model=model, seed=seed,
                                     sonar_noise_mm=NOISE_MM if noisy else 0.0,
-                                    odometry_error=ODOMETRY_ERROR if noisy else 0.0))
+                                    odometry_error=ODOMETRY_ERROR if noisy else 0.0,
+                                    odometry_bias=odometry_bias))
     link = BatchLink(emu, mission.goal_name)
+    watch = _PoseError(emu)
+    extra: list[Any] = [watch]  # the loop calls only the methods a listener has
+    make_localizer = localizer_factory(
+        mission.world, cfg.localization.model_copy(update={"seed": seed}), mission.start)
 
     def make(url: str, st: DriverSettings) -> Driver:
         return Driver(url, st, clock=link.clock, link_factory=link.open, sleep=link.sleep)
@@ -81,13 +107,19 @@ def run_map_mission(map_path: Path, goal: str, seed: int, loop: dict[str, Any] |
     out = run_mission(MissionOptions(port=link.url, goal_mm=mission.goal, cfg=cfg,
                                      route=mission.follower(cfg), origin=mission.start,
                                      run_info=mission.run_info(cfg), out_dir=out_dir,
-                                     make_driver=make))
+                                     make_driver=make, extra_listeners=extra,
+                                     make_localizer=(make_localizer if localization == "mcl"
+                                                     else None)))
     wall = time.perf_counter() - t0
     res = out.result
+    errors = sorted(watch.errors) or [math.nan]
+    tx, ty, _ = emu.robot.true_pose
     return MapRun(goal, seed, res.outcome, float(out.metrics.get("mission_elapsed_s", math.nan)),
                   wall, int(emu.robot.collisions),
                   int(out.metrics.get("safety", {}).get("turn_guards", 0)),
-                  float(res.final_error_mm))
+                  float(res.final_error_mm), errors[min(len(errors) - 1,
+                                                        int(0.95 * len(errors)))],
+                  errors[-1], math.hypot(mission.goal[0] - tx, mission.goal[1] - ty))
 
 
 def run_map_suite(map_path: Path, goals: Sequence[str], seeds: Sequence[int],

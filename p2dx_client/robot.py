@@ -22,6 +22,8 @@ from p2dx_client.session import open_client
 from p2dx_client.stream import Stream, subscribe
 from p2dx_client.teleop import CmdVelStreamer
 from p2dx_interface import (
+    InitialPoseInput,
+    InitialPoseReply,
     MotorsInput,
     MotorsReply,
     NavCancelInput,
@@ -153,6 +155,20 @@ class Robot:
         if not reply.ok:
             raise Refused(self.key(keys.MOTORS), "refused",
                           reply.reason or f"motors still {'off' if on else 'on'}", reply)
+        return reply
+
+    def initial_pose(self, x_m: float, y_m: float, th_deg: float, std_xy_m: float = 0.25,
+                     std_th_deg: float = 10.0,
+                     timeout_s: float | None = None) -> InitialPoseReply:
+        """Tell the service where the robot is on its map (m, m, deg, give or take the
+        standard deviations): localization starts again there. Raises Refused (the service's
+        reason) when it cannot (localization off, link down), ValueError for values out of
+        InitialPoseInput's range."""
+        request = InitialPoseInput(x=x_m, y=y_m, th=th_deg, std_xy_m=std_xy_m,
+                                   std_th_deg=std_th_deg)
+        reply = self._ask(keys.INITIAL_POSE, request, InitialPoseReply, timeout_s)
+        if not reply.ok:
+            raise Refused(self.key(keys.INITIAL_POSE), "refused", reply.reason, reply)
         return reply
 
     def goto(self, target: Target, th_deg: float | None = None,

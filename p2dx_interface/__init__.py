@@ -7,6 +7,8 @@ from p2dx_interface.control import (
     CmdVelInput,
     ErrorReply,
     GoalInput,
+    InitialPoseInput,
+    InitialPoseReply,
     MotorsInput,
     MotorsReply,
     StatusInput,
@@ -41,6 +43,6 @@ __all__ = [
     "MODES", "BATTERY_LEVELS", "ErrorReply", "GoalInput", "StopInput", "CmdVelInput", "MotorsInput",
     "MotorsReply", "StatusInput", "StatusReply", "NavGoalInput", "NavGoalReply",
     "NavFeedbackPayload", "NavResultPayload", "NavCancelInput", "NavCancelReply",
-    "NavResultQuery", "NAV_OUTCOMES", "SCHEMAS", "REQUESTS", "REPLIES", "validate_payload",
-    "validate_model",
+    "NavResultQuery", "InitialPoseInput", "InitialPoseReply", "NAV_OUTCOMES", "SCHEMAS",
+    "REQUESTS", "REPLIES", "validate_payload", "validate_model",
 ]

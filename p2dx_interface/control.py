@@ -16,6 +16,7 @@ from p2dx_interface.telemetry import BatteryLevel, Mode, Payload
 __all__ = [
     "Input", "GoalInput", "StopInput", "CmdVelInput", "MotorsInput", "MotorsReply",
     "StatusInput", "StatusReply", "ErrorReply", "V_LIMIT_MM_S", "W_LIMIT_DEG_S", "bounded",
+    "InitialPoseInput", "InitialPoseReply",
 ]
 
 #: the largest teleop speeds taken (mm/s, deg/s): above any Pioneer's top speeds
@@ -93,6 +94,39 @@ class MotorsReply(Payload):
     ok: bool
     motors_enabled: bool | None
     tries: int
+    reason: str = ""
+
+
+class InitialPoseInput(Input):
+    """``p2dx/<robot>/initial_pose`` query: the robot is at x, y (m) facing th (deg, map
+    frame), give or take std_xy_m and std_th_deg (1 sigma); RViz's "2D Pose Estimate".
+    |x|, |y| are bounded as goals are."""
+
+    schema_: Literal["p2dx.initial_pose/1"] = Field(default="p2dx.initial_pose/1",
+                                                    alias="schema")
+    x: float = Field(allow_inf_nan=False)
+    y: float = Field(allow_inf_nan=False)
+    th: float = Field(allow_inf_nan=False, ge=-360.0, le=360.0)
+    std_xy_m: float = Field(0.25, allow_inf_nan=False, ge=0.0, le=100.0)
+    std_th_deg: float = Field(10.0, allow_inf_nan=False, ge=0.0, le=360.0)
+
+    @field_validator("x", "y")
+    @classmethod
+    def _within_bound(cls, value: float, info: ValidationInfo) -> float | None:
+        return bounded(value, info)
+
+
+class InitialPoseReply(Payload):
+    """The answer to an initial pose: ``ok`` once the particles are spread there (pose in
+    mm and rad), else ``ok`` false with the reason (localization off, no link)."""
+
+    schema_: Literal["p2dx.initial_pose_reply/1"] = Field(default="p2dx.initial_pose_reply/1",
+                                                          alias="schema")
+    robot: str
+    ok: bool
+    x_mm: float | None = None
+    y_mm: float | None = None
+    th_rad: float | None = None
     reason: str = ""
 
 

@@ -11,6 +11,7 @@ __all__ = [
     "ROOT", "validate_robot_name", "key_for", "key_suffix", "robot_of",
     "STATE", "FUSION", "COMMAND", "HEALTH", "ALIVE", "CONFIG", "METRICS", "GOAL", "STOP",
     "CMD_VEL", "NAV_GOAL", "NAV_FEEDBACK", "NAV_RESULT", "NAV_CANCEL", "MOTORS", "STATUS",
+    "INITIAL_POSE",
 ]
 
 ROOT = "p2dx"
@@ -31,6 +32,7 @@ NAV_RESULT = "nav/result"  # publication once per goal, and queryable by goal id
 NAV_CANCEL = "nav/cancel"  # queryable: cancel the active goal
 MOTORS = "motors"  # queryable: motors on/off, answered once the SIPs show it
 STATUS = "status"  # queryable: connection, mode, pose, battery, goal, counters
+INITIAL_POSE = "initial_pose"  # queryable: where the robot is, to start localization from
 
 _ROBOT_RE = re.compile(r"[A-Za-z0-9_-]+")
 

@@ -36,9 +36,13 @@ class StatePayload(Payload):
 
     ``mode`` is the service's mode (``p2dx run`` is always ``navigate``); ``frame`` names the
     frame of the pose: ``odometry`` (the odometry at the first connect) or ``map``.
+    ``pose_source`` says where the pose comes from: ``odometry`` (dead reckoning) or ``mcl``
+    (sonar Monte Carlo localization on the map), and with ``mcl`` ``pose_cov`` holds its
+    covariance (xx, xy, yy in mm^2, heading in rad^2) and ``odom_x_mm``, ``odom_y_mm`` where
+    dead reckoning alone would put the robot.
     """
 
-    schema_: Literal["p2dx.state/1"] = Field(default="p2dx.state/1", alias="schema")
+    schema_: Literal["p2dx.state/2"] = Field(default="p2dx.state/2", alias="schema")
     robot: str
     t: float
     x_mm: float
@@ -55,6 +59,10 @@ class StatePayload(Payload):
     sonar_mm: list[float | None]
     mode: Mode = "navigate"
     frame: Literal["odometry", "map"] = "odometry"
+    pose_source: Literal["odometry", "mcl"] = "odometry"
+    pose_cov: list[float | None] | None = None
+    odom_x_mm: float | None = None
+    odom_y_mm: float | None = None
 
 
 class ControllerPayload(Payload):

@@ -8,6 +8,8 @@ from p2dx_interface import keys
 from p2dx_interface.control import (
     CmdVelInput,
     GoalInput,
+    InitialPoseInput,
+    InitialPoseReply,
     MotorsInput,
     MotorsReply,
     StatusInput,
@@ -48,6 +50,7 @@ REQUESTS: dict[str, type[BaseModel]] = {
     keys.NAV_RESULT: NavResultQuery,
     keys.MOTORS: MotorsInput,
     keys.STATUS: StatusInput,
+    keys.INITIAL_POSE: InitialPoseInput,
 }
 
 #: what each queryable key answers
@@ -57,6 +60,7 @@ REPLIES: dict[str, type[BaseModel]] = {
     keys.NAV_RESULT: NavResultPayload,
     keys.MOTORS: MotorsReply,
     keys.STATUS: StatusReply,
+    keys.INITIAL_POSE: InitialPoseReply,
 }
 
 

@@ -20,7 +20,7 @@ from p2dx_maps.worlds import load_world
 from sim_device.device import ArcosDevice, Battery, DeviceSettings
 from sim_device.faults import FaultInjector, FaultSettings
 from sim_device.native import event_steps as _c_event_steps
-from sim_device.robot import DiffDriveRobot
+from sim_device.robot import DiffDriveRobot, OdometryError
 from sim_device.sonar import SonarArray
 
 __all__ = ["EmulatorSettings", "Emulator", "SonarObserver", "STEPPINGS"]
@@ -51,6 +51,13 @@ class EmulatorSettings:
     sonar_throwaway_prob: float = 0.0  # closest only: AMRISim-style dropout probability
     sonar_throwaway_thresh_mm: float = 400.0  # closest only: cone spread that allows a dropout
     odometry_error: float = 0.0  # relative random wheel error (std), 0 = exact odometry
+    # systematic odometry error: measured/true travel of the left and right wheels and
+    # measured/true track (--odometry-bias LEFT,RIGHT,TRACK); (1, 1, 1) = none
+    odometry_bias: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    # the kidnap: at this many simulated s after the first OPEN (0 = never) the body is moved
+    # to kidnap_to (x mm, y mm, heading deg) without the odometry seeing it
+    kidnap_at_s: float = 0.0
+    kidnap_to: tuple[float, float, float] | None = None
     angular_dynamics: bool = True
     faults: FaultSettings = field(default_factory=FaultSettings)
     name: str = "p2dx-sim"
@@ -69,6 +76,7 @@ class Emulator:
         if settings.stepping not in STEPPINGS:
             raise ValueError(f"stepping must be one of {', '.join(STEPPINGS)}, "
                              f"got {settings.stepping!r}")
+        _check_odometry(settings)
         self.settings = settings
         self.params: RobotParams = params_for(settings.model)
         self.world: World = load_world(settings.world)
@@ -85,6 +93,7 @@ class Emulator:
             max_vel_mm_s=self.params.max_vel_mm_s,
             max_rvel_deg_s=self.params.max_rvel_deg_s,
             angular_dynamics=settings.angular_dynamics,
+            odometry_error=OdometryError(*settings.odometry_bias),
             odometry_noise=settings.odometry_error,
             rng=np.random.default_rng(settings.seed + 1),
         )
@@ -118,6 +127,8 @@ class Emulator:
         self._motors_on_done = False
         self._jam_done = False
         self._jam_until: float | None = None  # session time the jam ends (inf = never)
+        self._kidnapped = settings.kidnap_at_s <= 0.0  # done, or never asked for
+        self.kidnaps = 0
         # Observer of the sonar as cast: (t, true pose, [(disc, range mm), ...]); must be quick.
         self.on_sonar: SonarObserver | None = None
 
@@ -132,6 +143,7 @@ class Emulator:
             if readings and self.on_sonar is not None:
                 self.on_sonar(self.t, self.robot.true_pose, readings)
             self._body_faults()
+            self._kidnap()
         self.device.check_watchdog(self.t)
 
     def advance_block(self, max_steps: int, horizon_session_s: float = math.inf) -> int:
@@ -148,6 +160,8 @@ class Emulator:
         body_faults = self.faults.body_faults
         horizon = (min(horizon_session_s, self._next_body_fault_s()) if body_faults
                    else horizon_session_s)
+        if not self._kidnapped:
+            horizon = min(horizon, self._kidnap_session_s())
         dev = self.device
         watchdog_s = dev.settings.watchdog_ms / 1000 if dev.watchdog_armed else math.inf
         # the clocks accumulated as step() does, up to the first event
@@ -161,8 +175,32 @@ class Emulator:
         self.t, self.session_t = t, st
         if body_faults:
             self._body_faults()
+        if not self._kidnapped:
+            self._kidnap()
         dev.check_watchdog(t)
         return n
+
+    def _kidnap_session_s(self) -> float:
+        """The session time (s after this OPEN) at which the kidnap falls due."""
+        since_first = self.t - (self._first_open_t if self._first_open_t is not None else self.t)
+        return self.session_t + (self.settings.kidnap_at_s - since_first)
+
+    def _kidnap(self) -> None:
+        """Move the body to ``kidnap_to`` once ``kidnap_at_s`` s have passed since the first
+        OPEN; the odometry goes on as if nothing happened."""
+        to = self.settings.kidnap_to
+        if self._kidnapped or to is None or self._first_open_t is None:
+            return
+        if self.t - self._first_open_t + 1e-9 < self.settings.kidnap_at_s:
+            return
+        self._kidnapped = True
+        self.kidnap((to[0], to[1], math.radians(to[2])))
+
+    def kidnap(self, pose: tuple[float, float, float]) -> None:
+        """Put the body at ``pose`` (x mm, y mm, heading rad in the world frame) now, the
+        odometry none the wiser; counted in ``kidnaps``."""
+        self.kidnaps += 1
+        self.robot.place(pose)
 
     def _next_body_fault_s(self) -> float:
         """Session time (s) of the next MOTORS button or wheel jam event; inf when none."""
@@ -254,6 +292,18 @@ class Emulator:
     def close_truth(self) -> None:
         if self._truth is not None:
             self._truth.flush()
+
+
+def _check_odometry(settings: EmulatorSettings) -> None:
+    """ValueError naming the field when the odometry bias or the kidnap cannot be used."""
+    bias = settings.odometry_bias
+    if len(bias) != 3 or not all(math.isfinite(v) and 0.5 <= v <= 2.0 for v in bias):
+        raise ValueError(f"odometry_bias: three factors within 0.5..2 (left, right, track), "
+                         f"got {bias!r}")
+    if not (math.isfinite(settings.kidnap_at_s) and settings.kidnap_at_s >= 0.0):
+        raise ValueError(f"kidnap_at_s must be a finite number >= 0, got {settings.kidnap_at_s}")
+    if (settings.kidnap_at_s > 0.0) != (settings.kidnap_to is not None):
+        raise ValueError("kidnap_at_s and kidnap_to go together: give both or neither")
 
 
 def _event_steps_py(t: float, session_t: float, dt: float, max_steps: int, next_sip: float,

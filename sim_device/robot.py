@@ -209,6 +209,17 @@ class DiffDriveRobot:
         """SETO / OPEN: odometry pose back to (0, 0, 0)."""
         self._odom = (0.0, 0.0, 0.0)
 
+    def place(self, pose: Pose) -> None:
+        """Move the body to ``pose`` (x mm, y mm, heading rad in the world frame) at once,
+        telling the odometry nothing: a kidnapped robot. The wheels keep their speeds."""
+        self._pose = (float(pose[0]), float(pose[1]), _wrap(float(pose[2])))
+        # the caches of the walls near the body hold for the old place only
+        self._near = None
+        self._near_world = None
+        self._free_mm = -math.inf
+        self._anchor = None
+        self._clearance_last = None
+
     # ------------------------------------------------------------------ setpoints
     def _clear_motion(self) -> None:
         self._trans_mode, self._rot_mode = "vel", "vel"

@@ -294,6 +294,32 @@ def cmd_motors(args: argparse.Namespace) -> int:
     return _with_robot("motors", args, body)
 
 
+def cmd_initial_pose(args: argparse.Namespace) -> int:
+    """Tell p2dx serve where the robot is: its localization starts again there."""
+    from fusion_runtime.cli.sim import parse_pose
+
+    try:
+        x_mm, y_mm, th_deg = parse_pose(args.pose)
+    except UsageError as exc:
+        raise UsageError(str(exc).replace("--pose", "initial-pose")) from None
+
+    def body(robot: Robot) -> int:
+        try:
+            reply = robot.initial_pose(x_mm / 1000.0, y_mm / 1000.0, th_deg, args.std_xy,
+                                       args.std_th, timeout_s=args.timeout)
+        except Refused as exc:
+            print(f"p2dx initial-pose: refused: {exc.reason}", file=sys.stderr)
+            return EXIT_FAILED
+        except ValueError as exc:
+            raise UsageError(f"initial-pose: {exc}") from None
+        print(f"initial pose: ({(reply.x_mm or 0) / 1000:.3f}, {(reply.y_mm or 0) / 1000:.3f}, "
+              f"{math.degrees(reply.th_rad or 0):.1f} deg) +- {args.std_xy:g} m, "
+              f"{args.std_th:g} deg: localization starts again there")
+        return EXIT_OK
+
+    return _with_robot("initial-pose", args, body)
+
+
 def cmd_robots(args: argparse.Namespace) -> int:
     """Print the name of each robot whose service is connected to it, one a line."""
     config_file = _zenoh_config(args)
@@ -325,7 +351,8 @@ def cmd_robot_status(args: argparse.Namespace) -> int:
 
 
 def add_client_parsers(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    """Register `p2dx goto`, `cancel`, `motors`, `robots` and `robot-status`."""
+    """Register `p2dx goto`, `cancel`, `motors`, `initial-pose`, `robots` and
+    `robot-status`."""
     goto = sub.add_parser(
         "goto", help="send a navigation goal to p2dx serve and wait for its result",
         description="Send a goal to p2dx serve; show its progress on stderr and print its "
@@ -352,6 +379,18 @@ def add_client_parsers(sub: argparse._SubParsersAction) -> None:  # type: ignore
     motors.add_argument("state", choices=("on", "off"))
     add_client_args(motors, timeout_s=10.0)
     motors.set_defaults(func=cmd_motors)
+
+    pose = sub.add_parser(
+        "initial-pose", help="tell p2dx serve where the robot is on its map (RViz's 2D Pose "
+                             "Estimate): its localization starts again there",
+        epilog="Negative values: p2dx initial-pose -- -2.8,-2.9,-92")
+    pose.add_argument("pose", metavar="X,Y[,TH]", help="m, m, deg in the map frame")
+    pose.add_argument("--std-xy", type=float, default=0.25, metavar="M",
+                      help="how sure: 1 sigma of the position (m, default 0.25)")
+    pose.add_argument("--std-th", type=float, default=10.0, metavar="DEG",
+                      help="1 sigma of the heading (deg, default 10)")
+    add_client_args(pose)
+    pose.set_defaults(func=cmd_initial_pose)
 
     rob = sub.add_parser("robots", help="list the robots whose p2dx serve is connected")
     add_client_args(rob, timeout_s=1.0, robot=False)

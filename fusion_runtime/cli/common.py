@@ -15,6 +15,8 @@ from fusion_runtime.cli.errors import UsageError
 from fusion_runtime.config import Config, ConfigError, load_config, with_overrides
 
 __all__ = [
+    "add_localization_args",
+    "localization_factory",
     "add_safety_args",
     "add_telemetry_args",
     "foxglove_address",
@@ -39,7 +41,7 @@ def join_negative_values(argv: Sequence[str]) -> list[str]:
     i = 0
     while i < len(argv):
         tok = argv[i]
-        if (tok.startswith("--") and "=" not in tok and i + 1 < len(argv)
+        if (tok.startswith("--") and tok != "--" and "=" not in tok and i + 1 < len(argv)
                 and _NEGATIVE_VALUE.match(argv[i + 1])):
             out.append(f"{tok}={argv[i + 1]}")
             i += 2
@@ -176,3 +178,34 @@ def foxglove_address(args: argparse.Namespace) -> tuple[str, int] | None:
         raise UsageError(f"--foxglove: {exc}") from None
     require_sdk("--foxglove")
     return address
+
+
+def add_localization_args(p: argparse.ArgumentParser) -> None:
+    """--localization and --global-localization (`run` and `serve`, with --map)."""
+    p.add_argument("--localization", choices=("mcl", "off"), default=None,
+                   help="with --map: sonar Monte Carlo localization on the map (mcl, the "
+                        "default with a map) or dead reckoning (off)")
+    p.add_argument("--global-localization", action="store_true",
+                   help="with --map: the start pose is unknown; spread the particles over the "
+                        "map's free space (docs/localization.md)")
+
+
+def localization_factory(args: argparse.Namespace, world: Any, start: Any,
+                         cfg: Config) -> Any:
+    """The localizer factory the options ask for (None: dead reckoning); UsageError for a
+    localization option without a map, or --global-localization with it off."""
+    mode = args.localization
+    if world is None:
+        if mode == "mcl" or args.global_localization:
+            given = "--localization mcl" if mode == "mcl" else "--global-localization"
+            raise UsageError(f"{given} needs --map (localization is on the map's lines)")
+        return None
+    if mode == "off":
+        if args.global_localization:
+            raise UsageError("--global-localization needs localization on "
+                             "(not --localization off)")
+        return None
+    from fusion_runtime.localization import localizer_factory
+
+    return localizer_factory(world, cfg.localization,
+                             None if args.global_localization else start)

@@ -8,11 +8,13 @@ from pathlib import Path
 from typing import Any
 
 from fusion_runtime.cli.common import (
+    add_localization_args,
     add_safety_args,
     add_telemetry_args,
     foxglove_address,
     install_sigterm,
     load_cfg,
+    localization_factory,
     parse_xy,
 )
 from fusion_runtime.cli.errors import UsageError
@@ -54,6 +56,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     cfg = load_cfg(args)
     mission = _map_mission(args, cfg)
     goal = mission.goal if mission is not None else parse_xy(args.goal, "--goal")
+    make_localizer = localization_factory(args, mission.world if mission else None,
+                                          mission.start if mission else None, cfg)
+    if make_localizer is not None:
+        how = ("over the whole map (global)" if args.global_localization
+               else f"from {mission.start_name if mission else '?'}")
+        print(f"p2dx run: localization: sonar MCL on the map, {how}", file=sys.stderr)
     install_sigterm()
     follower = mission.follower(cfg) if mission is not None else None
     progress = ProgressLine(enabled=not args.quiet, route=follower)
@@ -77,7 +85,8 @@ def cmd_run(args: argparse.Namespace) -> int:
                           on_connected=lambda d: print(f"clock: {d.robot_clock.describe()}\n"
                                                        f"{engine_line(cfg)}",
                                                        file=sys.stderr, flush=True),
-                          record_sink=view.json_sink() if view is not None and record else None)
+                          record_sink=view.json_sink() if view is not None and record else None,
+                          make_localizer=make_localizer)
     try:
         outcome = run_mission(opts)
     except KeyboardInterrupt:
@@ -123,6 +132,7 @@ def add_run_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
     r.add_argument("--on-link-loss", choices=("stop", "resume"),
                    help="after a lost link (default from config)")
     r.add_argument("--quiet", action="store_true", help="no live status line")
+    add_localization_args(r)
     add_safety_args(r)
     add_telemetry_args(r)
     r.set_defaults(func=cmd_run)

@@ -11,10 +11,12 @@ from pathlib import Path
 from typing import Any
 
 from fusion_runtime.cli.common import (
+    add_localization_args,
     add_zenoh_args,
     foxglove_address,
     install_sigterm,
     load_cfg,
+    localization_factory,
 )
 from fusion_runtime.cli.errors import UsageError
 from fusion_runtime.config import Config
@@ -86,6 +88,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
     elif args.start is not None:
         raise UsageError("--start needs --map (without a map the frame is the odometry at the "
                          "first connect)")
+    make_localizer = localization_factory(args, world, start, cfg)
     runs = Path(args.runs) if args.runs else None
     if runs is not None:
         try:
@@ -128,12 +131,15 @@ def cmd_serve(args: argparse.Namespace) -> int:
                                map_path=Path(args.map) if args.map else None, start=start,
                                runs_dir=runs, listeners=listeners,
                                sources=[ros] if ros is not None else [],
-                               telemetry=zside.telemetry if zside is not None else None, ros=ros)
+                               telemetry=zside.telemetry if zside is not None else None, ros=ros,
+                               make_localizer=make_localizer)
         if zside is not None:
             zside.attach(service)
         where = ", ".join(cfg.telemetry.listen) if cfg.telemetry.enabled else "off"
         print(f"p2dx serve: robot {cfg.robot.name!r} on {args.port}; zenoh {where}; frame "
               f"{service.frame.name}" + (f" of {args.map} from {start_name}" if world else "")
+              + (f"; localization {'global ' if args.global_localization else ''}sonar MCL"
+                 if make_localizer is not None else "; dead reckoning")
               + (f"; run folders in {runs}" if runs is not None else ""),
               file=sys.stderr, flush=True)
         if view is not None and view.url is not None:
@@ -174,6 +180,7 @@ def add_serve_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[t
     s.add_argument("--config", help="TOML configuration (see config/default.toml)")
     s.add_argument("--runs", metavar="DIR",
                    help="a run folder per goal and events.jsonl go here")
+    add_localization_args(s)
     add_zenoh_args(s)
     s.add_argument("--ros2", action="store_true",
                    help="also be a ROS 2 node (RosAria's topics and services; needs the ros2 "

@@ -19,7 +19,7 @@ from sim_device.serve import BAUD_RATES, ServeOptions, Server, parse_hostport
 from sim_device.sonar import SONAR_MODELS
 
 __all__ = ["add_sim_arguments", "cmd_sim", "cmd_worlds", "build_server", "parse_battery",
-           "parse_pose"]
+           "parse_pose", "parse_odometry_bias", "kidnap_settings"]
 
 
 def parse_pose(text: str) -> tuple[float, float, float]:
@@ -52,6 +52,38 @@ def parse_battery(text: str) -> Battery:
     return Battery(v0, drop)
 
 
+def parse_odometry_bias(text: str) -> tuple[float, float, float]:
+    """``"LEFT,RIGHT,TRACK"`` (ratios measured/true) -> the three factors; UsageError if bad."""
+    parts = text.split(",")
+    try:
+        vals = tuple(float(p) for p in parts)
+    except ValueError:
+        raise UsageError(f"--odometry-bias: not a number in {text!r}") from None
+    if len(vals) != 3 or not all(math.isfinite(v) and 0.5 <= v <= 2.0 for v in vals):
+        raise UsageError(f"--odometry-bias: expected LEFT,RIGHT,TRACK, three ratios within "
+                         f"0.5..2 such as 1.01,0.995,1.02, got {text!r}")
+    return vals[0], vals[1], vals[2]
+
+
+def kidnap_settings(args: argparse.Namespace) -> dict[str, object]:
+    """EmulatorSettings fields from --kidnap-at / --kidnap-to; UsageError if bad or alone."""
+    at = getattr(args, "kidnap_at", 0.0) or 0.0
+    to = getattr(args, "kidnap_to", None)
+    if to is not None and at <= 0.0:
+        raise UsageError("--kidnap-to does nothing without --kidnap-at S (S > 0)")
+    if at and to is None:
+        raise UsageError("--kidnap-at needs --kidnap-to X,Y,TH (where the robot is put)")
+    if not (math.isfinite(at) and at >= 0.0):
+        raise UsageError(f"--kidnap-at: a finite number of seconds >= 0, got {at}")
+    if to is None:
+        return {}
+    try:
+        pose = parse_pose(to)
+    except UsageError as exc:
+        raise UsageError(str(exc).replace("--pose", "--kidnap-to")) from None
+    return {"kidnap_at_s": float(at), "kidnap_to": pose}
+
+
 def add_sonar_model_arguments(p: argparse.ArgumentParser) -> None:
     """--sonar-model and --sonar-throwaway (shared by `sim` and `demo`)."""
     p.add_argument("--sonar-model", choices=SONAR_MODELS, default="single",
@@ -80,7 +112,16 @@ def add_sim_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed for noise and faults")
     p.add_argument("--sonar-noise", type=float, default=0.0, metavar="MM", help="sonar noise std (mm)")
     add_sonar_model_arguments(p)
-    p.add_argument("--odometry-error", type=float, default=0.0, metavar="REL", help="random wheel error")
+    p.add_argument("--odometry-error", type=float, default=0.0, metavar="REL",
+                   help="random wheel error: std of each wheel's relative travel error per step")
+    p.add_argument("--odometry-bias", metavar="LEFT,RIGHT,TRACK",
+                   help="systematic odometry error: measured/true travel of each wheel and "
+                        "measured/true track, e.g. 1.01,0.995,1.02 (default 1,1,1)")
+    p.add_argument("--kidnap-at", type=float, default=0.0, metavar="S",
+                   help="move the robot S simulated s after the first OPEN, without telling "
+                        "its odometry (needs --kidnap-to)")
+    p.add_argument("--kidnap-to", metavar="X,Y,TH",
+                   help="where --kidnap-at puts it (m, m, deg in the world frame)")
     p.add_argument("--no-dynamics", action="store_true", help="turn off the eq. (1) angular dynamics")
     p.add_argument("--no-uc-time", action="store_true",
                    help="SIPs without uC TIME, as AMRISim and older firmware (hosts then use the wall clock)")
@@ -158,6 +199,9 @@ def emulator_settings(args: argparse.Namespace) -> EmulatorSettings:
         sonar_noise_mm=args.sonar_noise,
         **sonar_model_settings(args),  # type: ignore[arg-type]
         odometry_error=args.odometry_error,
+        odometry_bias=(parse_odometry_bias(args.odometry_bias)
+                       if getattr(args, "odometry_bias", None) else (1.0, 1.0, 1.0)),
+        **kidnap_settings(args),  # type: ignore[arg-type]
         angular_dynamics=not args.no_dynamics,
         faults=faults,
         uc_time=not args.no_uc_time,

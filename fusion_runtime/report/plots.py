@@ -132,7 +132,8 @@ def plot_path(
     route_mm: Sequence[Sequence[float]] | None = None,
 ) -> Path:
     """Figure 5: map segments, sonar hit points, the planned route and its waypoints (a map
-    mission), odometry path, true path, start and goal (m)."""
+    mission), the path the runtime believed (localized when the states say ``mcl``, with the
+    dead-reckoned path beside it), the true path, start and goal (m)."""
     fig = Figure(figsize=(8, 6))
     ax = fig.add_subplot(1, 1, 1)
     if segments is not None and len(segments):
@@ -150,10 +151,16 @@ def plot_path(
                 label="planned route")
         ax.plot(route[1:-1, 0], route[1:-1, 1], "D", color="tab:purple", ms=4,
                 label="waypoints")
+    localized = any(r.get("pose_source") == "mcl" for r in states)
+    if localized:
+        ox = np.array([_num(r.get("odom_x_mm")) for r in states]) / 1000.0
+        oy = np.array([_num(r.get("odom_y_mm")) for r in states]) / 1000.0
+        ax.plot(ox, oy, color="tab:gray", lw=1.0, ls="--", label="path (odometry)")
     if cycles:
         x = np.array([_num(r["x_mm"]) for r in cycles]) / 1000.0
         y = np.array([_num(r["y_mm"]) for r in cycles]) / 1000.0
-        ax.plot(x, y, color="tab:blue", lw=1.5, label="path (odometry)")
+        ax.plot(x, y, color="tab:blue", lw=1.5,
+                label="path (localized)" if localized else "path (odometry)")
     if truth:
         tx = np.array([_num(r["x_mm"]) for r in truth]) / 1000.0
         ty = np.array([_num(r["y_mm"]) for r in truth]) / 1000.0

@@ -37,6 +37,7 @@ from fusion_runtime.records import (
     CancelRequest,
     CmdVelRequest,
     HealthSample,
+    InitialPoseRequest,
     MotorsRequest,
     NavGoalRequest,
     Reply,
@@ -46,7 +47,12 @@ from fusion_runtime.records import (
 from fusion_runtime.ros2 import messages
 from fusion_runtime.ros2.available import Ros2Unavailable, require_rclpy
 from fusion_runtime.ros2.occupancy import rasterize
-from fusion_runtime.ros2.units import m_to_mm, quaternion_to_yaw, twist_to_cmd_vel
+from fusion_runtime.ros2.units import (
+    m_to_mm,
+    pose_spread_mm,
+    quaternion_to_yaw,
+    twist_to_cmd_vel,
+)
 from p2dx_bridge.params import SonarPose
 from p2dx_maps.world import World
 from p2dx_records.inbox import Inbox
@@ -58,8 +64,8 @@ _log = logging.getLogger(__name__)
 
 DEFAULT_NAMESPACE = "/RosAria"
 NODE_NAME = "p2dx"
-#: frames a /goal_pose may be given in: both name the service's frame (no /tf, no
-#: localization: the odometry frame and the map frame are the same frame here)
+#: frames a /goal_pose or /initialpose may be given in: both name the service's frame (no
+#: /tf: with a map the pose published in odom is the localized pose in the map's frame)
 GOAL_FRAMES = ("map", "odom", "")
 
 _EXECUTOR_THREADS = 4  # service callbacks waiting at once (a motors request waits for SIPs)
@@ -104,7 +110,7 @@ class RosBridge(QueuedWorker):
         self._log_line = log or (lambda line: print(line, file=sys.stderr, flush=True))
         super().__init__(queue_size, "ros2-publisher")
         self._inbox: Inbox[ServiceRequest] = Inbox(inbox_size)
-        self.initialpose_ignored = 0
+        self.initialpose_refused = 0  # /initialpose the service could not take
         self.published = 0
         self.publish_errors = 0
         self._started = False
@@ -122,7 +128,8 @@ class RosBridge(QueuedWorker):
     @property
     def rejected_total(self) -> int:
         """ROS inputs refused before they reached the loop (bad values, unknown frame, full
-        inbox); ``/initialpose`` messages are counted apart (:attr:`initialpose_ignored`)."""
+        inbox); an ``/initialpose`` the service refused (localization off) is counted in
+        :attr:`initialpose_refused`."""
         return self._inbox.rejected_total
 
     @property
@@ -338,10 +345,35 @@ class RosBridge(QueuedWorker):
             self._log(f"/goal_pose {where}: refused: {answer.get('reason')}")
 
     def _on_initialpose(self, msg: Any) -> None:
-        self.initialpose_ignored += 1
-        if self.initialpose_ignored == 1:
-            self._log("/initialpose ignored: localization is not built yet, the pose is "
-                      "odometry (logged once; counted)")
+        frame = str(msg.header.frame_id).lstrip("/")
+        if frame not in GOAL_FRAMES:
+            self._count("frame", f"/initialpose in frame {frame!r}: only map or odom (the "
+                                 "service's frame; there is no /tf)")
+            return
+        p, q = msg.pose.pose.position, msg.pose.pose.orientation
+        x, y = float(p.x), float(p.y)
+        if not (math.isfinite(x) and math.isfinite(y)) or max(abs(x), abs(y)) > self.goal_bound_m:
+            self._count("range", f"/initialpose at ({x}, {y}) m: not finite or beyond "
+                                 f"{self.goal_bound_m:g} m")
+            return
+        try:
+            th = quaternion_to_yaw(float(q.x), float(q.y), float(q.z), float(q.w))
+            std_mm, std_rad = pose_spread_mm(list(msg.pose.covariance))
+        except ValueError as exc:
+            self._count("range", f"/initialpose: {exc}")
+            return
+        reply = Reply()
+        answer = self._ask(InitialPoseRequest(m_to_mm(x), m_to_mm(y), th, std_mm, std_rad,
+                                              reply), reply)
+        where = f"({x:.3f}, {y:.3f}) m, {math.degrees(th):.1f} deg"
+        if answer is None:
+            self._log(f"/initialpose {where}: no answer from the service within "
+                      f"{self.reply_timeout_s:g} s")
+        elif answer.get("ok"):
+            self._log(f"/initialpose {where}: localization starts again there")
+        else:
+            self.initialpose_refused += 1
+            self._log(f"/initialpose {where}: refused: {answer.get('reason')}")
 
     def _motors_service(self, enable: bool) -> Callable[[Any, Any], Any]:
         def serve(request: Any, response: Any) -> Any:

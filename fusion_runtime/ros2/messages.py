@@ -22,6 +22,7 @@ from fusion_runtime.ros2.units import (
     disc_echo_m,
     mm_to_m,
     odom_twist,
+    pose_covariance_m,
     range_mm_to_m,
     yaw_to_quaternion,
 )
@@ -48,9 +49,10 @@ BASE_FRAME = "base_link"
 MAP_FRAME = "map"
 
 # Odometry's covariances (row-major 6x6, only the diagonal set): x, y, z, roll, pitch, yaw.
-# Nominal values, not an estimate: dead reckoning drifts without bound and no localization
-# runs yet. x, y: (0.1 m)^2; yaw: (0.17 rad, ~10 deg)^2; z, roll, pitch do not move on a
-# planar robot, so a huge variance tells a filter to ignore them.
+# Nominal values for dead reckoning, not an estimate (it drifts without bound; with
+# localization on, its covariance is published instead). x, y: (0.1 m)^2; yaw: (0.17 rad,
+# ~10 deg)^2; z, roll, pitch do not move on a planar robot, so a huge variance tells a
+# filter to ignore them.
 POSE_COVARIANCE = (0.01, 0.01, 1e6, 1e6, 1e6, 0.03)
 # Twist (in base_link): vx (0.03 m/s)^2, vy 1e-3 (a differential drive does not slide, but
 # a filter should not be told exactly 0), vz, wx, wy ignored, wz (0.05 rad/s)^2.
@@ -85,7 +87,8 @@ def ros_time(stamp_s: float) -> Any:
 def odometry(s: StateSample, stamp_s: float) -> Any:
     """nav_msgs/Odometry: pose (m, quaternion) in ``odom`` (the service's frame: the odometry
     at the first connect, or the map's frame with ``--map``), twist (m/s, rad/s) in
-    ``base_link``, the nominal diagonal covariances above."""
+    ``base_link``; the pose's covariance from localization (``pose_cov``) when it is on,
+    else the nominal diagonal above."""
     from nav_msgs.msg import Odometry
 
     msg = Odometry()
@@ -96,7 +99,8 @@ def odometry(s: StateSample, stamp_s: float) -> Any:
     pos.x, pos.y = mm_to_m(s.x_mm), mm_to_m(s.y_mm)
     q = msg.pose.pose.orientation
     q.x, q.y, q.z, q.w = yaw_to_quaternion(s.th_rad)
-    msg.pose.covariance = _POSE_COV
+    # the localized pose's covariance when localization is on, else the nominal one
+    msg.pose.covariance = pose_covariance_m(s.pose_cov) if len(s.pose_cov) == 4 else _POSE_COV
     v, w = odom_twist(s.v_mm_s, s.w_deg_s)
     msg.twist.twist.linear.x = v
     msg.twist.twist.angular.z = w

@@ -23,7 +23,13 @@ __all__ = [
     "twist_to_cmd_vel",
     "odom_twist",
     "disc_echo_m",
+    "pose_covariance_m",
+    "pose_spread_mm",
 ]
+
+# a planar pose says nothing of z, roll and pitch: their variance (m^2, rad^2) tells a
+# filter to ignore them
+_UNKNOWN_VARIANCE = 1e6
 
 
 def mm_to_m(mm: float) -> float:
@@ -108,3 +114,26 @@ def disc_echo_m(disc_x_mm: float, disc_y_mm: float, disc_th_deg: float, range_mm
     th = math.radians(disc_th_deg)
     return ((disc_x_mm + range_mm * math.cos(th)) / 1000.0,
             (disc_y_mm + range_mm * math.sin(th)) / 1000.0)
+
+
+def pose_covariance_m(cov_mm: tuple[float, ...]) -> list[float]:
+    """The 6 x 6 row-major covariance of a ROS pose (m^2, m rad, rad^2; x, y, z, roll, pitch,
+    yaw) from the project's (xx, xy, yy in mm^2, th th in rad^2)."""
+    xx, xy, yy, tt = cov_mm
+    out = [0.0] * 36
+    out[0], out[1], out[6], out[7] = xx * 1e-6, xy * 1e-6, xy * 1e-6, yy * 1e-6
+    out[14] = out[21] = out[28] = _UNKNOWN_VARIANCE
+    out[35] = tt
+    return out
+
+
+def pose_spread_mm(covariance: list[float] | tuple[float, ...]) -> tuple[float, float]:
+    """(1 sigma of the position in mm, of the heading in rad) of a ROS pose covariance (row
+    major 6 x 6, m^2 and rad^2): the larger of x's and y's. ValueError when it is not 36
+    finite values of which those three are >= 0."""
+    if len(covariance) != 36:
+        raise ValueError(f"a pose covariance has 36 values, got {len(covariance)}")
+    xx, yy, tt = float(covariance[0]), float(covariance[7]), float(covariance[35])
+    if not all(math.isfinite(v) and v >= 0.0 for v in (xx, yy, tt)):
+        raise ValueError(f"covariance x {xx}, y {yy}, yaw {tt}: not finite variances >= 0")
+    return math.sqrt(max(xx, yy)) * 1000.0, math.sqrt(tt)

@@ -33,7 +33,7 @@ import numpy as np
 from fusion_runtime.config import Config, config_to_dict
 from fusion_runtime.fusion.core import FusionCore
 from fusion_runtime.gc_pacer import CollectorPacer
-from fusion_runtime.loop import ControlLoop, RunResult, state_sample
+from fusion_runtime.loop import ControlLoop, RunResult, state_sample, to_world
 from fusion_runtime.map_mission import MapMissionError, place_goal, plan_route, route_planner
 from fusion_runtime.mission import driver_settings, fusion_cycle_info
 from fusion_runtime.records import (
@@ -42,9 +42,11 @@ from fusion_runtime.records import (
     CommandSample,
     Dropping,
     HealthSample,
+    InitialPoseRequest,
     MotorsRequest,
     NavGoalRequest,
     NavResultSample,
+    PoseCorrector,
     RequestSource,
     ServiceRequest,
 )
@@ -57,6 +59,7 @@ from fusion_runtime.service.teleop import Teleop
 from p2dx_bridge.commands import Command
 from p2dx_bridge.driver import Driver, DriverSettings
 from p2dx_bridge.errors import ConnectError, LinkLost, TransportError
+from p2dx_bridge.params import RobotParams
 from p2dx_maps.route import RoutePlanner
 from p2dx_maps.world import World
 
@@ -125,6 +128,7 @@ class RobotService:
                  sources: Sequence[RequestSource] = (),
                  telemetry: Dropping | None = None, ros: Dropping | None = None,
                  make_driver: Callable[[str, DriverSettings], Driver] | None = None,
+                 make_localizer: Callable[[RobotParams], PoseCorrector] | None = None,
                  log: Callable[[str], None] | None = None,
                  host_clock: Callable[[], float] = time.monotonic,
                  sleep: Callable[[float], None] = time.sleep) -> None:
@@ -144,6 +148,13 @@ class RobotService:
         self.telemetry = telemetry
         self.ros = ros
         self.driver = (make_driver or Driver)(port, driver_settings(cfg))
+        # built at the first connect, when the robot's sonar ring is known; fed after every
+        # cycle's command in every mode, so the pose stays localized between goals
+        self._make_localizer = make_localizer
+        self.localizer: PoseCorrector | None = None
+        # the origin dead reckoning alone would have (reconnects move it, corrections not)
+        self.odometry_origin = start
+        self._odometry_pose_lost: tuple[float, float, float] | None = None
         self._log = log or (lambda line: print(line, file=sys.stderr, flush=True))
         self.clock = host_clock
         self.sleep = sleep
@@ -290,6 +301,14 @@ class RobotService:
     def _on_connected(self) -> None:
         first = self.frame.connects == 0
         self.frame.connected()
+        st = self.driver.state
+        if self.localizer is None and self._make_localizer is not None and self.driver.info:
+            self.localizer = self._make_localizer(self.driver.info.params)
+        elif self.localizer is not None and st is not None:
+            self.localizer.odometry_restarted(self.frame.origin, st, self.frame.unobserved_mm)
+        if self._odometry_pose_lost is not None:
+            self.odometry_origin = self._odometry_pose_lost
+            self._odometry_pose_lost = None
         if self._t0 is None:
             self._t0 = self.driver.robot_clock.sip_s
         if not first:
@@ -314,6 +333,8 @@ class RobotService:
 
     def _on_lost(self, exc: Exception) -> None:
         st = self.driver.state
+        if st is not None:
+            self._odometry_pose_lost = to_world(st, self.odometry_origin)
         if self.goal is not None:
             result = self.goal.loop.link_lost(exc)  # without resume: always a result
             assert result is not None
@@ -373,7 +394,8 @@ class RobotService:
             vel, rvel = self._manual_command(st)
             self.driver.drive(vel, rvel)
             self._record_compute(self.clock() - t_sip)
-            sample = state_sample(st, t, self.frame.origin, self.mode, self.frame.name)
+            sample = state_sample(st, t, self.frame.origin, self.mode, self.frame.name,
+                                  self.localizer, self.odometry_origin)
             self._emit("on_state", sample)
             if self.mode == "teleop":
                 self._emit("on_command", CommandSample(t=t, cycle=self.cycles, vel_mm_s=vel,
@@ -381,6 +403,13 @@ class RobotService:
         elif not self._holding:
             self.driver.drive(0, 0)  # the SIP stream is late: hold still
             self._holding = True
+        if fresh and self.localizer is not None:
+            # after this cycle's command: a correction moves the frame and the goal's loop
+            corrected = self.localizer.observe(st)
+            if corrected is not None:
+                self.frame.origin = corrected
+                if self.goal is not None:
+                    self.goal.loop.origin = corrected
         if fresh:
             self.cycles += 1
             self._sip_times.append(t)
@@ -462,6 +491,33 @@ class RobotService:
                 self._set_mode("idle", "motors switched off")
             self.events.write(self.t(), "motors", enable=req.enable)
             self.motors.request(req, self._send_enable)
+        elif isinstance(req, InitialPoseRequest):
+            self._initial_pose(req)
+
+    def _initial_pose(self, req: InitialPoseRequest) -> None:
+        """Start localization again around the pose asked; the frame follows at once."""
+        loc = self.localizer
+        st = self.driver.state
+        if loc is None or st is None:
+            why = ("localization is off (p2dx serve --map without --localization off)"
+                   if self._make_localizer is None else "not connected yet")
+            req.reply.send({"robot": self.robot, "ok": False, "reason": why})
+            return
+        pose = (req.x_mm, req.y_mm, req.th_rad)
+        loc.set_pose(pose, req.std_xy_mm, req.std_th_rad)
+        corrected = loc.observe(st)  # the first SIP after a start: the pose is taken at once
+        if corrected is not None:
+            self.frame.origin = corrected
+            if self.goal is not None:
+                self.goal.loop.origin = corrected
+        self.events.write(self.t(), "initial_pose", x_mm=req.x_mm, y_mm=req.y_mm,
+                          th_rad=req.th_rad, std_xy_mm=req.std_xy_mm,
+                          std_th_rad=req.std_th_rad)
+        self._log(f"p2dx serve: initial pose ({req.x_mm / 1000:.3f}, {req.y_mm / 1000:.3f}, "
+                  f"{math.degrees(req.th_rad):.1f}) +- {req.std_xy_mm:.0f} mm, "
+                  f"{math.degrees(req.std_th_rad):.1f} deg")
+        req.reply.send({"robot": self.robot, "ok": True, "x_mm": req.x_mm, "y_mm": req.y_mm,
+                        "th_rad": req.th_rad, "reason": ""})
 
     def _refuse(self, req: NavGoalRequest, reason: str) -> None:
         self.book.refused += 1
@@ -545,7 +601,9 @@ class RobotService:
             listeners.insert(0, writer)
         t = self.t()
         loop = ControlLoop(self.driver, core, cfg, listeners, route=follower, origin=origin,
-                           collector=self._collector, stamp_offset_s=t, frame=self.frame.name)
+                           collector=self._collector, stamp_offset_s=t, frame=self.frame.name,
+                           localizer=self.localizer, feed_localizer=False)
+        loop.odometry_origin = self.odometry_origin
         loop.begin(goal_xy)
         st = self.driver.state
         assert st is not None
@@ -588,7 +646,8 @@ class RobotService:
         req.reply.send({"robot": self.robot, "canceled": None, "reason": reason})
 
     def _answer_while_down(self) -> None:
-        """While the link is down: refuse goals and motors with the reason, drop teleop."""
+        """While the link is down: refuse goals, motors and initial poses with the reason,
+        drop teleop."""
         why = f"link lost: {self.last_error or 'not connected yet'}"
         for req in self._poll():
             if isinstance(req, NavGoalRequest):
@@ -601,6 +660,9 @@ class RobotService:
                                           f"{'on' if req.enable else 'off'} after the reconnect)"})
             elif isinstance(req, CancelRequest):
                 self._cancel(req)
+            elif isinstance(req, InitialPoseRequest):
+                req.reply.send({"robot": self.robot, "ok": False,
+                                "reason": f"{why} (give the pose again once connected)"})
 
     # ------------------------------------------------------------ health
     def _health(self, t: float, link: str) -> HealthSample:

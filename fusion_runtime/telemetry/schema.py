@@ -85,7 +85,9 @@ def state_payload(s: StateSample, robot: str) -> StatePayload:
         w_deg_s=s.w_deg_s, left_mm_s=s.left_mm_s, right_mm_s=s.right_mm_s,
         battery_v=s.battery_v, stall_left=s.stall_left, stall_right=s.stall_right,
         motors_enabled=s.motors_enabled, sonar_mm=_finite_all(s.sonar_mm), mode=s.mode,
-        frame=s.frame,
+        frame=s.frame, pose_source=s.pose_source,  # type: ignore[arg-type]
+        pose_cov=_finite_all(s.pose_cov) if s.pose_cov else None,
+        odom_x_mm=_finite(s.odom_x_mm), odom_y_mm=_finite(s.odom_y_mm),
     )
 
 

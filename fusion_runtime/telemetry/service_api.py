@@ -26,6 +26,7 @@ from pydantic import BaseModel
 from fusion_runtime.records import (
     CancelRequest,
     CmdVelRequest,
+    InitialPoseRequest,
     MotorsRequest,
     NavGoalRequest,
     NavResultSample,
@@ -34,7 +35,13 @@ from fusion_runtime.records import (
 )
 from fusion_runtime.telemetry.schema import json_safe, nav_result_payload
 from p2dx_interface import keys
-from p2dx_interface.control import CmdVelInput, ErrorReply, MotorsInput, StatusReply
+from p2dx_interface.control import (
+    CmdVelInput,
+    ErrorReply,
+    InitialPoseInput,
+    MotorsInput,
+    StatusReply,
+)
 from p2dx_interface.errors import PayloadError
 from p2dx_interface.keys import key_for, validate_robot_name
 from p2dx_interface.nav import NavCancelInput, NavGoalInput, NavResultQuery
@@ -188,6 +195,10 @@ class ServiceInterface:
             req = CancelRequest(model.goal_id, reply)
         elif isinstance(model, MotorsInput):
             req = MotorsRequest(model.enable, reply)
+        elif isinstance(model, InitialPoseInput):
+            req = InitialPoseRequest(model.x * 1000.0, model.y * 1000.0, math.radians(model.th),
+                                     model.std_xy_m * 1000.0, math.radians(model.std_th_deg),
+                                     reply)
         else:
             self._error(query, "schema", f"{suffix}: not a request")
             return

@@ -36,27 +36,30 @@ ALLOWED: dict[str, frozenset[str]] = {
                               "report"}),
     "mission": frozenset({"p2dx_bridge", "p2dx_maps", "p2dx_interface", "records", "waypoints",
                           "fusion", "config", "safety", "loop", "telemetry", "report",
-                          "map_mission"}),
+                          "map_mission", "localization"}),
     "service": frozenset({"p2dx_bridge", "p2dx_maps", "p2dx_interface", "records", "waypoints",
                           "fusion", "config", "safety", "loop", "gc_pacer", "recovery",
-                          "telemetry", "report", "map_mission", "mission"}),
+                          "telemetry", "report", "map_mission", "mission", "localization"}),
     "ros2": frozenset({"p2dx_records", "p2dx_bridge", "p2dx_maps", "records", "config"}),
-    "experiments": frozenset({"p2dx_interface", "p2dx_client", "service", "p2dx_bridge",
+    "localization": frozenset({"p2dx_bridge", "p2dx_maps", "records", "config"}),
+    "experiments": frozenset({"p2dx_interface", "p2dx_client", "service", "localization", "p2dx_bridge",
         "p2dx_maps", "sim_device", "records", "waypoints",
                               "fusion", "config", "safety", "loop", "telemetry", "report",
                               "map_mission", "mission"}),
-    "p2dx_benchmarks": frozenset({"p2dx_interface", "p2dx_client", "service", "ros2", "p2dx_bridge",
+    "p2dx_benchmarks": frozenset({"p2dx_interface", "p2dx_client", "service", "ros2",
+        "localization", "p2dx_bridge",
         "p2dx_maps", "sim_device", "records", "waypoints",
                              "fusion", "config", "safety", "loop", "telemetry", "report",
                              "map_mission", "mission", "experiments"}),
-    "cli": frozenset({"p2dx_interface", "p2dx_client", "service", "p2dx_bridge",
+    "cli": frozenset({"p2dx_interface", "p2dx_client", "service", "localization", "p2dx_bridge",
         "p2dx_maps", "sim_device", "records", "waypoints",
                       "fusion", "config", "safety", "loop", "telemetry", "report",
                       "map_mission", "mission", "experiments", "p2dx_benchmarks", "ros2"}),
     "fusion_runtime": frozenset(),
 }
 
-_SUBPACKAGES = ("fusion", "telemetry", "report", "experiments", "service", "ros2", "cli")
+_SUBPACKAGES = ("fusion", "telemetry", "report", "experiments", "service", "ros2", "cli",
+                "localization")
 
 
 def room_of(module: str) -> str:

@@ -162,7 +162,7 @@ def test_state_and_states(session: zenoh.Session, service: FakeService) -> None:
             done.set()
             publisher.join(timeout=5.0)
         # a sample that is not a StatePayload is counted, not queued
-        service.session.put(service.key(keys.STATE), b'{"schema": "p2dx.state/1"}')
+        service.session.put(service.key(keys.STATE), b'{"schema": "p2dx.state/2"}')
         assert wait_for(lambda: stream.invalid == 1, timeout=3.0)
     assert stream.closed and list(stream) == []
 

@@ -14,6 +14,8 @@ from fusion_runtime.ros2.units import (
     m_to_mm,
     mm_to_m,
     odom_twist,
+    pose_covariance_m,
+    pose_spread_mm,
     quaternion_to_yaw,
     rad_s_to_deg_s,
     range_mm_to_m,
@@ -103,3 +105,26 @@ def test_a_huge_map_is_coarsened() -> None:
     grid = rasterize(world, 50.0, max_cells=1_000_000)
     assert grid.width * grid.height <= 1_000_000
     assert grid.resolution_mm >= 100.0
+
+
+def test_pose_covariance_both_ways() -> None:
+    # (0.1 m)^2 in x, (0.2 m)^2 in y, 0.01 m^2 between, (5 deg)^2 in yaw
+    cov = pose_covariance_m((1e4, 1e4, 4e4, math.radians(5.0) ** 2))
+    assert len(cov) == 36
+    assert cov[0] == pytest.approx(0.01) and cov[7] == pytest.approx(0.04)
+    assert cov[1] == cov[6] == pytest.approx(0.01)
+    assert cov[35] == pytest.approx(math.radians(5.0) ** 2)
+    assert cov[14] >= 1e6 and cov[21] >= 1e6 and cov[28] >= 1e6  # z, roll, pitch unknown
+    std_mm, std_rad = pose_spread_mm(cov)
+    assert std_mm == pytest.approx(200.0) and std_rad == pytest.approx(math.radians(5.0))
+    # what RViz's "2D Pose Estimate" sends: 0.25 m^2 in x and y, 0.0685 rad^2 in yaw
+    rviz = [0.0] * 36
+    rviz[0] = rviz[7] = 0.25
+    rviz[35] = 0.06853891909122467
+    assert pose_spread_mm(rviz) == pytest.approx((500.0, math.radians(15.0)), rel=1e-3)
+    with pytest.raises(ValueError, match="36"):
+        pose_spread_mm([0.0] * 9)
+    bad = list(rviz)
+    bad[0] = math.nan
+    with pytest.raises(ValueError, match="not finite"):
+        pose_spread_mm(bad)

@@ -62,8 +62,8 @@ def start_sim(tmp: Path, world: str, args: Sequence[str] = (), name: str = "sim"
                              str(truth), *args], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
     if not wait_for(link.exists, timeout=20.0):
-        stop_process(proc)
-        raise RuntimeError(f"p2dx sim made no link: {proc.stdout.read() if proc.stdout else ''}")
+        _, out, _ = stop_process(proc)
+        raise RuntimeError(f"p2dx sim made no link in 20 s: {out}")
     return proc, link, truth
 
 

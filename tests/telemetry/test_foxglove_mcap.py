@@ -60,7 +60,7 @@ def test_foxglove_and_json_channels_with_their_schemas_and_counts(recorded: tupl
     for topic, name in FOXGLOVE_CHANNELS.items():
         assert schema[topic] == name
         assert encoding[topic] == "protobuf"
-    assert schema["p2dx/p2dx/state"] == "p2dx.state/1" and encoding["p2dx/p2dx/state"] == "json"
+    assert schema["p2dx/p2dx/state"] == "p2dx.state/2" and encoding["p2dx/p2dx/state"] == "json"
     assert schema["p2dx/p2dx/fusion"] == "p2dx.fusion/1"
     states = len(read_jsonl(run / "states.jsonl"))
     cycles = len(read_jsonl(run / "cycles.jsonl"))

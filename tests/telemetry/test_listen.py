@@ -36,7 +36,7 @@ def _bytes(model: object) -> bytes:
 def test_text_lines_per_kind() -> None:
     state = _bytes(state_payload(make_state(), "p2dx"))
     assert format_sample("p2dx/p2dx/state", state, False) == (
-        "p2dx/p2dx/state p2dx.state/1 t=1.500 x=100 y=-20 th=28.6deg v=250 w=-3.0 "
+        "p2dx/p2dx/state p2dx.state/2 t=1.500 x=100 y=-20 th=28.6deg v=250 w=-3.0 "
         "batt=12.6V sonar_min=480 STALL")
     fusion = _bytes(fusion_payload(make_cycle(), "p2dx"))
     assert format_sample("p2dx/p2dx/fusion", fusion, False) == (
@@ -86,7 +86,7 @@ def test_live_listen_prints_samples_invalid_and_liveliness() -> None:
     try:
         telemetry.on_connected()
         assert wait_for(lambda: (telemetry.on_state(make_state()),
-                                 "p2dx/r1/state p2dx.state/1" in out.getvalue())[1], step=0.05)
+                                 "p2dx/r1/state p2dx.state/2" in out.getvalue())[1], step=0.05)
         telemetry.on_cycle(make_cycle())
         telemetry.on_command(make_command())
         session.put("p2dx/r1/health", b'{"schema": "p2dx.health/1"}')

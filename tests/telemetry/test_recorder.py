@@ -63,7 +63,7 @@ def test_topics_schemas_and_times(tmp_path: Path) -> None:
                                "p2dx/p2dx/health"}
         assert {c.message_encoding for c in topics.values()} == {"json"}
         state_schema = summary.schemas[topics["p2dx/p2dx/state"].schema_id]
-        assert state_schema.name == "p2dx.state/1"
+        assert state_schema.name == "p2dx.state/2"
         assert state_schema.encoding == "jsonschema"
         assert json.loads(state_schema.data) == StatePayload.model_json_schema()
         fusion_schema = summary.schemas[topics["p2dx/p2dx/fusion"].schema_id]

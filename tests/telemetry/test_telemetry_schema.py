@@ -33,7 +33,7 @@ INF = math.inf
 def test_state_payload_maps_fields_and_non_finite_to_null() -> None:
     p = state_payload(make_state(), "r1")
     d = json.loads(p.model_dump_json())
-    assert d["schema"] == "p2dx.state/1"
+    assert d["schema"] == "p2dx.state/2"
     assert d["robot"] == "r1"
     assert d["sonar_mm"][:3] == [None, None, 480.0]
     assert d["stall_right"] is True and d["battery_v"] == 12.6
@@ -63,7 +63,7 @@ def test_outputs_round_trip_through_validate_payload(suffix: str, payload: objec
 
 def test_every_schema_has_a_version_and_a_json_schema() -> None:
     versions = {s: m.model_fields["schema_"].default for s, m in SCHEMAS.items()}
-    assert versions == {"state": "p2dx.state/1", "fusion": "p2dx.fusion/1",
+    assert versions == {"state": "p2dx.state/2", "fusion": "p2dx.fusion/1",
                         "command": "p2dx.command/1", "health": "p2dx.health/1",
                         "goal": "p2dx.goal/1", "stop": "p2dx.stop/1",
                         "cmd_vel": "p2dx.cmd_vel/1", "nav/feedback": "p2dx.nav_feedback/1",

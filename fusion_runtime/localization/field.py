@@ -1,0 +1,107 @@
+"""The map as the localizer sees it: the distance from every cell of a grid to the nearest
+line of the map, and the cells a robot can stand in.
+
+The grid covers the map's bounds plus ``max_distance_mm`` on every side; a cell's distance
+is that of its centre to the nearest rasterised line, in mm, capped at ``max_distance_mm``.
+Beyond the grid the distance is the cap.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import ndimage
+
+from p2dx_maps.world import World
+
+__all__ = ["LikelihoodField"]
+
+FloatArray = NDArray[np.float64]
+
+
+class LikelihoodField:
+    """Distances (mm) to the nearest map line on a grid of ``resolution_mm`` cells.
+
+    ``world``: its walls and boxes are the lines (everything solid the sonar can see).
+    """
+
+    def __init__(self, world: World, resolution_mm: float = 50.0,
+                 max_distance_mm: float = 2000.0) -> None:
+        if not resolution_mm > 0.0:
+            raise ValueError(f"resolution_mm must be positive, got {resolution_mm}")
+        self.world = world
+        self.resolution_mm = float(resolution_mm)
+        self.max_distance_mm = float(max_distance_mm)
+        xmin, ymin, xmax, ymax = world.bounds
+        pad = self.max_distance_mm
+        self.x0 = xmin - pad
+        self.y0 = ymin - pad
+        res = self.resolution_mm
+        self.ncols = int(math.ceil((xmax - xmin + 2 * pad) / res)) + 1
+        self.nrows = int(math.ceil((ymax - ymin + 2 * pad) / res)) + 1
+        occupied = self._rasterise(world.segments)
+        if occupied.any():
+            dist = ndimage.distance_transform_edt(~occupied) * res
+        else:
+            dist = np.full(occupied.shape, self.max_distance_mm)
+        self.occupied = occupied
+        # rows are y, columns x; float64 so a lookup needs no conversion
+        self.distance_mm: FloatArray = np.minimum(dist, self.max_distance_mm).astype(np.float64)
+        self._flat = self.distance_mm.ravel()
+
+    def _rasterise(self, segments: FloatArray) -> NDArray[np.bool_]:
+        """The cells each segment passes through (sampled every half cell)."""
+        grid = np.zeros((self.nrows, self.ncols), dtype=bool)
+        if len(segments) == 0:
+            return grid
+        seg = np.asarray(segments, dtype=np.float64)
+        length = np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1])
+        counts = np.ceil(length / (0.5 * self.resolution_mm)).astype(np.int64) + 1
+        which = np.repeat(np.arange(len(seg)), counts)
+        # the k-th sample of a segment of n samples sits at k / (n - 1) along it
+        first = np.cumsum(counts) - counts
+        k = np.arange(int(counts.sum())) - np.repeat(first, counts)
+        frac = k / np.maximum(counts[which] - 1, 1)
+        xs = seg[which, 0] + frac * (seg[which, 2] - seg[which, 0])
+        ys = seg[which, 1] + frac * (seg[which, 3] - seg[which, 1])
+        ix, iy = self.cells(xs, ys)
+        grid[iy, ix] = True
+        return grid
+
+    def cells(self, xs: FloatArray, ys: FloatArray) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+        """The (column, row) of each point (mm), clipped to the grid."""
+        res = self.resolution_mm
+        ix = np.clip(((xs - self.x0) / res).astype(np.intp), 0, self.ncols - 1)
+        iy = np.clip(((ys - self.y0) / res).astype(np.intp), 0, self.nrows - 1)
+        return ix, iy
+
+    def distance(self, xs: FloatArray, ys: FloatArray) -> FloatArray:
+        """Distance (mm) from each point (mm, any shape) to the nearest line, at most
+        ``max_distance_mm``; the cap outside the grid and for nan points."""
+        res = self.resolution_mm
+        fx = (xs - self.x0) / res
+        fy = (ys - self.y0) / res
+        inside = (fx >= 0.0) & (fx < self.ncols) & (fy >= 0.0) & (fy < self.nrows)
+        ix = np.where(inside, fx, 0.0).astype(np.intp)
+        iy = np.where(inside, fy, 0.0).astype(np.intp)
+        d = self._flat[iy * self.ncols + ix]
+        return np.where(inside, d, self.max_distance_mm)
+
+    def free_cells(self, clearance_mm: float,
+                   seed_mm: tuple[float, float] | None = None) -> FloatArray:
+        """Centres (K, 2) mm of the cells at least ``clearance_mm`` from every line; with
+        ``seed_mm`` only those connected to it (the building's inside, not the space around
+        it). Empty when the seed itself is not free."""
+        free = self.distance_mm >= clearance_mm
+        if seed_mm is not None:
+            labels, _ = ndimage.label(free)
+            ix, iy = self.cells(np.array([seed_mm[0]]), np.array([seed_mm[1]]))
+            label = int(labels[int(iy[0]), int(ix[0])])
+            if label == 0:
+                return np.zeros((0, 2))
+            free = labels == label
+        iy, ix = np.nonzero(free)
+        res = self.resolution_mm
+        return np.column_stack((self.x0 + (ix + 0.5) * res, self.y0 + (iy + 0.5) * res))

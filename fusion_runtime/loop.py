@@ -108,7 +108,8 @@ def state_sample(st: RobotState, t: float,
     x, y, th = to_world(st, origin)
     cov: tuple[float, ...] = ()
     source = "odometry"
-    ox = oy = math.nan
+    ox: float | None = None
+    oy: float | None = None
     if localizer is not None:
         xx, xy, yy, _, _, tt = localizer.covariance()
         source, cov = localizer.source, (xx, xy, yy, tt)
@@ -470,6 +471,11 @@ class ControlLoop:
                 turn = self._guarded_route_turn(st, t, t_robot, x, y, th, turn, goal, safety)
                 if turn is None:
                     notes = ("turn guard: route turn blocked",)
+                    # a waypoint close by that the body cannot turn to face: the next one
+                    if self.route.skip_near(x, y):
+                        self.core.start_leg(self.route.index)
+                        target = self.route.target
+                        notes += ("waypoint skipped: the turn to it is blocked",)
         if turn is not None:
             if full:
                 self._standoff.record(t_robot, safety.report.turn_guards > guards_before)

@@ -63,8 +63,8 @@ class StateSample:
     # the localized pose's covariance (xx, xy, yy mm^2; th th rad^2); () without localization
     pose_cov: tuple[float, ...] = ()
     # with localization: where dead reckoning alone would put the robot (mm, same frame)
-    odom_x_mm: float = math.nan
-    odom_y_mm: float = math.nan
+    odom_x_mm: float | None = None
+    odom_y_mm: float | None = None
 
 
 @quick_init

@@ -40,6 +40,15 @@ class LoopBenchOptions:
     world: str = "office"
     goal_mm: tuple[float, float] = (12000.0, 5000.0)
     connect_timeout_s: float = 20.0
+    # a map mission on the world's map with sonar localization on (`p2dx bench --only
+    # localization`), the emulator's odometry biased and its sonar noisy so that every
+    # update has work to do
+    localize: bool = False
+
+
+#: the emulator's odometry and sonar in the localization variant (p2dx sim's options)
+LOCALIZE_EMULATOR = {"odometry_bias": (1.01, 0.99, 1.02), "odometry_error": 0.01,
+                     "sonar_noise_mm": 20.0, "seed": 1}
 
 
 def _free_port() -> int:
@@ -49,9 +58,13 @@ def _free_port() -> int:
 
 
 def mission_client(port: str, seconds: float, goal_mm: tuple[float, float], out_dir: str,
-                   zenoh_port: int, results: Any) -> None:
-    """Run the whole mission (folder + telemetry + recording) for ``seconds``; report timings."""
+                   zenoh_port: int, results: Any, localize_on: str | None = None) -> None:
+    """Run the whole mission (folder + telemetry + recording) for ``seconds``; report timings.
+    ``localize_on``: a map (world name or file) to run the mission on, localized, from the
+    odometry origin (0, 0, 0)."""
     from fusion_runtime.config import Config
+    from fusion_runtime.localization import localizer_factory
+    from fusion_runtime.map_mission import plan_map_mission
     from fusion_runtime.mission import MissionOptions, run_mission
 
     cfg = Config()
@@ -61,10 +74,19 @@ def mission_client(port: str, seconds: float, goal_mm: tuple[float, float], out_
             "enabled": True, "listen": (f"tcp/127.0.0.1:{zenoh_port}",)}),
     })
     out = Path(out_dir)
-    outcome = run_mission(MissionOptions(port=port, goal_mm=goal_mm, cfg=cfg, out_dir=out / "run",
-                                         record=out / "run.mcap"))
+    opts = MissionOptions(port=port, goal_mm=goal_mm, cfg=cfg, out_dir=out / "run",
+                          record=out / "run.mcap")
+    if localize_on is not None:
+        mission = plan_map_mission(localize_on, f"{goal_mm[0] / 1000:g},{goal_mm[1] / 1000:g}",
+                                   "0,0,0", cfg)
+        opts.route = mission.follower(cfg)
+        opts.origin = mission.start
+        opts.run_info = mission.run_info(cfg)
+        opts.make_localizer = localizer_factory(mission.world, cfg.localization, mission.start)
+    outcome = run_mission(opts)
     results.put({"compute_us": outcome.result.compute_us, "outcome": outcome.result.outcome,
-                 "cycles": outcome.result.cycles, "telemetry_dropped": outcome.telemetry_dropped})
+                 "cycles": outcome.result.cycles, "telemetry_dropped": outcome.telemetry_dropped,
+                 "localization": outcome.metrics.get("localization")})
 
 
 def run_loop_bench(opts: LoopBenchOptions) -> dict[str, Any]:
@@ -72,7 +94,8 @@ def run_loop_bench(opts: LoopBenchOptions) -> dict[str, Any]:
 
     Raises RuntimeError when the mission never commanded the robot or reported nothing.
     """
-    server = TimedServer(Emulator(EmulatorSettings(world=opts.world)), ServeOptions())
+    extra: dict[str, Any] = dict(LOCALIZE_EMULATOR) if opts.localize else {}
+    server = TimedServer(Emulator(EmulatorSettings(world=opts.world, **extra)), ServeOptions())
     th = threading.Thread(target=server.run, name="emulator", daemon=True)
     th.start()
     ctx = mp.get_context("spawn")
@@ -80,7 +103,7 @@ def run_loop_bench(opts: LoopBenchOptions) -> dict[str, Any]:
     with tempfile.TemporaryDirectory(prefix="p2dx-loop-bench-") as tmp:
         proc = ctx.Process(target=mission_client,
                            args=(server.pty_path, opts.seconds, opts.goal_mm, tmp, _free_port(),
-                                 results))
+                                 results, opts.world if opts.localize else None))
         proc.start()
         try:
             try:
@@ -106,7 +129,9 @@ def run_loop_bench(opts: LoopBenchOptions) -> dict[str, Any]:
         "cycles": report["cycles"],
         "outcome": report["outcome"],
         "telemetry_dropped": report["telemetry_dropped"],
-        "listeners": "run folder + Zenoh telemetry + MCAP recording",
+        "listeners": "run folder + Zenoh telemetry + MCAP recording"
+                     + (" + sonar localization on the map" if opts.localize else ""),
+        "localization": report.get("localization"),
         "targets": {"compute_p99_us": 500.0, "p99_ms": 2.0},
         "floor": machine_floor(opts.floor_samples),
     })

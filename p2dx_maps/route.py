@@ -342,26 +342,34 @@ class RoutePlanner:
         return bool(np.all(self.clearance_at(p + t * (q - p)) >= threshold))
 
     def _pull(self, pts: FloatArray, cells: NDArray[np.intp]) -> FloatArray:
-        """Greedy string pulling that never trades clearance: a shortcut must keep the least
-        clearance of the cell path it replaces (capped at required + comfort, less one cell,
-        never below required). Corners and doorways stay as vertices."""
+        """Greedy string pulling that never trades clearance: at every point a shortcut must
+        keep the clearance the cell path it replaces has at the same fraction of its length
+        (capped at required + comfort, less one cell, never below required). A shortcut
+        past a door post toward a narrow gap is refused even where the gap itself is
+        narrower, so the route enters a gap along its axis; corners and doorways stay as
+        vertices."""
         along = self._clear[cells[:, 0], cells[:, 1]]
         cap = self.clearance_mm + self.comfort_mm
         keep = [0]
         i, last = 0, len(pts) - 1
         while i < last:
             j = i + 1
-            floor = min(along[i], along[j])
-            while j < last:
-                f = min(floor, along[j + 1])
-                need = max(self.clearance_mm, min(f, cap) - self.resolution_mm)
-                if not self._line_clear(pts[i], pts[j + 1], need):
-                    break
+            while j < last and self._shortcut_keeps(pts, along, i, j + 1, cap):
                 j += 1
-                floor = f
             keep.append(j)
             i = j
         return pts[keep]
+
+    def _shortcut_keeps(self, pts: FloatArray, along: FloatArray, i: int, k: int,
+                        cap: float) -> bool:
+        """Whether the straight line from cell-path point ``i`` to ``k`` keeps, at each of
+        its samples, the clearance of the cell path at the same fraction (see _pull)."""
+        p, q = pts[i], pts[k]
+        n = max(2, int(math.ceil(float(np.hypot(*(q - p))) / (self.resolution_mm / 2.0))) + 1)
+        t = np.linspace(0.0, 1.0, n)
+        idx = np.rint(i + t * (k - i)).astype(np.intp)
+        need = np.maximum(self.clearance_mm, np.minimum(along[idx], cap) - self.resolution_mm)
+        return bool(np.all(self.clearance_at(p + t[:, None] * (q - p)) >= need))
 
     def plan(self, start_xy: tuple[float, float], goal_xy: tuple[float, float],
              goal_name: str = "goal") -> Route:

@@ -56,11 +56,16 @@ def _latency(plan: BenchPlan) -> dict[str, Any]:
     return run_latency_bench(LatencyBenchOptions(seconds=3.0 if plan.quick else 20.0))
 
 
-def _loop(plan: BenchPlan) -> dict[str, Any]:
+def _loop(plan: BenchPlan, localize: bool = False) -> dict[str, Any]:
     from p2dx_benchmarks.loop_bench import LoopBenchOptions, run_loop_bench
 
     return run_loop_bench(LoopBenchOptions(seconds=4.0 if plan.quick else 30.0,
-                                           floor_samples=20 if plan.quick else 300))
+                                           floor_samples=20 if plan.quick else 300,
+                                           localize=localize))
+
+
+def _localization(plan: BenchPlan) -> dict[str, Any]:
+    return _loop(plan, localize=True)
 
 
 def _serve(plan: BenchPlan) -> dict[str, Any]:
@@ -151,6 +156,7 @@ BENCHES: dict[str, Callable[[BenchPlan], dict[str, Any]]] = {
     "codec": _codec,
     "latency": _latency,
     "loop": _loop,
+    "localization": _localization,
     "serve": _serve,
     "serve_ros2": _serve_ros2,
     "mission": _mission,
@@ -307,6 +313,30 @@ def _serve_ros2_rows(d: dict[str, Any]) -> list[tuple[str, str]]:
     ]
 
 
+def _loop_rows(d: dict[str, Any]) -> list[tuple[str, str]]:
+    rows = [
+        ("whole loop: SIP->command p50 / p99 (target p99 <= 2 ms)",
+         f"{_num(d.get('p50_ms'))} / {_num(d.get('p99_ms'))} ms over {d.get('samples')} cycles"),
+        ("whole loop: compute p50 / p99 (target p99 <= 500 µs)",
+         f"{_num(d.get('compute_p50_us'))} / {_num(d.get('compute_p99_us'))} µs, "
+         f"missed {d.get('missed')}, telemetry dropped {d.get('telemetry_dropped')}"),
+        ("  with", str(d.get("listeners"))),
+    ]
+    loc = d.get("localization")
+    if isinstance(loc, dict):
+        rows.append(("localization update p50 / p99 / max (target p99 <= 5 ms)",
+                     f"{_num(loc.get('update_ms_p50'))} / {_num(loc.get('update_ms_p99'))} / "
+                     f"{_num(loc.get('update_ms_max'))} ms over {loc.get('updates')} updates, "
+                     f"{loc.get('particles')} particles now"))
+    rows += [
+        ("machine floor: fixed work back to back, p50 / p99",
+         f"{_num(_floor(d, 'warm_p50_us'))} / {_num(_floor(d, 'warm_p99_us'))} µs"),
+        ("  the same once per 100 ms, p50 / p99",
+         f"{_num(_floor(d, 'paced_p50_us'))} / {_num(_floor(d, 'paced_p99_us'))} µs"),
+    ]
+    return rows
+
+
 _ROWS: dict[str, Callable[[dict[str, Any]], list[tuple[str, str]]]] = {
     "fuzzy": lambda d: [
         ("fuzzy ours (R1..R4)", _med(d, "ours_us")),
@@ -335,18 +365,8 @@ _ROWS: dict[str, Callable[[dict[str, Any]], list[tuple[str, str]]]] = {
          f"{_num(d.get('p99_ms'))} ms over {d.get('samples')} cycles, missed {d.get('missed')}"),
         ("context", str(d.get("context"))),
     ],
-    "loop": lambda d: [
-        ("whole loop: SIP->command p50 / p99 (target p99 <= 2 ms)",
-         f"{_num(d.get('p50_ms'))} / {_num(d.get('p99_ms'))} ms over {d.get('samples')} cycles"),
-        ("whole loop: compute p50 / p99 (target p99 <= 500 µs)",
-         f"{_num(d.get('compute_p50_us'))} / {_num(d.get('compute_p99_us'))} µs, "
-         f"missed {d.get('missed')}, telemetry dropped {d.get('telemetry_dropped')}"),
-        ("  with", str(d.get("listeners"))),
-        ("machine floor: fixed work back to back, p50 / p99",
-         f"{_num(_floor(d, 'warm_p50_us'))} / {_num(_floor(d, 'warm_p99_us'))} µs"),
-        ("  the same once per 100 ms, p50 / p99",
-         f"{_num(_floor(d, 'paced_p50_us'))} / {_num(_floor(d, 'paced_p99_us'))} µs"),
-    ],
+    "loop": _loop_rows,
+    "localization": _loop_rows,
     "serve": _serve_rows,
     "serve_ros2": _serve_ros2_rows,
     "mission": lambda d: [

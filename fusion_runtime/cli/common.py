@@ -191,9 +191,10 @@ def add_localization_args(p: argparse.ArgumentParser) -> None:
 
 
 def localization_factory(args: argparse.Namespace, world: Any, start: Any,
-                         cfg: Config) -> Any:
+                         cfg: Config, view: Any = None) -> Any:
     """The localizer factory the options ask for (None: dead reckoning); UsageError for a
-    localization option without a map, or --global-localization with it off."""
+    localization option without a map, or --global-localization with it off. With a
+    Foxglove ``view``, the localizer it builds shows its particles there."""
     mode = args.localization
     if world is None:
         if mode == "mcl" or args.global_localization:
@@ -207,5 +208,13 @@ def localization_factory(args: argparse.Namespace, world: Any, start: Any,
         return None
     from fusion_runtime.localization import localizer_factory
 
-    return localizer_factory(world, cfg.localization,
-                             None if args.global_localization else start)
+    make = localizer_factory(world, cfg.localization, None if args.global_localization else start)
+    if view is None:
+        return make
+
+    def make_shown(params: Any) -> Any:
+        loc = make(params)
+        view.particle_source = loc.cloud
+        return loc
+
+    return make_shown

@@ -56,12 +56,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     cfg = load_cfg(args)
     mission = _map_mission(args, cfg)
     goal = mission.goal if mission is not None else parse_xy(args.goal, "--goal")
+    # the options checked before anything opens; the view is given the localizer below
     make_localizer = localization_factory(args, mission.world if mission else None,
                                           mission.start if mission else None, cfg)
-    if make_localizer is not None:
-        how = ("over the whole map (global)" if args.global_localization
-               else f"from {mission.start_name if mission else '?'}")
-        print(f"p2dx run: localization: sonar MCL on the map, {how}", file=sys.stderr)
     install_sigterm()
     follower = mission.follower(cfg) if mission is not None else None
     progress = ProgressLine(enabled=not args.quiet, route=follower)
@@ -74,6 +71,12 @@ def cmd_run(args: argparse.Namespace) -> int:
               f"{VIZ_EXTRA_HINT}", file=sys.stderr)
     if view is not None and view.url is not None:
         print(f"foxglove: live view on {view.url}", file=sys.stderr, flush=True)
+    if make_localizer is not None:
+        make_localizer = localization_factory(args, mission.world if mission else None,
+                                              mission.start if mission else None, cfg, view)
+        how = ("over the whole map (global)" if args.global_localization
+               else f"from {mission.start_name if mission else '?'}")
+        print(f"p2dx run: localization: sonar MCL on the map, {how}", file=sys.stderr)
     # the loop calls only the methods a listener has (LinkRateWarning hears health alone)
     listeners: list[Any] = [LinkRateWarning(), RecoveryNote(),
                             *([view] if view is not None else [])]

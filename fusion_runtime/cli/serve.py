@@ -98,6 +98,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
     params = params_for(cfg.robot.subtype or "p2dx")
     sonar = [(p.x_mm, p.y_mm, p.th_deg) for p in params.sonar_poses]
     view = open_view(cfg.robot.name, live=foxglove_address(args), record=None, sonar_poses=sonar)
+    if make_localizer is not None and view is not None:
+        make_localizer = localization_factory(args, world, start, cfg, view)
     install_sigterm()
     zside: ZenohSide | None = None
     ran = False  # the service ran, and stopped the robot

@@ -396,6 +396,12 @@ class SonarLocalizer:
         self.estimate = pset.estimate()
         self.origin = origin
 
+    def cloud(self) -> FloatArray | None:
+        """The particles now (N, 3: x mm, y mm, heading rad in the map frame), for a view;
+        None before the start."""
+        pset = self.particles
+        return None if pset is None else pset.poses
+
     def stats(self) -> dict[str, Any]:
         """What it did: updates, particles now, random particles injected, and the update's
         cost (host ms, median and p99 and max over the last 2000)."""

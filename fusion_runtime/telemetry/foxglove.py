@@ -62,6 +62,7 @@ TOPICS = {
     "goal": "/goal",  # foxglove.PoseInFrame (map)
     "truth_pose": "/truth/pose",  # foxglove.PoseInFrame (map): the emulator's true pose
     "truth_path": "/truth/path",  # foxglove.PosesInFrame (map)
+    "particles": "/particles",  # foxglove.PosesInFrame (map): the localization's particles
     "fused": "/fusion/fused",  # JSON: fused v, omega, total energy, phase
     "controller": "/fusion/controllers/{name}",  # JSON: v, omega, energy, covariances
     "command": "/command",  # JSON: VEL / RVEL sent
@@ -72,6 +73,8 @@ _PATH_STEP_M = 0.05  # a path point every 5 cm of travel
 _PATH_MAX = 4000
 _PATH_PERIOD_S = 0.5  # the paths are sent at most twice a (record-clock) second
 _GOAL_PERIOD_S = 1.0
+_PARTICLES_PERIOD_S = 0.5  # the particle cloud at most twice a (record-clock) second ...
+_PARTICLES_MAX = 1000  # ... every k-th particle, so that at most this many are sent
 _HOLD_S = 0.02  # longest wait for the cycle that follows a state
 
 _FUSED_SCHEMA: dict[str, Any] = {
@@ -191,6 +194,7 @@ class _Channels:
         self.goal = ch.PoseInFrameChannel(TOPICS["goal"], context=ctx)
         self.truth_pose = ch.PoseInFrameChannel(TOPICS["truth_pose"], context=ctx)
         self.truth_path = ch.PosesInFrameChannel(TOPICS["truth_path"], context=ctx)
+        self.particles = ch.PosesInFrameChannel(TOPICS["particles"], context=ctx)
         self.fused = fg.Channel(TOPICS["fused"], schema=_FUSED_SCHEMA, context=ctx)
         self.command = fg.Channel(TOPICS["command"], schema=_COMMAND_SCHEMA, context=ctx)
         self.controllers = {
@@ -303,6 +307,10 @@ class FoxgloveView(QueuedListener):
                               for i, n in enumerate("xyz")]
         self._identity = self._pose(0.0, 0.0, 0.0)
         self._truth = truth
+        # the localization's particles (N, 3: x mm, y mm, heading rad), set once a localizer
+        # exists; polled on the worker thread
+        self.particle_source: Callable[[], Any] | None = None
+        self._last_particles_t = -math.inf
         super().__init__(queue_size, lossless, name="foxglove-view")
         self._logged = 0
         self._errors = 0
@@ -505,6 +513,12 @@ class FoxgloveView(QueuedListener):
             self._last_path_t = s.t
             path = self._poses(self._path, stamp)
         cloud = self._sonar_cloud(s.sonar_mm, stamp)
+        particles = None
+        source = self.particle_source
+        if source is not None and (s.t - self._last_particles_t >= _PARTICLES_PERIOD_S
+                                   or s.t < self._last_particles_t):
+            self._last_particles_t = s.t
+            particles = self._particles(source(), stamp)
         truth = self._truth() if self._truth is not None else None
         truth_pose = None
         if truth is not None:
@@ -525,6 +539,8 @@ class FoxgloveView(QueuedListener):
                     c.truth_pose.log(truth_pose, log_time=ns)
                 if truth_path is not None:
                     c.truth_path.log(truth_path, log_time=ns)
+                if particles is not None:
+                    c.particles.log(particles, log_time=ns)
 
     def _extend(self, path: list[tuple[float, float, Any]], x: float, y: float, th: float) -> None:
         if path and math.hypot(x - path[-1][0], y - path[-1][1]) < _PATH_STEP_M:
@@ -535,6 +551,14 @@ class FoxgloveView(QueuedListener):
 
     def _poses(self, path: list[tuple[float, float, Any]], stamp: Any) -> Any:
         return self._fg.PosesInFrame(timestamp=stamp, frame_id="map", poses=[p for _x, _y, p in path])
+
+    def _particles(self, poses: Any, stamp: Any) -> Any:
+        """The particles (N, 3: mm, mm, rad) as poses in the map frame, every k-th of them."""
+        if poses is None or len(poses) == 0:
+            return None
+        step = max(1, -(-len(poses) // _PARTICLES_MAX))
+        return self._fg.PosesInFrame(timestamp=stamp, frame_id="map", poses=[
+            self._pose(x / 1000.0, y / 1000.0, th) for x, y, th in poses[::step].tolist()])
 
     def _sonar_cloud(self, ranges: Sequence[float], stamp: Any) -> Any:
         if not self._sonar:

@@ -87,7 +87,8 @@ def state_payload(s: StateSample, robot: str) -> StatePayload:
         motors_enabled=s.motors_enabled, sonar_mm=_finite_all(s.sonar_mm), mode=s.mode,
         frame=s.frame, pose_source=s.pose_source,  # type: ignore[arg-type]
         pose_cov=_finite_all(s.pose_cov) if s.pose_cov else None,
-        odom_x_mm=_finite(s.odom_x_mm), odom_y_mm=_finite(s.odom_y_mm),
+        odom_x_mm=None if s.odom_x_mm is None else _finite(s.odom_x_mm),
+        odom_y_mm=None if s.odom_y_mm is None else _finite(s.odom_y_mm),
     )
 
 

@@ -1,6 +1,11 @@
 """Map missions in AMRISim: from the Dock of AMRISim's own AMROffice.map, ``p2dx run --map``
-reaches room1, room2, room4 and Outside with no stall, within 0.5 m of the goal by AMRISim's
-true pose (SIMSTAT). The map is the one shipped with the AMRISim build ($AMRISIM)."""
+(localizing on the map, its default) reaches room1, room2, room4 and Outside with no stall,
+within 0.2 m of the goal by AMRISim's true pose (SIMSTAT). The map is the one shipped with the
+AMRISim build ($AMRISIM).
+
+The odometry error is AMRISim's own: its robot models' default ``odom_error [0.0075 0.0075
+0.0075]`` (m per m, m per m, rad per rad; PioneerRobotModels.world.inc), drawn anew at each
+update in the interactive build. The test reads it back from SIMSTAT and requires it on."""
 
 import json
 import math
@@ -49,11 +54,16 @@ def test_p2dx_run_map_reaches_the_named_goal_from_the_dock(goal: str, tmp_path: 
         true = client.sim_stat()
         client.close()
     assert math.hypot(start.x_mm - dock.x_mm, start.y_mm - dock.y_mm) < 5.0
+    assert true.odometry_error, "AMRISim reports no odometry error for its model"
     err = math.hypot(true.x_mm - target.x_mm, true.y_mm - target.y_mm)
     states = [json.loads(line) for line in (out / "states.jsonl").read_text().splitlines()]
     stalls = sum(bool(s["stall_left"] or s["stall_right"]) for s in states)
+    last = states[-1]
+    drift = math.hypot(last["odom_x_mm"] - true.x_mm, last["odom_y_mm"] - true.y_mm)
     print(f"\nAMRISim, Dock -> {goal}: {run.stdout.strip().splitlines()[-1] if run.stdout else ''}"
-          f"; true error {err / 1000:.3f} m, SIPs with stall {stalls}")
+          f"; true error {err / 1000:.3f} m, dead reckoning off by {drift / 1000:.3f} m, "
+          f"AMRISim odometry error {true.odometry_error_xyth}, SIPs with stall {stalls}")
     assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
-    assert err <= 500.0
+    assert {s["pose_source"] for s in states} == {"mcl"}
+    assert err <= 200.0
     assert stalls == 0

@@ -10,6 +10,8 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 from p2dx_bridge.params import params_for
 from p2dx_maps.worlds import WORLDS, load_world
 from sim_device.sonar import SonarArray
@@ -68,11 +70,16 @@ def test_amrisim_loads_the_office_with_our_boxes(tmp_path: Path) -> None:
     assert ok >= 0.9 * n
 
 
-def test_p2dx_run_reaches_the_office_goal_in_amrisim(tmp_path: Path) -> None:
+@pytest.mark.parametrize("localized", [False, True], ids=["odometry", "localized"])
+def test_p2dx_run_reaches_the_office_goal_in_amrisim(tmp_path: Path, localized: bool) -> None:
+    """The office goal from the start, by odometry (the goal in the odometry frame) and on the
+    office map with localization on, with AMRISim's own odometry error (SIMSTAT says it is
+    on: its robot models' default 0.0075 m/m, rad/rad)."""
     office = Path(WORLDS["office"])
     goal = load_world("office").goal
     assert goal is not None
     out = tmp_path / "run"
+    where = (["--map", str(office), "--start", "0,0,0"] if localized else [])
     with amrisim(office, MODEL, tmp_path / "amrisim.log") as port:
         # AMRISim reads the start heading as radians; put the robot on the start exactly.
         client = ArcosTcp(port)
@@ -86,7 +93,7 @@ def test_p2dx_run_reaches_the_office_goal_in_amrisim(tmp_path: Path) -> None:
         run = subprocess.run(
             [sys.executable, "-m", "fusion_runtime.cli", "run", "--port",
              f"socket://127.0.0.1:{port}", "--goal", f"{goal[0] / 1000},{goal[1] / 1000}",
-             "--no-telemetry", "--quiet", "--out", str(out)],
+             *where, "--no-telemetry", "--quiet", "--out", str(out)],
             capture_output=True, text=True, timeout=600)
         wall = time.monotonic() - t0
         time.sleep(1.0)
@@ -95,15 +102,20 @@ def test_p2dx_run_reaches_the_office_goal_in_amrisim(tmp_path: Path) -> None:
         true = client.sim_stat()
         client.close()
     assert math.hypot(start.x_mm, start.y_mm) < 2.0
+    assert true.odometry_error, "AMRISim reports no odometry error for its model"
     err = math.hypot(true.x_mm - goal[0], true.y_mm - goal[1])
     states = [json.loads(line) for line in (out / "states.jsonl").read_text().splitlines()]
     stalls = sum(bool(s["stall_left"] or s["stall_right"]) for s in states)
-    print(f"\np2dx run in AMRISim: {run.stdout.strip().splitlines()[-1] if run.stdout else ''}; "
+    print(f"\np2dx run in AMRISim ({'localized' if localized else 'odometry'}): "
+          f"{run.stdout.strip().splitlines()[-1] if run.stdout else ''}; "
           f"true final pose ({true.x_mm:.0f}, {true.y_mm:.0f}, {true.th_deg:.0f}), error "
-          f"{err / 1000:.3f} m, SIPs with stall {stalls}, wall {wall:.0f} s")
-    _report({"test": "amrisim_mission", "returncode": run.returncode, "true_error_m": err / 1000,
-             "stall_sips": stalls, "wall_s": wall, "stdout": run.stdout[-500:]})
+          f"{err / 1000:.3f} m, AMRISim odometry error {true.odometry_error_xyth}, "
+          f"SIPs with stall {stalls}, wall {wall:.0f} s")
+    _report({"test": "amrisim_mission", "localized": localized, "returncode": run.returncode,
+             "true_error_m": err / 1000, "stall_sips": stalls, "wall_s": wall,
+             "stdout": run.stdout[-500:]})
     assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
+    assert {s["pose_source"] for s in states} == {"mcl" if localized else "odometry"}
     assert err <= 200.0
     assert stalls == 0
 

@@ -174,11 +174,15 @@ CLOSE = bytes.fromhex("FA FB 03 02 00 02")
 
 @dataclass
 class SimStat:
-    """True pose from AMRISim's SIMSTAT packet (0x62): mm, mm, deg."""
+    """True pose from AMRISim's SIMSTAT packet (0x62): mm, mm, deg; and the odometry error
+    its robot model applies (EmulatePioneer::sendSIMSTAT: flag bit 2 when it has one, then x,
+    y in m per m and th in rad per rad, each sent times 10e6), all 0 without one."""
 
     x_mm: float
     y_mm: float
     th_deg: float
+    odometry_error: bool = False
+    odometry_error_xyth: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 class ArcosTcp:
@@ -247,8 +251,11 @@ class ArcosTcp:
                     p = body[1:]
                     p = p[p.index(0) + 1:]
                     p = p[p.index(0) + 1:]  # two NUL-terminated strings
+                    (flags,) = struct.unpack_from("<I", p, 0)
                     x, y, _z, th = struct.unpack_from("<iiii", p, 4 + 6)
-                    return SimStat(float(x), float(y), float(th))
+                    ex, ey, eth = struct.unpack_from("<iii", p, 4 + 6 + 16 + 16)
+                    return SimStat(float(x), float(y), float(th), bool(flags & 0b100),
+                                   (ex / 10e6, ey / 10e6, eth / 10e6))
         raise AssertionError("no SIMSTAT (0x62) reply to SIM_STAT")
 
     def latest_sonar(self, seconds: float, n_discs: int = 16) -> dict[int, int]:

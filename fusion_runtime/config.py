@@ -221,8 +221,10 @@ class LocalizationConfig(Section):
     over readings times beam_weight (readings are not independent), or a smaller exponent if
     that would leave an effective sample below min_ess_ratio of the particles (tempering: a
     wide spread is not collapsed onto one hypothesis by one scan). Recovery adds random
-    particles when the short-term likelihood per echo falls below the long-term one (amcl's
-    recovery_alpha_slow and _fast) or below recovery_quality, up to recovery_max_share of
+    particles when the short-term likelihood per echo falls below recovery_ratio times the
+    long-term one (amcl's recovery_alpha_slow and _fast; once started, until it is back to
+    the long-term one) or below recovery_quality, up to
+    recovery_max_share of
     the set: the best fits to the readings among recovery_candidates poses drawn, a share
     recovery_near of them within recovery_radius_mm of the estimate, the rest over the whole
     free space.
@@ -257,8 +259,9 @@ class LocalizationConfig(Section):
     lambda_short_per_mm: float = Field(0.001, gt=0)
     beam_weight: float = Field(0.5, gt=0, le=1)
     min_ess_ratio: float = Field(0.1, ge=0, le=1)
-    recovery_alpha_slow: float = Field(0.001, ge=0, le=1)
+    recovery_alpha_slow: float = Field(0.01, ge=0, le=1)
     recovery_alpha_fast: float = Field(0.1, ge=0, le=1)
+    recovery_ratio: float = Field(0.9, gt=0, le=1)
     recovery_quality: float = Field(0.6, ge=0, le=1)
     recovery_max_share: float = Field(0.25, ge=0, le=1)
     recovery_candidates: int = Field(2000, ge=1, le=100_000)

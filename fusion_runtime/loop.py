@@ -472,7 +472,7 @@ class ControlLoop:
                 if turn is None:
                     notes = ("turn guard: route turn blocked",)
                     # a waypoint close by that the body cannot turn to face: the next one
-                    if self.route.skip_near(x, y):
+                    if self.route.skip_near(x, y, th):
                         self.core.start_leg(self.route.index)
                         target = self.route.target
                         notes += ("waypoint skipped: the turn to it is blocked",)

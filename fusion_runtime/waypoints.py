@@ -119,11 +119,16 @@ class WaypointFollower:
         w = max(10.0, min(self.turn_w_deg_s, 2.0 * math.degrees(abs(alpha))))
         return math.copysign(w, alpha)
 
-    def skip_near(self, x_mm: float, y_mm: float) -> bool:
-        """Move on from the active waypoint when it is within ``pass_mm`` of (x, y) mm and
-        not the goal (the loop's answer to a waypoint the body cannot turn to face); True if
-        it moved on."""
+    def skip_near(self, x_mm: float, y_mm: float, th_rad: float) -> bool:
+        """Move on from the active waypoint when it is within ``pass_mm`` of (x, y) mm, not
+        the goal, and the next waypoint needs no turn on the spot from heading ``th_rad``
+        (rad): the loop's answer to a waypoint the body cannot turn to face. True if it
+        moved on."""
         if self.at_goal_leg or math.dist((x_mm, y_mm), self.target) > self.pass_mm:
+            return False
+        nx, ny = self.points[self.index + 2]
+        bearing = math.atan2(ny - y_mm, nx - x_mm) - th_rad
+        if abs(math.atan2(math.sin(bearing), math.cos(bearing))) > self.turn_start:
             return False
         self.index += 1
         self.turning = False

@@ -54,6 +54,7 @@ _POLISH_ROUNDS = 2
 _POLISH_CHILDREN = 4
 _POLISH_MM = 120.0
 _POLISH_RAD = math.radians(6.0)
+_NEAR_HEADING_RAD = math.radians(15.0)  # spread of the near candidates that keep the heading
 
 
 class OdometryState(Protocol):
@@ -141,6 +142,8 @@ class SonarLocalizer:
         self.origin: Pose = (0.0, 0.0, 0.0)
         self._w_slow = 0.0
         self._w_fast = 0.0
+        self._last_sure: Pose | None = None  # the estimate of the last update it trusted
+        self._recovering = False  # the last update injected recovery particles
         self.updates = 0
         self.beta = cfg.beam_weight  # the last update's likelihood exponent (tempering)
         self.injected = 0  # random particles added by recovery
@@ -179,6 +182,7 @@ class SonarLocalizer:
         self._odom = None
         self._readings[:] = np.nan
         self._w_slow = self._w_fast = 0.0
+        self._last_sure = None
 
     def free_cells(self) -> FloatArray:
         """Where the robot's centre can be: cells at least the body's radius from every line,
@@ -281,14 +285,26 @@ class SonarLocalizer:
             n = kld_size(pset.bins(cfg.kld_bin_mm, math.radians(cfg.kld_bin_deg)), cfg.kld_err,
                          cfg.kld_z, cfg.min_particles, max(cfg.max_particles, cfg.min_particles))
         pset.resample(n, self.rng)
-        # below the long-term likelihood, or below the least a localized robot shows: some
-        # particles come from where the readings fit best
-        reference = max(self._w_slow, cfg.recovery_quality)
+        # well below the long-term likelihood (a dip of a tenth is the sonar, not a lost
+        # robot), or below the least a localized robot shows: some particles come from where
+        # the readings fit best, until the likelihood is back to its long-term level
+        ratio = 1.0 if self._recovering else cfg.recovery_ratio
+        reference = max(ratio * self._w_slow, cfg.recovery_quality)
         inject = min(max(0.0, 1.0 - self._w_fast / reference), cfg.recovery_max_share)
         k = int(inject * n)
         if k > 0:
+            if not self._recovering and self._last_sure is not None:
+                # it was localized: readings taken before whatever lost it (a kidnap) fit no
+                # pose now, and the next updates see only what came after
+                self._readings[:] = np.nan
+            self._recovering = True
             pset.replace(k, self._recovery_poses(k, scan))
             self.injected += k
+        else:
+            self._recovering = False
+            if self._w_fast >= cfg.recovery_quality:
+                # the last pose it was sure of: a lost robot is most likely near it
+                self._last_sure = self.estimate.pose
         self.updates += 1
 
     def _settle(self, odom: Pose) -> None:
@@ -340,24 +356,30 @@ class SonarLocalizer:
         return candidates[best]
 
     def _random_poses(self, k: int) -> FloatArray:
-        """Candidate poses: a share near the estimate (within the recovery radius, any
-        heading), the rest anywhere free."""
+        """Candidate poses: a share near the last pose it was sure of (else the estimate;
+        within the recovery radius, any heading), the rest anywhere free."""
         cfg = self.cfg
         free = self.free_cells()
-        near_k = int(round(cfg.recovery_near * k)) if self.estimate is not None else 0
+        centre = self._last_sure or (self.estimate.pose if self.estimate is not None else None)
+        near_k = int(round(cfg.recovery_near * k)) if centre is not None else 0
         out = uniform_poses(free, self.field.resolution_mm, k, self.rng)
-        if near_k > 0 and self.estimate is not None:
+        if near_k > 0 and centre is not None:
             # uniform over the disc, kept where the body fits (rejection: a few draws each)
             radius = cfg.recovery_radius_mm
             m = 4 * near_k
             r = radius * np.sqrt(self.rng.random(m))
             a = self.rng.uniform(-math.pi, math.pi, m)
-            xs = self.estimate.x_mm + r * np.cos(a)
-            ys = self.estimate.y_mm + r * np.sin(a)
+            xs = centre[0] + r * np.cos(a)
+            ys = centre[1] + r * np.sin(a)
             ok = self.field.distance(xs, ys) >= self.body_radius_mm
             got = min(int(ok.sum()), near_k)
             out[:got, 0] = xs[ok][:got]
             out[:got, 1] = ys[ok][:got]
+            if self._last_sure is not None:
+                # half of them keep about the heading it last knew: a robot pushed or
+                # slipping turns less than it moves; the other half any heading
+                kept = got // 2
+                out[:kept, 2] = wrap(centre[2] + self.rng.normal(0.0, _NEAR_HEADING_RAD, kept))
         return out
 
     # ------------------------------------------------------------------ the outside

@@ -264,7 +264,7 @@ class LocalizationConfig(Section):
     recovery_ratio: float = Field(0.9, gt=0, le=1)
     recovery_quality: float = Field(0.6, ge=0, le=1)
     recovery_max_share: float = Field(0.25, ge=0, le=1)
-    recovery_candidates: int = Field(2000, ge=1, le=100_000)
+    recovery_candidates: int = Field(5000, ge=1, le=100_000)
     recovery_near: float = Field(0.5, ge=0, le=1)
     recovery_radius_mm: float = Field(3000.0, gt=0)
 

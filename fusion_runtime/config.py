@@ -237,7 +237,7 @@ class LocalizationConfig(Section):
     max_particles: int = Field(5000, ge=10, le=100_000)
     kld_err: float = Field(0.01, gt=0, lt=1)
     kld_z: float = Field(2.33, gt=0)
-    kld_bin_mm: float = Field(200.0, gt=0)
+    kld_bin_mm: float = Field(500.0, gt=0)
     kld_bin_deg: float = Field(10.0, gt=0)
     start_std_mm: float = Field(100.0, ge=0)
     start_std_deg: float = Field(5.0, ge=0)

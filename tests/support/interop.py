@@ -175,8 +175,9 @@ CLOSE = bytes.fromhex("FA FB 03 02 00 02")
 @dataclass
 class SimStat:
     """True pose from AMRISim's SIMSTAT packet (0x62): mm, mm, deg; and the odometry error
-    its robot model applies (EmulatePioneer::sendSIMSTAT: flag bit 2 when it has one, then x,
-    y in m per m and th in rad per rad, each sent times 10e6), all 0 without one."""
+    its robot model applies now (EmulatePioneer::sendSIMSTAT: flag bit 2 when it has one, then
+    Stage's integration error: x, y in mm per m and th in deg per rad, each sent times 10e6),
+    all 0 without one. In random_each_update mode it is the latest draw."""
 
     x_mm: float
     y_mm: float

@@ -314,23 +314,31 @@ class RosBridge(QueuedWorker):
             return
         self._push(CmdVelRequest(v, w, time.monotonic()))
 
-    def _on_goal_pose(self, msg: Any) -> None:
-        frame = str(msg.header.frame_id).lstrip("/")
+    def _planar_pose(self, topic: str, header: Any, pose: Any) -> tuple[float, float, float] | None:
+        """(x m, y m, yaw rad) of a pose message in the service's frame, or None with the
+        refusal counted (another frame, a position not finite or out of bounds, no rotation)."""
+        frame = str(header.frame_id).lstrip("/")
         if frame not in GOAL_FRAMES:
-            self._count("frame", f"/goal_pose in frame {frame!r}: only map or odom (the "
+            self._count("frame", f"{topic} in frame {frame!r}: only map or odom (the "
                                  "service's frame; there is no /tf)")
-            return
-        p, q = msg.pose.position, msg.pose.orientation
+            return None
+        p, q = pose.position, pose.orientation
         x, y = float(p.x), float(p.y)
         if not (math.isfinite(x) and math.isfinite(y)) or max(abs(x), abs(y)) > self.goal_bound_m:
-            self._count("range", f"/goal_pose at ({x}, {y}) m: not finite or beyond "
+            self._count("range", f"{topic} at ({x}, {y}) m: not finite or beyond "
                                  f"{self.goal_bound_m:g} m")
-            return
+            return None
         try:
-            th = quaternion_to_yaw(float(q.x), float(q.y), float(q.z), float(q.w))
+            return x, y, quaternion_to_yaw(float(q.x), float(q.y), float(q.z), float(q.w))
         except ValueError as exc:
-            self._count("range", f"/goal_pose: {exc}")
+            self._count("range", f"{topic}: {exc}")
+            return None
+
+    def _on_goal_pose(self, msg: Any) -> None:
+        planar = self._planar_pose("/goal_pose", msg.header, msg.pose)
+        if planar is None:
             return
+        x, y, th = planar
         reply = Reply()
         answer = self._ask(NavGoalRequest(m_to_mm(x), m_to_mm(y), th, None, reply), reply)
         where = f"({x:.3f}, {y:.3f}) m, {math.degrees(th):.1f} deg"
@@ -345,19 +353,11 @@ class RosBridge(QueuedWorker):
             self._log(f"/goal_pose {where}: refused: {answer.get('reason')}")
 
     def _on_initialpose(self, msg: Any) -> None:
-        frame = str(msg.header.frame_id).lstrip("/")
-        if frame not in GOAL_FRAMES:
-            self._count("frame", f"/initialpose in frame {frame!r}: only map or odom (the "
-                                 "service's frame; there is no /tf)")
+        planar = self._planar_pose("/initialpose", msg.header, msg.pose.pose)
+        if planar is None:
             return
-        p, q = msg.pose.pose.position, msg.pose.pose.orientation
-        x, y = float(p.x), float(p.y)
-        if not (math.isfinite(x) and math.isfinite(y)) or max(abs(x), abs(y)) > self.goal_bound_m:
-            self._count("range", f"/initialpose at ({x}, {y}) m: not finite or beyond "
-                                 f"{self.goal_bound_m:g} m")
-            return
+        x, y, th = planar
         try:
-            th = quaternion_to_yaw(float(q.x), float(q.y), float(q.z), float(q.w))
             std_mm, std_rad = pose_spread_mm(list(msg.pose.covariance))
         except ValueError as exc:
             self._count("range", f"/initialpose: {exc}")

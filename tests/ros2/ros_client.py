@@ -19,7 +19,7 @@ from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped, Twist
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, Twist
 from nav_msgs.msg import OccupancyGrid, Odometry
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -172,6 +172,38 @@ def goal(node: Node, x: str, y: str, yaw_deg: str, frame: str = "odom") -> None:
     spin_for(node, 1.0)  # let reliable delivery finish before the process ends
 
 
+def initialpose(node: Node, x: str, y: str, yaw_deg: str) -> None:
+    """RViz's "2D Pose Estimate": /initialpose in map, its default covariance, then the first
+    pose published near it (within 0.3 m)."""
+    pub = node.create_publisher(PoseWithCovarianceStamped, "/initialpose", 10)
+    wait_subscribers(node, pub, "/initialpose")
+    msg = PoseWithCovarianceStamped()
+    msg.header.frame_id = "map"
+    msg.header.stamp = node.get_clock().now().to_msg()
+    msg.pose.pose.position.x, msg.pose.pose.position.y = float(x), float(y)
+    half = math.radians(float(yaw_deg)) / 2.0
+    msg.pose.pose.orientation.z, msg.pose.pose.orientation.w = math.sin(half), math.cos(half)
+    cov = [0.0] * 36
+    cov[0] = cov[7] = 0.25
+    cov[35] = 0.06853891909122467
+    msg.pose.covariance = cov
+    seen: list[Odometry] = []
+
+    def take(odom: Odometry) -> None:
+        p = odom.pose.pose.position
+        if math.hypot(p.x - float(x), p.y - float(y)) < 0.3:
+            seen.append(odom)
+
+    node.create_subscription(Odometry, f"{NS}/pose", take, 10)
+    pub.publish(msg)
+    emit("initialpose_sent")
+    if not spin_until(node, lambda: bool(seen), 15.0):
+        fail("no pose near the initial pose within 15 s")
+    p = seen[0].pose.pose.position
+    emit("pose_there", x=p.x, y=p.y, cov_xx=seen[0].pose.covariance[0],
+         cov_yaw=seen[0].pose.covariance[35])
+
+
 def observe(node: Node, seconds: str) -> None:
     """One message of each published topic, the names the node shows, and its services."""
     firsts: dict[str, Any] = {}
@@ -209,7 +241,7 @@ def observe(node: Node, seconds: str) -> None:
 
 
 SCENARIOS = {"pose": pose, "cmd_vel": cmd_vel, "stream": stream, "set_motors": set_motors,
-             "cancel": cancel, "goal": goal, "observe": observe}
+             "cancel": cancel, "goal": goal, "observe": observe, "initialpose": initialpose}
 
 
 def main() -> None:

@@ -259,6 +259,22 @@ def test_goal_pose_reaches_the_point_and_its_result_is_on_zenoh(tmp_path: Path) 
     assert "/goal_pose (1.200, 0.400) m" in err and "accepted" in err, err
 
 
+def test_initialpose_moves_the_localized_pose_and_its_covariance(tmp_path: Path) -> None:
+    # serve localizes on open_room's map; RViz's 2D Pose Estimate a metre from the truth (a
+    # room without landmarks nearby, so the particles stay where they are told)
+    domain = _DOMAIN + 8
+    with ros_served(tmp_path, domain, serve_args=("--map", "open_room")) as r:
+        client = RosClient(domain, "initialpose", "2.5", "3.0", "45")
+        there = client.event("pose_there", timeout_s=40.0)
+        assert client.finish() == 0
+        code, _, err = stop_process(r.serve)
+        assert code == 0, err
+    assert math.hypot(there["x"] - 2.5, there["y"] - 3.0) < 0.3, there
+    # the localization's covariance, not the nominal 0.01 m^2 of dead reckoning
+    assert 0.0 < there["cov_xx"] < 1.0 and there["cov_xx"] != 0.01, there
+    assert "/initialpose (2.500, 3.000) m, 45.0 deg: localization starts again there" in err
+
+
 def test_the_topics_and_services_have_rosaria_names(tmp_path: Path) -> None:
     domain = _DOMAIN + 7
     with ros_served(tmp_path, domain, serve_args=("--map", "open_room"),

@@ -103,6 +103,20 @@ def _loop() -> None:
     assert 0.0 < floor["paced_p50_us"] <= floor["paced_p99_us"]
 
 
+def _localization() -> None:
+    from p2dx_benchmarks.loop_bench import LoopBenchOptions, run_loop_bench
+
+    d = run_loop_bench(LoopBenchOptions(seconds=3.0, floor_samples=5, localize=True))
+    _latency(d, 3.0)
+    assert "sonar localization on the map" in d["listeners"]
+    assert d["outcome"] == "timeout" and d["telemetry_dropped"] == 0
+    loc = d["localization"]
+    assert loc["source"] == "mcl" and loc["particles"] >= 200
+    # 3 s at up to 300 mm/s: a few updates, each 200 mm of travel or 20 degrees of turn
+    assert loc["updates"] >= 1
+    assert 0.0 < loc["update_ms_p50"] <= loc["update_ms_p99"] <= loc["update_ms_max"]
+
+
 def _mission() -> None:
     from p2dx_benchmarks.mission_bench import MissionBenchOptions, run_mission_bench
 
@@ -194,6 +208,7 @@ SMALLEST: dict[str, Callable[[], None]] = {
     "codec": _codec,
     "latency": _latency_bench,
     "loop": _loop,
+    "localization": _localization,
     "mission": _mission,
     "emulator": _emulator,
     "fleet": _fleet,

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 
+from fusion_runtime.localization import compose
 from fusion_runtime.loop import to_world
 from p2dx_bridge.robot_state import RobotState
 
@@ -48,13 +49,6 @@ def coast(v_mm_s: float, w_deg_s: float, run_s: float, decel_mm_s2: float,
     return (x, y, th), dist
 
 
-def _compose(a: Pose, b: Pose) -> Pose:
-    """Pose ``b`` (in ``a``'s frame) in the frame ``a`` is given in."""
-    c, s = math.cos(a[2]), math.sin(a[2])
-    th = math.remainder(a[2] + b[2], math.tau)
-    return a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], th
-
-
 class SessionFrame:
     """The world pose of the odometry origin, kept across reconnects (mm, mm, rad)."""
 
@@ -89,6 +83,6 @@ class SessionFrame:
         the last pose seen moved by the estimated gap (the start pose at the first connect)."""
         self.connects += 1
         if self.last_pose is not None:
-            self.origin = _compose(self.last_pose, self.estimated_gap)
+            self.origin = compose(self.last_pose, self.estimated_gap)
             self.last_pose = None
             self.estimated_gap = (0.0, 0.0, 0.0)

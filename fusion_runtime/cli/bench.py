@@ -59,7 +59,9 @@ def _latency(plan: BenchPlan) -> dict[str, Any]:
 def _loop(plan: BenchPlan, localize: bool = False) -> dict[str, Any]:
     from p2dx_benchmarks.loop_bench import LoopBenchOptions, run_loop_bench
 
-    return run_loop_bench(LoopBenchOptions(seconds=4.0 if plan.quick else 30.0,
+    # localized: the whole office mission (about 56 s), for more updates than 30 s has
+    seconds = 4.0 if plan.quick else (90.0 if localize else 30.0)
+    return run_loop_bench(LoopBenchOptions(seconds=seconds,
                                            floor_samples=20 if plan.quick else 300,
                                            localize=localize))
 
@@ -328,6 +330,9 @@ def _loop_rows(d: dict[str, Any]) -> list[tuple[str, str]]:
                      f"{_num(loc.get('update_ms_p50'))} / {_num(loc.get('update_ms_p99'))} / "
                      f"{_num(loc.get('update_ms_max'))} ms over {loc.get('updates')} updates, "
                      f"{loc.get('particles')} particles now"))
+        rows.append(("  its CPU (this thread) p50 / p99",
+                     f"{_num(loc.get('update_cpu_ms_p50'))} / "
+                     f"{_num(loc.get('update_cpu_ms_p99'))} ms"))
     rows += [
         ("machine floor: fixed work back to back, p50 / p99",
          f"{_num(_floor(d, 'warm_p50_us'))} / {_num(_floor(d, 'warm_p99_us'))} µs"),

@@ -3,7 +3,8 @@ line of the map, and the cells a robot can stand in.
 
 The grid covers the map's bounds plus ``max_distance_mm`` on every side; a cell's distance
 is that of its centre to the nearest rasterised line, in mm, capped at ``max_distance_mm``.
-Beyond the grid the distance is the cap.
+Beyond the grid the distance is the cap: the outermost ring of cells holds the cap, and a
+point outside reads the nearest cell of that ring, so a lookup needs no test of its own.
 """
 
 from __future__ import annotations
@@ -48,8 +49,10 @@ class LikelihoodField:
             dist = np.full(occupied.shape, self.max_distance_mm)
         self.occupied = occupied
         # rows are y, columns x; float64 so a lookup needs no conversion
-        self.distance_mm: FloatArray = np.minimum(dist, self.max_distance_mm).astype(np.float64)
-        self._flat = self.distance_mm.ravel()
+        dist = np.minimum(dist, self.max_distance_mm).astype(np.float64)
+        dist[0, :] = dist[-1, :] = dist[:, 0] = dist[:, -1] = self.max_distance_mm
+        self.distance_mm: FloatArray = dist
+        self._flat = dist.ravel()
 
     def _rasterise(self, segments: FloatArray) -> NDArray[np.bool_]:
         """The cells each segment passes through (sampled every half cell)."""
@@ -77,17 +80,35 @@ class LikelihoodField:
         iy = np.clip(((ys - self.y0) / res).astype(np.intp), 0, self.nrows - 1)
         return ix, iy
 
+    def index(self, xs: FloatArray, ys: FloatArray) -> NDArray[np.intp]:
+        """The flat (row-major) index of each point's cell (mm, any shape), clipped to the
+        grid: a point outside, or nan, reads a cell of the border ring."""
+        inv = 1.0 / self.resolution_mm
+        return self.index_cells((xs - self.x0) * inv, (ys - self.y0) * inv)
+
+    def index_cells(self, gx: FloatArray, gy: FloatArray) -> NDArray[np.intp]:
+        """:meth:`index` of points given in cells from the grid's corner (column, row as
+        floats, any shape); ``gx`` and ``gy`` are clipped in place."""
+        # fmax and fmin, unlike clip, turn nan into the bound
+        np.fmin(np.fmax(gx, 0.0, out=gx), self.ncols - 1.0, out=gx)
+        np.fmin(np.fmax(gy, 0.0, out=gy), self.nrows - 1.0, out=gy)
+        flat = gy.astype(np.intp)
+        flat *= self.ncols
+        flat += gx.astype(np.intp)
+        return flat
+
+    def table(self, values: FloatArray) -> FloatArray:
+        """A per-cell table of ``values`` (a function of :attr:`distance_mm`, same shape),
+        flat for :meth:`index`."""
+        if values.shape != self.distance_mm.shape:
+            raise ValueError(f"a table of shape {values.shape} for a grid of "
+                             f"{self.distance_mm.shape}")
+        return np.ascontiguousarray(values, dtype=np.float64).ravel()
+
     def distance(self, xs: FloatArray, ys: FloatArray) -> FloatArray:
         """Distance (mm) from each point (mm, any shape) to the nearest line, at most
         ``max_distance_mm``; the cap outside the grid and for nan points."""
-        res = self.resolution_mm
-        fx = (xs - self.x0) / res
-        fy = (ys - self.y0) / res
-        inside = (fx >= 0.0) & (fx < self.ncols) & (fy >= 0.0) & (fy < self.nrows)
-        ix = np.where(inside, fx, 0.0).astype(np.intp)
-        iy = np.where(inside, fy, 0.0).astype(np.intp)
-        d = self._flat[iy * self.ncols + ix]
-        return np.where(inside, d, self.max_distance_mm)
+        return self._flat[self.index(xs, ys)]  # type: ignore[no-any-return]
 
     def free_cells(self, clearance_mm: float,
                    seed_mm: tuple[float, float] | None = None) -> FloatArray:

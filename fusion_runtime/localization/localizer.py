@@ -89,7 +89,8 @@ class SonarLocalizer:
     ``sonar_poses``: each disc's (x mm, y mm, heading deg) on the robot; ``max_range_mm``
     and ``min_range_mm`` its range; ``body_radius_mm``: how far from a line the robot's centre
     can be (where global localization and recovery put particles); ``seed``: the random draws.
-    ``clock``: host seconds, to time the updates.
+    ``clock``: host seconds, to time the updates (wall); ``cpu_clock``: this thread's CPU
+    seconds, to time what they cost (the wall time adds whatever else had the CPU).
     """
 
     source = "mcl"
@@ -108,7 +109,8 @@ class SonarLocalizer:
                  max_range_mm: float = 5000.0, min_range_mm: float = 100.0,
                  body_radius_mm: float = 250.0, seed: int = 0,
                  field: LikelihoodField | None = None,
-                 clock: Callable[[], float] = time.perf_counter) -> None:
+                 clock: Callable[[], float] = time.perf_counter,
+                 cpu_clock: Callable[[], float] = time.thread_time) -> None:
         self.world = world
         self.cfg = cfg
         self.field = field if field is not None else LikelihoodField(
@@ -128,6 +130,7 @@ class SonarLocalizer:
         self.body_radius_mm = body_radius_mm
         self.rng = np.random.default_rng(seed)
         self.clock = clock
+        self.cpu_clock = cpu_clock
         mounts = np.array([(x, y, math.radians(th)) for x, y, th in sonar_poses], dtype=float)
         self._mounts = mounts.reshape(-1, 3)
         n = cfg.readings_kept
@@ -148,6 +151,7 @@ class SonarLocalizer:
         self.beta = cfg.beam_weight  # the last update's likelihood exponent (tempering)
         self.injected = 0  # random particles added by recovery
         self.update_s: deque[float] = deque(maxlen=2000)
+        self.update_cpu_s: deque[float] = deque(maxlen=2000)
 
     # ------------------------------------------------------------------ starting
     def start(self, pose: Pose, std_xy_mm: float | None = None,
@@ -219,9 +223,10 @@ class SonarLocalizer:
         cfg = self.cfg
         if moved < cfg.update_min_mm and turned < math.radians(cfg.update_min_deg):
             return None
-        t0 = self.clock()
+        t0, c0 = self.clock(), self.cpu_clock()
         self._update(odom)
         self.update_s.append(self.clock() - t0)
+        self.update_cpu_s.append(self.cpu_clock() - c0)
         return self.origin
 
     def _keep_readings(self, st: OdometryState, odom: Pose) -> None:
@@ -426,17 +431,20 @@ class SonarLocalizer:
 
     def stats(self) -> dict[str, Any]:
         """What it did: updates, particles now, random particles injected, and the update's
-        cost (host ms, median and p99 and max over the last 2000)."""
-        times = sorted(self.update_s)
+        cost over the last 2000 (host ms): wall median, p99 and max, and this thread's CPU
+        median and p99."""
 
-        def ms(q: float) -> float:
+        def ms(samples: deque[float], q: float) -> float:
+            times = sorted(samples)
             return times[min(len(times) - 1, int(q * len(times)))] * 1e3 if times else math.nan
 
         est = self.estimate
+        wall, cpu = self.update_s, self.update_cpu_s
         return {"source": self.source, "model": self.cfg.model, "updates": self.updates,
                 "particles": len(self.particles) if self.particles is not None else 0,
-                "injected": self.injected, "update_ms_p50": ms(0.5), "update_ms_p99": ms(0.99),
-                "update_ms_max": times[-1] * 1e3 if times else math.nan,
+                "injected": self.injected, "update_ms_p50": ms(wall, 0.5),
+                "update_ms_p99": ms(wall, 0.99), "update_ms_max": ms(wall, 1.0),
+                "update_cpu_ms_p50": ms(cpu, 0.5), "update_cpu_ms_p99": ms(cpu, 0.99),
                 "std_xy_mm": est.std_xy_mm if est is not None else math.nan,
                 "std_th_deg": math.degrees(est.std_th_rad) if est is not None else math.nan}
 

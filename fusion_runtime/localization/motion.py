@@ -82,12 +82,15 @@ def sample_motion(poses: FloatArray, delta: OdometryDelta, noise: MotionNoise,
     s_rot1 = noise.rot_rot * abs(delta.rot1) + noise.rot_trans * t
     s_trans = noise.trans_trans * t + noise.trans_rot * delta.turned_rad
     s_rot2 = noise.rot_rot * abs(delta.rot2) + noise.rot_trans * t
-    rot1 = delta.rot1 + rng.normal(0.0, 1.0, n) * s_rot1
-    trans = delta.trans + rng.normal(0.0, 1.0, n) * s_trans
-    rot2 = delta.rot2 + rng.normal(0.0, 1.0, n) * s_rot2
+    # one draw for the three parts (rows rot1, trans, rot2): few numpy calls per update
+    part = rng.standard_normal((3, n))
+    part *= np.array([[s_rot1], [s_trans], [s_rot2]])
+    part += np.array([[delta.rot1], [delta.trans], [delta.rot2]])
     out = np.empty_like(poses)
-    heading = poses[:, 2] + rot1
-    out[:, 0] = poses[:, 0] + trans * np.cos(heading)
-    out[:, 1] = poses[:, 1] + trans * np.sin(heading)
-    out[:, 2] = wrap(heading + rot2)
+    heading = part[0]
+    heading += poses[:, 2]
+    out[:, 0] = poses[:, 0] + part[1] * np.cos(heading)
+    out[:, 1] = poses[:, 1] + part[1] * np.sin(heading)
+    heading += part[2]
+    out[:, 2] = wrap(heading)
     return out

@@ -59,7 +59,8 @@ class LikelihoodFieldModel:
     """Echo endpoints against the distance to the nearest line (``field``).
 
     p(reading) = z_hit exp(-d^2 / 2 sigma^2) + z_rand, d the distance (mm) from the echo to
-    the nearest line; the log likelihood of a pose is the sum over echoes.
+    the nearest line; the log likelihood of a pose is the sum over echoes. log p is
+    tabulated once per cell of the field, so an update only looks it up.
     """
 
     def __init__(self, field: LikelihoodField, sigma_hit_mm: float, z_hit: float,
@@ -68,6 +69,12 @@ class LikelihoodFieldModel:
         self.sigma_hit_mm = sigma_hit_mm
         self.z_hit = z_hit
         self.z_rand = max(z_rand, 1e-9)
+        self._log_p = field.table(self.log_p(field.distance_mm))
+
+    def log_p(self, d_mm: FloatArray) -> FloatArray:
+        """log p(reading) of echoes ``d_mm`` from the nearest line."""
+        return np.log(self.z_hit * np.exp(-0.5 * (d_mm / self.sigma_hit_mm) ** 2)  # type: ignore[no-any-return]
+                      + self.z_rand)
 
     def log_likelihood(self, poses: FloatArray, scan: SonarScan) -> FloatArray:
         keep = np.isfinite(scan.range_mm)
@@ -77,13 +84,21 @@ class LikelihoodFieldModel:
         th = scan.th_rad[keep]
         ex = scan.x_mm[keep] + r * np.cos(th)  # echoes in the robot frame (mm)
         ey = scan.y_mm[keep] + r * np.sin(th)
+        # the echoes in the map for every pose, in cells of the field (few, in-place numpy
+        # calls: the update runs between two cycles)
+        field = self.field
+        inv = 1.0 / field.resolution_mm
+        ex *= inv
+        ey *= inv
         c = np.cos(poses[:, 2])[:, None]
         s = np.sin(poses[:, 2])[:, None]
-        mx = poses[:, 0:1] + c * ex - s * ey
-        my = poses[:, 1:2] + s * ex + c * ey
-        d = self.field.distance(mx, my)
-        p = self.z_hit * np.exp(-0.5 * (d / self.sigma_hit_mm) ** 2) + self.z_rand
-        return np.log(p).sum(axis=1)  # type: ignore[no-any-return]
+        gx = c * ex
+        gx -= s * ey
+        gx += ((poses[:, 0] - field.x0) * inv)[:, None]
+        gy = s * ex
+        gy += c * ey
+        gy += ((poses[:, 1] - field.y0) * inv)[:, None]
+        return self._log_p[field.index_cells(gx, gy)].sum(axis=1)  # type: ignore[no-any-return]
 
 
 class BeamModel:

@@ -27,7 +27,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-__all__ = ["MapRun", "run_map_mission", "run_map_suite", "format_map_suite", "main"]
+__all__ = ["MapRun", "configured", "run_map_mission", "run_map_suite", "format_map_suite", "main"]
 
 #: sonar noise (mm std) and relative odometry error of a seed above 0
 NOISE_MM = 20.0
@@ -51,18 +51,48 @@ class MapRun:
     pose_error_p95_mm: float = math.nan
     pose_error_max_mm: float = math.nan
     true_goal_error_mm: float = math.nan
+    # the body's true clearance from every solid at each SIP: least and 5th percentile, mm
+    clearance_min_mm: float = math.nan
+    clearance_p5_mm: float = math.nan
 
 
-class _PoseError:
-    """Listener: the published pose against the emulator's true pose at every state."""
+class _Truth:
+    """Listener: at every state, the published pose against the emulator's true pose, and
+    the true body's clearance."""
 
     def __init__(self, emu: Any) -> None:
         self.emu = emu
         self.errors: list[float] = []
+        self.clearances: list[float] = []
 
     def on_state(self, s: Any) -> None:
-        x, y, _ = self.emu.robot.true_pose
+        robot = self.emu.robot
+        x, y, _ = robot.true_pose
         self.errors.append(math.hypot(s.x_mm - x, s.y_mm - y))
+        self.clearances.append(robot.clearance_mm(self.emu.world))
+
+
+def configured(values: dict[str, Any] | None) -> Any:
+    """The default configuration with telemetry off and ``values`` set: a key "section.key"
+    sets that section's key, a plain key the [loop] one, each section validated as a
+    configuration file's is. Raises ValueError naming a wrong section, key or value."""
+    from fusion_runtime.config import Config
+
+    cfg = Config()
+    sections: dict[str, dict[str, Any]] = {"telemetry": {"enabled": False}}
+    for key, value in (values or {}).items():
+        sec, _, name = key.rpartition(".")
+        sections.setdefault(sec or "loop", {})[name] = value
+    update = {}
+    for sec, vals in sections.items():
+        part = getattr(cfg, sec, None)
+        if part is None or not hasattr(part, "model_dump"):
+            raise ValueError(f"no configuration section [{sec}]")
+        unknown = sorted(set(vals) - set(type(part).model_fields))
+        if unknown:
+            raise ValueError(f"[{sec}] has no key {unknown[0]!r}")
+        update[sec] = type(part).model_validate({**part.model_dump(), **vals})
+    return cfg.model_copy(update=update)
 
 
 def run_map_mission(map_path: Path, goal: str, seed: int, loop: dict[str, Any] | None = None,
@@ -70,10 +100,10 @@ def run_map_mission(map_path: Path, goal: str, seed: int, loop: dict[str, Any] |
                     start: str | None = None, localization: str = "off",
                     odometry_bias: tuple[float, float, float] = (1.0, 1.0, 1.0)) -> MapRun:
     """The mission from ``start`` (default the map's home) to ``goal`` (a cairn name or X,Y
-    in m) with the default configuration, telemetry off, ``loop`` overriding [loop] keys;
-    ``out_dir``: write its run folder there. ``localization`` "mcl" localizes on the map;
+    in m) with the default configuration, telemetry off, ``loop`` overriding [loop] keys
+    (a key "section.key" another section's); ``out_dir``: write its run folder there;
+    ``localization`` "mcl" localizes on the map;
     ``odometry_bias`` is the emulator's systematic odometry error (left, right, track)."""
-    from fusion_runtime.config import Config
     from fusion_runtime.localization import localizer_factory
     from fusion_runtime.map_mission import plan_map_mission
     from fusion_runtime.mission import MissionOptions, run_mission
@@ -81,11 +111,7 @@ def run_map_mission(map_path: Path, goal: str, seed: int, loop: dict[str, Any] |
     from sim_device.batch import BatchLink
     from sim_device.emulator import Emulator, EmulatorSettings
 
-    cfg = Config()
-    cfg = cfg.model_copy(update={
-        "telemetry": cfg.telemetry.model_copy(update={"enabled": False}),
-        "loop": cfg.loop.model_copy(update=loop or {}),
-    })
+    cfg = configured(loop)
     mission = plan_map_mission(map_path, goal, start, cfg)
     sx, sy, sth = mission.start
     noisy = seed > 0
@@ -95,7 +121,7 @@ def run_map_mission(map_path: Path, goal: str, seed: int, loop: dict[str, Any] |
                                     odometry_error=ODOMETRY_ERROR if noisy else 0.0,
                                     odometry_bias=odometry_bias))
     link = BatchLink(emu, mission.goal_name)
-    watch = _PoseError(emu)
+    watch = _Truth(emu)
     extra: list[Any] = [watch]  # the loop calls only the methods a listener has
     make_localizer = localizer_factory(
         mission.world, cfg.localization.model_copy(update={"seed": seed}), mission.start)
@@ -113,13 +139,15 @@ def run_map_mission(map_path: Path, goal: str, seed: int, loop: dict[str, Any] |
     wall = time.perf_counter() - t0
     res = out.result
     errors = sorted(watch.errors) or [math.nan]
+    clear = sorted(watch.clearances) or [math.nan]
     tx, ty, _ = emu.robot.true_pose
     return MapRun(goal, seed, res.outcome, float(out.metrics.get("mission_elapsed_s", math.nan)),
                   wall, int(emu.robot.collisions),
                   int(out.metrics.get("safety", {}).get("turn_guards", 0)),
                   float(res.final_error_mm), errors[min(len(errors) - 1,
                                                         int(0.95 * len(errors)))],
-                  errors[-1], math.hypot(mission.goal[0] - tx, mission.goal[1] - ty))
+                  errors[-1], math.hypot(mission.goal[0] - tx, mission.goal[1] - ty),
+                  clear[0], clear[int(0.05 * (len(clear) - 1))])
 
 
 def run_map_suite(map_path: Path, goals: Sequence[str], seeds: Sequence[int],
@@ -152,6 +180,10 @@ def run_map_suite(map_path: Path, goals: Sequence[str], seeds: Sequence[int],
         "elapsed_s_min": min(el) if el else math.nan,
         "elapsed_s_max": max(el) if el else math.nan,
         "wall_s_median": statistics.median(r.wall_s for r in runs) if runs else math.nan,
+        "clearance_min_mm": min((r.clearance_min_mm for r in runs), default=math.nan),
+        "clearance_min_median_mm": (statistics.median(r.clearance_min_mm for r in runs)
+                                    if runs else math.nan),
+        "clearance_p5_min_mm": min((r.clearance_p5_mm for r in runs), default=math.nan),
         "runs": [asdict(r) for r in runs],
     }
 
@@ -159,14 +191,16 @@ def run_map_suite(map_path: Path, goals: Sequence[str], seeds: Sequence[int],
 def format_map_suite(rows: Sequence[tuple[str, dict[str, Any]]]) -> str:
     """A Markdown table: one row per configuration."""
     lines = ["| configuration | n | goal | goal, no collision | runs w/ collisions (total) | "
-             "outcomes | elapsed s of the goals: median [min..max] |",
-             "|---|---|---|---|---|---|---|"]
+             "outcomes | elapsed s of the goals: median [min..max] | least body clearance "
+             "mm: min, median | its 5th percentile: min |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for name, s in rows:
         outs = ", ".join(f"{k} {v}" for k, v in sorted(s["outcomes"].items()))
         lines.append(f"| {name} | {s['n']} | {s['goal']} | {s['clean_goal']} | "
                      f"{s['runs_with_collisions']} ({s['collisions']}) | {outs} | "
                      f"{s['elapsed_s_median']:.1f} [{s['elapsed_s_min']:.1f}.."
-                     f"{s['elapsed_s_max']:.1f}] |")
+                     f"{s['elapsed_s_max']:.1f}] | {s['clearance_min_mm']:.0f}, "
+                     f"{s['clearance_min_median_mm']:.0f} | {s['clearance_p5_min_mm']:.0f} |")
     return "\n".join(lines)
 
 
@@ -190,6 +224,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--first-seed", type=int, default=0)
     p.add_argument("--compare", metavar="KEY", action="append", default=[],
                    help="also run with the boolean [loop] KEY set false (repeatable)")
+    p.add_argument("--set", metavar="SECTION.KEY=VALUE", action="append", default=[],
+                   help="a configuration value for every run, e.g. route.margin_mm=150 "
+                        "(repeatable)")
     p.add_argument("--keep", metavar="DIR", help="keep the run folders of runs that did not "
                                                  "reach the goal without a collision")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
@@ -206,11 +243,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     def say(r: MapRun) -> None:
         if not args.json:
             print(f"{r.goal} seed {r.seed}: {r.outcome}, {r.collisions} collisions, "
-                  f"{r.turn_guards} turn guards, {r.elapsed_s:.1f} s robot, {r.wall_s:.2f} s wall",
+                  f"{r.turn_guards} turn guards, {r.elapsed_s:.1f} s robot, {r.wall_s:.2f} s wall, "
+                  f"clearance least {r.clearance_min_mm:.0f} mm, p5 {r.clearance_p5_mm:.0f} mm",
                   file=sys.stderr, flush=True)
 
-    configs: list[tuple[str, dict[str, Any]]] = [("defaults", {})]
-    configs += [(f"{key} = false", {key: False}) for key in args.compare]
+    fixed: dict[str, Any] = {}
+    for item in args.set:
+        key, sep, value = item.partition("=")
+        if not sep or "." not in key:
+            p.error(f"--set {item}: expected SECTION.KEY=VALUE")
+        fixed[key] = value  # the section's model converts and checks it
+    try:
+        configured(fixed)
+    except ValueError as exc:
+        p.error(f"--set: {str(exc).splitlines()[0]}")
+    configs: list[tuple[str, dict[str, Any]]] = [("defaults", dict(fixed))]
+    configs += [(f"{key} = false", {**fixed, key: False}) for key in args.compare]
     rows = []
     for name, loop in configs:
         keep = Path(args.keep) / name.replace(" = ", "-") if args.keep else None

@@ -36,3 +36,24 @@ def test_a_missing_map_is_a_usage_error(capsys: pytest.CaptureFixture[str]) -> N
         main(["--map", "nope.map"])
     assert exc.value.code == 2
     assert "--map nope.map: map file not found" in capsys.readouterr().err
+
+
+def test_a_run_gives_the_true_body_clearance_least_and_fifth_percentile() -> None:
+    r = run_map_mission(TWO_ROOMS, "desk", 0)
+    assert 0.0 < r.clearance_min_mm <= r.clearance_p5_mm < 2000.0
+
+
+def test_set_changes_a_section_and_a_wrong_one_is_named(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    from p2dx_benchmarks.map_missions import configured
+
+    assert configured({"route.margin_mm": "150"}).route.margin_mm == 150.0
+    assert configured({"turn_guard": False}).loop.turn_guard is False
+    for bad, says in (("route.margn_mm=150", "[route] has no key 'margn_mm'"),
+                      ("rout.margin_mm=150", "no configuration section [rout]"),
+                      ("route.margin_mm=-5", "1 validation error"),
+                      ("margin_mm", "expected SECTION.KEY=VALUE")):
+        with pytest.raises(SystemExit) as exc:
+            main(["--map", str(TWO_ROOMS), "--set", bad])
+        assert exc.value.code == 2
+        assert says in capsys.readouterr().err

@@ -15,6 +15,7 @@ import json
 import math
 import sys
 import time
+from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -127,11 +128,18 @@ def summarize_runs(rows: Sequence[dict[str, Any]], methods: Sequence[str]) -> di
         mine = [r for r in rows if r["method"] == method]
         ran = [r for r in mine if "error" not in r]
         ok = [r for r in ran if r["goal_reached"] and r["collisions"] == 0]
+        # BARN style: success over the worlds that have a route at all, beside the overall
+        solvable = [r for r in mine if r.get("solvable", True)]
+        ok_solvable = [r for r in ok if r.get("solvable", True)]
         out[method] = {
             "runs": len(mine),
             "errors": len(mine) - len(ran),
             "success": len(ok),
             "success_rate": len(ok) / len(mine) if mine else math.nan,
+            "solvable": len(solvable),
+            "success_solvable": len(ok_solvable),
+            "success_rate_solvable": len(ok_solvable) / len(solvable) if solvable else math.nan,
+            "outcomes": dict(Counter(str(r.get("outcome")) for r in ran)),
             "goal_reached": sum(1 for r in ran if r["goal_reached"]),
             "collisions_total": sum(r["collisions"] for r in ran),
             "runs_with_collisions": sum(1 for r in ran if r["collisions"] > 0),
@@ -150,11 +158,13 @@ def _cell(s: dict[str, Any], key: str) -> str:
 
 
 def _table_rows(summary: dict[str, Any]) -> tuple[list[str], list[list[str]]]:
-    head = ["method", "success", "runs w/ collisions (total)", "errors"] + [
-        f"{label} ({unit})" for label, unit, _ in INDEXES.values()]
+    head = ["method", "success", "success of the solvable", "runs w/ collisions (total)",
+            "errors"] + [f"{label} ({unit})" for label, unit, _ in INDEXES.values()]
     body = []
     for method, s in summary.items():
-        body.append([method, f"{s['success']}/{s['runs']} ({s['success_rate']:.0%})",
+        body.append([method, f"{s['success']}/{s['runs']} ({s['success_rate']:.1%})",
+                     f"{s['success_solvable']}/{s['solvable']} "
+                     f"({s['success_rate_solvable']:.1%})",
                      f"{s['runs_with_collisions']} ({s['collisions_total']})", str(s["errors"])]
                     + [_cell(s, k) for k in INDEXES])
     return head, body

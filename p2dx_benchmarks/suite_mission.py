@@ -10,6 +10,7 @@ executors time the call themselves).
 
 from __future__ import annotations
 
+import math
 import shutil
 import tempfile
 from dataclasses import dataclass
@@ -18,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 __all__ = ["Scenario", "MissionSpec", "INDEXES", "BUDGET_FACTOR", "BUDGET_MIN_S", "mission_config",
-           "budget_s", "random_office_map", "run_one"]
+           "budget_s", "random_office_map", "route_check", "run_one"]
 
 #: Table 3 index -> (label, unit, format) as the tables print them.
 INDEXES: dict[str, tuple[str, str, str]] = {
@@ -92,6 +93,37 @@ def random_office_map(seed: int) -> str:
     return dump_map(random_office(seed))
 
 
+def route_check(world: str) -> tuple[bool, float]:
+    """Whether the world (a bundled name or a .map path) is solvable, BARN style: a route
+    exists on its ground-truth map, boxes included, for a disc of the robot's half-width
+    (``route.robot_radius_mm``); and the least gap (mm) that route leaves the disc, nan
+    without one."""
+    from fusion_runtime.config import Config
+    from p2dx_maps.route import NoRouteError, ideal_route
+    from p2dx_maps.worlds import load_world
+
+    w = load_world(world)
+    if w.goal is None:
+        return False, math.nan
+    try:
+        route = ideal_route(w, w.start[:2], w.goal, Config().route.robot_radius_mm,
+                            include_obstacles=True)
+    except NoRouteError:
+        return False, math.nan
+    return True, route.min_clearance_mm
+
+
+@lru_cache(maxsize=16)
+def _scenario_check(scenario: Scenario) -> tuple[bool, float]:
+    """:func:`route_check` of a scenario's world, once per worker: every method runs it."""
+    if not scenario.random_office:
+        return route_check(scenario.name)
+    with tempfile.TemporaryDirectory(prefix="p2dx-suite-check-") as tmp:
+        path = Path(tmp) / f"{scenario.name}.map"
+        path.write_text(random_office_map(scenario.seed), encoding="utf-8")
+        return route_check(str(path))
+
+
 def run_one(spec: MissionSpec) -> dict[str, Any]:
     """Run one mission through the emulator (batch link, in memory) and return its row: scenario,
     seed, method, budget (robot-s), the Table 3 indexes, goal/collisions/outcome, or ``error``
@@ -109,6 +141,7 @@ def run_one(spec: MissionSpec) -> dict[str, Any]:
             world = str(map_path)
         budget = budget_s(world)
         row["budget_s"] = budget
+        row["solvable"], row["route_gap_mm"] = _scenario_check(scenario)
         res = run_office_mission(DemoOptions(world=world, goal=None,
                                              cfg=mission_config(spec.method, budget),
                                              out_dir=tmp / "out", quiet=True, seed=scenario.seed,

@@ -9,14 +9,16 @@ back in the robot frame, the way ARIA's range devices keep a cumulative buffer b
 current one. Odometry drifts by a few mm over that time; the controller's reset of the
 odometry on a reconnect makes every kept point wrong, so the loop clears the memory then.
 
-Points go in a few at a time on every SIP (plain floats: cheaper than numpy for five) and come
-out together, as arrays, only when a turn is checked. Lengths in mm, angles in rad (CCW
+Points go in a few at a time on every SIP (plain floats into ``array.array`` rings: cheaper than
+numpy for five) and come out together, as numpy views of those rings without a copy, only when
+a turn is checked. Lengths in mm, angles in rad (CCW
 positive), times in s of robot time.
 """
 
 from __future__ import annotations
 
 import math
+from array import array
 from collections.abc import Sequence
 
 import numpy as np
@@ -32,14 +34,15 @@ class EchoMemory:
 
     def __init__(self, keep_s: float = 3.0, capacity: int = 512) -> None:
         self.keep_s = keep_s
-        self._x = [0.0] * capacity
-        self._y = [0.0] * capacity
-        self._t = [-math.inf] * capacity
+        self._x = array("d", [0.0] * capacity)
+        self._y = array("d", [0.0] * capacity)
+        self._t = array("d", [-math.inf] * capacity)
         self._next = 0
 
     def clear(self) -> None:
         """Forget every echo (odometry was reset)."""
-        self._t[:] = [-math.inf] * len(self._t)
+        for k in range(len(self._t)):
+            self._t[k] = -math.inf
         self._next = 0
 
     def add(self, points: Sequence[tuple[float, float]], pose: tuple[float, float, float],
@@ -62,11 +65,11 @@ class EchoMemory:
     def points(self, pose: tuple[float, float, float], t: float, max_mm: float) -> FloatArray:
         """The echoes seen within ``keep_s`` before ``t``, in the robot frame at odometry
         ``pose``, those within ``max_mm`` of the axle; shape (n, 2)."""
-        keep = np.asarray(self._t) >= t - self.keep_s
+        keep = np.frombuffer(self._t) >= t - self.keep_s
         x, y, th = pose
         c, s = math.cos(th), math.sin(th)
-        dx = np.asarray(self._x)[keep] - x
-        dy = np.asarray(self._y)[keep] - y
+        dx = np.frombuffer(self._x)[keep] - x
+        dy = np.frombuffer(self._y)[keep] - y
         rx = c * dx + s * dy
         ry = -s * dx + c * dy
         near = rx * rx + ry * ry <= max_mm * max_mm

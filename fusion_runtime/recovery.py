@@ -94,6 +94,16 @@ def sweep_is_clear(points: FloatArray, turn_rad: float, body: Body,
     rotation rate: positive with the centre on the left for a left turn forward)."""
     if points.size == 0:
         return True
+    # A point farther from the axle than the body reaches, plus the margin and what the
+    # axle itself moves along the arc, stays beyond the margin all through the turn: only
+    # the others need the step-by-step test (the same answer, for far fewer points).
+    travel = min(2.0 * abs(radius_mm), abs(radius_mm * turn_rad))
+    reach = math.hypot(max(body.front_mm, body.rear_mm), body.half_width_mm)
+    far = reach + body.margin_mm + travel
+    near = points[np.einsum("ij,ij->i", points, points) <= far * far]
+    if near.size == 0:
+        return True
+    points = near
     steps = max(1, math.ceil(abs(turn_rad) / _STEP_RAD))
     phi = np.linspace(0.0, turn_rad, steps + 1)[:, None]
     c, s = np.cos(phi), np.sin(phi)

@@ -49,6 +49,23 @@ def test_the_wall_farther_off_leaves_both_senses_clear() -> None:
     assert sweep_is_clear(pts, math.radians(-90.0), P2DX)
 
 
+def test_points_beyond_the_bodys_reach_never_change_the_answer() -> None:
+    # the rear corner reaches hypot(301, 212.5) = 368.5 mm: with the 50 mm margin nothing
+    # beyond 418.5 mm from the axle can come within the margin on the spot
+    rng = np.random.default_rng(7)
+    a = rng.uniform(-math.pi, math.pi, 400)
+    r = rng.uniform(420.0, 3000.0, 400)
+    far = np.column_stack((r * np.cos(a), r * np.sin(a)))
+    for turn in (math.radians(90.0), math.radians(-179.0)):
+        assert sweep_is_clear(far, turn, P2DX)
+        for wall in (_wall_right(372.0), _wall_right(450.0)):
+            alone = sweep_is_clear(wall, turn, P2DX)
+            assert sweep_is_clear(np.concatenate((far, wall)), turn, P2DX) == alone
+    # on an arc the axle moves too: a point 600 mm ahead on the left is reached
+    ahead = np.array([[600.0, 300.0]])
+    assert not sweep_is_clear(ahead, math.radians(60.0), P2DX, radius_mm=500.0)
+
+
 def test_a_point_already_inside_the_margin_blocks_only_turns_that_close_on_it() -> None:
     near = np.array([[-250.0, -240.0]])  # 27.5 mm off the right side, 347 mm from the axle
     assert sweep_is_clear(near, math.radians(-60.0), P2DX)  # the side turns away from it

@@ -42,6 +42,7 @@ ALLOWED: dict[str, frozenset[str]] = {
                           "telemetry", "report", "map_mission", "mission", "localization"}),
     "ros2": frozenset({"p2dx_records", "p2dx_bridge", "p2dx_maps", "records", "config"}),
     "localization": frozenset({"p2dx_bridge", "p2dx_maps", "records", "config"}),
+    "mapping": frozenset({"p2dx_maps"}),
     "experiments": frozenset({"p2dx_interface", "p2dx_client", "service", "localization", "p2dx_bridge",
         "p2dx_maps", "sim_device", "records", "waypoints",
                               "fusion", "config", "safety", "loop", "telemetry", "report",
@@ -59,7 +60,7 @@ ALLOWED: dict[str, frozenset[str]] = {
 }
 
 _SUBPACKAGES = ("fusion", "telemetry", "report", "experiments", "service", "ros2", "cli",
-                "localization")
+                "localization", "mapping")
 
 
 def room_of(module: str) -> str:

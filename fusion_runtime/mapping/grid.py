@@ -1,0 +1,163 @@
+"""An occupancy grid built from the sonar ring while the robot drives.
+
+Each cell holds the log odds that it is occupied: 0 is unknown, positive occupied, negative
+free. A sonar reading is a cone, not a ray: the disc hears the nearest surface anywhere in
+its beam. The inverse sensor model of *Probabilistic Robotics* (ch. 9) reads it so:
+- the cells inside the cone nearer than the echo by more than the arc's thickness are
+  evidence of free space;
+- the cells on the arc at the echo's range are evidence of an obstacle;
+- the cells beyond the echo, and all cells outside the cone, learn nothing.
+
+A reading without an echo says little: a smooth wall at a glancing angle sends the sound
+away, so the grid frees nothing for it unless ``no_echo_free_mm`` is set. Log odds are
+clamped to ``[-clamp, +clamp]`` so that a moved box can be unlearnt. With a map the grid
+starts from it: the cells of its lines, points and boxes start at the clamp, as occupied as
+any evidence can make a cell.
+
+Lengths in mm, angles in rad, the map frame (x, y) throughout. numpy only.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from p2dx_maps.world import World
+
+__all__ = ["SonarGrid"]
+
+FloatArray = NDArray[np.float64]
+
+
+class SonarGrid:
+    """Log-odds occupancy on square cells of ``resolution_mm`` covering ``bounds_mm``
+    (xmin, ymin, xmax, ymax).
+
+    A reading updates the cells within ``cone_deg`` (the beam's full width) of its axis and
+    within ``max_range_mm`` of its disc: ``l_occ`` to the arc of ``arc_mm`` thickness at the
+    echo, ``-l_free`` to the cells nearer than that. Raises ValueError for an empty extent or
+    sizes that are not positive.
+    """
+
+    def __init__(self, bounds_mm: tuple[float, float, float, float], resolution_mm: float = 100.0,
+                 *, cone_deg: float = 15.0, max_range_mm: float = 3000.0, arc_mm: float = 100.0,
+                 l_occ: float = 0.9, l_free: float = 0.4, clamp: float = 4.0,
+                 no_echo_free_mm: float = 0.0) -> None:
+        xmin, ymin, xmax, ymax = bounds_mm
+        if not (xmax > xmin and ymax > ymin):
+            raise ValueError(f"the grid's bounds {bounds_mm} enclose no area")
+        for name, value in (("resolution_mm", resolution_mm), ("cone_deg", cone_deg),
+                            ("max_range_mm", max_range_mm), ("arc_mm", arc_mm),
+                            ("l_occ", l_occ), ("l_free", l_free), ("clamp", clamp)):
+            if not value > 0.0:
+                raise ValueError(f"{name} must be positive, got {value}")
+        if no_echo_free_mm < 0.0:
+            raise ValueError(f"no_echo_free_mm must be >= 0, got {no_echo_free_mm}")
+        self.resolution_mm = float(resolution_mm)
+        self.x0, self.y0 = float(xmin), float(ymin)
+        self.ncols = int(math.ceil((xmax - xmin) / resolution_mm))
+        self.nrows = int(math.ceil((ymax - ymin) / resolution_mm))
+        self.half_cone = math.radians(cone_deg) / 2.0
+        self.max_range_mm = float(max_range_mm)
+        self.arc_mm = float(arc_mm)
+        self.l_occ, self.l_free, self.clamp = float(l_occ), float(l_free), float(clamp)
+        self.no_echo_free_mm = float(no_echo_free_mm)
+        self.log_odds: FloatArray = np.zeros((self.nrows, self.ncols))  # rows y, columns x
+        self.readings = 0  # readings integrated
+
+    @classmethod
+    def for_world(cls, world: World, margin_mm: float = 1000.0, **kwargs: float) -> SonarGrid:
+        """A grid over ``world``'s bounds plus ``margin_mm``, starting from its solids: every
+        cell a line, point or box passes through starts at the clamp (occupied)."""
+        xmin, ymin, xmax, ymax = world.bounds
+        grid = cls((xmin - margin_mm, ymin - margin_mm, xmax + margin_mm, ymax + margin_mm),
+                   **kwargs)
+        segments = world.segments  # walls, points and boxes
+        if len(segments):
+            rows, cols = grid._segment_cells(np.asarray(segments, dtype=np.float64))
+            grid.log_odds[rows, cols] = grid.clamp
+        return grid
+
+    def _segment_cells(self, seg: FloatArray) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+        """The cells (rows, columns) the segments (N, 4) mm pass through, sampled every
+        half cell, those inside the grid."""
+        length = np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1])
+        counts = np.ceil(length / (0.5 * self.resolution_mm)).astype(np.int64) + 1
+        which = np.repeat(np.arange(len(seg)), counts)
+        first = np.cumsum(counts) - counts
+        k = np.arange(int(counts.sum())) - np.repeat(first, counts)
+        frac = k / np.maximum(counts[which] - 1, 1)
+        xs = seg[which, 0] + frac * (seg[which, 2] - seg[which, 0])
+        ys = seg[which, 1] + frac * (seg[which, 3] - seg[which, 1])
+        cols = np.floor((xs - self.x0) / self.resolution_mm).astype(np.intp)
+        rows = np.floor((ys - self.y0) / self.resolution_mm).astype(np.intp)
+        inside = (cols >= 0) & (cols < self.ncols) & (rows >= 0) & (rows < self.nrows)
+        return rows[inside], cols[inside]
+
+    def cell_of(self, x_mm: float, y_mm: float) -> tuple[int, int] | None:
+        """The (row, column) of the cell holding (x, y) mm, or None outside the grid."""
+        c = math.floor((x_mm - self.x0) / self.resolution_mm)
+        r = math.floor((y_mm - self.y0) / self.resolution_mm)
+        if 0 <= r < self.nrows and 0 <= c < self.ncols:
+            return r, c
+        return None
+
+    def integrate(self, x_mm: float, y_mm: float, axis_rad: float, range_mm: float) -> None:
+        """One reading: a disc at (x, y) mm in the map frame, its axis at ``axis_rad``, and
+        the range it heard (mm; inf or nan for no echo)."""
+        echo = math.isfinite(range_mm)
+        if echo:
+            # the arc: centres within half its thickness of the echo's range; free: centres
+            # a whole thickness nearer, so that the cell holding the surface is never freed
+            reach = min(range_mm + self.arc_mm / 2.0, self.max_range_mm)
+            free_to = range_mm - self.arc_mm
+        else:
+            reach = free_to = min(self.no_echo_free_mm, self.max_range_mm)
+        self.readings += 1
+        if reach <= 0.0:
+            return
+        res = self.resolution_mm
+        # the cells whose centres may lie in the cone: its bounding box, clipped to the grid
+        c0 = max(0, math.floor((x_mm - reach - self.x0) / res))
+        c1 = min(self.ncols, math.floor((x_mm + reach - self.x0) / res) + 1)
+        r0 = max(0, math.floor((y_mm - reach - self.y0) / res))
+        r1 = min(self.nrows, math.floor((y_mm + reach - self.y0) / res) + 1)
+        if c0 >= c1 or r0 >= r1:
+            return
+        cx = self.x0 + (np.arange(c0, c1) + 0.5) * res - x_mm
+        cy = self.y0 + (np.arange(r0, r1) + 0.5) * res - y_mm
+        dx, dy = np.meshgrid(cx, cy)
+        dist = np.hypot(dx, dy)
+        off = np.abs(np.remainder(np.arctan2(dy, dx) - axis_rad + math.pi, 2.0 * math.pi)
+                     - math.pi)
+        # a cell counts when the cone passes through it, not only its centre: half a cell's
+        # width seen from the disc widens the cone
+        in_cone = off <= self.half_cone + np.arctan2(0.5 * res, np.maximum(dist, res))
+        window = self.log_odds[r0:r1, c0:c1]
+        free = in_cone & (dist < free_to)
+        window[free] -= self.l_free
+        if echo and range_mm <= self.max_range_mm:
+            window[in_cone & (dist >= range_mm - self.arc_mm / 2.0) & (dist <= reach)] += (
+                self.l_occ)
+        np.clip(window, -self.clamp, self.clamp, out=window)
+
+    def integrate_many(self, discs: FloatArray, ranges_mm: FloatArray) -> None:
+        """Several readings: ``discs`` (K, 3) the discs' (x mm, y mm, axis rad) in the map
+        frame, ``ranges_mm`` (K,) what each heard."""
+        for (x, y, th), r in zip(np.asarray(discs, dtype=np.float64).tolist(),
+                                 np.asarray(ranges_mm, dtype=np.float64).tolist(), strict=True):
+            self.integrate(x, y, th, r)
+
+    def probability(self) -> FloatArray:
+        """The probability that each cell is occupied (0.5 unknown), rows y, columns x."""
+        return 1.0 / (1.0 + np.exp(-self.log_odds))  # type: ignore[no-any-return]
+
+    def occupied(self, threshold: float = 0.0) -> NDArray[np.bool_]:
+        """The cells whose log odds exceed ``threshold`` (0: more likely occupied than not)."""
+        return self.log_odds > threshold  # type: ignore[no-any-return]
+
+    def free(self, threshold: float = 0.0) -> NDArray[np.bool_]:
+        """The cells whose log odds are below ``-threshold`` (seen free)."""
+        return self.log_odds < -threshold  # type: ignore[no-any-return]

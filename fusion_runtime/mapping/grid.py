@@ -119,11 +119,18 @@ class SonarGrid:
         if reach <= 0.0:
             return
         res = self.resolution_mm
-        # the cells whose centres may lie in the cone: its bounding box, clipped to the grid
-        c0 = max(0, math.floor((x_mm - reach - self.x0) / res))
-        c1 = min(self.ncols, math.floor((x_mm + reach - self.x0) / res) + 1)
-        r0 = max(0, math.floor((y_mm - reach - self.y0) / res))
-        r1 = min(self.nrows, math.floor((y_mm + reach - self.y0) / res) + 1)
+        # the cells the cone may touch: the bounding box of the disc, its edges' and its
+        # axis's ends at full reach, a cell wider each way (for the widening near the disc and
+        # an arc bulging past its ends), clipped to the grid
+        xs, ys = [x_mm], [y_mm]
+        wide = self.half_cone + math.atan2(0.5 * res, res)
+        for a in (axis_rad - wide, axis_rad, axis_rad + wide):
+            xs.append(x_mm + reach * math.cos(a))
+            ys.append(y_mm + reach * math.sin(a))
+        c0 = max(0, math.floor((min(xs) - res - self.x0) / res))
+        c1 = min(self.ncols, math.floor((max(xs) + res - self.x0) / res) + 1)
+        r0 = max(0, math.floor((min(ys) - res - self.y0) / res))
+        r1 = min(self.nrows, math.floor((max(ys) + res - self.y0) / res) + 1)
         if c0 >= c1 or r0 >= r1:
             return
         cx = self.x0 + (np.arange(c0, c1) + 0.5) * res - x_mm
@@ -136,7 +143,7 @@ class SonarGrid:
         # width seen from the disc widens the cone
         in_cone = off <= self.half_cone + np.arctan2(0.5 * res, np.maximum(dist, res))
         window = self.log_odds[r0:r1, c0:c1]
-        free = in_cone & (dist < free_to)
+        free = in_cone & (dist < free_to) & (dist <= reach)
         window[free] -= self.l_free
         if echo and range_mm <= self.max_range_mm:
             window[in_cone & (dist >= range_mm - self.arc_mm / 2.0) & (dist <= reach)] += (

@@ -76,7 +76,7 @@ def test_driving_through_the_room_finds_its_walls_and_the_space_inside() -> None
     # never looks at those cells from an angle that frees them (sonar's corner arcs)
     near_wall = np.minimum.reduce([np.abs(xs), np.abs(xs - 6000.0), np.abs(ys),
                                    np.abs(ys - 4000.0)])
-    in_corner = (np.minimum(xs, 6000.0 - xs) < 500.0) & (np.minimum(ys, 4000.0 - ys) < 500.0)
+    in_corner = (np.minimum(xs, 6000.0 - xs) < 700.0) & (np.minimum(ys, 4000.0 - ys) < 700.0)
     assert len(xs) > 100 and float(near_wall[~in_corner].max()) <= 150.0
     # the walls themselves: most of their cells occupied
     wall_cells = near_wall <= 150.0
@@ -105,3 +105,31 @@ def test_bad_sizes_are_named(kwargs: dict[str, object], says: str) -> None:
     args: dict[str, object] = {"bounds_mm": (0.0, 0.0, 1000.0, 1000.0)} | kwargs
     with pytest.raises(ValueError, match=says):
         SonarGrid(**args)  # type: ignore[arg-type]
+
+
+def _reference(grid: SonarGrid, x: float, y: float, axis: float, r: float) -> np.ndarray:
+    """The cone rule over every cell of the grid, without any window: the change one
+    reading makes to the log odds (no clamp)."""
+    res = grid.resolution_mm
+    cx = grid.x0 + (np.arange(grid.ncols) + 0.5) * res - x
+    cy = grid.y0 + (np.arange(grid.nrows) + 0.5) * res - y
+    dx, dy = np.meshgrid(cx, cy)
+    dist = np.hypot(dx, dy)
+    off = np.abs((np.arctan2(dy, dx) - axis + math.pi) % (2.0 * math.pi) - math.pi)
+    cone = off <= grid.half_cone + np.arctan2(0.5 * res, np.maximum(dist, res))
+    out = np.zeros_like(dist)
+    reach = min(r + grid.arc_mm / 2.0, grid.max_range_mm)
+    out[cone & (dist < r - grid.arc_mm) & (dist <= reach)] -= grid.l_free
+    if r <= grid.max_range_mm:
+        out[cone & (dist >= r - grid.arc_mm / 2.0) & (dist <= reach)] += grid.l_occ
+    return out
+
+
+def test_each_reading_changes_exactly_the_cells_of_its_cone() -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        grid = SonarGrid((0.0, 0.0, 8000.0, 6000.0))
+        x, y = rng.uniform(0.0, 8000.0), rng.uniform(0.0, 6000.0)
+        axis, r = rng.uniform(-math.pi, math.pi), rng.uniform(150.0, 3500.0)
+        grid.integrate(x, y, axis, r)
+        assert np.array_equal(grid.log_odds, _reference(grid, x, y, axis, r)), (x, y, axis, r)

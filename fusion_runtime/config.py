@@ -143,6 +143,10 @@ class LoopConfig(Section):
     # then the fusion starts afresh and the window again (fusion_runtime/recovery.py); none
     # after stall bits in the window. 0: end at once.
     progress_recoveries: int = Field(1, ge=0, le=5)
+    # Without a map, a no-progress window is first answered with a route to the goal on the
+    # sonar grid (unseen cells free), up to this many times a mission, before any recovery
+    # turn (fusion_runtime/mapping); 0: never.
+    replans: int = Field(2, ge=0, le=10)
     # A tight fused turn (arc radius under 400 mm) that would sweep the body nearer than
     # 50 mm to a sonar echo of the last 3 s, over its next half second and its stop, turns
     # the other way when that is clear, else goes on straight while the lane ahead is open,

@@ -26,6 +26,7 @@ from fusion_runtime.records import (
     HealthSample,
     LoopTelemetry,
     PoseCorrector,
+    Replanner,
     StateSample,
     StopRequest,
 )
@@ -166,8 +167,11 @@ class ControlLoop:
         frame: str = "odometry",
         localizer: PoseCorrector | None = None,
         feed_localizer: bool = True,
+        replanner: Replanner | None = None,
     ) -> None:
         self.origin = origin
+        # fed after each cycle's command; asked for a route when there is no progress
+        self.replanner = replanner
         # fed after each cycle's command (unless its owner feeds it, as a service does across
         # its goals); its corrections move ``origin`` (the map pose of the odometry origin)
         self.localizer = localizer
@@ -193,6 +197,7 @@ class ControlLoop:
         self._owns_collector = collector is None
         self._collector = collector if collector is not None else CollectorPacer()
         self._recovery: RecoveryTurn | None = None  # a no-progress recovery turn under way
+        self._replans = 0  # routes taken from the replanner this mission
         self._turn_after_backoff = False  # a recovery backing out of a wedge, turn to follow
         self._echo_memory = EchoMemory()  # the last seconds' echoes, for the turn guard
         self._standoff = GuardStandoff()  # thins the turn guard's margin in a standoff
@@ -367,6 +372,8 @@ class ControlLoop:
         finally:
             # after this cycle's command, never before it
             self._remember_echoes(st, t_robot)
+            if self.replanner is not None:
+                self.replanner.observe(st, x, y, th)
             if self._feeds is not None:
                 corrected = self._feeds.observe(st)
                 if corrected is not None:
@@ -439,7 +446,11 @@ class ControlLoop:
         verdict = safety.check(t, x, y, left, bool(st.motors_enabled),
                                bool(st.stall_left or st.stall_right), self._last_vel)
         if verdict.action == "recover":
-            verdict = self._start_recovery(st, t, t_robot, x, y, th, target)
+            if self._replan(t, x, y, goal, safety):
+                target, _ = self._follow(x, y, goal, err)
+                verdict = Verdict("drive", note="no progress: replanned")
+            else:
+                verdict = self._start_recovery(st, t, t_robot, x, y, th, target)
         if verdict.action == "end":
             self.driver.drive(0, 0)
             self._emit_state(st, t)
@@ -589,6 +600,26 @@ class ControlLoop:
             cfg = self.cfg.loop
             ranges = st.held_ranges(t_robot, cfg.sonar_max_age_s, cfg.sonar_hold_s)
         return st.echo_points(ranges, _BODY_SIGHT_MM)
+
+    def _replan(self, t: float, x: float, y: float, goal: list[float], safety: Safety) -> bool:
+        """No progress without a map: a route to the goal round what the sonar has seen, if
+        the replanner has one that turns somewhere (a straight line is what failed), and
+        this mission has replans left. Whether it took one."""
+        rp = self.replanner
+        if rp is None or self.route is not None or self._replans >= self.cfg.loop.replans:
+            return False
+        points = rp.plan((x, y), (goal[0], goal[1]))
+        if points is None or len(points) < 3:
+            return False
+        self._replans += 1
+        rc = self.cfg.route
+        self.route = WaypointFollower(points, rc.waypoint_reach_mm,
+                                      turn_start_deg=rc.turn_in_place_deg,
+                                      turn_w_deg_s=min(rc.turn_w_deg_s,
+                                                       self.cfg.controllers.w_max_deg_s))
+        self.core.start_leg(0)
+        safety.replanned(t, self.route.remaining_mm(x, y))
+        return True
 
     def _start_recovery(self, st: RobotState, t: float, t_robot: float, x: float, y: float,
                         th: float, target: tuple[float, float]) -> Verdict:

@@ -12,6 +12,7 @@ from typing import Any
 from fusion_runtime.config import Config, LinkConfig, config_to_dict
 from fusion_runtime.fusion.core import FusionCore
 from fusion_runtime.loop import ControlLoop, LoopListener, RunResult
+from fusion_runtime.mapping import GridReplanner
 from fusion_runtime.records import CycleRecord, PoseCorrector
 from fusion_runtime.report.jsonl import to_jsonable
 from fusion_runtime.report.run_folder import MetricsListener, RunFolderWriter
@@ -144,6 +145,11 @@ def run_mission(opts: MissionOptions) -> MissionOutcome:
         poses = [(p.x_mm, p.y_mm, p.th_deg) for p in info.params.sonar_poses]
         core = FusionCore(cfg, poses)
         localizer = opts.make_localizer(info.params) if opts.make_localizer is not None else None
+        replanner = None
+        if opts.route is None and cfg.loop.replans > 0:
+            # no map: a route round what the sonar saw, when no progress is made
+            replanner = GridReplanner(poses, opts.origin[:2], cfg.route.robot_radius_mm,
+                                      cfg.route.margin_mm)
         listeners: list[Any] = [metrics, *tel_listeners, *opts.extra_listeners]
         run_info = {"robot": {"name": info.name, "class": info.robot_class, "subclass": info.subclass},
                     "sonar_poses": poses, "goal": list(opts.goal_mm), "config": config_to_dict(cfg),
@@ -167,7 +173,7 @@ def run_mission(opts: MissionOptions) -> MissionOutcome:
             telemetry=tel,
             reconnect=reconnect, progress=opts.progress, origin=opts.origin, route=opts.route,
             frame="map" if opts.run_info.get("frame") == "map" else "odometry",
-            localizer=localizer,
+            localizer=localizer, replanner=replanner,
         )
         result = loop.run(opts.goal_mm)
     finally:

@@ -324,6 +324,17 @@ class PoseCorrector(Protocol):
     def stats(self) -> dict[str, Any]: ...
 
 
+class Replanner(Protocol):
+    """What the loop feeds after each cycle's command and asks for a route when it makes no
+    progress (fusion_runtime.mapping): readings at a world pose (mm, mm, rad); a route start
+    first, goal last (mm), or None when there is no way through."""
+
+    def observe(self, st: Any, x_mm: float, y_mm: float, th_rad: float) -> None: ...
+
+    def plan(self, start_xy: tuple[float, float],
+             goal_xy: tuple[float, float]) -> list[tuple[float, float]] | None: ...
+
+
 class LoopTelemetry(Dropping, Protocol):
     """What a mission's loop asks of its telemetry: the goal and stop inputs received since
     the last call, what it refused, and what it dropped."""

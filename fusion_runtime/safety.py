@@ -82,6 +82,7 @@ class SafetyReport:
     backoff_s: float = 0.0
     recoveries: int = 0  # no-progress windows answered with a recovery turn
     turn_guards: int = 0  # commands the loop's turn guard changed (fused or route turns)
+    replans: int = 0  # no-progress windows answered with a route on the sonar grid
     timeout_s: float = 0.0
     progress_best_mm: float = math.inf
     events: list[dict[str, object]] = field(default_factory=list)
@@ -94,7 +95,7 @@ class SafetyReport:
             "motors_wait_s": round(self.motors_wait_s, 3), "enables_sent": self.enables_sent,
             "stalls": self.stalls, "backoffs": self.backoffs,
             "backoff_s": round(self.backoff_s, 3), "recoveries": self.recoveries,
-            "turn_guards": self.turn_guards,
+            "turn_guards": self.turn_guards, "replans": self.replans,
             "timeout_s": round(self.timeout_s, 3),
             "progress_best_mm": None if not math.isfinite(best) else round(best, 1),
             "events": list(self.events),
@@ -243,6 +244,16 @@ class Safety:
         return Verdict("backoff", vel_mm_s=-self.loop.backoff_speed_mm_s, note=why)
 
     # ---------------------------------------------------------------- progress
+    def replanned(self, t: float, err_mm: float) -> None:
+        """The loop answered the last recovery with a new route: the progress window starts
+        again from the route's length ``err_mm`` (mm), and the recovery is given back, so the
+        turn on the spot is still there if the route does not help."""
+        self._anchor_err, self._anchor_t = err_mm, t
+        self.report.recoveries = max(0, self.report.recoveries - 1)
+        self.report.replans += 1
+        self.report.events.append({"t": round(t, 3), "event": "replanned",
+                                   "route_mm": round(err_mm, 1)})
+
     def _progress(self, t: float, err: float) -> Verdict:
         loop = self.loop
         assert self._anchor_err is not None

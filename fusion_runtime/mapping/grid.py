@@ -60,6 +60,7 @@ class SonarGrid:
         self.ncols = int(math.ceil((xmax - xmin) / resolution_mm))
         self.nrows = int(math.ceil((ymax - ymin) / resolution_mm))
         self.half_cone = math.radians(cone_deg) / 2.0
+        self.tan_half_cone = math.tan(self.half_cone)
         self.max_range_mm = float(max_range_mm)
         self.arc_mm = float(arc_mm)
         self.l_occ, self.l_free, self.clamp = float(l_occ), float(l_free), float(clamp)
@@ -123,7 +124,7 @@ class SonarGrid:
         # axis's ends at full reach, a cell wider each way (for the widening near the disc and
         # an arc bulging past its ends), clipped to the grid
         xs, ys = [x_mm], [y_mm]
-        wide = self.half_cone + math.atan2(0.5 * res, res)
+        wide = min(self.half_cone + math.atan2(0.5 * res, res), 0.5 * math.pi)
         for a in (axis_rad - wide, axis_rad, axis_rad + wide):
             xs.append(x_mm + reach * math.cos(a))
             ys.append(y_mm + reach * math.sin(a))
@@ -133,21 +134,22 @@ class SonarGrid:
         r1 = min(self.nrows, math.floor((max(ys) + res - self.y0) / res) + 1)
         if c0 >= c1 or r0 >= r1:
             return
-        cx = self.x0 + (np.arange(c0, c1) + 0.5) * res - x_mm
-        cy = self.y0 + (np.arange(r0, r1) + 0.5) * res - y_mm
-        dx, dy = np.meshgrid(cx, cy)
-        dist = np.hypot(dx, dy)
-        off = np.abs(np.remainder(np.arctan2(dy, dx) - axis_rad + math.pi, 2.0 * math.pi)
-                     - math.pi)
-        # a cell counts when the cone passes through it, not only its centre: half a cell's
-        # width seen from the disc widens the cone
-        in_cone = off <= self.half_cone + np.arctan2(0.5 * res, np.maximum(dist, res))
+        cx = (self.x0 + (np.arange(c0, c1) + 0.5) * res - x_mm)[None, :]
+        cy = (self.y0 + (np.arange(r0, r1) + 0.5) * res - y_mm)[:, None]
+        ca, sa = math.cos(axis_rad), math.sin(axis_rad)
+        along = cx * ca + cy * sa  # the cell centre's distance along the axis, and across it
+        across = np.abs(cy * ca - cx * sa)
+        # a cell counts when the cone passes through it, not only its centre: within the
+        # cone's half-width at that distance plus half a cell of the axis, ahead of the disc
+        in_cone = (along > 0.0) & (across <= along * self.tan_half_cone + 0.5 * res)
+        dist2 = cx * cx + cy * cy
         window = self.log_odds[r0:r1, c0:c1]
-        free = in_cone & (dist < free_to) & (dist <= reach)
-        window[free] -= self.l_free
+        near = in_cone & (dist2 <= reach * reach)
+        if free_to > 0.0:
+            window[near & (dist2 < free_to * free_to)] -= self.l_free
         if echo and range_mm <= self.max_range_mm:
-            window[in_cone & (dist >= range_mm - self.arc_mm / 2.0) & (dist <= reach)] += (
-                self.l_occ)
+            arc_from = max(range_mm - self.arc_mm / 2.0, 0.0)
+            window[near & (dist2 >= arc_from * arc_from)] += self.l_occ
         np.clip(window, -self.clamp, self.clamp, out=window)
 
     def integrate_many(self, discs: FloatArray, ranges_mm: FloatArray) -> None:

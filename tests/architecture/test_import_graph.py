@@ -36,7 +36,7 @@ ALLOWED: dict[str, frozenset[str]] = {
                               "report"}),
     "mission": frozenset({"p2dx_bridge", "p2dx_maps", "p2dx_interface", "records", "waypoints",
                           "fusion", "config", "safety", "loop", "telemetry", "report",
-                          "map_mission", "localization"}),
+                          "map_mission", "localization", "mapping"}),
     "service": frozenset({"p2dx_bridge", "p2dx_maps", "p2dx_interface", "records", "waypoints",
                           "fusion", "config", "safety", "loop", "gc_pacer", "recovery",
                           "telemetry", "report", "map_mission", "mission", "localization"}),

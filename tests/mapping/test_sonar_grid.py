@@ -114,9 +114,10 @@ def _reference(grid: SonarGrid, x: float, y: float, axis: float, r: float) -> np
     cx = grid.x0 + (np.arange(grid.ncols) + 0.5) * res - x
     cy = grid.y0 + (np.arange(grid.nrows) + 0.5) * res - y
     dx, dy = np.meshgrid(cx, cy)
-    dist = np.hypot(dx, dy)
-    off = np.abs((np.arctan2(dy, dx) - axis + math.pi) % (2.0 * math.pi) - math.pi)
-    cone = off <= grid.half_cone + np.arctan2(0.5 * res, np.maximum(dist, res))
+    along = dx * math.cos(axis) + dy * math.sin(axis)
+    across = np.abs(-dx * math.sin(axis) + dy * math.cos(axis))
+    cone = (along > 0.0) & (across <= along * math.tan(grid.half_cone) + 0.5 * res)
+    dist = np.sqrt(dx * dx + dy * dy)
     out = np.zeros_like(dist)
     reach = min(r + grid.arc_mm / 2.0, grid.max_range_mm)
     out[cone & (dist < r - grid.arc_mm) & (dist <= reach)] -= grid.l_free

@@ -15,7 +15,7 @@ from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from p2dx_maps.world import FloatArray, World
+from p2dx_maps.world import FloatArray, World, segment_samples
 
 __all__ = ["Route", "NoRouteError", "RoutePlanner", "ideal_route", "route_time_s",
            "route_smoothness_deg", "resample_route"]
@@ -62,15 +62,8 @@ def _rasterise(world: World, res: float, margin: float) -> _Grid:
     ncols = int(math.ceil((xmax + margin - x0) / res)) + 1
     nrows = int(math.ceil((ymax + margin - y0) / res)) + 1
     free = np.ones((nrows, ncols), dtype=bool)
-    seg = world.segments
-    if len(seg):
-        lengths = np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1])
-        counts = np.maximum(2, np.ceil(lengths / (res / 3.0)).astype(int) + 1)
-        idx = np.repeat(np.arange(len(seg)), counts)
-        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-        t = (np.arange(idx.size) - np.repeat(starts, counts)) / np.repeat(counts - 1, counts)
-        xs = seg[idx, 0] + t * (seg[idx, 2] - seg[idx, 0])
-        ys = seg[idx, 1] + t * (seg[idx, 3] - seg[idx, 1])
+    if len(world.segments):
+        xs, ys = segment_samples(world.segments, res / 3.0)
         free[np.rint((ys - y0) / res).astype(int), np.rint((xs - x0) / res).astype(int)] = False
     return _Grid(x0, y0, res, free)
 

@@ -33,7 +33,7 @@ _NativeRayGrid: type[RayGrid] | None = (
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["World", "Place", "box_segments", "FloatArray", "RAYCAST"]
+__all__ = ["World", "Place", "box_segments", "segment_samples", "FloatArray", "RAYCAST"]
 
 _PARALLEL_EPS = 1e-12
 _SMALL_WORLD = 64  # segments up to which distance queries skip the grid
@@ -65,6 +65,24 @@ def _as_segments(array: object, what: str) -> FloatArray:
     if not np.all(np.isfinite(out)):
         raise ValueError(f"{what} contains non-finite coordinates")
     return np.ascontiguousarray(out)
+
+
+def segment_samples(segments: FloatArray, spacing_mm: float) -> tuple[FloatArray, FloatArray]:
+    """Points (xs, ys) mm along every segment (N, 4) mm, both ends included, no more than
+    ``spacing_mm`` apart: what a grid marks as solid when it rasterises lines."""
+    seg = np.asarray(segments, dtype=np.float64).reshape(-1, 4)
+    if len(seg) == 0:
+        return np.zeros(0), np.zeros(0)
+    length = np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1])
+    counts = np.maximum(2, np.ceil(length / spacing_mm).astype(np.int64) + 1)
+    which = np.repeat(np.arange(len(seg)), counts)
+    # the k-th sample of a segment of n samples sits at k / (n - 1) along it
+    first = np.cumsum(counts) - counts
+    k = np.arange(int(counts.sum())) - np.repeat(first, counts)
+    frac = k / (counts[which] - 1)
+    xs = seg[which, 0] + frac * (seg[which, 2] - seg[which, 0])
+    ys = seg[which, 1] + frac * (seg[which, 3] - seg[which, 1])
+    return xs, ys
 
 
 def box_segments(cx: float, cy: float, size_x: float, size_y: float,

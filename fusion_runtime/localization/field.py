@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
 
-from p2dx_maps.world import World
+from p2dx_maps.world import World, segment_samples
 
 __all__ = ["LikelihoodField"]
 
@@ -59,16 +59,7 @@ class LikelihoodField:
         grid = np.zeros((self.nrows, self.ncols), dtype=bool)
         if len(segments) == 0:
             return grid
-        seg = np.asarray(segments, dtype=np.float64)
-        length = np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1])
-        counts = np.ceil(length / (0.5 * self.resolution_mm)).astype(np.int64) + 1
-        which = np.repeat(np.arange(len(seg)), counts)
-        # the k-th sample of a segment of n samples sits at k / (n - 1) along it
-        first = np.cumsum(counts) - counts
-        k = np.arange(int(counts.sum())) - np.repeat(first, counts)
-        frac = k / np.maximum(counts[which] - 1, 1)
-        xs = seg[which, 0] + frac * (seg[which, 2] - seg[which, 0])
-        ys = seg[which, 1] + frac * (seg[which, 3] - seg[which, 1])
+        xs, ys = segment_samples(segments, 0.5 * self.resolution_mm)
         ix, iy = self.cells(xs, ys)
         grid[iy, ix] = True
         return grid

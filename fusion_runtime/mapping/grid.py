@@ -24,7 +24,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from p2dx_maps.world import World
+from p2dx_maps.world import World, segment_samples
 
 __all__ = ["SonarGrid"]
 
@@ -84,14 +84,7 @@ class SonarGrid:
     def _segment_cells(self, seg: FloatArray) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
         """The cells (rows, columns) the segments (N, 4) mm pass through, sampled every
         half cell, those inside the grid."""
-        length = np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1])
-        counts = np.ceil(length / (0.5 * self.resolution_mm)).astype(np.int64) + 1
-        which = np.repeat(np.arange(len(seg)), counts)
-        first = np.cumsum(counts) - counts
-        k = np.arange(int(counts.sum())) - np.repeat(first, counts)
-        frac = k / np.maximum(counts[which] - 1, 1)
-        xs = seg[which, 0] + frac * (seg[which, 2] - seg[which, 0])
-        ys = seg[which, 1] + frac * (seg[which, 3] - seg[which, 1])
+        xs, ys = segment_samples(seg, 0.5 * self.resolution_mm)
         cols = np.floor((xs - self.x0) / self.resolution_mm).astype(np.intp)
         rows = np.floor((ys - self.y0) / self.resolution_mm).astype(np.intp)
         inside = (cols >= 0) & (cols < self.ncols) & (rows >= 0) & (rows < self.nrows)

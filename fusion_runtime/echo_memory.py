@@ -41,8 +41,7 @@ class EchoMemory:
 
     def clear(self) -> None:
         """Forget every echo (odometry was reset)."""
-        for k in range(len(self._t)):
-            self._t[k] = -math.inf
+        np.frombuffer(self._t)[:] = -math.inf
         self._next = 0
 
     def add(self, points: Sequence[tuple[float, float]], pose: tuple[float, float, float],

@@ -612,11 +612,8 @@ class ControlLoop:
         if points is None or len(points) < 3:
             return False
         self._replans += 1
-        rc = self.cfg.route
-        self.route = WaypointFollower(points, rc.waypoint_reach_mm,
-                                      turn_start_deg=rc.turn_in_place_deg,
-                                      turn_w_deg_s=min(rc.turn_w_deg_s,
-                                                       self.cfg.controllers.w_max_deg_s))
+        self.route = WaypointFollower.configured(points, self.cfg.route,
+                                                 self.cfg.controllers.w_max_deg_s)
         self.core.start_leg(0)
         safety.replanned(t, self.route.remaining_mm(x, y))
         return True

@@ -54,10 +54,8 @@ class MapMission:
 
     def follower(self, cfg: Config) -> WaypointFollower:
         """The waypoint follower the loop consults each cycle."""
-        rc = cfg.route
-        return WaypointFollower(self.route.points.tolist(), rc.waypoint_reach_mm, self.names,
-                                turn_start_deg=rc.turn_in_place_deg,
-                                turn_w_deg_s=min(rc.turn_w_deg_s, cfg.controllers.w_max_deg_s))
+        return WaypointFollower.configured(self.route.points.tolist(), cfg.route,
+                                           cfg.controllers.w_max_deg_s, self.names)
 
     def ideal(self, cfg: Config) -> dict[str, float]:
         """The ideal column of Table 3 for the planned route."""

@@ -17,8 +17,22 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Protocol
 
-__all__ = ["WaypointFollower"]
+__all__ = ["RouteSettings", "WaypointFollower"]
+
+
+class RouteSettings(Protocol):
+    """The waypoint settings of a configuration's [route] section (mm, deg, deg/s)."""
+
+    @property
+    def waypoint_reach_mm(self) -> float: ...
+
+    @property
+    def turn_in_place_deg(self) -> float: ...
+
+    @property
+    def turn_w_deg_s(self) -> float: ...
 
 
 class WaypointFollower:
@@ -66,6 +80,14 @@ class WaypointFollower:
         for k in range(n - 2, -1, -1):
             tail[k] = tail[k + 1] + math.dist(pts[k + 1], pts[k + 2])
         self._tail_mm = tuple(tail)
+
+    @classmethod
+    def configured(cls, points: Sequence[Sequence[float]], route: RouteSettings,
+                   w_max_deg_s: float, names: Sequence[str] | None = None) -> WaypointFollower:
+        """A follower of ``points`` with ``route``'s reach and turn on the spot, turning no
+        faster than the controllers' ``w_max_deg_s`` (deg/s)."""
+        return cls(points, route.waypoint_reach_mm, names, turn_start_deg=route.turn_in_place_deg,
+                   turn_w_deg_s=min(route.turn_w_deg_s, w_max_deg_s))
 
     @property
     def target(self) -> tuple[float, float]:

@@ -88,14 +88,6 @@ class LikelihoodField:
         flat += gx.astype(np.intp)
         return flat
 
-    def table(self, values: FloatArray) -> FloatArray:
-        """A per-cell table of ``values`` (a function of :attr:`distance_mm`, same shape),
-        flat for :meth:`index`."""
-        if values.shape != self.distance_mm.shape:
-            raise ValueError(f"a table of shape {values.shape} for a grid of "
-                             f"{self.distance_mm.shape}")
-        return np.ascontiguousarray(values, dtype=np.float64).ravel()
-
     def distance(self, xs: FloatArray, ys: FloatArray) -> FloatArray:
         """Distance (mm) from each point (mm, any shape) to the nearest line, at most
         ``max_distance_mm``; the cap outside the grid and for nan points."""

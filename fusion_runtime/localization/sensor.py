@@ -69,7 +69,7 @@ class LikelihoodFieldModel:
         self.sigma_hit_mm = sigma_hit_mm
         self.z_hit = z_hit
         self.z_rand = max(z_rand, 1e-9)
-        self._log_p = field.table(self.log_p(field.distance_mm))
+        self._log_p = self.log_p(field.distance_mm).ravel()  # flat, as field.index counts
 
     def log_p(self, d_mm: FloatArray) -> FloatArray:
         """log p(reading) of echoes ``d_mm`` from the nearest line."""

@@ -145,21 +145,6 @@ class SonarGrid:
             window[near & (dist2 >= arc_from * arc_from)] += self.l_occ
         np.clip(window, -self.clamp, self.clamp, out=window)
 
-    def integrate_many(self, discs: FloatArray, ranges_mm: FloatArray) -> None:
-        """Several readings: ``discs`` (K, 3) the discs' (x mm, y mm, axis rad) in the map
-        frame, ``ranges_mm`` (K,) what each heard."""
-        for (x, y, th), r in zip(np.asarray(discs, dtype=np.float64).tolist(),
-                                 np.asarray(ranges_mm, dtype=np.float64).tolist(), strict=True):
-            self.integrate(x, y, th, r)
-
-    def probability(self) -> FloatArray:
-        """The probability that each cell is occupied (0.5 unknown), rows y, columns x."""
-        return 1.0 / (1.0 + np.exp(-self.log_odds))  # type: ignore[no-any-return]
-
     def occupied(self, threshold: float = 0.0) -> NDArray[np.bool_]:
         """The cells whose log odds exceed ``threshold`` (0: more likely occupied than not)."""
         return self.log_odds > threshold  # type: ignore[no-any-return]
-
-    def free(self, threshold: float = 0.0) -> NDArray[np.bool_]:
-        """The cells whose log odds are below ``-threshold`` (seen free)."""
-        return self.log_odds < -threshold  # type: ignore[no-any-return]

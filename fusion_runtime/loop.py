@@ -139,6 +139,9 @@ def state_sample(st: RobotState, t: float,
     )
 
 
+_UNREACHABLE = "the sonar grid leaves no route to the goal wide enough for the body"
+
+
 class ControlLoop:
     """Runs the fusion core against a connected driver until goal, stop, loss or timeout.
 
@@ -206,6 +209,8 @@ class ControlLoop:
         self.reconnect = reconnect
         self.progress = progress
         self._stop_requested: str | None = None
+        self._unreachable: str | None = None  # why the grid proved the goal unreachable
+        self._next_route_check = 0.0  # robot s: when a replanned route is checked next
         self._compute = deque[float](maxlen=2000)
         self._goal = [0.0, 0.0]
         self._st: RobotState = driver.state  # type: ignore[assignment]  # set by begin()
@@ -374,6 +379,10 @@ class ControlLoop:
             self._remember_echoes(st, t_robot)
             if self.replanner is not None:
                 self.replanner.observe(st, x, y, th)
+                if ((self._replans or self.replanner.base is not None)
+                        and t_robot >= self._next_route_check):
+                    self._next_route_check = t_robot + self.cfg.loop.replan_check_s
+                    self._check_route(t, x, y, safety)
             if self._feeds is not None:
                 corrected = self._feeds.observe(st)
                 if corrected is not None:
@@ -438,6 +447,10 @@ class ControlLoop:
             self.driver.drive(0, 0)
             self._emit_state(st, t)
             return RunResult("stopped", self.cycles, err, self._stop_requested)
+        if self._unreachable is not None:
+            self.driver.drive(0, 0)
+            self._emit_state(st, t)
+            return RunResult("unreachable", self.cycles, err, self._unreachable)
         if err <= cfg.goal_tolerance_mm:
             self.driver.drive(0, 0)
             self._emit_state(st, t)
@@ -447,8 +460,11 @@ class ControlLoop:
                                bool(st.stall_left or st.stall_right), self._last_vel)
         if verdict.action == "recover":
             if self._replan(t, x, y, goal, safety):
-                target, _ = self._follow(x, y, goal, err)
-                verdict = Verdict("drive", note="no progress: replanned")
+                if self._unreachable is not None:
+                    verdict = Verdict("end", "unreachable", self._unreachable)
+                else:
+                    target, _ = self._follow(x, y, goal, err)
+                    verdict = Verdict("drive", note="no progress: replanned")
             else:
                 verdict = self._start_recovery(st, t, t_robot, x, y, th, target)
         if verdict.action == "end":
@@ -604,19 +620,54 @@ class ControlLoop:
     def _replan(self, t: float, x: float, y: float, goal: list[float], safety: Safety) -> bool:
         """No progress without a map: a route to the goal round what the sonar has seen, if
         the replanner has one that turns somewhere (a straight line is what failed), and
-        this mission has replans left. Whether it took one."""
+        this mission has replans left. Whether it took one; when the grid leaves no route at
+        all, the next cycle ends the mission ``unreachable``."""
         rp = self.replanner
-        if rp is None or self.route is not None or self._replans >= self.cfg.loop.replans:
-            return False
+        if rp is None or not self.cfg.loop.replans or (self.route is not None
+                                                       and not self._replans
+                                                       and rp.base is None):
+            return False  # a route given from outside, on no map the grid knows
         points = rp.plan((x, y), (goal[0], goal[1]))
-        if points is None or len(points) < 3:
+        if points is None:
+            self._unreachable = _UNREACHABLE
+            return True
+        if len(points) < 3 or self._replans >= self.cfg.loop.replans:
             return False
         self._replans += 1
+        self._take_route(t, x, y, points, safety)
+        return True
+
+    def _take_route(self, t: float, x: float, y: float, points: list[tuple[float, float]],
+                    safety: Safety, rerouted: bool = False) -> None:
+        """Follow ``points`` (mm, from the robot's position to the goal) from now on; the
+        watchdog told of a replan (a new window) or, ``rerouted``, of a route that only
+        replaces a blocked one (the same window)."""
         self.route = WaypointFollower.configured(points, self.cfg.route,
                                                  self.cfg.controllers.w_max_deg_s)
         self.core.start_leg(0)
-        safety.replanned(t, self.route.remaining_mm(x, y))
-        return True
+        left = self.route.remaining_mm(x, y)
+        (safety.rerouted if rerouted else safety.replanned)(t, left)
+
+    def _check_route(self, t: float, x: float, y: float, safety: Safety) -> None:
+        """A route that runs into what the sonar has found since: plan again from (x, y) mm
+        (no replan is counted: the way is still being found). No route at all ends the
+        mission ``unreachable`` at the next cycle, once the robot is within
+        ``loop.unreachable_sight_mm`` of where its route is blocked: an echo seen from afar
+        is drawn across half a metre of cells, and a doorway may look closed until the robot
+        sees it from near."""
+        rp, route = self.replanner, self.route
+        if rp is None or route is None:
+            return
+        rc = self.cfg.route
+        block = rp.blocking([(x, y), *route.points[route.index + 1:]],
+                            rc.robot_radius_mm + rc.margin_mm)
+        if block is None:
+            return
+        points = rp.plan((x, y), (self._goal[0], self._goal[1]))
+        if points is not None:
+            self._take_route(t, x, y, points, safety, rerouted=True)
+        elif math.hypot(block[0] - x, block[1] - y) <= self.cfg.loop.unreachable_sight_mm:
+            self._unreachable = _UNREACHABLE
 
     def _start_recovery(self, st: RobotState, t: float, t_robot: float, x: float, y: float,
                         th: float, target: tuple[float, float]) -> Verdict:

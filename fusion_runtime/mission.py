@@ -12,7 +12,7 @@ from typing import Any
 from fusion_runtime.config import Config, LinkConfig, config_to_dict
 from fusion_runtime.fusion.core import FusionCore
 from fusion_runtime.loop import ControlLoop, LoopListener, RunResult
-from fusion_runtime.mapping import GridReplanner
+from fusion_runtime.mapping import replanner_for
 from fusion_runtime.records import CycleRecord, PoseCorrector
 from fusion_runtime.report.jsonl import to_jsonable
 from fusion_runtime.report.run_folder import MetricsListener, RunFolderWriter
@@ -21,6 +21,7 @@ from fusion_runtime.waypoints import WaypointFollower
 from p2dx_bridge.driver import Driver, DriverSettings
 from p2dx_bridge.errors import ConnectError, TransportError
 from p2dx_bridge.params import RobotParams
+from p2dx_maps.world import World
 
 __all__ = ["MissionOptions", "MissionOutcome", "run_mission", "driver_settings", "write_failed_run",
            "clock_info", "fusion_cycle_info", "telemetry_settings"]
@@ -54,6 +55,9 @@ class MissionOptions:
     # Builds the localizer once the robot's parameters are known (a map mission's, None =
     # dead reckoning); the loop feeds it after each command.
     make_localizer: Callable[[RobotParams], PoseCorrector] | None = None
+    # the map ``route`` was planned on: the sonar grid starts from it, and the route is
+    # checked against what the sonar finds and replanned round it
+    map_world: World | None = None
 
 
 @dataclass(slots=True)
@@ -145,11 +149,10 @@ def run_mission(opts: MissionOptions) -> MissionOutcome:
         poses = [(p.x_mm, p.y_mm, p.th_deg) for p in info.params.sonar_poses]
         core = FusionCore(cfg, poses)
         localizer = opts.make_localizer(info.params) if opts.make_localizer is not None else None
-        replanner = None
-        if opts.route is None and cfg.loop.replans > 0:
-            # no map: a route round what the sonar saw, when no progress is made
-            replanner = GridReplanner(poses, opts.origin[:2], cfg.route.robot_radius_mm,
-                                      cfg.route.margin_mm)
+        # a route round what the sonar found: without a map when no progress is made, on a
+        # map also when the route runs into something the map does not have
+        replanner = (replanner_for(poses, opts.origin[:2], cfg, opts.map_world)
+                     if opts.route is None or opts.map_world is not None else None)
         listeners: list[Any] = [metrics, *tel_listeners, *opts.extra_listeners]
         run_info = {"robot": {"name": info.name, "class": info.robot_class, "subclass": info.subclass},
                     "sonar_poses": poses, "goal": list(opts.goal_mm), "config": config_to_dict(cfg),

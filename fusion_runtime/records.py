@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import threading
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -327,9 +327,16 @@ class PoseCorrector(Protocol):
 class Replanner(Protocol):
     """What the loop feeds after each cycle's command and asks for a route when it makes no
     progress (fusion_runtime.mapping): readings at a world pose (mm, mm, rad); a route start
-    first, goal last (mm), or None when there is no way through."""
+    first, goal last (mm), or None when there is no way through; whether a route (mm) runs
+    into something found since, and where. ``base``: the map the grid started from, if any (its routes
+    are the grid's to check and replace)."""
+
+    base: Any
 
     def observe(self, st: Any, x_mm: float, y_mm: float, th_rad: float) -> None: ...
+
+    def blocking(self, points: Sequence[tuple[float, float]],
+                 beyond_mm: float = 0.0) -> tuple[float, float] | None: ...
 
     def plan(self, start_xy: tuple[float, float],
              goal_xy: tuple[float, float]) -> list[tuple[float, float]] | None: ...

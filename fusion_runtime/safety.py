@@ -28,6 +28,8 @@ OUTCOMES: dict[str, tuple[int, str]] = {
     "stalled": (1, "wheels stalled while driving forward (--on-stall stop, or backoffs used up)"),
     "no_progress": (1, "distance to goal not reduced by loop.progress_min_mm in progress_window_s"
                        " (after loop.progress_recoveries recovery turns)"),
+    "unreachable": (1, "the sonar grid leaves no route to the goal wide enough for the body"
+                       " (loop.replans); the robot was stopped"),
     "interrupted": (130, "Ctrl-C or SIGTERM; the robot was stopped"),
 }
 
@@ -252,6 +254,16 @@ class Safety:
         self.report.recoveries = max(0, self.report.recoveries - 1)
         self.report.replans += 1
         self.report.events.append({"t": round(t, 3), "event": "replanned",
+                                   "route_mm": round(err_mm, 1)})
+
+    def rerouted(self, t: float, err_mm: float) -> None:
+        """The loop took a new route because the old one ran into something the sonar
+        found: progress now counts from the new route's length ``err_mm`` (mm), and the
+        window goes on (a robot that keeps being rerouted without getting nearer still meets
+        the watchdog)."""
+        self._anchor_err = err_mm
+        self.report.replans += 1
+        self.report.events.append({"t": round(t, 3), "event": "rerouted",
                                    "route_mm": round(err_mm, 1)})
 
     def _progress(self, t: float, err: float) -> Verdict:

@@ -80,6 +80,7 @@ def mission_client(port: str, seconds: float, goal_mm: tuple[float, float], out_
         mission = plan_map_mission(localize_on, f"{goal_mm[0] / 1000:g},{goal_mm[1] / 1000:g}",
                                    "0,0,0", cfg)
         opts.route = mission.follower(cfg)
+        opts.map_world = mission.world  # as `p2dx run --map`: the sonar grid from the map
         opts.origin = mission.start
         opts.run_info = mission.run_info(cfg)
         opts.make_localizer = localizer_factory(mission.world, cfg.localization, mission.start)

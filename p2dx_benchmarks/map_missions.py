@@ -32,6 +32,8 @@ __all__ = ["MapRun", "configured", "run_map_mission", "run_map_suite", "format_m
 #: sonar noise (mm std) and relative odometry error of a seed above 0
 NOISE_MM = 20.0
 ODOMETRY_ERROR = 0.01
+#: how near the goal (mm) a body counts as having come within sonar sight of it
+NEAR_GOAL_MM = 3000.0
 
 
 @dataclass(slots=True)
@@ -54,22 +56,29 @@ class MapRun:
     # the body's true clearance from every solid at each SIP: least and 5th percentile, mm
     clearance_min_mm: float = math.nan
     clearance_p5_mm: float = math.nan
+    replans: int = 0  # routes the mission took from the sonar grid
+    near_goal_s: float = math.nan  # robot s when the body first came NEAR_GOAL_MM from the goal
 
 
 class _Truth:
     """Listener: at every state, the published pose against the emulator's true pose, and
     the true body's clearance."""
 
-    def __init__(self, emu: Any) -> None:
+    def __init__(self, emu: Any, goal_xy: tuple[float, float]) -> None:
         self.emu = emu
+        self.goal_xy = goal_xy
         self.errors: list[float] = []
         self.clearances: list[float] = []
+        self.near_goal_s = math.nan  # mission time (s) the body first came NEAR_GOAL_MM near
 
     def on_state(self, s: Any) -> None:
         robot = self.emu.robot
         x, y, _ = robot.true_pose
         self.errors.append(math.hypot(s.x_mm - x, s.y_mm - y))
         self.clearances.append(robot.clearance_mm(self.emu.world))
+        if (self.near_goal_s != self.near_goal_s
+                and math.hypot(self.goal_xy[0] - x, self.goal_xy[1] - y) <= NEAR_GOAL_MM):
+            self.near_goal_s = float(s.t)
 
 
 def configured(values: dict[str, Any] | None) -> Any:
@@ -98,12 +107,15 @@ def configured(values: dict[str, Any] | None) -> Any:
 def run_map_mission(map_path: Path, goal: str, seed: int, loop: dict[str, Any] | None = None,
                     model: str = "p3dx", out_dir: Path | None = None, *,
                     start: str | None = None, localization: str = "off",
-                    odometry_bias: tuple[float, float, float] = (1.0, 1.0, 1.0)) -> MapRun:
+                    odometry_bias: tuple[float, float, float] = (1.0, 1.0, 1.0),
+                    world: Path | None = None) -> MapRun:
     """The mission from ``start`` (default the map's home) to ``goal`` (a cairn name or X,Y
     in m) with the default configuration, telemetry off, ``loop`` overriding [loop] keys
     (a key "section.key" another section's); ``out_dir``: write its run folder there;
     ``localization`` "mcl" localizes on the map;
-    ``odometry_bias`` is the emulator's systematic odometry error (left, right, track)."""
+    ``odometry_bias`` is the emulator's systematic odometry error (left, right, track);
+    ``world``: the building the emulator drives in when it is not the map (boxes or walls the
+    map does not have)."""
     from fusion_runtime.localization import localizer_factory
     from fusion_runtime.map_mission import plan_map_mission
     from fusion_runtime.mission import MissionOptions, run_mission
@@ -115,13 +127,14 @@ def run_map_mission(map_path: Path, goal: str, seed: int, loop: dict[str, Any] |
     mission = plan_map_mission(map_path, goal, start, cfg)
     sx, sy, sth = mission.start
     noisy = seed > 0
-    emu = Emulator(EmulatorSettings(world=str(map_path), pose=(sx, sy, math.degrees(sth)),
+    emu = Emulator(EmulatorSettings(world=str(world or map_path),
+                                    pose=(sx, sy, math.degrees(sth)),
                                     model=model, seed=seed,
                                     sonar_noise_mm=NOISE_MM if noisy else 0.0,
                                     odometry_error=ODOMETRY_ERROR if noisy else 0.0,
                                     odometry_bias=odometry_bias))
     link = BatchLink(emu, mission.goal_name)
-    watch = _Truth(emu)
+    watch = _Truth(emu, mission.goal)
     extra: list[Any] = [watch]  # the loop calls only the methods a listener has
     make_localizer = localizer_factory(
         mission.world, cfg.localization.model_copy(update={"seed": seed}), mission.start)
@@ -132,6 +145,7 @@ def run_map_mission(map_path: Path, goal: str, seed: int, loop: dict[str, Any] |
     t0 = time.perf_counter()
     out = run_mission(MissionOptions(port=link.url, goal_mm=mission.goal, cfg=cfg,
                                      route=mission.follower(cfg), origin=mission.start,
+                                     map_world=mission.world,
                                      run_info=mission.run_info(cfg), out_dir=out_dir,
                                      make_driver=make, extra_listeners=extra,
                                      make_localizer=(make_localizer if localization == "mcl"
@@ -147,7 +161,8 @@ def run_map_mission(map_path: Path, goal: str, seed: int, loop: dict[str, Any] |
                   float(res.final_error_mm), errors[min(len(errors) - 1,
                                                         int(0.95 * len(errors)))],
                   errors[-1], math.hypot(mission.goal[0] - tx, mission.goal[1] - ty),
-                  clear[0], clear[int(0.05 * (len(clear) - 1))])
+                  clear[0], clear[int(0.05 * (len(clear) - 1))],
+                  int(out.metrics.get("safety", {}).get("replans", 0)), watch.near_goal_s)
 
 
 def run_map_suite(map_path: Path, goals: Sequence[str], seeds: Sequence[int],

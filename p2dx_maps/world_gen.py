@@ -16,7 +16,7 @@ from p2dx_maps.route import NoRouteError, ideal_route
 from p2dx_maps.world import FloatArray, World, box_segments
 
 __all__ = ["office", "open_room", "corridor", "cluttered", "wall", "BUILTIN_BUILDERS",
-           "write_builtin_maps", "random_office", "OfficeGenConfig"]
+           "write_builtin_maps", "random_office", "OfficeGenConfig", "walled_in_goal"]
 
 Seg = tuple[float, float, float, float]
 
@@ -287,6 +287,17 @@ def random_office(seed: int, config: OfficeGenConfig | None = None) -> World:
         if route.min_clearance_mm >= cfg.side_clearance:
             return world
     raise RuntimeError(f"random_office({seed}): no feasible world in {cfg.max_attempts} draws")
+
+
+def walled_in_goal(world: World, side_mm: float = 1400.0) -> World:
+    """``world`` with a closed square room of walls, ``side_mm`` a side, centred on its goal:
+    the same building, and a goal no route reaches. Raises ValueError without a goal."""
+    if world.goal is None:
+        raise ValueError(f"world {world.name} has no goal to wall in")
+    gx, gy = world.goal
+    walls = np.concatenate((world.walls, box_segments(gx, gy, side_mm, side_mm)))
+    return World(f"{world.name}_walled_in", walls, world.obstacles, world.start, world.goal,
+                 world.description, world.places, world.forbidden)
 
 
 if __name__ == "__main__":

@@ -82,6 +82,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                             *([view] if view is not None else [])]
     opts = MissionOptions(port=args.port, goal_mm=goal, cfg=cfg, out_dir=out, record=record,
                           progress=progress, route=follower,
+                          map_world=mission.world if mission is not None else None,
                           origin=mission.start if mission is not None else (0.0, 0.0, 0.0),
                           run_info=mission.run_info(cfg) if mission is not None else {},
                           extra_listeners=listeners,

@@ -70,6 +70,9 @@ class DemoOptions:
     # and the emulator joined in this thread (sim_device.batch), for studies.
     link: str = "pty"
     files: bool = True  # write the run folder and report (False: metrics in memory only)
+    # a goal the world offers no route to is a mistake (ScenarioError) unless this is False:
+    # then the mission runs with no ideal column, to show what it makes of it (unreachable)
+    require_route: bool = True
     # the emulator's ground truth (true pose, clearance, its own sonar minimum per SIP) and the
     # Truth column it gives; a study that only counts collisions can do without (a quarter of
     # the emulator's time goes into the truth row's body clearance)
@@ -115,15 +118,19 @@ def run_office_mission(opts: DemoOptions,
     goal = opts.goal if opts.goal is not None else world.goal
     if goal is None:
         raise ScenarioError(f"--goal: world {world.name} has no goal; give one")
+    # the ideal column of Table 3 (none for a goal the world closes off)
+    ideal: dict[str, float] | None = None
     try:
         route = route_for(world, start[:2], goal)
     except NoRouteError as exc:
-        raise ScenarioError(f"--goal: {exc}") from None
-    ideal = ideal_metrics(route.length_mm,
-                          route_smoothness_deg(route.points, cfg.metrics.v_max_mm_s,
-                                               cfg.metrics.smoothness_period_s),
-                          route.min_clearance_mm, cfg.metrics.v_max_mm_s,
-                          cfg.metrics.smoothness_period_s)
+        if opts.require_route:
+            raise ScenarioError(f"--goal: {exc}") from None
+    else:
+        ideal = ideal_metrics(route.length_mm,
+                              route_smoothness_deg(route.points, cfg.metrics.v_max_mm_s,
+                                                   cfg.metrics.smoothness_period_s),
+                              route.min_clearance_mm, cfg.metrics.v_max_mm_s,
+                              cfg.metrics.smoothness_period_s)
     out = opts.out_dir
     if opts.files:
         out.mkdir(parents=True, exist_ok=True)

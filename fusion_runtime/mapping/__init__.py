@@ -3,6 +3,6 @@
 (replanner.py) (docs/mapping.md)."""
 
 from fusion_runtime.mapping.grid import SonarGrid
-from fusion_runtime.mapping.replanner import GridReplanner
+from fusion_runtime.mapping.replanner import GridReplanner, replanner_for
 
-__all__ = ["GridReplanner", "SonarGrid"]
+__all__ = ["GridReplanner", "SonarGrid", "replanner_for"]

@@ -20,6 +20,7 @@ Lengths in mm, angles in rad, the map frame (x, y) throughout. numpy only.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -69,7 +70,7 @@ class SonarGrid:
         self.readings = 0  # readings integrated
 
     @classmethod
-    def for_world(cls, world: World, margin_mm: float = 1000.0, **kwargs: float) -> SonarGrid:
+    def for_world(cls, world: World, margin_mm: float = 1000.0, **kwargs: Any) -> SonarGrid:
         """A grid over ``world``'s bounds plus ``margin_mm``, starting from its solids: every
         cell a line, point or box passes through starts at the clamp (occupied)."""
         xmin, ymin, xmax, ymax = world.bounds
@@ -77,11 +78,11 @@ class SonarGrid:
                    **kwargs)
         segments = world.segments  # walls, points and boxes
         if len(segments):
-            rows, cols = grid._segment_cells(np.asarray(segments, dtype=np.float64))
+            rows, cols = grid.segment_cells(np.asarray(segments, dtype=np.float64))
             grid.log_odds[rows, cols] = grid.clamp
         return grid
 
-    def _segment_cells(self, seg: FloatArray) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    def segment_cells(self, seg: FloatArray) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
         """The cells (rows, columns) the segments (N, 4) mm pass through, sampled every
         half cell, those inside the grid."""
         xs, ys = segment_samples(seg, 0.5 * self.resolution_mm)
@@ -98,9 +99,11 @@ class SonarGrid:
             return r, c
         return None
 
-    def integrate(self, x_mm: float, y_mm: float, axis_rad: float, range_mm: float) -> None:
+    def integrate(self, x_mm: float, y_mm: float, axis_rad: float, range_mm: float,
+                  mark: bool = True) -> None:
         """One reading: a disc at (x, y) mm in the map frame, its axis at ``axis_rad``, and
-        the range it heard (mm; inf or nan for no echo)."""
+        the range it heard (mm; inf or nan for no echo). ``mark`` False: the cells short of
+        the echo are freed, the arc is left as it was (an echo something else explains)."""
         echo = math.isfinite(range_mm)
         if echo:
             # the arc: centres within half its thickness of the echo's range; free: centres
@@ -140,7 +143,7 @@ class SonarGrid:
         near = in_cone & (dist2 <= reach * reach)
         if free_to > 0.0:
             window[near & (dist2 < free_to * free_to)] -= self.l_free
-        if echo and range_mm <= self.max_range_mm:
+        if mark and echo and range_mm <= self.max_range_mm:
             arc_from = max(range_mm - self.arc_mm / 2.0, 0.0)
             window[near & (dist2 >= arc_from * arc_from)] += self.l_occ
         np.clip(window, -self.clamp, self.clamp, out=window)

@@ -7,7 +7,10 @@ when asked plans a route to the goal around every cell the sonar has found occup
 never seen count as free (the freespace assumption of D* Lite). The route is planned by the
 map missions' planner (``p2dx_maps.route.RoutePlanner``), with the occupied cells as small
 solid squares, so it keeps the same clearance and goes through the middle of the gaps it
-finds. Lengths in mm, angles in rad, the mission's world frame.
+finds. While the robot follows such a route, :meth:`GridReplanner.blocked` tells whether
+the sonar has since found something on it. When the grid leaves no way through at all,
+``plan`` says so (None): the goal cannot be reached for this body, which is what the loop's
+``unreachable`` outcome rests on. Lengths in mm, angles in rad, the mission's world frame.
 """
 
 from __future__ import annotations
@@ -17,12 +20,21 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
+from fusion_runtime.config import Config
 from fusion_runtime.mapping.grid import SonarGrid
 from p2dx_maps.route import NoRouteError, RoutePlanner
 from p2dx_maps.world import World, box_segments
 
-__all__ = ["GridReplanner"]
+__all__ = ["GridReplanner", "replanner_for"]
+
+#: on a map, a cell is found above this log odds (two echo arcs more than the misses):
+#: one arc of the cone draws a box half a metre wider at 2 m, too wide for the corridor it
+#: leaves passable, and the beams that pass beside the box later take the excess back
+_MAP_OCCUPIED = 1.5
+#: on a map, the echoes the grid takes (mm): see GridReplanner
+_MAP_RANGE_MM = 3000.0
 
 
 class GridReplanner:
@@ -30,20 +42,42 @@ class GridReplanner:
     on it for a body of ``robot_radius_mm`` keeping ``margin_mm`` more (grid cells of
     ``resolution_mm``; a cell counts as occupied above ``occupied_log_odds``).
 
+    With a ``base`` map the grid covers the map and starts from it, and routes are planned
+    on the map (at ``plan_resolution_mm``, ``comfort_mm`` as its route planner) with what the
+    sonar found beyond it: cells occupied more than ``base_margin_mm`` from every line of
+    the map (nearer ones are the map's own walls, seen with the pose's error), marked by
+    echoes the map does not explain (no line within the cone up to ``explained_mm`` past
+    the echo).
+
     ``sonar_poses``: each disc's (x mm, y mm, heading deg) on the robot.
     """
 
     def __init__(self, sonar_poses: Sequence[tuple[float, float, float]],
                  start_xy: tuple[float, float], robot_radius_mm: float, margin_mm: float, *,
                  half_size_mm: float = 30000.0, resolution_mm: float = 100.0,
-                 occupied_log_odds: float = 0.5) -> None:
-        x, y = start_xy
-        self.grid = SonarGrid((x - half_size_mm, y - half_size_mm, x + half_size_mm,
-                               y + half_size_mm), resolution_mm)
+                 occupied_log_odds: float = 0.5, base: World | None = None,
+                 base_margin_mm: float = 300.0, plan_resolution_mm: float | None = None,
+                 comfort_mm: float = 300.0, explained_mm: float = 150.0) -> None:
+        if base is None:
+            x, y = start_xy
+            self.grid = SonarGrid((x - half_size_mm, y - half_size_mm, x + half_size_mm,
+                                   y + half_size_mm), resolution_mm)
+            self._known = np.zeros_like(self.grid.log_odds, dtype=bool)
+        else:
+            # an echo arc is drawn the cone's width across: at 2 m that is 260 mm each side,
+            # within base_margin_mm of the line it came from; farther echoes would draw a
+            # map's own door frames into its doorways
+            self.grid = SonarGrid.for_world(base, resolution_mm=resolution_mm,
+                                            max_range_mm=_MAP_RANGE_MM)
+            self._known = _dilated(self.grid.occupied(), base_margin_mm / resolution_mm)
+        self.base = base
         self._mounts = [(float(mx), float(my), math.radians(mth)) for mx, my, mth in sonar_poses]
         self.robot_radius_mm = robot_radius_mm
         self.margin_mm = margin_mm
         self.occupied_log_odds = occupied_log_odds
+        self.plan_resolution_mm = plan_resolution_mm or resolution_mm
+        self.comfort_mm = comfort_mm
+        self.explained_mm = explained_mm
         self.plans = 0
 
     def observe(self, st: Any, x_mm: float, y_mm: float, th_rad: float) -> None:
@@ -58,13 +92,33 @@ class GridReplanner:
             if i >= len(self._mounts):
                 continue
             mx, my, mth = self._mounts[i]
-            self.grid.integrate(x_mm + c * mx - s * my, y_mm + s * mx + c * my, th_rad + mth,
-                                float(ranges[i]))
+            ox, oy, axis, r = x_mm + c * mx - s * my, y_mm + s * mx + c * my, th_rad + mth, \
+                float(ranges[i])
+            self.grid.integrate(ox, oy, axis, r, mark=not self._explained(ox, oy, axis, r))
+
+    def _explained(self, ox: float, oy: float, axis_rad: float, range_mm: float) -> bool:
+        """Whether the base map explains an echo at ``range_mm`` from a disc at (ox, oy) mm
+        facing ``axis_rad``: a line of the map lies within the cone no farther than the echo
+        plus ``explained_mm``. Such an echo frees the cells short of it and marks nothing:
+        its arc, drawn the cone's width across, would smear the map's own corners and door
+        frames into the space beside them."""
+        base = self.base
+        if base is None or not math.isfinite(range_mm):
+            return False
+        reach = range_mm + self.explained_mm
+        half = self.grid.half_cone
+        nearest = min(base.cast_ray(ox, oy, math.cos(a), math.sin(a), reach)[0]
+                      for a in (axis_rad - half, axis_rad, axis_rad + half))
+        return nearest <= reach
+
+    def found(self) -> NDArray[np.bool_]:
+        """The cells the sonar found occupied that the base map does not explain."""
+        return self.grid.occupied(self.occupied_log_odds) & ~self._known  # type: ignore[no-any-return]
 
     def solids(self) -> World:
-        """The occupied cells as a world of small solid squares (one per cell)."""
+        """The found cells as a world of small solid squares (one per cell)."""
         g = self.grid
-        rows, cols = np.nonzero(g.occupied(self.occupied_log_odds))
+        rows, cols = np.nonzero(self.found())
         res = g.resolution_mm
         xs = g.x0 + (cols + 0.5) * res
         ys = g.y0 + (rows + 0.5) * res
@@ -75,12 +129,34 @@ class GridReplanner:
 
     def plan(self, start_xy: tuple[float, float],
              goal_xy: tuple[float, float]) -> list[tuple[float, float]] | None:
-        """A route from start to goal (mm) around what the sonar has found, start first and
-        goal last, or None when the grid leaves no way through."""
+        """A route from start to goal (mm) around what the sonar has found (and the base map),
+        start first and goal last (without a map, the straight line while it has found
+        nothing), or None when the grid leaves no way through for the body.
+
+        The route keeps the margin where it can; where the found cells leave less (a box
+        in a corridor, drawn a cell larger than it is), it is planned again for the body
+        alone, and only when that fails too is there no way."""
         self.plans += 1
         solid = self.solids()
-        if len(solid.segments) == 0:
-            return None
+        if self.base is None and len(solid.segments) == 0:
+            return [start_xy, goal_xy]
+        for margin in dict.fromkeys((self.margin_mm, 0.0)):
+            try:
+                route = self._planner(solid, start_xy, goal_xy, margin).plan(start_xy, goal_xy)
+            except NoRouteError:
+                continue
+            return [(float(px), float(py)) for px, py in route.points.tolist()]
+        return None
+
+    def _planner(self, solid: World, start_xy: tuple[float, float],
+                 goal_xy: tuple[float, float], margin_mm: float) -> RoutePlanner:
+        """The route planner on the base map with ``solid`` added, or on ``solid`` alone in a
+        frame round it and the two ends, keeping ``margin_mm`` beyond the body."""
+        if self.base is not None:
+            base = self.base
+            extra = np.concatenate((base.forbidden.reshape(-1, 4), solid.walls))
+            return RoutePlanner(base, self.robot_radius_mm, margin_mm, comfort_mm=self.comfort_mm,
+                                resolution_mm=self.plan_resolution_mm, extra_solids=extra)
         # the planner's grid covers the solids; the start and the goal must lie on it
         x0, y0, x1, y1 = solid.bounds
         xs = (x0, x1, start_xy[0], goal_xy[0])
@@ -88,10 +164,73 @@ class GridReplanner:
         frame = box_segments((min(xs) + max(xs)) / 2.0, (min(ys) + max(ys)) / 2.0,
                              max(xs) - min(xs) + 4000.0, max(ys) - min(ys) + 4000.0)
         world = World("sonar grid", np.concatenate((solid.walls, frame)), np.zeros((0, 4)))
-        planner = RoutePlanner(world, self.robot_radius_mm, self.margin_mm,
-                               resolution_mm=self.grid.resolution_mm, include_obstacles=False)
-        try:
-            route = planner.plan(start_xy, goal_xy)
-        except NoRouteError:
+        return RoutePlanner(world, self.robot_radius_mm, margin_mm, comfort_mm=self.comfort_mm,
+                            resolution_mm=self.plan_resolution_mm, include_obstacles=False)
+
+    def blocking(self, points: Sequence[tuple[float, float]],
+                 beyond_mm: float = 0.0) -> tuple[float, float] | None:
+        """The first place (mm) along the polyline ``points``, ``beyond_mm`` or more from its
+        first point, where a found cell (see :meth:`found`) lies within the body's radius
+        of it, or None: where the route planned earlier runs into something seen since.
+        (What lies nearer the robot than ``beyond_mm`` is for the reactive layer: the route
+        from the robot is planned from the nearest free cell all the same.)"""
+        if len(points) < 2:
             return None
-        return [(float(px), float(py)) for px, py in route.points.tolist()]
+        g = self.grid
+        occ = self.found()
+        pts = np.asarray(points, dtype=np.float64)
+        # the route's cells in order along it, each with the disc of cells round it
+        rows, cols = g.segment_cells(np.hstack((pts[:-1], pts[1:])))
+        reach = self.robot_radius_mm / g.resolution_mm
+        k = int(math.ceil(reach))
+        dr, dc = np.mgrid[-k:k + 1, -k:k + 1]
+        disc = dr * dr + dc * dc <= reach * reach
+        r = rows[:, None] + dr[disc][None, :]
+        c = cols[:, None] + dc[disc][None, :]
+        inside = (r >= 0) & (r < g.nrows) & (c >= 0) & (c < g.ncols)
+        hit = np.zeros(r.shape, dtype=bool)
+        hit[inside] = occ[r[inside], c[inside]]
+        if beyond_mm > 0.0:
+            res = g.resolution_mm
+            near = np.hypot(g.x0 + (cols + 0.5) * res - pts[0, 0],
+                            g.y0 + (rows + 0.5) * res - pts[0, 1]) < beyond_mm
+            hit[near] = False
+        along = np.flatnonzero(hit.any(axis=1))
+        if len(along) == 0:
+            return None
+        i = int(along[0])
+        return (g.x0 + (cols[i] + 0.5) * g.resolution_mm, g.y0 + (rows[i] + 0.5) * g.resolution_mm)
+
+    def blocked(self, points: Sequence[tuple[float, float]]) -> bool:
+        """Whether :meth:`blocking` finds a place on ``points`` (mm)."""
+        return self.blocking(points) is not None
+
+
+def _dilated(mask: NDArray[np.bool_], cells: float) -> NDArray[np.bool_]:
+    """``mask`` grown by a disc of ``cells`` radius (in cells)."""
+    k = int(math.ceil(cells))
+    out = mask.copy()
+    nr, nc = mask.shape
+    for dr in range(-k, k + 1):
+        for dc in range(-k, k + 1):
+            if dr * dr + dc * dc > cells * cells or (dr == 0 and dc == 0):
+                continue
+            out[max(dr, 0):nr + min(dr, 0), max(dc, 0):nc + min(dc, 0)] |= \
+                mask[max(-dr, 0):nr + min(-dr, 0), max(-dc, 0):nc + min(-dc, 0)]
+    return out
+
+
+def replanner_for(sonar_poses: Sequence[tuple[float, float, float]],
+                  start_xy: tuple[float, float], cfg: Config,
+                  base: World | None = None) -> GridReplanner | None:
+    """A mission's replanner: the ``route`` section's body and clearance, started from the
+    map ``base`` when the mission has one (planned as the map's own routes are); None when
+    ``loop.replans`` is 0."""
+    if not cfg.loop.replans:
+        return None
+    rc = cfg.route
+    if base is None:
+        return GridReplanner(sonar_poses, start_xy, rc.robot_radius_mm, rc.margin_mm)
+    return GridReplanner(sonar_poses, start_xy, rc.robot_radius_mm, rc.margin_mm, base=base,
+                         plan_resolution_mm=rc.resolution_mm, comfort_mm=rc.comfort_mm,
+                         occupied_log_odds=_MAP_OCCUPIED)

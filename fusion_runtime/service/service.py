@@ -35,6 +35,7 @@ from fusion_runtime.fusion.core import FusionCore
 from fusion_runtime.gc_pacer import CollectorPacer
 from fusion_runtime.loop import ControlLoop, RunResult, state_sample, to_world
 from fusion_runtime.map_mission import MapMissionError, place_goal, plan_route, route_planner
+from fusion_runtime.mapping import replanner_for
 from fusion_runtime.mission import driver_settings, fusion_cycle_info
 from fusion_runtime.records import (
     CancelRequest,
@@ -600,9 +601,13 @@ class RobotService:
         if writer is not None:
             listeners.insert(0, writer)
         t = self.t()
+        # the goal's own sonar grid, from the map when the service has one: routes round what
+        # the map lacks, and "unreachable" when nothing is left
+        replanner = replanner_for(self._poses, origin[:2], cfg,
+                                  mission.world if mission is not None else None)
         loop = ControlLoop(self.driver, core, cfg, listeners, route=follower, origin=origin,
                            collector=self._collector, stamp_offset_s=t, frame=self.frame.name,
-                           localizer=self.localizer, feed_localizer=False)
+                           localizer=self.localizer, feed_localizer=False, replanner=replanner)
         loop.odometry_origin = self.odometry_origin
         loop.begin(goal_xy)
         st = self.driver.state

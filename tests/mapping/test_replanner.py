@@ -15,7 +15,7 @@ import pytest
 from fusion_runtime.config import Config
 from fusion_runtime.mapping import GridReplanner
 from p2dx_bridge.params import params_for
-from p2dx_maps.world import World
+from p2dx_maps.world import World, box_segments
 
 # a wall across x = 3000 from y = -3000 to 3000, with a door at y = 1500..2500
 WALL = World("wall", np.array([[3000.0, -3000.0, 3000.0, 1500.0],
@@ -44,12 +44,16 @@ def _replanner() -> GridReplanner:
 
 def test_a_route_goes_round_the_wall_it_has_seen_and_through_its_door() -> None:
     rp = _replanner()
-    assert rp.plan((1000.0, 0.0), (5000.0, 0.0)) is None  # nothing seen: nothing to plan
+    # nothing seen yet: the straight line, which nothing blocks
+    assert rp.plan((1000.0, 0.0), (5000.0, 0.0)) == [(1000.0, 0.0), (5000.0, 0.0)]
+    assert not rp.blocked([(1000.0, 0.0), (5000.0, 0.0)])
     for y in range(-1500, 1501, 250):  # drive along the wall's face, looking at it
         _look(rp, WALL, (2000.0, float(y), 0.0))
         _look(rp, WALL, (2000.0, float(y), math.pi / 2.0))
+    assert rp.blocked([(1000.0, 0.0), (5000.0, 0.0)])  # the straight line hits the wall
     route = rp.plan((2000.0, 0.0), (5000.0, 0.0))
     assert route is not None and len(route) >= 3
+    assert not rp.blocked(route)  # and the route round it does not
     assert route[0] == (2000.0, 0.0) and route[-1] == (5000.0, 0.0)
     pts = np.array(route)
     crossing = [y0 + (3000.0 - x0) / (x1 - x0) * (y1 - y0)
@@ -91,3 +95,102 @@ def test_an_office_where_the_controllers_get_stuck_is_finished_on_a_replanned_ro
     done = _office_mission(59, replans=Config().loop.replans)
     assert done["outcome"] == "goal" and done["collisions"] == 0
     assert done["safety"]["replans"] >= 1  # type: ignore[index]
+
+
+def test_with_a_map_only_what_the_map_lacks_is_found_and_routed_round() -> None:
+    p = params_for("p3dx")
+    room = World("room", np.array([[-1000.0, -2000.0, 8000.0, -2000.0],
+                                   [8000.0, -2000.0, 8000.0, 2000.0],
+                                   [8000.0, 2000.0, -1000.0, 2000.0],
+                                   [-1000.0, 2000.0, -1000.0, -2000.0]]), np.zeros((0, 4)))
+    rp = GridReplanner([(d.x_mm, d.y_mm, d.th_deg) for d in p.sonar_poses], (0.0, 0.0),
+                       215.0, 100.0, base=room, plan_resolution_mm=50.0)
+    straight = [(0.0, 0.0), (6000.0, 0.0)]
+    assert not rp.found().any() and not rp.blocked(straight)
+    # the building has a box on the straight line that the map does not have
+    building = World("room+box", room.walls, box_segments(3500.0, 0.0, 600.0, 600.0))
+    for k in range(16):
+        _look(rp, building, (1500.0, 0.0, k * math.pi / 8.0))
+    found = rp.found()
+    assert found.any()
+    rows, cols = np.nonzero(found)
+    xs = rp.grid.x0 + (cols + 0.5) * rp.grid.resolution_mm
+    ys = rp.grid.y0 + (rows + 0.5) * rp.grid.resolution_mm
+    # inside the room all of it is near the box: the map's own walls are not found again
+    # (the cone's arc on an oblique wall also marks cells behind it, where no route goes)
+    inside = (np.abs(ys) < 2000.0) & (xs > -1000.0) & (xs < 8000.0)
+    assert inside.any()
+    assert np.all(np.abs(xs[inside] - 3500.0) <= 600.0) and np.all(np.abs(ys[inside]) <= 600.0)
+    assert rp.blocked(straight)
+    route = rp.plan((1500.0, 0.0), (6000.0, 0.0))
+    assert route is not None and not rp.blocked(route)
+    assert max(abs(py) for _, py in route) >= 300.0 + 215.0  # round the box, not through it
+
+
+def test_a_gap_too_narrow_for_the_margin_but_not_for_the_body_still_has_a_route() -> None:
+    # a wall across x = 3000 with a 560 mm door: the body (430 mm) fits, body + margin
+    # (630 mm) does not
+    door = World("door", np.array([[3000.0, -3000.0, 3000.0, -280.0],
+                                   [3000.0, 280.0, 3000.0, 3000.0]]), np.zeros((0, 4)))
+    rp = _replanner()
+    for y in range(-2500, 2501, 250):
+        _look(rp, door, (2000.0, float(y), 0.0))
+    route = rp.plan((2000.0, -1000.0), (5000.0, 0.0))
+    assert route is not None
+    no_margin = _replanner()
+    no_margin.grid = rp.grid
+    no_margin.margin_mm = 10000.0  # no gap anywhere is that wide: only the body's pass counts
+    assert no_margin.plan((2000.0, -1000.0), (5000.0, 0.0)) is not None
+
+
+CLOSED_ROOM = """2D-Map
+MinPos: -1000 -3000
+MaxPos: 9000 3000
+NumLines: 8
+Resolution: 50
+Cairn: RobotHome 0 0 0 "" ICON "start"
+Cairn: Goal 6000 0 0 "" ICON "goal"
+LINES
+-1000 -3000 9000 -3000
+9000 -3000 9000 3000
+9000 3000 -1000 3000
+-1000 3000 -1000 -3000
+5000 -1000 7000 -1000
+7000 -1000 7000 1000
+7000 1000 5000 1000
+5000 1000 5000 -1000
+DATA
+"""
+
+
+@pytest.mark.timeout(120)
+def test_a_goal_in_a_closed_room_ends_unreachable_with_the_robot_stopped() -> None:
+    from fusion_runtime.experiments.office import DemoOptions, run_office_mission
+    from fusion_runtime.safety import exit_code
+    from p2dx_benchmarks.suite_mission import mission_config
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "closed.map"
+        path.write_text(CLOSED_ROOM, encoding="utf-8")
+        res = run_office_mission(DemoOptions(world=str(path), goal=None,
+                                             cfg=mission_config("dif", 180.0),
+                                             out_dir=Path(tmp) / "out", quiet=True, seed=0,
+                                             link="batch", files=False, truth=False,
+                                             require_route=False))
+    m = res.metrics
+    assert m["outcome"] == "unreachable" and exit_code("unreachable") == 1
+    assert m["collisions"] == 0
+    assert m["elapsed_time_s"] < 180.0  # well before the time limit
+    assert res.mission.result.outcome == "unreachable"
+
+
+@pytest.mark.timeout(300)
+@pytest.mark.parametrize("seed", [2, 3])
+def test_a_map_mission_goes_round_a_box_the_map_lacks_and_calls_a_closed_goal_unreachable(
+        seed: int) -> None:
+    from p2dx_benchmarks.unmapped import run_case
+
+    box = run_case("box", seed)
+    assert box["outcome"] == "goal" and box["collisions"] == 0 and box["replans"] >= 1
+    closed = run_case("closed", seed)
+    assert closed["outcome"] == "unreachable" and closed["collisions"] == 0

@@ -210,6 +210,7 @@ class ControlLoop:
         self.progress = progress
         self._stop_requested: str | None = None
         self._unreachable: str | None = None  # why the grid proved the goal unreachable
+        self._mapping_sure = True  # the pose was sure enough to map from at the last SIP
         self._next_route_check = 0.0  # robot s: when a replanned route is checked next
         self._compute = deque[float](maxlen=2000)
         self._goal = [0.0, 0.0]
@@ -377,9 +378,11 @@ class ControlLoop:
         finally:
             # after this cycle's command, never before it
             self._remember_echoes(st, t_robot)
-            if self.replanner is not None:
+            if self.replanner is not None and self._map_from_pose():
                 self.replanner.observe(st, x, y, th)
-                if ((self._replans or self.replanner.base is not None)
+                # a route on a map is checked against what the sonar found; one on the
+                # sonar grid alone is not (docs/mapping.md: rerouting there touched walls)
+                if (self.replanner.base is not None and self.route is not None
                         and t_robot >= self._next_route_check):
                     self._next_route_check = t_robot + self.cfg.loop.replan_check_s
                     self._check_route(t, x, y, safety)
@@ -617,21 +620,30 @@ class ControlLoop:
             ranges = st.held_ranges(t_robot, cfg.sonar_max_age_s, cfg.sonar_hold_s)
         return st.echo_points(ranges, _BODY_SIGHT_MM)
 
+    def _map_from_pose(self) -> bool:
+        """Whether the pose is sure enough to map from (always without a localizer). When a
+        localizer stops being sure (a kidnap, a lost robot), what the grid found from the
+        pose so far is dropped: it was drawn where the robot was not."""
+        sure = self.localizer is None or self.localizer.sure()
+        if not sure and self._mapping_sure and self.replanner is not None:
+            self.replanner.forget()
+        self._mapping_sure = sure
+        return sure
+
     def _replan(self, t: float, x: float, y: float, goal: list[float], safety: Safety) -> bool:
         """No progress without a map: a route to the goal round what the sonar has seen, if
         the replanner has one that turns somewhere (a straight line is what failed), and
         this mission has replans left. Whether it took one; when the grid leaves no route at
         all, the next cycle ends the mission ``unreachable``."""
         rp = self.replanner
-        if rp is None or not self.cfg.loop.replans or (self.route is not None
-                                                       and not self._replans
-                                                       and rp.base is None):
-            return False  # a route given from outside, on no map the grid knows
+        if rp is None or not self.cfg.loop.replans or not self._mapping_sure or (
+                self.route is not None and not self._replans and rp.base is None):
+            return False  # a route given from outside on no map, or a pose not to map from
         points = rp.plan((x, y), (goal[0], goal[1]))
         if points is None:
             self._unreachable = _UNREACHABLE
             return True
-        if len(points) < 3 or self._replans >= self.cfg.loop.replans:
+        if len(points) < 3 or self._replans >= self.cfg.loop.replans:  # [] too: none to take
             return False
         self._replans += 1
         self._take_route(t, x, y, points, safety)
@@ -649,9 +661,10 @@ class ControlLoop:
         (safety.rerouted if rerouted else safety.replanned)(t, left)
 
     def _check_route(self, t: float, x: float, y: float, safety: Safety) -> None:
-        """A route that runs into what the sonar has found since: plan again from (x, y) mm
-        (no replan is counted: the way is still being found). No route at all ends the
-        mission ``unreachable`` at the next cycle, once the robot is within
+        """A map's route that runs into what the sonar has found since: plan again from
+        (x, y) mm and take the new route (no replan is counted: the way is still being
+        found). No route at all ends the mission ``unreachable`` at the next cycle, once the
+        robot is within
         ``loop.unreachable_sight_mm`` of where its route is blocked: an echo seen from afar
         is drawn across half a metre of cells, and a doorway may look closed until the robot
         sees it from near."""
@@ -664,8 +677,10 @@ class ControlLoop:
         if block is None:
             return
         points = rp.plan((x, y), (self._goal[0], self._goal[1]))
-        if points is not None:
+        if points:
             self._take_route(t, x, y, points, safety, rerouted=True)
+        elif points == []:
+            return  # a way is left, none to follow: the route and the watchdog go on
         elif math.hypot(block[0] - x, block[1] - y) <= self.cfg.loop.unreachable_sight_mm:
             self._unreachable = _UNREACHABLE
 

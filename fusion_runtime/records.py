@@ -321,19 +321,25 @@ class PoseCorrector(Protocol):
 
     def covariance(self) -> tuple[float, float, float, float, float, float]: ...
 
+    def sure(self) -> bool: ...
+
     def stats(self) -> dict[str, Any]: ...
 
 
 class Replanner(Protocol):
     """What the loop feeds after each cycle's command and asks for a route when it makes no
     progress (fusion_runtime.mapping): readings at a world pose (mm, mm, rad); a route start
-    first, goal last (mm), or None when there is no way through; whether a route (mm) runs
-    into something found since, and where. ``base``: the map the grid started from, if any (its routes
-    are the grid's to check and replace)."""
+    first, goal last (mm), an empty one when a way is left but none to follow, or None when
+    there is no way through; whether a route (mm) runs into something found since, and
+    where; ``forget`` drops what the sonar found (read from a pose that proved wrong).
+    ``base``: the map the grid started from, if any (its routes are the grid's to check and
+    replace)."""
 
     base: Any
 
     def observe(self, st: Any, x_mm: float, y_mm: float, th_rad: float) -> None: ...
+
+    def forget(self) -> None: ...
 
     def blocking(self, points: Sequence[tuple[float, float]],
                  beyond_mm: float = 0.0) -> tuple[float, float] | None: ...

@@ -43,6 +43,9 @@ from p2dx_maps.world import World
 
 __all__ = ["OdometryState", "SonarLocalizer", "compose", "origin_for", "localizer_factory"]
 
+#: the spread (mm, 1 sigma) within which a pose is sure enough to map from
+_SURE_STD_MM = 300.0
+
 FloatArray = NDArray[np.float64]
 Pose = tuple[float, float, float]
 
@@ -447,6 +450,13 @@ class SonarLocalizer:
                 "update_cpu_ms_p50": ms(cpu, 0.5), "update_cpu_ms_p99": ms(cpu, 0.99),
                 "std_xy_mm": est.std_xy_mm if est is not None else math.nan,
                 "std_th_deg": math.degrees(est.std_th_rad) if est is not None else math.nan}
+
+    def sure(self) -> bool:
+        """Whether the pose is to be trusted for mapping: an estimate whose spread is within
+        ``_SURE_STD_MM`` and no recovery under way (a kidnapped or lost robot is not)."""
+        est = self.estimate
+        return (est is not None and not self._recovering
+                and est.std_xy_mm <= _SURE_STD_MM)
 
     def covariance(self) -> tuple[float, float, float, float, float, float]:
         """The estimate's covariance as (xx, xy, yy, x th, y th, th th): mm^2, mm rad, rad^2."""

@@ -71,6 +71,7 @@ class GridReplanner:
                                             max_range_mm=_MAP_RANGE_MM)
             self._known = _dilated(self.grid.occupied(), base_margin_mm / resolution_mm)
         self.base = base
+        self._prior = self.grid.log_odds.copy()  # what forget() goes back to
         self._mounts = [(float(mx), float(my), math.radians(mth)) for mx, my, mth in sonar_poses]
         self.robot_radius_mm = robot_radius_mm
         self.margin_mm = margin_mm
@@ -78,6 +79,7 @@ class GridReplanner:
         self.plan_resolution_mm = plan_resolution_mm or resolution_mm
         self.comfort_mm = comfort_mm
         self.explained_mm = explained_mm
+        self.squeeze = base is not None  # see plan()
         self.plans = 0
 
     def observe(self, st: Any, x_mm: float, y_mm: float, th_rad: float) -> None:
@@ -95,6 +97,10 @@ class GridReplanner:
             ox, oy, axis, r = x_mm + c * mx - s * my, y_mm + s * mx + c * my, th_rad + mth, \
                 float(ranges[i])
             self.grid.integrate(ox, oy, axis, r, mark=not self._explained(ox, oy, axis, r))
+
+    def forget(self) -> None:
+        """Drop every reading: the grid is the map again (or empty without one)."""
+        self.grid.log_odds[:] = self._prior
 
     def _explained(self, ox: float, oy: float, axis_rad: float, range_mm: float) -> bool:
         """Whether the base map explains an echo at ``range_mm`` from a disc at (ox, oy) mm
@@ -131,11 +137,14 @@ class GridReplanner:
              goal_xy: tuple[float, float]) -> list[tuple[float, float]] | None:
         """A route from start to goal (mm) around what the sonar has found (and the base map),
         start first and goal last (without a map, the straight line while it has found
-        nothing), or None when the grid leaves no way through for the body.
+        nothing); an empty list when a way is left that is not one to follow; None when the
+        grid leaves no way through for the body.
 
-        The route keeps the margin where it can; where the found cells leave less (a box
-        in a corridor, drawn a cell larger than it is), it is planned again for the body
-        alone, and only when that fails too is there no way."""
+        The route keeps the margin where it can. Where the found cells leave less (a box in
+        a corridor, drawn a cell larger than it is), it is planned again for the body alone:
+        with a map (``squeeze``), that route is the answer; without one, whose cells may be
+        a cell off the walls, it is not followed, and only says that a way is left. Only
+        when that fails too is there no way."""
         self.plans += 1
         solid = self.solids()
         if self.base is None and len(solid.segments) == 0:
@@ -145,6 +154,8 @@ class GridReplanner:
                 route = self._planner(solid, start_xy, goal_xy, margin).plan(start_xy, goal_xy)
             except NoRouteError:
                 continue
+            if margin < self.margin_mm and not self.squeeze:
+                return []
             return [(float(px), float(py)) for px, py in route.points.tolist()]
         return None
 

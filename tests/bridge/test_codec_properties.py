@@ -263,11 +263,11 @@ def _ref_config(p: bytes) -> tuple[list[int | str], int] | None:
 
 def _ref_command(packet_id: int, p: bytes) -> ClientCommand | None:
     """ARCOS.md 1.5: bare, 3B/1B + LE16 magnitude (sign-magnitude), 2B L chars; None =
-    malformed (short argument, +32768, unknown type byte)."""
+    malformed (short argument, +32768 or beyond -32768, unknown type byte)."""
     if not p:
         return ClientCommand(packet_id)
     if p[0] in (0x3B, 0x1B):
-        if len(p) < 3 or (p[0] == 0x3B and _le(p, 1, 2) > 0x7FFF):
+        if len(p) < 3 or _le(p, 1, 2) > (0x7FFF if p[0] == 0x3B else 0x8000):
             return None
         return ClientCommand(packet_id, _le(p, 1, 2) * (1 if p[0] == 0x3B else -1))
     if p[0] == 0x2B and len(p) >= 2 and p[1] <= len(p) - 2:
@@ -300,6 +300,7 @@ _IDS = st.one_of(st.sampled_from([0, 1, 2, 0x20, 0x32, 0x33, 0xFE, 0xFF]), u8)
 @example(packet_id=0x0B, payload=bytes.fromhex("1B C8 00"))  # VEL -200
 @example(packet_id=0x0B, payload=bytes.fromhex("3B 00 80"))  # +32768: not a short
 @example(packet_id=0x0B, payload=bytes.fromhex("1B 00 80"))  # -32768
+@example(packet_id=0x00, payload=bytes.fromhex("1B 00 81"))  # -33024: beyond 16 bits
 @example(packet_id=0x03, payload=bytes.fromhex("2B 02 01 02 00"))  # POLLING, comStr
 @example(packet_id=0x02, payload=b"AMRISim\x00Pioneer\x00p2dx\x00")
 @example(packet_id=0x02, payload=b"caf\xe9\x00")

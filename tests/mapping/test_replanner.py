@@ -143,47 +143,6 @@ def test_a_gap_too_narrow_for_the_margin_but_not_for_the_body_still_has_a_route(
     assert no_margin.plan((2000.0, -1000.0), (5000.0, 0.0)) is not None
 
 
-CLOSED_ROOM = """2D-Map
-MinPos: -1000 -3000
-MaxPos: 9000 3000
-NumLines: 8
-Resolution: 50
-Cairn: RobotHome 0 0 0 "" ICON "start"
-Cairn: Goal 6000 0 0 "" ICON "goal"
-LINES
--1000 -3000 9000 -3000
-9000 -3000 9000 3000
-9000 3000 -1000 3000
--1000 3000 -1000 -3000
-5000 -1000 7000 -1000
-7000 -1000 7000 1000
-7000 1000 5000 1000
-5000 1000 5000 -1000
-DATA
-"""
-
-
-@pytest.mark.timeout(120)
-def test_a_goal_in_a_closed_room_ends_unreachable_with_the_robot_stopped() -> None:
-    from fusion_runtime.experiments.office import DemoOptions, run_office_mission
-    from fusion_runtime.safety import exit_code
-    from p2dx_benchmarks.suite_mission import mission_config
-
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "closed.map"
-        path.write_text(CLOSED_ROOM, encoding="utf-8")
-        res = run_office_mission(DemoOptions(world=str(path), goal=None,
-                                             cfg=mission_config("dif", 180.0),
-                                             out_dir=Path(tmp) / "out", quiet=True, seed=0,
-                                             link="batch", files=False, truth=False,
-                                             require_route=False))
-    m = res.metrics
-    assert m["outcome"] == "unreachable" and exit_code("unreachable") == 1
-    assert m["collisions"] == 0
-    assert m["elapsed_time_s"] < 180.0  # well before the time limit
-    assert res.mission.result.outcome == "unreachable"
-
-
 @pytest.mark.timeout(300)
 @pytest.mark.parametrize("seed", [2, 3])
 def test_a_map_mission_goes_round_a_box_the_map_lacks_and_calls_a_closed_goal_unreachable(
@@ -194,3 +153,40 @@ def test_a_map_mission_goes_round_a_box_the_map_lacks_and_calls_a_closed_goal_un
     assert box["outcome"] == "goal" and box["collisions"] == 0 and box["replans"] >= 1
     closed = run_case("closed", seed)
     assert closed["outcome"] == "unreachable" and closed["collisions"] == 0
+
+
+def test_echoes_the_map_explains_find_nothing_in_the_building_the_map_draws() -> None:
+    from p2dx_maps.worlds import load_world
+
+    two_rooms = load_world(str(Path(__file__).resolve().parents[1] / "maps" / "data"
+                               / "two_rooms.map"))
+    p = params_for("p3dx")
+    rp = GridReplanner([(d.x_mm, d.y_mm, d.th_deg) for d in p.sonar_poses], (0.0, 0.0),
+                       215.0, 100.0, base=two_rooms, occupied_log_odds=0.5)
+    # the robot's way from the Dock through the door to the desk, looking all round
+    for x, y in [(1000.0, 1000.0), (2500.0, 1800.0), (3600.0, 2000.0), (4500.0, 2000.0),
+                 (5500.0, 2000.0), (7000.0, 2000.0), (7000.0, 3000.0)]:
+        for k in range(8):
+            _look(rp, two_rooms, (x, y, k * math.pi / 4.0))
+    assert rp.grid.readings > 0
+    assert not rp.found().any()  # every echo came off a line of the map
+    route = rp.plan((1000.0, 1000.0), (7000.0, 3000.0))
+    assert route is not None and len(route) >= 2 and not rp.blocked(route)
+
+
+def test_forget_drops_what_the_sonar_found_and_keeps_the_map() -> None:
+    p = params_for("p3dx")
+    room = World("room", np.array([[-1000.0, -2000.0, 8000.0, -2000.0],
+                                   [8000.0, -2000.0, 8000.0, 2000.0],
+                                   [8000.0, 2000.0, -1000.0, 2000.0],
+                                   [-1000.0, 2000.0, -1000.0, -2000.0]]), np.zeros((0, 4)))
+    rp = GridReplanner([(d.x_mm, d.y_mm, d.th_deg) for d in p.sonar_poses], (0.0, 0.0),
+                       215.0, 100.0, base=room)
+    prior = rp.grid.log_odds.copy()
+    building = World("room+box", room.walls, box_segments(3500.0, 0.0, 600.0, 600.0))
+    for k in range(16):
+        _look(rp, building, (1500.0, 0.0, k * math.pi / 8.0))
+    assert rp.found().any()
+    rp.forget()
+    assert not rp.found().any()
+    assert np.array_equal(rp.grid.log_odds, prior)  # the map's cells are still the map's

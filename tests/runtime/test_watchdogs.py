@@ -120,7 +120,7 @@ def test_backoffs_are_bounded_then_stalled(tmp_path: Path) -> None:
 
 
 def test_goal_behind_a_wall_ends_no_progress(tmp_path: Path) -> None:
-    # the watchdog alone: no routes on the sonar grid (see the next test for those)
+    # the watchdog alone: no routes on the sonar grid (tests/mapping has those)
     out = _mission(tmp_path, FaultSettings(), goal_mm=(15000.0, 0.0), progress_window_s=8.0,
                    on_stall="backoff", replans=0)
     res = out.result
@@ -133,16 +133,6 @@ def test_goal_behind_a_wall_ends_no_progress(tmp_path: Path) -> None:
     health = [json.loads(line) for line in (tmp_path / "health.jsonl").read_text().splitlines()]
     assert health[0]["recoveries"] == 0 and health[-1]["recoveries"] == 1
 
-
-def test_a_goal_outside_the_room_ends_unreachable_once_the_grid_closes_round_the_robot(
-        tmp_path: Path) -> None:
-    # the goal lies beyond open_room's walls: the routes on the sonar grid find no way out
-    out = _mission(tmp_path, FaultSettings(), goal_mm=(15000.0, 0.0), progress_window_s=8.0)
-    res = out.result
-    assert res.outcome == "unreachable" and exit_code("unreachable") == 1, res.message
-    assert res.final_error_mm > 5000
-    # it stopped when the grid closed round it, before the mission's time limit
-    assert res.elapsed_s < mission_timeout_s(_cfg(), (0.0, 0.0), (15000.0, 0.0))
 
 
 def test_timeout_option_bounds_the_mission(tmp_path: Path) -> None:

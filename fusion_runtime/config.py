@@ -145,12 +145,12 @@ class LoopConfig(Section):
     progress_recoveries: int = Field(1, ge=0, le=5)
     # Without a map, a no-progress window is first answered with a route to the goal on the
     # sonar grid (unseen cells free), up to this many times a mission, before any recovery
-    # turn (fusion_runtime/mapping); 0: never. While it follows such a route, or a map's
-    # route, every replan_check_s of robot time (after the command) the route is checked
-    # against the grid and planned again when the sonar has found something on it. When the
-    # grid leaves no route for the body at all, the mission ends unreachable, the robot
-    # stopped: at once after a no-progress window, else once the robot is within
-    # unreachable_sight_mm of where its route is blocked.
+    # turn (fusion_runtime/mapping); 0: never. On a map, every replan_check_s of robot time
+    # (after the command) the route is checked against the grid and planned again when the
+    # sonar has found something on it that the map lacks. When the grid leaves no route for
+    # the body at all, the mission ends unreachable, the robot stopped: at once after a
+    # no-progress window, else once the robot is within unreachable_sight_mm of where its
+    # route is blocked.
     replans: int = Field(2, ge=0, le=10)
     replan_check_s: float = Field(1.0, gt=0)
     unreachable_sight_mm: float = Field(1500.0, gt=0)

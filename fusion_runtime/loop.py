@@ -211,7 +211,7 @@ class ControlLoop:
         self._stop_requested: str | None = None
         self._unreachable: str | None = None  # why the grid proved the goal unreachable
         self._mapping_sure = True  # the pose was sure enough to map from at the last SIP
-        self._next_route_check = 0.0  # robot s: when a replanned route is checked next
+        self._next_route_check = 0.0  # robot s: when a map's route is checked next
         self._compute = deque[float](maxlen=2000)
         self._goal = [0.0, 0.0]
         self._st: RobotState = driver.state  # type: ignore[assignment]  # set by begin()
@@ -631,10 +631,10 @@ class ControlLoop:
         return sure
 
     def _replan(self, t: float, x: float, y: float, goal: list[float], safety: Safety) -> bool:
-        """No progress without a map: a route to the goal round what the sonar has seen, if
-        the replanner has one that turns somewhere (a straight line is what failed), and
-        this mission has replans left. Whether it took one; when the grid leaves no route at
-        all, the next cycle ends the mission ``unreachable``."""
+        """No progress: a route to the goal round what the sonar has seen (and the map, when
+        the grid has one), if the replanner has one that turns somewhere (a straight line is
+        what failed), and this mission has replans left. Whether it took one; when the grid
+        leaves no route at all, the mission ends ``unreachable`` in this cycle."""
         rp = self.replanner
         if rp is None or not self.cfg.loop.replans or not self._mapping_sure or (
                 self.route is not None and not self._replans and rp.base is None):
@@ -664,10 +664,9 @@ class ControlLoop:
         """A map's route that runs into what the sonar has found since: plan again from
         (x, y) mm and take the new route (no replan is counted: the way is still being
         found). No route at all ends the mission ``unreachable`` at the next cycle, once the
-        robot is within
-        ``loop.unreachable_sight_mm`` of where its route is blocked: an echo seen from afar
-        is drawn across half a metre of cells, and a doorway may look closed until the robot
-        sees it from near."""
+        robot is within ``loop.unreachable_sight_mm`` of where its route is blocked: an echo
+        seen from afar is drawn across half a metre of cells, and a doorway may look closed
+        until the robot sees it from near."""
         rp, route = self.replanner, self.route
         if rp is None or route is None:
             return

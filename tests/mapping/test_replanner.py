@@ -8,6 +8,7 @@ import math
 import tempfile
 from pathlib import Path
 from types import SimpleNamespace
+from typing import Any
 
 import numpy as np
 import pytest
@@ -97,14 +98,22 @@ def test_an_office_where_the_controllers_get_stuck_is_finished_on_a_replanned_ro
     assert done["safety"]["replans"] >= 1  # type: ignore[index]
 
 
-def test_with_a_map_only_what_the_map_lacks_is_found_and_routed_round() -> None:
+# a 9 m x 4 m room, the map of the tests below
+ROOM = World("room", np.array([[-1000.0, -2000.0, 8000.0, -2000.0],
+                               [8000.0, -2000.0, 8000.0, 2000.0],
+                               [8000.0, 2000.0, -1000.0, 2000.0],
+                               [-1000.0, 2000.0, -1000.0, -2000.0]]), np.zeros((0, 4)))
+
+
+def _map_replanner(base: World, **kwargs: Any) -> GridReplanner:
     p = params_for("p3dx")
-    room = World("room", np.array([[-1000.0, -2000.0, 8000.0, -2000.0],
-                                   [8000.0, -2000.0, 8000.0, 2000.0],
-                                   [8000.0, 2000.0, -1000.0, 2000.0],
-                                   [-1000.0, 2000.0, -1000.0, -2000.0]]), np.zeros((0, 4)))
-    rp = GridReplanner([(d.x_mm, d.y_mm, d.th_deg) for d in p.sonar_poses], (0.0, 0.0),
-                       215.0, 100.0, base=room, plan_resolution_mm=50.0)
+    return GridReplanner([(d.x_mm, d.y_mm, d.th_deg) for d in p.sonar_poses], (0.0, 0.0),
+                         215.0, 100.0, base=base, **kwargs)
+
+
+def test_with_a_map_only_what_the_map_lacks_is_found_and_routed_round() -> None:
+    room = ROOM
+    rp = _map_replanner(room, plan_resolution_mm=50.0)
     straight = [(0.0, 0.0), (6000.0, 0.0)]
     assert not rp.found().any() and not rp.blocked(straight)
     # the building has a box on the straight line that the map does not have
@@ -160,9 +169,7 @@ def test_echoes_the_map_explains_find_nothing_in_the_building_the_map_draws() ->
 
     two_rooms = load_world(str(Path(__file__).resolve().parents[1] / "maps" / "data"
                                / "two_rooms.map"))
-    p = params_for("p3dx")
-    rp = GridReplanner([(d.x_mm, d.y_mm, d.th_deg) for d in p.sonar_poses], (0.0, 0.0),
-                       215.0, 100.0, base=two_rooms, occupied_log_odds=0.5)
+    rp = _map_replanner(two_rooms, occupied_log_odds=0.5)
     # the robot's way from the Dock through the door to the desk, looking all round
     for x, y in [(1000.0, 1000.0), (2500.0, 1800.0), (3600.0, 2000.0), (4500.0, 2000.0),
                  (5500.0, 2000.0), (7000.0, 2000.0), (7000.0, 3000.0)]:
@@ -175,13 +182,8 @@ def test_echoes_the_map_explains_find_nothing_in_the_building_the_map_draws() ->
 
 
 def test_forget_drops_what_the_sonar_found_and_keeps_the_map() -> None:
-    p = params_for("p3dx")
-    room = World("room", np.array([[-1000.0, -2000.0, 8000.0, -2000.0],
-                                   [8000.0, -2000.0, 8000.0, 2000.0],
-                                   [8000.0, 2000.0, -1000.0, 2000.0],
-                                   [-1000.0, 2000.0, -1000.0, -2000.0]]), np.zeros((0, 4)))
-    rp = GridReplanner([(d.x_mm, d.y_mm, d.th_deg) for d in p.sonar_poses], (0.0, 0.0),
-                       215.0, 100.0, base=room)
+    room = ROOM
+    rp = _map_replanner(room)
     prior = rp.grid.log_odds.copy()
     building = World("room+box", room.walls, box_segments(3500.0, 0.0, 600.0, 600.0))
     for k in range(16):

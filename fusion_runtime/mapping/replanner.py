@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy import ndimage
 
 from fusion_runtime.config import Config
 from fusion_runtime.mapping.grid import SonarGrid
@@ -33,8 +34,6 @@ __all__ = ["GridReplanner", "replanner_for"]
 #: one arc of the cone draws a box half a metre wider at 2 m, too wide for the corridor it
 #: leaves passable, and the beams that pass beside the box later take the excess back
 _MAP_OCCUPIED = 1.5
-#: on a map, the echoes the grid takes (mm): see GridReplanner
-_MAP_RANGE_MM = 3000.0
 
 
 class GridReplanner:
@@ -64,12 +63,11 @@ class GridReplanner:
                                    y + half_size_mm), resolution_mm)
             self._known = np.zeros_like(self.grid.log_odds, dtype=bool)
         else:
-            # an echo arc is drawn the cone's width across: at 2 m that is 260 mm each side,
-            # within base_margin_mm of the line it came from; farther echoes would draw a
-            # map's own door frames into its doorways
-            self.grid = SonarGrid.for_world(base, resolution_mm=resolution_mm,
-                                            max_range_mm=_MAP_RANGE_MM)
-            self._known = _dilated(self.grid.occupied(), base_margin_mm / resolution_mm)
+            self.grid = SonarGrid.for_world(base, resolution_mm=resolution_mm)
+            # the cells within base_margin_mm of a map cell (centre to centre) are the map's
+            map_cells = self.grid.occupied()
+            self._known = (ndimage.distance_transform_edt(~map_cells) * resolution_mm
+                           <= base_margin_mm) if map_cells.any() else map_cells
         self.base = base
         self._prior = self.grid.log_odds.copy()  # what forget() goes back to
         self._mounts = [(float(mx), float(my), math.radians(mth)) for mx, my, mth in sonar_poses]
@@ -211,24 +209,6 @@ class GridReplanner:
             return None
         i = int(along[0])
         return (g.x0 + (cols[i] + 0.5) * g.resolution_mm, g.y0 + (rows[i] + 0.5) * g.resolution_mm)
-
-    def blocked(self, points: Sequence[tuple[float, float]]) -> bool:
-        """Whether :meth:`blocking` finds a place on ``points`` (mm)."""
-        return self.blocking(points) is not None
-
-
-def _dilated(mask: NDArray[np.bool_], cells: float) -> NDArray[np.bool_]:
-    """``mask`` grown by a disc of ``cells`` radius (in cells)."""
-    k = int(math.ceil(cells))
-    out = mask.copy()
-    nr, nc = mask.shape
-    for dr in range(-k, k + 1):
-        for dc in range(-k, k + 1):
-            if dr * dr + dc * dc > cells * cells or (dr == 0 and dc == 0):
-                continue
-            out[max(dr, 0):nr + min(dr, 0), max(dc, 0):nc + min(dc, 0)] |= \
-                mask[max(-dr, 0):nr + min(-dr, 0), max(-dc, 0):nc + min(-dc, 0)]
-    return out
 
 
 def replanner_for(sonar_poses: Sequence[tuple[float, float, float]],

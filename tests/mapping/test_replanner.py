@@ -47,14 +47,14 @@ def test_a_route_goes_round_the_wall_it_has_seen_and_through_its_door() -> None:
     rp = _replanner()
     # nothing seen yet: the straight line, which nothing blocks
     assert rp.plan((1000.0, 0.0), (5000.0, 0.0)) == [(1000.0, 0.0), (5000.0, 0.0)]
-    assert not rp.blocked([(1000.0, 0.0), (5000.0, 0.0)])
+    assert rp.blocking([(1000.0, 0.0), (5000.0, 0.0)]) is None
     for y in range(-1500, 1501, 250):  # drive along the wall's face, looking at it
         _look(rp, WALL, (2000.0, float(y), 0.0))
         _look(rp, WALL, (2000.0, float(y), math.pi / 2.0))
-    assert rp.blocked([(1000.0, 0.0), (5000.0, 0.0)])  # the straight line hits the wall
+    assert rp.blocking([(1000.0, 0.0), (5000.0, 0.0)]) is not None  # the straight line hits the wall
     route = rp.plan((2000.0, 0.0), (5000.0, 0.0))
     assert route is not None and len(route) >= 3
-    assert not rp.blocked(route)  # and the route round it does not
+    assert rp.blocking(route) is None  # and the route round it does not
     assert route[0] == (2000.0, 0.0) and route[-1] == (5000.0, 0.0)
     pts = np.array(route)
     crossing = [y0 + (3000.0 - x0) / (x1 - x0) * (y1 - y0)
@@ -115,7 +115,7 @@ def test_with_a_map_only_what_the_map_lacks_is_found_and_routed_round() -> None:
     room = ROOM
     rp = _map_replanner(room, plan_resolution_mm=50.0)
     straight = [(0.0, 0.0), (6000.0, 0.0)]
-    assert not rp.found().any() and not rp.blocked(straight)
+    assert not rp.found().any() and rp.blocking(straight) is None
     # the building has a box on the straight line that the map does not have
     building = World("room+box", room.walls, box_segments(3500.0, 0.0, 600.0, 600.0))
     for k in range(16):
@@ -130,9 +130,9 @@ def test_with_a_map_only_what_the_map_lacks_is_found_and_routed_round() -> None:
     inside = (np.abs(ys) < 2000.0) & (xs > -1000.0) & (xs < 8000.0)
     assert inside.any()
     assert np.all(np.abs(xs[inside] - 3500.0) <= 600.0) and np.all(np.abs(ys[inside]) <= 600.0)
-    assert rp.blocked(straight)
+    assert rp.blocking(straight) is not None
     route = rp.plan((1500.0, 0.0), (6000.0, 0.0))
-    assert route is not None and not rp.blocked(route)
+    assert route is not None and rp.blocking(route) is None
     assert max(abs(py) for _, py in route) >= 300.0 + 215.0  # round the box, not through it
 
 
@@ -178,7 +178,7 @@ def test_echoes_the_map_explains_find_nothing_in_the_building_the_map_draws() ->
     assert rp.grid.readings > 0
     assert not rp.found().any()  # every echo came off a line of the map
     route = rp.plan((1000.0, 1000.0), (7000.0, 3000.0))
-    assert route is not None and len(route) >= 2 and not rp.blocked(route)
+    assert route is not None and len(route) >= 2 and rp.blocking(route) is None
 
 
 def test_forget_drops_what_the_sonar_found_and_keeps_the_map() -> None:

@@ -40,7 +40,7 @@ CASES = ("box", "closed", "closed_nomap")
 LIMIT_S = 60.0
 
 
-def box_across_route(world: Any, side_mm: float) -> tuple[float, float]:
+def box_across_route(world: Any) -> tuple[float, float]:
     """The centre (mm) of the longest leg of ``world``'s route from its start to its goal
     (the map's own planner): where a box the map does not have blocks the direct way."""
     from fusion_runtime.config import Config
@@ -70,7 +70,7 @@ def run_case(case: str, seed: int, side_mm: float = 1400.0,
         map_path, world_path = tmp / "map.map", tmp / "building.map"
         map_path.write_text(dump_map(office), encoding="utf-8")
         if case == "box":
-            cx, cy = box_across_route(office, box_mm)
+            cx, cy = box_across_route(office)
             building = World(office.name, office.walls,
                              np.concatenate((office.obstacles.reshape(-1, 4),
                                              box_segments(cx, cy, box_mm, box_mm))),

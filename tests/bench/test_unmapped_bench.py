@@ -16,7 +16,7 @@ from p2dx_maps.world_gen import random_office, walled_in_goal
 def test_the_box_sits_on_the_longest_leg_of_the_maps_own_route() -> None:
     office = random_office(5)
     assert office.goal is not None
-    cx, cy = box_across_route(office, 600.0)
+    cx, cy = box_across_route(office)
     pts = np.asarray(route_planner(office, Config()).plan(office.start[:2], office.goal).points)
     legs = np.hypot(*(pts[1:] - pts[:-1]).T)
     k = int(np.argmax(legs))

@@ -20,7 +20,6 @@ Lengths in mm, angles in rad, the map frame (x, y) throughout. numpy only.
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -70,7 +69,7 @@ class SonarGrid:
         self.readings = 0  # readings integrated
 
     @classmethod
-    def for_world(cls, world: World, margin_mm: float = 1000.0, **kwargs: Any) -> SonarGrid:
+    def for_world(cls, world: World, margin_mm: float = 1000.0, **kwargs: float) -> SonarGrid:
         """A grid over ``world``'s bounds plus ``margin_mm``, starting from its solids: every
         cell a line, point or box passes through starts at the clamp (occupied)."""
         xmin, ymin, xmax, ymax = world.bounds

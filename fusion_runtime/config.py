@@ -183,6 +183,7 @@ class TelemetryConfig(Section):
     queue_size: int = Field(256, ge=1)
     max_payload_bytes: int = Field(4096, ge=64)
     health_period_s: float = Field(1.0, gt=0)
+    grid_period_s: float = Field(1.0, ge=0)  # s between sonar grid samples; 0: none
 
 
 class MetricsConfig(Section):

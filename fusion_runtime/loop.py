@@ -23,6 +23,7 @@ from fusion_runtime.records import (
     CommandSample,
     CycleRecord,
     GoalRequest,
+    GridSample,
     HealthSample,
     LoopTelemetry,
     PoseCorrector,
@@ -62,12 +63,14 @@ class LoopListener(Protocol):
     def on_cycle(self, record: CycleRecord) -> None: ...
     def on_command(self, sample: CommandSample) -> None: ...
     def on_health(self, sample: HealthSample) -> None: ...
+    def on_grid(self, sample: GridSample) -> None: ...
     def on_connected(self) -> None: ...
     def on_disconnected(self) -> None: ...
 
 
 #: the LoopListener methods, each an event the loop emits
-_EVENTS = ("on_state", "on_cycle", "on_command", "on_health", "on_connected", "on_disconnected")
+_EVENTS = ("on_state", "on_cycle", "on_command", "on_health", "on_grid", "on_connected",
+           "on_disconnected")
 
 
 @dataclass(slots=True)
@@ -219,6 +222,7 @@ class ControlLoop:
         self._t = 0.0
         self._sip_times: deque[float] = deque(maxlen=20)
         self._next_health = 0.0
+        self._next_grid = 0.0  # mission s: when the grid goes to its listeners next
         self._holding = False
         self._reconnects = 0
         self.late = 0
@@ -328,6 +332,7 @@ class ControlLoop:
         self._t_start = self.driver.robot_clock.sip_s
         self._sip_times = deque(maxlen=20)
         self._next_health = 0.0
+        self._next_grid = 0.0
         self._stale = 0
         self._last_vel = 0.0
         self._holding = False
@@ -392,6 +397,9 @@ class ControlLoop:
                     self.origin = corrected
             if health_due:
                 self._emit("on_health", self._health(t, "connected", sip_times))
+            if t >= self._next_grid and self.cfg.telemetry.grid_period_s > 0.0:
+                self._next_grid = t + self.cfg.telemetry.grid_period_s
+                self._emit_grid(t)
             self._collector.tick()
 
     def link_lost(self, exc: Exception, resume: bool = False) -> RunResult | None:
@@ -436,8 +444,14 @@ class ControlLoop:
         result.late_cycles = self.late
         result.stale_cycles = self._stale
         result.reconnects = self._reconnects
+        self._emit_grid(t)
         self._emit("on_disconnected", None)
         return result
+
+    def _emit_grid(self, t: float) -> None:
+        """The sonar grid to the listeners that take it, if the mission has one."""
+        if self.replanner is not None and self._hook_table["on_grid"]:
+            self._emit("on_grid", self.replanner.sample(t + self.stamp_offset_s, self.frame))
 
     def _cycle(self, st: RobotState, t: float, t_robot: float, t_sip: float,
                x: float, y: float, th: float, err: float, goal: list[float],

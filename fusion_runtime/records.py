@@ -21,6 +21,7 @@ __all__ = [
     "CycleRecord",
     "CommandSample",
     "HealthSample",
+    "GridSample",
     "GoalRequest",
     "StopRequest",
     "NavFeedbackSample",
@@ -153,6 +154,28 @@ class HealthSample:
     unobserved_mm: float = 0.0  # how far the robot may have moved unobserved (mm, a bound)
     last_error: str = ""  # why the link went, or why the last connect try failed
     ros_dropped: int = 0  # records the ROS 2 node (serve --ros2) dropped: its queue was full
+
+
+@dataclass(frozen=True, slots=True)
+class GridSample:
+    """The mission's sonar occupancy grid (fusion_runtime.mapping), about once a second.
+
+    ``cells``: ``width`` × ``height`` signed bytes, row-major with x fastest, row 0 along the
+    grid's lower edge, the corner of cell (0, 0) at (``origin_x_mm``, ``origin_y_mm``) in
+    ``frame``; each cell ``resolution_mm`` square. A cell holds -1 where nothing is known,
+    else the probability that it is occupied in percent (0–100), as nav_msgs/OccupancyGrid.
+    Without a map only the part the sonar has seen is sent. ``found``: cells the sonar found
+    occupied that the map does not have (0 without a map)."""
+
+    t: float
+    frame: str
+    resolution_mm: float
+    origin_x_mm: float
+    origin_y_mm: float
+    width: int
+    height: int
+    cells: bytes
+    found: int = 0
 
 
 @dataclass(frozen=True, slots=True)
@@ -331,7 +354,8 @@ class Replanner(Protocol):
     progress (fusion_runtime.mapping): readings at a world pose (mm, mm, rad); a route start
     first, goal last (mm), an empty one when a way is left but none to follow, or None when
     there is no way through; whether a route (mm) runs into something found since, and
-    where; ``forget`` drops what the sonar found (read from a pose that proved wrong).
+    where; ``forget`` drops what the sonar found (read from a pose that proved wrong);
+    ``sample`` the grid as it stands, for the listeners.
     ``base``: the map the grid started from, if any (its routes are the grid's to check and
     replace)."""
 
@@ -346,6 +370,8 @@ class Replanner(Protocol):
 
     def plan(self, start_xy: tuple[float, float],
              goal_xy: tuple[float, float]) -> list[tuple[float, float]] | None: ...
+
+    def sample(self, t: float, frame: str) -> GridSample: ...
 
 
 class LoopTelemetry(Dropping, Protocol):

@@ -32,6 +32,7 @@ from p2dx_interface.telemetry import (
     CommandPayload,
     ControllerPayload,
     FusionPayload,
+    GridPayload,
     HealthPayload,
     StatePayload,
 )
@@ -40,7 +41,8 @@ from p2dx_interface.validate import REPLIES, REQUESTS, SCHEMAS, validate_model, 
 __all__ = [
     "keys", "PayloadError", "TelemetryConfigError", "TelemetryError",
     "StatePayload", "ControllerPayload", "FusionPayload", "CommandPayload", "HealthPayload",
-    "MODES", "BATTERY_LEVELS", "ErrorReply", "GoalInput", "StopInput", "CmdVelInput", "MotorsInput",
+    "GridPayload", "MODES", "BATTERY_LEVELS", "ErrorReply", "GoalInput", "StopInput",
+    "CmdVelInput", "MotorsInput",
     "MotorsReply", "StatusInput", "StatusReply", "NavGoalInput", "NavGoalReply",
     "NavFeedbackPayload", "NavResultPayload", "NavCancelInput", "NavCancelReply",
     "NavResultQuery", "InitialPoseInput", "InitialPoseReply", "NAV_OUTCOMES", "SCHEMAS",

@@ -9,7 +9,7 @@ from p2dx_interface.errors import TelemetryConfigError
 
 __all__ = [
     "ROOT", "validate_robot_name", "key_for", "key_suffix", "robot_of",
-    "STATE", "FUSION", "COMMAND", "HEALTH", "ALIVE", "CONFIG", "METRICS", "GOAL", "STOP",
+    "STATE", "FUSION", "COMMAND", "HEALTH", "GRID", "ALIVE", "CONFIG", "METRICS", "GOAL", "STOP",
     "CMD_VEL", "NAV_GOAL", "NAV_FEEDBACK", "NAV_RESULT", "NAV_CANCEL", "MOTORS", "STATUS",
     "INITIAL_POSE",
 ]
@@ -20,6 +20,7 @@ STATE = "state"  # publication, every SIP
 FUSION = "fusion"  # publication, every control cycle
 COMMAND = "command"  # publication, every command sent
 HEALTH = "health"  # publication, about once a second
+GRID = "grid"  # publication, about once a second: the sonar occupancy grid
 ALIVE = "alive"  # liveliness token while the robot is connected
 CONFIG = "config"  # queryable: the active configuration
 METRICS = "metrics"  # queryable: Table 3 so far

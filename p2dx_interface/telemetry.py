@@ -13,7 +13,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 __all__ = [
     "Payload", "StatePayload", "ControllerPayload", "FusionPayload", "CommandPayload",
-    "HealthPayload", "MODES", "BATTERY_LEVELS",
+    "HealthPayload", "GridPayload", "MODES", "BATTERY_LEVELS",
 ]
 
 #: what the robot is doing: nothing, driven by hand, or navigating to a goal
@@ -158,3 +158,29 @@ class HealthPayload(Payload):
     unobserved_mm: float = 0.0
     last_error: str = ""
     ros_dropped: int = 0
+
+
+class GridPayload(Payload):
+    """``p2dx/<robot>/grid``: the mission's sonar occupancy grid, about once a second
+    (``telemetry.grid_period_s``) and once more when the mission ends.
+
+    ``cells``: base64 of ``width`` × ``height`` signed bytes, row-major with x fastest, row 0
+    along the grid's lower edge; each cell ``resolution_mm`` square, the corner of cell (0, 0)
+    at (``origin_x_mm``, ``origin_y_mm``) in ``frame``. A byte is -1 where nothing is known,
+    else the percent probability that the cell is occupied (0–100): the values of
+    nav_msgs/OccupancyGrid. With a map the grid covers it and starts from its lines; without
+    one it is the box the sonar has seen. ``found``: cells the sonar found occupied that the
+    map does not have.
+    """
+
+    schema_: Literal["p2dx.grid/1"] = Field(default="p2dx.grid/1", alias="schema")
+    robot: str
+    t: float
+    frame: Literal["odometry", "map"] = "odometry"
+    resolution_mm: float
+    origin_x_mm: float
+    origin_y_mm: float
+    width: int
+    height: int
+    cells: str
+    found: int = 0

@@ -26,7 +26,13 @@ from p2dx_interface.nav import (
     NavResultPayload,
     NavResultQuery,
 )
-from p2dx_interface.telemetry import CommandPayload, FusionPayload, HealthPayload, StatePayload
+from p2dx_interface.telemetry import (
+    CommandPayload,
+    FusionPayload,
+    GridPayload,
+    HealthPayload,
+    StatePayload,
+)
 
 __all__ = ["SCHEMAS", "REQUESTS", "REPLIES", "validate_payload", "validate_model"]
 
@@ -36,6 +42,7 @@ SCHEMAS: dict[str, type[BaseModel]] = {
     keys.FUSION: FusionPayload,
     keys.COMMAND: CommandPayload,
     keys.HEALTH: HealthPayload,
+    keys.GRID: GridPayload,
     keys.GOAL: GoalInput,
     keys.STOP: StopInput,
     keys.CMD_VEL: CmdVelInput,

@@ -147,6 +147,25 @@ class SonarGrid:
             window[near & (dist2 >= arc_from * arc_from)] += self.l_occ
         np.clip(window, -self.clamp, self.clamp, out=window)
 
+    def seen(self) -> tuple[slice, slice] | None:
+        """The rows and columns of the smallest box that holds every cell with evidence (log
+        odds not 0, the map's cells included), or None while no cell has any."""
+        has = self.log_odds != 0.0
+        rows = np.flatnonzero(has.any(axis=1))
+        if not len(rows):
+            return None
+        cols = np.flatnonzero(has.any(axis=0))
+        return slice(int(rows[0]), int(rows[-1]) + 1), slice(int(cols[0]), int(cols[-1]) + 1)
+
+    def occupancy(self, window: tuple[slice, slice] | None = None) -> NDArray[np.int8]:
+        """The probability that each cell (of ``window``, rows and columns; all by default) is
+        occupied, in percent rounded (0–100), and -1 where nothing is known (log odds 0): the
+        values of nav_msgs/OccupancyGrid, rows y and columns x as ``log_odds``."""
+        lo = self.log_odds if window is None else self.log_odds[window]
+        percent = np.rint(100.0 / (1.0 + np.exp(-lo))).astype(np.int8)
+        percent[lo == 0.0] = -1
+        return percent
+
     def occupied(self, threshold: float = 0.0) -> NDArray[np.bool_]:
         """The cells whose log odds exceed ``threshold`` (0: more likely occupied than not)."""
         return self.log_odds > threshold  # type: ignore[no-any-return]

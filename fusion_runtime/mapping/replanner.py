@@ -7,8 +7,8 @@ when asked plans a route to the goal around every cell the sonar has found occup
 never seen count as free (the freespace assumption of D* Lite). The route is planned by the
 map missions' planner (``p2dx_maps.route.RoutePlanner``), with the occupied cells as small
 solid squares, so it keeps the same clearance and goes through the middle of the gaps it
-finds. While the robot follows such a route, :meth:`GridReplanner.blocked` tells whether
-the sonar has since found something on it. When the grid leaves no way through at all,
+finds. While the robot follows such a route, :meth:`GridReplanner.blocking` tells whether
+the sonar has since found something on it, and where. When the grid leaves no way through at all,
 ``plan`` says so (None): the goal cannot be reached for this body, which is what the loop's
 ``unreachable`` outcome rests on. Lengths in mm, angles in rad, the mission's world frame.
 """
@@ -25,6 +25,7 @@ from scipy import ndimage
 
 from fusion_runtime.config import Config
 from fusion_runtime.mapping.grid import SonarGrid
+from fusion_runtime.records import GridSample
 from p2dx_maps.route import NoRouteError, RoutePlanner
 from p2dx_maps.world import World, box_segments
 
@@ -118,6 +119,19 @@ class GridReplanner:
     def found(self) -> NDArray[np.bool_]:
         """The cells the sonar found occupied that the base map does not explain."""
         return self.grid.occupied(self.occupied_log_odds) & ~self._known  # type: ignore[no-any-return]
+
+    def sample(self, t: float, frame: str) -> GridSample:
+        """The grid as it stands at mission time ``t`` (s), in ``frame``: with a map all of
+        it, without one the box the sonar has seen (its first cell while it has seen
+        nothing)."""
+        g = self.grid
+        whole = (slice(0, g.nrows), slice(0, g.ncols))
+        window = whole if self.base is not None else g.seen() or (slice(0, 1), slice(0, 1))
+        cells = g.occupancy(window)
+        rows, cols = window
+        return GridSample(t, frame, g.resolution_mm, g.x0 + cols.start * g.resolution_mm,
+                          g.y0 + rows.start * g.resolution_mm, int(cells.shape[1]),
+                          int(cells.shape[0]), cells.tobytes(), int(np.count_nonzero(self.found())))
 
     def solids(self) -> World:
         """The found cells as a world of small solid squares (one per cell)."""

@@ -21,6 +21,7 @@ from fusion_runtime.report.jsonl import Row, read_jsonl
 from fusion_runtime.report.metrics import PAPER_TABLE3
 from fusion_runtime.report.run_folder import moving_span, truth_metrics
 from p2dx_maps.map_format import load_map
+from p2dx_maps.occupancy_file import OccupancyImage, read_occupancy
 
 __all__ = [
     "RunData",
@@ -73,10 +74,12 @@ class RunData:
     cycles: list[Row]
     states: list[Row]
     truth: list[Row]
+    grid: OccupancyImage | None = None  # the sonar grid at the end (grid.yaml, grid.pgm)
 
 
 def load_run(run_dir: Path) -> RunData:
-    """Read run.json, metrics.json, cycles.jsonl, states.jsonl and truth.jsonl (optional).
+    """Read run.json, metrics.json, cycles.jsonl, states.jsonl, and truth.jsonl and the sonar
+    grid (grid.yaml with grid.pgm) where they are.
 
     Raises:
         FileNotFoundError: if ``run_dir`` or its cycles.jsonl does not exist.
@@ -98,6 +101,7 @@ def load_run(run_dir: Path) -> RunData:
         cycles=read_jsonl(run_dir / "cycles.jsonl"),
         states=read_jsonl(run_dir / "states.jsonl"),
         truth=truth,
+        grid=read_occupancy(run_dir / "grid.yaml") if (run_dir / "grid.yaml").exists() else None,
     )
 
 
@@ -267,6 +271,12 @@ def render_report(data: RunData) -> str:
     coll = metrics.get("collisions")
     lines.append(f"- collisions: {_MISSING if coll is None else int(coll)}")
     lines += _route_lines(run)
+    if data.grid is not None:
+        g = data.grid
+        lines.append(f"- sonar grid at the end: {g.cells.shape[1]} x {g.cells.shape[0]} cells of "
+                     f"{g.resolution_mm:g} mm, {int((g.cells == 100).sum())} occupied, "
+                     f"{int((g.cells == 0).sum())} free (grid.pgm, grid.yaml: map_server's "
+                     "files)")
     lines += ["", "## Table 3: performance indexes", "", table3_markdown(metrics).rstrip("\n"), ""]
     period = float(metrics.get("smoothness_period_s") or 0.2)
     lines.append(f"Smoothness is the mean |Δθ| between headings resampled every {period:g} s; "
@@ -318,7 +328,7 @@ def write_report(
     out = data.run_dir
     plots.plot_path(out / "path.png", data.cycles, data.states, segs, poses,
                     data.run.get("start"), data.run.get("goal"), data.truth, dpi,
-                    route_mm=(data.run.get("route") or {}).get("points"))
+                    route_mm=(data.run.get("route") or {}).get("points"), grid=data.grid)
     plots.plot_energy(out / "energy.png", data.cycles, dpi)
     plots.plot_covariances(out / "covariances.png", data.cycles, dpi)
     plots.plot_commands(out / "commands.png", data.cycles, dpi)

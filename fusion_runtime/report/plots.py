@@ -15,6 +15,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
+from p2dx_maps.occupancy_file import OccupancyImage
+
 __all__ = [
     "CONTROLLER_ORDER",
     "sonar_hit_points",
@@ -130,12 +132,16 @@ def plot_path(
     truth: Sequence[Row] = (),
     dpi: int = 100,
     route_mm: Sequence[Sequence[float]] | None = None,
+    grid: OccupancyImage | None = None,
 ) -> Path:
-    """Figure 5: map segments, sonar hit points, the planned route and its waypoints (a map
-    mission), the path the runtime believed (localized when the states say ``mcl``, with the
-    dead-reckoned path beside it), the true path, start and goal (m)."""
+    """Figure 5: the sonar grid at the end (grey unknown, white free, dark occupied), map
+    segments, sonar hit points, the planned route and its waypoints (a map mission), the path
+    the runtime believed (localized when the states say ``mcl``, with the dead-reckoned path
+    beside it), the true path, start and goal (m)."""
     fig = Figure(figsize=(8, 6))
     ax = fig.add_subplot(1, 1, 1)
+    if grid is not None:
+        _draw_grid(ax, grid)
     if segments is not None and len(segments):
         seg = np.asarray(segments, dtype=float).reshape(-1, 4) / 1000.0
         xs = np.column_stack((seg[:, 0], seg[:, 2], np.full(len(seg), np.nan))).ravel()
@@ -188,6 +194,19 @@ def plot_path(
     ax.grid(True, lw=0.3)
     ax.legend(loc="best", fontsize=8)
     return _save(fig, path, dpi)
+
+
+def _draw_grid(ax: Axes, grid: OccupancyImage) -> None:
+    """The occupancy grid beneath everything else, in the map frame (m)."""
+    shade = np.full(grid.cells.shape, 0.82)  # unknown
+    shade[grid.cells == 0] = 1.0
+    shade[grid.cells == 100] = 0.3
+    h, w = grid.cells.shape
+    x0, y0 = grid.origin_mm[0] / 1000.0, grid.origin_mm[1] / 1000.0
+    res = grid.resolution_mm / 1000.0
+    ax.imshow(shade, cmap="gray", vmin=0.0, vmax=1.0, origin="lower", interpolation="nearest",
+              extent=(x0, x0 + w * res, y0, y0 + h * res), zorder=0)
+    ax.plot([], [], "s", color="0.3", ms=5, label="sonar grid (occupied)")
 
 
 def plot_energy(path: Path, cycles: Sequence[Row], dpi: int = 100) -> Path:

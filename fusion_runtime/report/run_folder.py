@@ -9,9 +9,18 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import IO, Any, cast
 
-from fusion_runtime.records import CommandSample, CycleRecord, HealthSample, StateSample
+import numpy as np
+
+from fusion_runtime.records import (
+    CommandSample,
+    CycleRecord,
+    GridSample,
+    HealthSample,
+    StateSample,
+)
 from fusion_runtime.report.jsonl import to_jsonable
 from fusion_runtime.report.metrics import MetricsAccumulator
+from p2dx_maps.occupancy_file import write_occupancy
 from p2dx_records.worker import QueuedWorker
 
 __all__ = ["RunFolderWriter", "MetricsListener", "truth_metrics", "moving_span", "write_metrics"]
@@ -40,7 +49,8 @@ def _line(fh: IO[str], obj: Any) -> None:
 
 class RunFolderWriter(QueuedWorker):
     """Streams cycles.jsonl, states.jsonl, commands.jsonl and health.jsonl; ``finish`` writes
-    metrics.json.
+    metrics.json. The last sample of the sonar grid is written on close as grid.pgm and
+    grid.yaml, the files of ROS's map_server (p2dx_maps.occupancy_file).
 
     The loop thread only puts the record on a bounded queue (no JSON, no file I/O there); a
     writer thread encodes and writes it. When the queue is full the record is dropped and
@@ -58,6 +68,7 @@ class RunFolderWriter(QueuedWorker):
         }
         super().__init__(queue_size, "run-folder")
         self.write_errors = 0
+        self._grid: GridSample | None = None  # the last grid sample, written on close
         self.start_worker()
 
     def _put(self, name: str, record: object) -> None:
@@ -66,6 +77,9 @@ class RunFolderWriter(QueuedWorker):
     def take(self, item: object) -> None:
         """Write one record as a JSON line of its stream (on the writer thread)."""
         name, record = cast(tuple[str, object], item)
+        if isinstance(record, GridSample):
+            self._grid = record
+            return
         try:
             _line(self._files[name], record)
         except (OSError, ValueError, TypeError):
@@ -83,6 +97,9 @@ class RunFolderWriter(QueuedWorker):
     def on_health(self, sample: HealthSample) -> None:
         self._put("health", sample)
 
+    def on_grid(self, sample: GridSample) -> None:
+        self._put("grid", sample)
+
     def close(self) -> None:
         """Write what is queued, stop the writer thread and close the files. Idempotent."""
         if not self.stop_worker(timeout_s=60.0):  # every queued record is written first
@@ -90,6 +107,14 @@ class RunFolderWriter(QueuedWorker):
         for fh in self._files.values():
             if not fh.closed:
                 fh.close()
+        g = self._grid
+        if g is not None:
+            cells = np.frombuffer(g.cells, dtype=np.int8).reshape(g.height, g.width)
+            try:
+                write_occupancy(self.dir / "grid", cells, g.resolution_mm,
+                                (g.origin_x_mm, g.origin_y_mm))
+            except OSError:
+                self.write_errors += 1
 
     def finish(self, metrics: Mapping[str, Any]) -> Path:
         """Close the streams and write metrics.json; returns its path."""

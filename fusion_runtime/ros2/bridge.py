@@ -2,7 +2,7 @@
 
 Theory of operation. :class:`RosBridge` is two things to the service:
 
-- **a listener.** The loop calls ``on_state`` and ``on_health``; each call is one
+- **a listener.** The loop calls ``on_state``, ``on_health`` and ``on_grid``; each call is one
   ``put_nowait`` of (record, wall stamp) onto a bounded queue. A full queue drops the record
   and counts it (:attr:`RosBridge.dropped`, published in health as ``ros_dropped``), so a slow
   or absent ROS subscriber, DDS or the message building never delay a SIP's command. One
@@ -16,9 +16,10 @@ Theory of operation. :class:`RosBridge` is two things to the service:
 
 Names, under the node's namespace (default ``/RosAria``, node ``p2dx``), as RosAria's:
 ``pose``, ``sonar_pointcloud2`` (only while subscribed), ``sonar/range_0..15``,
-``battery_voltage``, ``motors_state`` (transient local), ``map`` (transient local, with
-``--map``), ``cmd_vel``, ``enable_motors``, ``disable_motors``, ``set_motors``,
-``cancel_goal``; and the global ``/diagnostics``, ``/goal_pose``, ``/initialpose``.
+``battery_voltage``, ``motors_state`` (transient local), ``map`` (transient local: the
+``--map`` at start, then each goal's sonar grid about once a second), ``cmd_vel``,
+``enable_motors``, ``disable_motors``, ``set_motors``, ``cancel_goal``; and the global
+``/diagnostics``, ``/goal_pose``, ``/initialpose``.
 
 rclpy and the message packages are imported in :meth:`RosBridge.start` and the callbacks only.
 """
@@ -33,9 +34,12 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any, cast
 
+import numpy as np
+
 from fusion_runtime.records import (
     CancelRequest,
     CmdVelRequest,
+    GridSample,
     HealthSample,
     InitialPoseRequest,
     MotorsRequest,
@@ -46,7 +50,7 @@ from fusion_runtime.records import (
 )
 from fusion_runtime.ros2 import messages
 from fusion_runtime.ros2.available import Ros2Unavailable, require_rclpy
-from fusion_runtime.ros2.occupancy import rasterize
+from fusion_runtime.ros2.occupancy import Grid, rasterize
 from fusion_runtime.ros2.units import (
     m_to_mm,
     pose_spread_mm,
@@ -80,7 +84,9 @@ class RosBridge(QueuedWorker):
         min_range_mm, max_range_mm: the sonar's range (sensor_msgs/Range's limits).
         namespace: the node's namespace; node_name its name.
         domain_id: ROS_DOMAIN_ID (None: the environment's, else 0).
-        world: the service's map, published once on ``map``; None for no map.
+        world: the service's map, published once on ``map``; None for no map. A goal's sonar
+            grid then replaces it there, about once a second, in the service's frame (``map``
+            with a map, ``odom`` without), as a mapping node's map would.
         map_resolution_mm: the map's cell size.
         reply_timeout_s: how long a service waits for the loop's answer (wall s).
         queue_size: records held for the publishing thread at most (more are dropped).
@@ -204,8 +210,8 @@ class RosBridge(QueuedWorker):
                             callback_group=group)
         node.create_service(SetBool, "set_motors", self._on_set_motors, callback_group=group)
         node.create_service(Trigger, "cancel_goal", self._on_cancel_goal, callback_group=group)
+        pubs["map"] = node.create_publisher(OccupancyGrid, "map", latched)
         if self.world is not None:
-            pubs["map"] = node.create_publisher(OccupancyGrid, "map", latched)
             grid = rasterize(self.world, self.map_resolution_mm)
             pubs["map"].publish(messages.occupancy_grid(grid, time.time()))
             self._log(f"map {self.world.name!r} published on {self._name('map')} "
@@ -248,13 +254,17 @@ class RosBridge(QueuedWorker):
         """Queue a health sample (about once a second)."""
         self._put((sample, time.time()))
 
+    def on_grid(self, sample: GridSample) -> None:
+        """Queue a goal's sonar grid (about once a second)."""
+        self._put((sample, time.time()))
+
     def poll(self) -> list[ServiceRequest]:
         """The requests received from ROS since the last call, oldest first."""
         return self._inbox.drain()
 
     # ------------------------------------------------------------ publishing thread
     def take(self, item: object) -> None:
-        """Publish one state or health record (on the publishing thread)."""
+        """Publish one state, health or grid record (on the publishing thread)."""
         record, stamp = cast(tuple[object, float], item)
         try:
             if isinstance(record, StateSample):
@@ -262,6 +272,13 @@ class RosBridge(QueuedWorker):
             elif isinstance(record, HealthSample):
                 self._pubs["diagnostics"].publish(messages.diagnostics(
                     record, self._stall, stamp, self.node_name, self.robot))
+                self.published += 1
+            elif isinstance(record, GridSample):
+                cells = np.frombuffer(record.cells, dtype=np.int8).reshape(record.height,
+                                                                           record.width)
+                grid = Grid(cells, record.resolution_mm, (record.origin_x_mm, record.origin_y_mm))
+                frame = messages.MAP_FRAME if record.frame == "map" else messages.ODOM_FRAME
+                self._pubs["map"].publish(messages.occupancy_grid(grid, stamp, frame))
                 self.published += 1
         except Exception as exc:  # noqa: BLE001 - a bad message must not end publishing
             self.publish_errors += 1

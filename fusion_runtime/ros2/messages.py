@@ -227,13 +227,13 @@ def diagnostics(h: HealthSample, stall: tuple[bool, bool], stamp_s: float, node:
     return msg
 
 
-def occupancy_grid(grid: Grid, stamp_s: float) -> Any:
-    """nav_msgs/OccupancyGrid in frame ``map`` (resolution m/cell, origin m)."""
+def occupancy_grid(grid: Grid, stamp_s: float, frame_id: str = MAP_FRAME) -> Any:
+    """nav_msgs/OccupancyGrid in ``frame_id`` (resolution m/cell, origin m)."""
     from nav_msgs.msg import OccupancyGrid
 
     msg = OccupancyGrid()
     msg.header.stamp = ros_time(stamp_s)
-    msg.header.frame_id = MAP_FRAME
+    msg.header.frame_id = frame_id
     msg.info.map_load_time = ros_time(stamp_s)
     msg.info.resolution = float(mm_to_m(grid.resolution_mm))
     msg.info.width = grid.width

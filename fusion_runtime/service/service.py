@@ -86,13 +86,14 @@ def battery_level(volts: float) -> str:
 
 
 class _GoalTap:
-    """Hands a goal's state, cycle and command records on to the service's listeners (its
-    health and link events are the service's own)."""
+    """Hands a goal's state, cycle, command and grid records on to the service's listeners
+    (its health and link events are the service's own)."""
 
     def __init__(self, listeners: Sequence[Any]) -> None:
-        self._state = [f for f in (getattr(x, "on_state", None) for x in listeners) if f]
-        self._cycle = [f for f in (getattr(x, "on_cycle", None) for x in listeners) if f]
-        self._command = [f for f in (getattr(x, "on_command", None) for x in listeners) if f]
+        self._state = _hooks(listeners, "on_state")
+        self._cycle = _hooks(listeners, "on_cycle")
+        self._command = _hooks(listeners, "on_command")
+        self._grid = _hooks(listeners, "on_grid")
 
     def on_state(self, sample: Any) -> None:
         for fn in self._state:
@@ -105,6 +106,15 @@ class _GoalTap:
     def on_command(self, sample: Any) -> None:
         for fn in self._command:
             fn(sample)
+
+    def on_grid(self, sample: Any) -> None:
+        for fn in self._grid:
+            fn(sample)
+
+
+def _hooks(listeners: Sequence[Any], name: str) -> list[Any]:
+    """The listeners' bound methods called ``name`` (listeners may lack it)."""
+    return [f for f in (getattr(x, name, None) for x in listeners) if f]
 
 
 class RobotService:
@@ -142,7 +152,7 @@ class RobotService:
         self.runs_dir = runs_dir
         self.listeners = list(listeners)
         self._tap = _GoalTap(self.listeners)
-        self._hooks = {name: [f for f in (getattr(x, name, None) for x in self.listeners) if f]
+        self._hooks = {name: _hooks(self.listeners, name)
                        for name in ("on_state", "on_command", "on_health", "on_connected",
                                     "on_disconnected", "on_nav_feedback", "on_nav_result")}
         self.sources = list(sources)

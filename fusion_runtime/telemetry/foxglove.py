@@ -4,7 +4,7 @@ MCAP channels, both fed by one loop listener (``FoxgloveView``).
 Theory of operation: the loop calls ``on_*`` with its frozen records; each call is one
 ``put_nowait`` on a bounded queue (full -> dropped and counted), exactly like
 ``TelemetryFanout``. A daemon worker turns the records into well-known Foxglove messages
-(SceneUpdate, FrameTransforms, PoseInFrame, PosesInFrame, PointCloud) and small JSON messages
+(SceneUpdate, FrameTransforms, PoseInFrame, PosesInFrame, PointCloud, Grid) and small JSON messages
 for the Plot panel, and logs them into up to two SDK contexts: the live one (WebSocket server)
 and the recording one (MCAP writer). Two contexts, because the map is sent once to the file
 but again to every WebSocket client that subscribes late.
@@ -29,7 +29,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from fusion_runtime.records import CommandSample, CycleRecord, HealthSample, StateSample
+import numpy as np
+
+from fusion_runtime.records import (
+    CommandSample,
+    CycleRecord,
+    GridSample,
+    HealthSample,
+    StateSample,
+)
 from fusion_runtime.telemetry.listener import QueuedListener
 from fusion_runtime.telemetry.schema import SCHEMAS, TelemetryError, key_suffix
 from p2dx_records.worker import IDLE
@@ -63,6 +71,7 @@ TOPICS = {
     "truth_pose": "/truth/pose",  # foxglove.PoseInFrame (map): the emulator's true pose
     "truth_path": "/truth/path",  # foxglove.PosesInFrame (map)
     "particles": "/particles",  # foxglove.PosesInFrame (map): the localization's particles
+    "grid": "/grid",  # foxglove.Grid (map): the sonar occupancy grid, about once a second
     "fused": "/fusion/fused",  # JSON: fused v, omega, total energy, phase
     "controller": "/fusion/controllers/{name}",  # JSON: v, omega, energy, covariances
     "command": "/command",  # JSON: VEL / RVEL sent
@@ -76,6 +85,7 @@ _GOAL_PERIOD_S = 1.0
 _PARTICLES_PERIOD_S = 0.5  # the particle cloud at most twice a (record-clock) second ...
 _PARTICLES_MAX = 1000  # ... every k-th particle, so that at most this many are sent
 _HOLD_S = 0.02  # longest wait for the cycle that follows a state
+_GRID_CELL_BYTES = 5  # a grid cell: red, green, blue, alpha, occupancy
 
 _FUSED_SCHEMA: dict[str, Any] = {
     "type": "object",
@@ -195,6 +205,7 @@ class _Channels:
         self.truth_pose = ch.PoseInFrameChannel(TOPICS["truth_pose"], context=ctx)
         self.truth_path = ch.PosesInFrameChannel(TOPICS["truth_path"], context=ctx)
         self.particles = ch.PosesInFrameChannel(TOPICS["particles"], context=ctx)
+        self.grid = ch.GridChannel(TOPICS["grid"], context=ctx)
         self.fused = fg.Channel(TOPICS["fused"], schema=_FUSED_SCHEMA, context=ctx)
         self.command = fg.Channel(TOPICS["command"], schema=_COMMAND_SCHEMA, context=ctx)
         self.controllers = {
@@ -443,6 +454,8 @@ class FoxgloveView(QueuedListener):
                 self._emit_cycle(item)
             elif isinstance(item, CommandSample):
                 self._emit_command(item)
+            elif isinstance(item, GridSample):
+                self._emit_grid(item)
             self._logged += 1
         except Exception:  # noqa: BLE001 - a bad record must not kill the worker
             self._errors += 1
@@ -613,6 +626,31 @@ class FoxgloveView(QueuedListener):
         with self._lock:
             for c in self._targets():
                 c.command.log(data, log_time=ns)
+
+    def _emit_grid(self, g: GridSample) -> None:
+        """The grid as RGBA cells (unknown clear, free pale, occupied dark) with the
+        occupancy itself (int8: -1 unknown, else percent) beside them."""
+        fg = self._fg
+        stamp, ns = self._stamp(g.t)
+        occ = np.frombuffer(g.cells, dtype=np.int8)
+        cells = np.empty((occ.size, _GRID_CELL_BYTES), dtype=np.uint8)
+        shade = (255.0 - 2.3 * np.clip(occ, 0, 100)).astype(np.uint8)  # 255 free .. 25 occupied
+        cells[:, 0] = cells[:, 1] = cells[:, 2] = shade
+        cells[:, 3] = np.where(occ < 0, 0, 160 + (occ.astype(np.int16) * 95) // 100)
+        cells[:, 4] = occ.view(np.uint8)
+        res = g.resolution_mm / 1000.0
+        u8, i8 = fg.PackedElementFieldNumericType.Uint8, fg.PackedElementFieldNumericType.Int8
+        fields = [fg.PackedElementField(name=name, offset=i, type=u8)
+                  for i, name in enumerate(("red", "green", "blue", "alpha"))]
+        fields.append(fg.PackedElementField(name="occupancy", offset=4, type=i8))
+        msg = fg.Grid(timestamp=stamp, frame_id="map",
+                      pose=self._pose(g.origin_x_mm / 1000.0, g.origin_y_mm / 1000.0, 0.0),
+                      column_count=g.width, cell_size=fg.Vector2(x=res, y=res),
+                      row_stride=g.width * _GRID_CELL_BYTES, cell_stride=_GRID_CELL_BYTES,
+                      fields=fields, data=cells.tobytes())
+        with self._lock:
+            for c in self._targets():
+                c.grid.log(msg, log_time=ns)
 
     # --- end ---------------------------------------------------------------------------------
     def close(self, timeout_s: float = 5.0) -> None:

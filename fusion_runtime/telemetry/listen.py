@@ -4,6 +4,7 @@ one-line view (or JSON lines); liveliness tokens are shown as ALIVE/GONE lines.
 
 from __future__ import annotations
 
+import base64
 import json
 import math
 import queue
@@ -12,6 +13,7 @@ import time
 from collections.abc import Callable
 from typing import Any, TextIO
 
+import numpy as np
 import zenoh
 
 from fusion_runtime.telemetry.schema import (
@@ -19,6 +21,7 @@ from fusion_runtime.telemetry.schema import (
     CommandPayload,
     FusionPayload,
     GoalInput,
+    GridPayload,
     HealthPayload,
     PayloadError,
     StatePayload,
@@ -79,13 +82,32 @@ def _stop(p: Any) -> str:
     return f"reason={s.reason!r}"
 
 
+def _grid(p: Any) -> str:
+    g: GridPayload = p
+    cells = np.frombuffer(base64.b64decode(g.cells), dtype=np.int8)
+    return (f"t={g.t:.3f} frame={g.frame} {g.width}x{g.height} of {g.resolution_mm:g}mm "
+            f"origin=({g.origin_x_mm:.0f},{g.origin_y_mm:.0f}) "
+            f"occupied={int((cells > 65).sum())} free={int(((cells >= 0) & (cells < 20)).sum())} "
+            f"unknown={int((cells < 0).sum())} found={g.found}")
+
+
+def _fields(p: Any) -> str:
+    """Any other payload: its fields but the schema and the robot, as key=value."""
+    values = p.model_dump(exclude={"schema_", "robot"}, by_alias=False)
+    return " ".join(f"{k}={v}" for k, v in values.items())
+
+
 _FORMATTERS: dict[str, Callable[[Any], str]] = {
     "state": _state, "fusion": _fusion, "command": _command, "health": _health,
-    "goal": _goal, "stop": _stop,
+    "goal": _goal, "stop": _stop, "grid": _grid,
 }
 
+#: the largest sample ``p2dx listen`` decodes (bytes): a building's grid is some 100 kB
+MAX_SAMPLE_BYTES = 1 << 24
 
-def format_sample(key: str, data: bytes, as_json: bool, max_payload_bytes: int = 65536) -> str:
+
+def format_sample(key: str, data: bytes, as_json: bool,
+                  max_payload_bytes: int = MAX_SAMPLE_BYTES) -> str:
     """One output line for a received sample (text view, JSON line or INVALID line)."""
     suffix = key_suffix(key)
     if suffix not in SCHEMAS:
@@ -102,7 +124,7 @@ def format_sample(key: str, data: bytes, as_json: bool, max_payload_bytes: int =
     if as_json:
         return json.dumps({"key": key, "payload": json.loads(data)})
     schema = getattr(model, "schema_", "?")
-    return f"{key} {schema} {_FORMATTERS[suffix](model)}"
+    return f"{key} {schema} {_FORMATTERS.get(suffix, _fields)(model)}"
 
 
 def run_listen(key: str = "p2dx/**", connect: list[str] | None = None, as_json: bool = False,

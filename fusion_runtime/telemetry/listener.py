@@ -6,6 +6,7 @@ from __future__ import annotations
 from fusion_runtime.records import (
     CommandSample,
     CycleRecord,
+    GridSample,
     NavFeedbackSample,
     NavResultSample,
     StateSample,
@@ -17,8 +18,8 @@ __all__ = ["QueuedListener", "STOP"]
 
 
 class QueuedListener(QueuedWorker):
-    """A loop listener whose work runs on its own thread: each state, cycle, command and
-    navigation record is one ``put`` (p2dx_records.worker: never blocking the loop, dropping
+    """A loop listener whose work runs on its own thread: each state, cycle, command, grid
+    and navigation record is one ``put`` (p2dx_records.worker: never blocking the loop, dropping
     and counting when full; waiting instead when ``lossless``, for a loop that keeps no
     wall-clock pace, and always for a goal's result)."""
 
@@ -38,6 +39,10 @@ class QueuedListener(QueuedWorker):
 
     def on_command(self, sample: CommandSample) -> None:
         """Queue the command sent this cycle."""
+        self._put(sample)
+
+    def on_grid(self, sample: GridSample) -> None:
+        """Queue a sample of the sonar grid (about once a second)."""
         self._put(sample)
 
     def on_nav_feedback(self, sample: NavFeedbackSample) -> None:

@@ -22,6 +22,7 @@ import zenoh
 from fusion_runtime.records import (
     CommandSample,
     CycleRecord,
+    GridSample,
     HealthSample,
     NavFeedbackSample,
     NavResultSample,
@@ -52,10 +53,10 @@ _log = logging.getLogger(__name__)
 _WAKE = object()  # sentinel that only wakes the worker (liveliness changes)
 
 #: the records the fan-out publishes, each on its key (schema.OUTPUT_SUFFIXES)
-Published = (StateSample | CycleRecord | CommandSample | HealthSample | NavFeedbackSample
-             | NavResultSample)
-_RECORDS = (StateSample, CycleRecord, CommandSample, HealthSample, NavFeedbackSample,
-            NavResultSample)
+Published = (StateSample | CycleRecord | CommandSample | HealthSample | GridSample
+             | NavFeedbackSample | NavResultSample)
+_RECORDS = (StateSample, CycleRecord, CommandSample, HealthSample, GridSample,
+            NavFeedbackSample, NavResultSample)
 
 
 class Sink(Protocol):
@@ -300,6 +301,10 @@ class ZenohTelemetry:
     def on_health(self, sample: HealthSample) -> None:
         """Publish on p2dx/<robot>/health at most every health_period_s."""
         self._fanout.on_health(sample)
+
+    def on_grid(self, sample: GridSample) -> None:
+        """Publish on p2dx/<robot>/grid (queued, never blocks)."""
+        self._fanout.on_grid(sample)
 
     def on_nav_feedback(self, sample: NavFeedbackSample) -> None:
         """Publish on p2dx/<robot>/nav/feedback (queued, never blocks)."""

@@ -7,6 +7,7 @@ import here: the loop may use the requests.
 
 from __future__ import annotations
 
+import base64
 import math
 from collections.abc import Callable, Iterable
 from typing import Any
@@ -18,6 +19,7 @@ from fusion_runtime.records import (
     ControllerOutput,
     CycleRecord,
     GoalRequest,
+    GridSample,
     HealthSample,
     NavFeedbackSample,
     NavResultSample,
@@ -33,6 +35,7 @@ from p2dx_interface.telemetry import (
     CommandPayload,
     ControllerPayload,
     FusionPayload,
+    GridPayload,
     HealthPayload,
     StatePayload,
 )
@@ -47,6 +50,7 @@ __all__ = [
     "FusionPayload",
     "CommandPayload",
     "HealthPayload",
+    "GridPayload",
     "GoalInput",
     "StopInput",
     "GoalRequest",
@@ -62,6 +66,7 @@ __all__ = [
     "fusion_payload",
     "command_payload",
     "health_payload",
+    "grid_payload",
     "nav_feedback_payload",
     "nav_result_payload",
     "to_request",
@@ -139,6 +144,16 @@ def health_payload(h: HealthSample, robot: str) -> HealthPayload:
     )
 
 
+def grid_payload(g: GridSample, robot: str) -> GridPayload:
+    """``grid`` from a GridSample (its cells in base64)."""
+    return GridPayload(
+        robot=robot, t=g.t, frame=g.frame,  # type: ignore[arg-type]
+        resolution_mm=g.resolution_mm, origin_x_mm=g.origin_x_mm, origin_y_mm=g.origin_y_mm,
+        width=g.width, height=g.height, cells=base64.b64encode(g.cells).decode("ascii"),
+        found=g.found,
+    )
+
+
 def nav_feedback_payload(f: NavFeedbackSample, robot: str) -> NavFeedbackPayload:
     """``nav/feedback`` from a NavFeedbackSample."""
     return NavFeedbackPayload(
@@ -166,6 +181,7 @@ OUTPUT_SUFFIXES: dict[type, tuple[str, Callable[[Any, str], BaseModel]]] = {
     CycleRecord: (keys.FUSION, fusion_payload),
     CommandSample: (keys.COMMAND, command_payload),
     HealthSample: (keys.HEALTH, health_payload),
+    GridSample: (keys.GRID, grid_payload),
     NavFeedbackSample: (keys.NAV_FEEDBACK, nav_feedback_payload),
     NavResultSample: (keys.NAV_RESULT, nav_result_payload),
 }

@@ -43,7 +43,7 @@ ALLOWED: dict[str, frozenset[str]] = {
                           "mapping"}),
     "ros2": frozenset({"p2dx_records", "p2dx_bridge", "p2dx_maps", "records", "config"}),
     "localization": frozenset({"p2dx_bridge", "p2dx_maps", "records", "config"}),
-    "mapping": frozenset({"p2dx_maps", "config"}),
+    "mapping": frozenset({"p2dx_maps", "records", "config"}),
     "experiments": frozenset({"p2dx_interface", "p2dx_client", "service", "localization", "p2dx_bridge",
         "p2dx_maps", "sim_device", "records", "waypoints",
                               "fusion", "config", "safety", "loop", "telemetry", "report",

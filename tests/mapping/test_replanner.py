@@ -192,3 +192,29 @@ def test_forget_drops_what_the_sonar_found_and_keeps_the_map() -> None:
     rp.forget()
     assert not rp.found().any()
     assert np.array_equal(rp.grid.log_odds, prior)  # the map's cells are still the map's
+
+
+def test_a_grid_sample_is_what_the_sonar_has_seen_and_on_a_map_all_of_it() -> None:
+    rp = _replanner()
+    empty = rp.sample(0.5, "odometry")
+    assert (empty.width, empty.height, empty.cells) == (1, 1, b"\xff")  # one unknown cell
+    for y in range(-1500, 1501, 500):
+        _look(rp, WALL, (2000.0, float(y), 0.0))
+    g = rp.sample(3.0, "odometry")
+    cells = np.frombuffer(g.cells, dtype=np.int8).reshape(g.height, g.width)
+    assert g.t == 3.0 and g.frame == "odometry" and g.resolution_mm == 100.0
+    # the box of what was seen: the front discs' cones from x = 2000 to the wall
+    assert 2000.0 < g.origin_x_mm <= 2200.0 and g.origin_x_mm + g.width * 100.0 > 3000.0
+    assert g.width < 100 and g.height < 100  # not the grid's 20 m square
+    row, col = int((0.0 - g.origin_y_mm) // 100), int((3000.0 - g.origin_x_mm) // 100)
+    assert cells[row, col] > 65  # the wall, occupied
+    assert 0 <= cells[row, col - 5] < 50  # in front of it, more likely free than not
+    assert (cells == -1).any() and g.found == int((rp.found()).sum()) > 0
+    p = params_for("p3dx")
+    on_map = GridReplanner([(d.x_mm, d.y_mm, d.th_deg) for d in p.sonar_poses], (0.0, 0.0),
+                           215.0, 100.0, base=WALL)
+    m = on_map.sample(0.0, "map")
+    grid = on_map.grid
+    assert (m.width, m.height) == (grid.ncols, grid.nrows) and m.found == 0
+    cells = np.frombuffer(m.cells, dtype=np.int8)
+    assert set(np.unique(cells)) == {-1, 98}  # the map's lines at the clamp, the rest unknown

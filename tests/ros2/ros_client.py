@@ -158,7 +158,13 @@ def cancel(node: Node) -> None:
     emit("cancel_goal", success=bool(res.success), message=str(res.message))
 
 
-def goal(node: Node, x: str, y: str, yaw_deg: str, frame: str = "odom") -> None:
+def goal(node: Node, x: str, y: str, yaw_deg: str, frame: str = "odom",
+         grid: str = "") -> None:
+    """A /goal_pose; with ``grid`` also the first ``map`` the goal's sonar grid fills (its
+    cells of 0.1 m, where the service's map has 0.05 m)."""
+    grids: list[OccupancyGrid] = []
+    node.create_subscription(OccupancyGrid, f"{NS}/map", lambda m: grids.append(m)
+                             if abs(m.info.resolution - 0.1) < 1e-6 else None, LATCHED)
     pub = node.create_publisher(PoseStamped, "/goal_pose", 10)
     wait_subscribers(node, pub, "/goal_pose")
     msg = PoseStamped()
@@ -170,6 +176,14 @@ def goal(node: Node, x: str, y: str, yaw_deg: str, frame: str = "odom") -> None:
     pub.publish(msg)
     emit("goal_sent")
     spin_for(node, 1.0)  # let reliable delivery finish before the process ends
+    if grid:
+        if not spin_until(node, lambda: bool(grids), 20.0):
+            fail("no sonar grid on map within 20 s of the goal")
+        m = grids[-1]
+        emit("grid", frame=m.header.frame_id, width=m.info.width, height=m.info.height,
+             unknown=sum(1 for c in m.data if c == -1), occupied=sum(1 for c in m.data if c > 65),
+             free=sum(1 for c in m.data if 0 <= c < 20), messages=len(grids),
+             origin=[m.info.origin.position.x, m.info.origin.position.y])
 
 
 def initialpose(node: Node, x: str, y: str, yaw_deg: str) -> None:

@@ -8,6 +8,7 @@ match before it sends. Without rclpy these tests fail (the client cannot start),
 
 from __future__ import annotations
 
+import base64
 import json
 import math
 import os
@@ -243,13 +244,16 @@ def test_set_motors_with_the_motors_fault_answers_the_reason(tmp_path: Path) -> 
 
 def test_goal_pose_reaches_the_point_and_its_result_is_on_zenoh(tmp_path: Path) -> None:
     domain = _DOMAIN + 6
-    with ros_served(tmp_path, domain, sim_args=("--speed", "2")) as r:
-        client = RosClient(domain, "goal", "1.2", "0.4", "0", "odom")
+    with ros_served(tmp_path, domain, sim_args=("--speed", "2"),
+                    subscribe=("nav/result", "grid")) as r:
+        client = RosClient(domain, "goal", "1.2", "0.4", "0", "odom", "grid")
         client.event("goal_sent", timeout_s=25.0)
+        grid = client.event("grid", timeout_s=30.0)
         assert client.finish() == 0
         box = r.received["nav/result"]
         assert wait_for(lambda: bool(box), timeout=30.0, step=0.05), "no nav/result"
         result = box[0]
+        zgrids = list(r.received["grid"])
         code, _, err = stop_process(r.serve)
         assert code == 0, err
     print(f"goal_pose result: {result['outcome']} at ({result['x_mm']:.0f}, "
@@ -257,6 +261,14 @@ def test_goal_pose_reaches_the_point_and_its_result_is_on_zenoh(tmp_path: Path) 
     assert result["outcome"] == "goal", result
     assert math.hypot(result["x_mm"] - 1200.0, result["y_mm"] - 400.0) < 250.0, result
     assert "/goal_pose (1.200, 0.400) m" in err and "accepted" in err, err
+    # the goal's sonar grid, on ROS's map (in odom: the service has no map) and on Zenoh
+    print(f"sonar grid on map: {grid['width']} x {grid['height']}, {grid['occupied']} occupied, "
+          f"{grid['free']} free, {grid['unknown']} unknown")
+    assert grid["frame"] == "odom" and grid["occupied"] > 0 and grid["free"] > 0, grid
+    assert grid["unknown"] > 0, grid
+    assert zgrids and all(g["frame"] == "odometry" and g["resolution_mm"] == 100.0
+                          for g in zgrids), zgrids[:1]
+    assert len(base64.b64decode(zgrids[-1]["cells"])) == zgrids[-1]["width"] * zgrids[-1]["height"]
 
 
 def test_initialpose_moves_the_localized_pose_and_its_covariance(tmp_path: Path) -> None:

@@ -4,16 +4,19 @@ view without the SDK: a clear exit 2 naming the extra, JSON-only recordings."""
 
 from __future__ import annotations
 
+import base64
 import json
 import subprocess
 import sys
 from collections import Counter
 from pathlib import Path
 
+import numpy as np
 import pytest
 from mcap.reader import make_reader
 
 from fusion_runtime.report.jsonl import read_jsonl
+from p2dx_maps.occupancy_file import read_occupancy
 
 pytest.importorskip("foxglove")
 
@@ -22,6 +25,7 @@ FOXGLOVE_CHANNELS = {
     "/pose": "foxglove.PoseInFrame", "/path": "foxglove.PosesInFrame",
     "/sonar": "foxglove.PointCloud", "/goal": "foxglove.PoseInFrame",
     "/truth/pose": "foxglove.PoseInFrame", "/truth/path": "foxglove.PosesInFrame",
+    "/grid": "foxglove.Grid",
 }
 
 
@@ -72,6 +76,27 @@ def test_foxglove_and_json_channels_with_their_schemas_and_counts(recorded: tupl
     for topic in ("/fusion/fused", "/fusion/controllers/goal", "p2dx/p2dx/fusion", "/command"):
         assert counts[topic] == cycles, topic
     assert 1 <= counts["/goal"] <= cycles
+    # the sonar grid once a second of the 55.7 s mission, and once more at its end
+    assert schema["p2dx/p2dx/grid"] == "p2dx.grid/1"
+    assert counts["/grid"] == counts["p2dx/p2dx/grid"]
+    assert 55 <= counts["/grid"] <= 58
+
+
+def test_the_run_folders_grid_is_the_last_grid_published(recorded: tuple[Path, Path]) -> None:
+    rec, run = recorded
+    with rec.open("rb") as fh:
+        last = [json.loads(m.data) for _s, _c, m in make_reader(fh).iter_messages(
+            topics=["p2dx/p2dx/grid"])][-1]
+    cells = np.frombuffer(base64.b64decode(last["cells"]), dtype=np.int8).reshape(
+        last["height"], last["width"])
+    saved = read_occupancy(run / "grid.yaml")
+    assert saved.cells.shape == cells.shape
+    assert saved.origin_mm == pytest.approx((last["origin_x_mm"], last["origin_y_mm"]))
+    assert saved.resolution_mm == pytest.approx(last["resolution_mm"])
+    # the file is trinary: unknown stays unknown, the rest falls on the thresholds
+    assert ((saved.cells == -1) == ((cells < 0) | ((cells >= 19.6) & (cells <= 65)))).all()
+    assert ((saved.cells == 100) == (cells > 65)).all()
+    assert (cells > 65).sum() > 100 and (cells == -1).sum() > 100 and (saved.cells == 0).sum() > 100
 
 
 def test_report_rebuilds_the_run_folder_from_the_recording(recorded: tuple[Path, Path],

@@ -7,13 +7,16 @@ import json
 import threading
 from collections.abc import Iterator
 
+import numpy as np
 import pytest
 
+from fusion_runtime.records import GridSample
 from fusion_runtime.telemetry.listen import format_sample, run_listen
 from fusion_runtime.telemetry.publisher import ZenohTelemetry
 from fusion_runtime.telemetry.schema import (
     command_payload,
     fusion_payload,
+    grid_payload,
     health_payload,
     state_payload,
 )
@@ -52,6 +55,26 @@ def test_text_lines_per_kind() -> None:
     assert format_sample("p2dx/p2dx/goal", b'{"x": 12, "y": 5}', False) == (
         "p2dx/p2dx/goal p2dx.goal/1 x=12.000m y=5.000m")
     assert format_sample("p2dx/p2dx/stop", b"{}", False) == "p2dx/p2dx/stop p2dx.stop/1 reason=''"
+
+
+def test_a_grid_line_counts_its_cells_and_a_building_sized_grid_is_not_refused() -> None:
+    cells = np.array([-1, 0, 100, 50, 10, -1], dtype=np.int8)
+    grid = _bytes(grid_payload(GridSample(2.0, "map", 100.0, -500.0, -200.0, 3, 2,
+                                          cells.tobytes(), 1), "p2dx"))
+    assert format_sample("p2dx/p2dx/grid", grid, False) == (
+        "p2dx/p2dx/grid p2dx.grid/1 t=2.000 frame=map 3x2 of 100mm origin=(-500,-200) "
+        "occupied=1 free=2 unknown=2 found=1")
+    big = np.full((190, 330), -1, dtype=np.int8)  # AMROffice.map's grid: 84 kB in base64
+    data = _bytes(grid_payload(GridSample(0.0, "map", 100.0, 0.0, 0.0, 330, 190, big.tobytes()),
+                               "p2dx"))
+    assert len(data) > 65536
+    assert "unknown=62700" in format_sample("p2dx/p2dx/grid", data, False)
+
+
+def test_a_payload_without_a_line_of_its_own_shows_its_fields() -> None:
+    data = b'{"schema": "p2dx.cmd_vel/1", "v_mm_s": 120, "w_deg_s": -5}'
+    assert format_sample("p2dx/p2dx/cmd_vel", data, False) == (
+        "p2dx/p2dx/cmd_vel p2dx.cmd_vel/1 v_mm_s=120.0 w_deg_s=-5.0")
 
 
 def test_invalid_and_unknown_lines() -> None:

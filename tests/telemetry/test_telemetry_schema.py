@@ -65,6 +65,7 @@ def test_every_schema_has_a_version_and_a_json_schema() -> None:
     versions = {s: m.model_fields["schema_"].default for s, m in SCHEMAS.items()}
     assert versions == {"state": "p2dx.state/2", "fusion": "p2dx.fusion/1",
                         "command": "p2dx.command/1", "health": "p2dx.health/1",
+                        "grid": "p2dx.grid/1",
                         "goal": "p2dx.goal/1", "stop": "p2dx.stop/1",
                         "cmd_vel": "p2dx.cmd_vel/1", "nav/feedback": "p2dx.nav_feedback/1",
                         "nav/result": "p2dx.nav_result/1"}

@@ -154,6 +154,16 @@ class LoopConfig(Section):
     replans: int = Field(2, ge=0, le=10)
     replan_check_s: float = Field(1.0, gt=0)
     unreachable_sight_mm: float = Field(1500.0, gt=0)
+    # After a reconnect without a localizer: the echoes of reanchor_s (robot s) are matched
+    # to the sonar grid, and the pose moved by at most reanchor_reach_mm / _deg each way
+    # (0 s: go on from the last known pose, as before; docs/mapping.md)
+    # A controller that closed its session (not one found still open, which drove on until
+    # its watchdog) is taken to have kept its speeds this long after the last SIP the host
+    # got, and then to have slowed down (fusion_runtime/blackout.py; docs/mapping.md)
+    stop_lag_s: float = Field(0.2, ge=0)
+    reanchor_s: float = Field(0.0, ge=0)
+    reanchor_reach_mm: float = Field(600.0, gt=0)
+    reanchor_reach_deg: float = Field(25.0, gt=0, le=90)
     # A tight fused turn (arc radius under 400 mm) that would sweep the body nearer than
     # 50 mm to a sonar echo of the last 3 s, over its next half second and its stop, turns
     # the other way when that is clear, else goes on straight while the lane ahead is open,

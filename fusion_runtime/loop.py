@@ -15,6 +15,7 @@ from typing import Protocol
 
 import numpy as np
 
+from fusion_runtime.blackout import coast
 from fusion_runtime.config import Config
 from fusion_runtime.echo_memory import EchoMemory
 from fusion_runtime.fusion.core import FusionCore
@@ -45,6 +46,7 @@ from fusion_runtime.recovery import (
 from fusion_runtime.safety import Safety, Verdict, mission_timeout_s
 from fusion_runtime.waypoints import WaypointFollower
 from p2dx_bridge.commands import Command
+from p2dx_bridge.config_packet import ConfigPacket
 from p2dx_bridge.driver import Driver
 from p2dx_bridge.errors import LinkLost, TransportError
 from p2dx_bridge.robot_state import FloatArray, RobotState
@@ -95,6 +97,16 @@ def to_world(st: RobotState, origin: tuple[float, float, float]) -> tuple[float,
     c, s = math.cos(th0), math.sin(th0)
     th = math.atan2(math.sin(st.heading_rad + th0), math.cos(st.heading_rad + th0))
     return x0 + c * st.x_mm - s * st.y_mm, y0 + s * st.x_mm + c * st.y_mm, th
+
+
+def _moved(pose: tuple[float, float, float],
+           motion: tuple[float, float, float]) -> tuple[float, float, float]:
+    """``pose`` (mm, mm, rad) after ``motion`` (forward mm, left mm, turn rad) in its frame."""
+    x, y, th = pose
+    fwd, left, dth = motion
+    c, s = math.cos(th), math.sin(th)
+    th += dth
+    return x + c * fwd - s * left, y + s * fwd + c * left, math.atan2(math.sin(th), math.cos(th))
 
 
 def _odometry_pose(st: RobotState) -> tuple[float, float, float]:
@@ -215,6 +227,9 @@ class ControlLoop:
         self._unreachable: str | None = None  # why the grid proved the goal unreachable
         self._mapping_sure = True  # the pose was sure enough to map from at the last SIP
         self._next_route_check = 0.0  # robot s: when a map's route is checked next
+        # after a reconnect: mission s when the held echoes are matched to the grid (-1: set
+        # at the next SIP), None when no match is due
+        self._anchor_due: float | None = None
         self._compute = deque[float](maxlen=2000)
         self._goal = [0.0, 0.0]
         self._st: RobotState = driver.state  # type: ignore[assignment]  # set by begin()
@@ -391,6 +406,8 @@ class ControlLoop:
                         and t_robot >= self._next_route_check):
                     self._next_route_check = t_robot + self.cfg.loop.replan_check_s
                     self._check_route(t, x, y, safety)
+            if self._anchor_due is not None:
+                self._anchor_step(t)
             if self._feeds is not None:
                 corrected = self._feeds.observe(st)
                 if corrected is not None:
@@ -411,18 +428,34 @@ class ControlLoop:
         if (resume and self.cfg.loop.on_link_loss == "resume" and self.reconnect is not None
                 and self.reconnect()):
             self._reconnects += 1
-            # The controller reset odometry on OPEN: continue from the last known pose.
-            self.origin = to_world(self._st, self.origin)
-            self.odometry_origin = to_world(self._st, self.odometry_origin)
             st = self.driver.state
             if st is None:
                 raise exc
+            # The controller reset odometry on OPEN: continue from the last known pose, moved
+            # by what the robot drove while the host was away (blackout.py): until its
+            # watchdog if it was still open, else it stopped when the SIPs did
+            flash = self.driver.config or ConfigPacket()
+            info = self.driver.info
+            gap_s = self.driver.robot_clock.sip_s - (self._t_start + self._t)
+            drive_s = (flash.watchdog / 1000.0 if flash.watchdog else gap_s) \
+                if info is not None and info.found_open else self.cfg.loop.stop_lag_s
+            last = self._st
+            moved = coast(last.v_mm_s, last.w_deg_s, gap_s, drive_s, flash.trans_decel,
+                          flash.rot_decel)
+            self.origin = _moved(to_world(last, self.origin), moved)
+            self.odometry_origin = _moved(to_world(last, self.odometry_origin), moved)
             self._st = st
             if self._feeds is not None:
                 self._feeds.odometry_restarted(self.origin, st)
             self.core.reset()
             self.core.set_goal((self._goal[0], self._goal[1]))
             self._echo_memory.clear()
+            if (self.replanner is not None and self.localizer is None
+                    and self.cfg.loop.reanchor_s > 0.0):
+                # what the robot drove while the link was down is lost: the next echoes
+                # say where it is, matched to the grid (docs/mapping.md, "After a reconnect")
+                self.replanner.hold()
+                self._anchor_due = -1.0
             self._emit("on_connected", None)
             return None
         return RunResult("link_lost", self.cycles, self._error(), str(exc))
@@ -633,6 +666,29 @@ class ControlLoop:
             cfg = self.cfg.loop
             ranges = st.held_ranges(t_robot, cfg.sonar_max_age_s, cfg.sonar_hold_s)
         return st.echo_points(ranges, _BODY_SIGHT_MM)
+
+    def _anchor_step(self, t: float) -> None:
+        """After a reconnect: start the window of held echoes at the first SIP, and at its
+        end move the origin by the correction the grid gives (after the cycle's command)."""
+        assert self._anchor_due is not None and self.replanner is not None
+        lp = self.cfg.loop
+        if self._anchor_due < 0.0:
+            self._anchor_due = t + lp.reanchor_s
+            return
+        if t < self._anchor_due:
+            return
+        self._anchor_due = None
+        x0, y0, th0 = self.origin
+        fix = self.replanner.anchor((x0, y0), lp.reanchor_reach_mm,
+                                    math.radians(lp.reanchor_reach_deg))
+        if fix is None:
+            return
+        dx, dy, dth, gain = fix
+        # a rotation about the pivot (the origin's position): the origin itself only turns
+        th = th0 + dth
+        self.origin = (x0 + dx, y0 + dy, math.atan2(math.sin(th), math.cos(th)))
+        if self.safety is not None:
+            self.safety.reanchored(t, dx, dy, dth, gain)
 
     def _map_from_pose(self) -> bool:
         """Whether the pose is sure enough to map from (always without a localizer). When a

@@ -355,7 +355,10 @@ class Replanner(Protocol):
     first, goal last (mm), an empty one when a way is left but none to follow, or None when
     there is no way through; whether a route (mm) runs into something found since, and
     where; ``forget`` drops what the sonar found (read from a pose that proved wrong);
-    ``sample`` the grid as it stands, for the listeners.
+    ``sample`` the grid as it stands, for the listeners; ``hold`` keeps the next readings
+    aside (the pose is in doubt after a reconnect) until ``anchor`` matches them to the grid
+    and says how to move the pose (dx mm, dy mm, dth rad, and its gain in nats), if it
+    should.
     ``base``: the map the grid started from, if any (its routes are the grid's to check and
     replace)."""
 
@@ -372,6 +375,11 @@ class Replanner(Protocol):
              goal_xy: tuple[float, float]) -> list[tuple[float, float]] | None: ...
 
     def sample(self, t: float, frame: str) -> GridSample: ...
+
+    def hold(self) -> None: ...
+
+    def anchor(self, pivot_xy: tuple[float, float], reach_mm: float,
+               reach_rad: float) -> tuple[float, float, float, float] | None: ...
 
 
 class LoopTelemetry(Dropping, Protocol):

@@ -85,6 +85,7 @@ class SafetyReport:
     recoveries: int = 0  # no-progress windows answered with a recovery turn
     turn_guards: int = 0  # commands the loop's turn guard changed (fused or route turns)
     replans: int = 0  # no-progress windows answered with a route on the sonar grid
+    reanchors: int = 0  # reconnects after which the echoes moved the pose (docs/mapping.md)
     timeout_s: float = 0.0
     progress_best_mm: float = math.inf
     events: list[dict[str, object]] = field(default_factory=list)
@@ -98,6 +99,7 @@ class SafetyReport:
             "stalls": self.stalls, "backoffs": self.backoffs,
             "backoff_s": round(self.backoff_s, 3), "recoveries": self.recoveries,
             "turn_guards": self.turn_guards, "replans": self.replans,
+            "reanchors": self.reanchors,
             "timeout_s": round(self.timeout_s, 3),
             "progress_best_mm": None if not math.isfinite(best) else round(best, 1),
             "events": list(self.events),
@@ -265,6 +267,16 @@ class Safety:
         self.report.replans += 1
         self.report.events.append({"t": round(t, 3), "event": "rerouted",
                                    "route_mm": round(err_mm, 1)})
+
+    def reanchored(self, t: float, dx_mm: float, dy_mm: float, dth_rad: float,
+                   gain: float) -> None:
+        """After a reconnect the echoes moved the pose by (dx, dy) mm and dth rad; ``gain``:
+        how much better that explains them than no move (nats)."""
+        self.report.reanchors += 1
+        self.report.events.append({"t": round(t, 3), "event": "reanchored",
+                                   "dx_mm": round(dx_mm, 1), "dy_mm": round(dy_mm, 1),
+                                   "dth_deg": round(math.degrees(dth_rad), 2),
+                                   "gain": round(gain, 1)})
 
     def _progress(self, t: float, err: float) -> Verdict:
         loop = self.loop

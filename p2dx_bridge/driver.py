@@ -77,6 +77,9 @@ class ConnectInfo:
     sonar_enabled: bool = False
     unverified: tuple[str, ...] = ()  # commands the robot never confirmed (e.g. "ENABLE")
     resent: int = 0  # commands sent again because the robot had not taken them
+    # the robot was still open from an earlier session (it answered SYNC with SIPs) and was
+    # closed first: it had kept that session's speeds until its watchdog stopped it
+    found_open: bool = False
 
 
 @dataclass(slots=True)
@@ -143,6 +146,7 @@ class Driver:
         self._bad_checksum_before = 0
         self._bad_count_before = 0
         self._attempts = 0
+        self._found_open = False  # see ConnectInfo.found_open
         self._pending_sip: Sip | None = None  # the SIP connect() saw last, for wait_sip
         self._write_error: TransportError | None = None  # a failed write, raised by wait_sip
         # SIPs decoded (counters.sips) when a PULSE last went out: equal to counters.sips while
@@ -258,6 +262,7 @@ class Driver:
         bytes_before = self.counters.bytes_in
         delay = st.connect_backoff_min_s
         self._attempts = 0
+        self._found_open = False
         tries = 0
         while True:
             tries += 1
@@ -303,6 +308,7 @@ class Driver:
             tries=tries, motors_enabled=sip.motors_enabled,
             sonar_enabled=bool(sip.flags & FLAG_SONAR_MASK),
             unverified=unverified_settings + unverified, resent=resent + more,
+            found_open=self._found_open,
         )
         self.connected = True
         self.last_sip_t = self.clock()
@@ -366,6 +372,7 @@ class Driver:
 
     def _close_stale_session(self, step_start: float) -> None:
         """A robot still open from an earlier client answers with SIPs: CLOSE it (ARIA)."""
+        self._found_open = True
         self.send(Command.CLOSE, 1)
         deadline = step_start + 0.2
         while True:

@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 from scipy import ndimage
 
 from fusion_runtime.config import Config
+from fusion_runtime.mapping.anchor import Anchor, match_to_grid
 from fusion_runtime.mapping.grid import SonarGrid
 from fusion_runtime.records import GridSample
 from p2dx_maps.route import NoRouteError, RoutePlanner
@@ -35,6 +36,15 @@ __all__ = ["GridReplanner", "replanner_for"]
 #: one arc of the cone draws a box half a metre wider at 2 m, too wide for the corridor it
 #: leaves passable, and the beams that pass beside the box later take the excess back
 _MAP_OCCUPIED = 1.5
+
+#: a correction from the echoes is taken only when it explains them this much better than
+#: none (nats) and is larger than the match can resolve: at 100 mm cells and 40-60 echoes
+#: its corrections of a pose already within 60 mm scatter by 100-250 mm and 2-5 degrees,
+#: while poses 300 mm and 10 degrees off come back to within about 120 mm and 2 degrees
+#: (docs/mapping.md, "After a reconnect")
+_ANCHOR_GAIN = 10.0
+_ANCHOR_MIN_MM = 200.0
+_ANCHOR_MIN_RAD = math.radians(5.0)
 
 
 class GridReplanner:
@@ -80,6 +90,8 @@ class GridReplanner:
         self.explained_mm = explained_mm
         self.squeeze = base is not None  # see plan()
         self.plans = 0
+        self._held: list[tuple[float, float]] | None = None  # echo ends kept aside, see hold()
+        self.last_anchor: Anchor | None = None  # the last match anchor() made
 
     def observe(self, st: Any, x_mm: float, y_mm: float, th_rad: float) -> None:
         """This SIP's new readings (``st.last_sonar_numbers``, ``st.ranges_mm``: mm, inf for
@@ -89,13 +101,43 @@ class GridReplanner:
             return
         c, s = math.cos(th_rad), math.sin(th_rad)
         ranges = st.ranges_mm
+        held = self._held
         for i in numbers:
             if i >= len(self._mounts):
                 continue
             mx, my, mth = self._mounts[i]
             ox, oy, axis, r = x_mm + c * mx - s * my, y_mm + s * mx + c * my, th_rad + mth, \
                 float(ranges[i])
+            if held is not None:
+                if r <= self.grid.max_range_mm:  # inf (no echo) too is left out
+                    held.append((ox + r * math.cos(axis), oy + r * math.sin(axis)))
+                continue
             self.grid.integrate(ox, oy, axis, r, mark=not self._explained(ox, oy, axis, r))
+
+    def hold(self) -> None:
+        """Keep the echoes of the next readings aside instead of mapping them: the pose they
+        are read from is in doubt (after a reconnect) until :meth:`anchor`."""
+        self._held = []
+
+    def anchor(self, pivot_xy: tuple[float, float], reach_mm: float,
+               reach_rad: float) -> tuple[float, float, float, float] | None:
+        """The rigid correction about ``pivot_xy`` (mm) that lays the echoes held since
+        :meth:`hold` back on the grid's walls (mapping/anchor.py): (dx mm, dy mm, dth rad,
+        and how much better it explains them than no move, nats). None when they do not say
+        clearly that the pose should move: too few echoes, a correction the match cannot
+        resolve, or one not clearly better than none. Mapping goes on either way."""
+        held, self._held = self._held, None
+        if not held:
+            return None
+        g = self.grid
+        self.last_anchor = a = match_to_grid(
+            g.occupied(self.occupied_log_odds), (g.x0, g.y0), g.resolution_mm, np.array(held),
+            pivot_xy, reach_mm=reach_mm, reach_rad=reach_rad)
+        if a is None or a.gain < _ANCHOR_GAIN or (
+                math.hypot(a.dx_mm, a.dy_mm) <= _ANCHOR_MIN_MM
+                and abs(a.dth_rad) <= _ANCHOR_MIN_RAD):
+            return None
+        return a.dx_mm, a.dy_mm, a.dth_rad, a.gain
 
     def forget(self) -> None:
         """Drop every reading: the grid is the map again (or empty without one)."""

@@ -163,3 +163,16 @@ def test_a_failed_write_in_the_cycle_is_raised_by_the_next_wait_sip() -> None:
             assert not drv.connected
             with pytest.raises(TransportError, match="write failed"):
                 drv.wait_sip(1.0)
+
+
+def test_a_controller_left_open_is_found_open_and_a_closed_one_is_not() -> None:
+    from p2dx_benchmarks.faults import _leave_session_open
+
+    with running_emulator(EmulatorSettings(world="open_room"), LOCKSTEP) as srv:
+        assert srv.pty_path is not None
+        with Driver(srv.pty_path) as drv:
+            assert drv.connect().found_open is False  # a controller waiting for SYNC0
+        _leave_session_open(srv.pty_path)  # a client that died without CLOSE
+        with Driver(srv.pty_path) as drv:
+            info = drv.connect()
+    assert info.found_open is True  # it answered SYNC with SIPs, and was closed first

@@ -25,16 +25,7 @@ WALL = World("wall", np.array([[3000.0, -3000.0, 3000.0, 1500.0],
 
 def _look(rp: GridReplanner, world: World, pose: tuple[float, float, float]) -> None:
     """Every disc of a P3DX at ``pose``, ranged along its axis by the world's caster."""
-    p = params_for("p3dx")
-    x, y, th = pose
-    c, s = math.cos(th), math.sin(th)
-    ranges = np.full(len(p.sonar_poses), math.inf)
-    for i, d in enumerate(p.sonar_poses):
-        ox, oy = x + c * d.x_mm - s * d.y_mm, y + s * d.x_mm + c * d.y_mm
-        a = th + math.radians(d.th_deg)
-        ranges[i] = world.cast_ray(ox, oy, math.cos(a), math.sin(a), p.sonar_max_range_mm)[0]
-    st = SimpleNamespace(last_sonar_numbers=tuple(range(len(ranges))), ranges_mm=ranges)
-    rp.observe(st, x, y, th)
+    _look_from(rp, world, pose, pose)
 
 
 def _replanner() -> GridReplanner:
@@ -220,7 +211,7 @@ def test_a_grid_sample_is_what_the_sonar_has_seen_and_on_a_map_all_of_it() -> No
     assert set(np.unique(cells)) == {-1, 98}  # the map's lines at the clamp, the rest unknown
 
 
-ROOM = World("room", np.concatenate([
+BOX_ROOM = World("room with a box", np.concatenate([
     np.array([[-3000.0, -2000.0, 4000.0, -2000.0], [4000.0, -2000.0, 4000.0, 2500.0],
               [4000.0, 2500.0, -3000.0, 2500.0], [-3000.0, 2500.0, -3000.0, -2000.0]]),
     box_segments(1500.0, 800.0, 600.0, 400.0)]), np.zeros((0, 4)))
@@ -239,14 +230,14 @@ def test_echoes_held_after_a_reconnect_bring_a_pose_well_off_back_and_leave_a_go
     rp = _replanner()
     for x in range(-2000, 3001, 500):  # a lap of the room builds its walls into the grid
         for th in (0.0, math.pi / 2.0, math.pi, -math.pi / 2.0):
-            _look(rp, ROOM, (float(x), -500.0, th))
+            _look(rp, BOX_ROOM, (float(x), -500.0, th))
     start = (500.0, -600.0, 0.3)
     path = [(start[0] + k * 30.0 * math.cos(0.3), start[1] + k * 30.0 * math.sin(0.3), 0.3)
             for k in range(10)]  # a second of driving at 300 mm/s after the reconnect
     err = (250.0, -170.0, math.radians(10.0))  # the believed pose 300 mm and 10 degrees off
     rp.hold()
     for true in path:  # each reading ranged from the true pose, placed from the believed one
-        _look_from(rp, ROOM, true, _off(true, start, *err))
+        _look_from(rp, BOX_ROOM, true, _off(true, start, *err))
     believed = _off(start, start, *err)
     fix = rp.anchor(believed[:2], 600.0, math.radians(25.0))
     assert fix is not None
@@ -256,7 +247,7 @@ def test_echoes_held_after_a_reconnect_bring_a_pose_well_off_back_and_leave_a_go
     assert abs(math.degrees(believed[2] + dth - start[2])) < 3.0
     rp.hold()
     for true in path:
-        _look_from(rp, ROOM, true, true)
+        _look_from(rp, BOX_ROOM, true, true)
     assert rp.anchor(start[:2], 600.0, math.radians(25.0)) is None  # nothing to move
 
 

@@ -69,7 +69,8 @@ def test_a_quick_ros2_serve_session_has_real_figures() -> None:
     assert rx["pose"] > 0 and rx["sonar_pointcloud2"] > 0, rx  # the cloud was really published
     assert rx["/diagnostics"] > 0 and rx["motors_state"] >= 1, rx
     assert all(rx[f"sonar/range_{i}"] > 0 for i in range(16)), rx
-    assert rx["map"] == 0  # no --map: no map topic
+    # no --map: only the goal's sonar grid is on map, about once a second while it drives
+    assert 1 <= rx["map"] <= 10
     assert ros["missing_at_end"] == []
     assert ros["received_total"] == sum(rx.values())
     # dropping is allowed under load (figures, not a judgement): a count, and the same count

@@ -20,6 +20,7 @@ from fusion_runtime.config import Config
 from fusion_runtime.echo_memory import EchoMemory
 from fusion_runtime.fusion.core import FusionCore
 from fusion_runtime.gc_pacer import CollectorPacer
+from fusion_runtime.poses import compose
 from fusion_runtime.records import (
     CommandSample,
     CycleRecord,
@@ -97,16 +98,6 @@ def to_world(st: RobotState, origin: tuple[float, float, float]) -> tuple[float,
     c, s = math.cos(th0), math.sin(th0)
     th = math.atan2(math.sin(st.heading_rad + th0), math.cos(st.heading_rad + th0))
     return x0 + c * st.x_mm - s * st.y_mm, y0 + s * st.x_mm + c * st.y_mm, th
-
-
-def _moved(pose: tuple[float, float, float],
-           motion: tuple[float, float, float]) -> tuple[float, float, float]:
-    """``pose`` (mm, mm, rad) after ``motion`` (forward mm, left mm, turn rad) in its frame."""
-    x, y, th = pose
-    fwd, left, dth = motion
-    c, s = math.cos(th), math.sin(th)
-    th += dth
-    return x + c * fwd - s * left, y + s * fwd + c * left, math.atan2(math.sin(th), math.cos(th))
 
 
 def _odometry_pose(st: RobotState) -> tuple[float, float, float]:
@@ -440,10 +431,10 @@ class ControlLoop:
             drive_s = (flash.watchdog / 1000.0 if flash.watchdog else gap_s) \
                 if info is not None and info.found_open else self.cfg.loop.stop_lag_s
             last = self._st
-            moved = coast(last.v_mm_s, last.w_deg_s, gap_s, drive_s, flash.trans_decel,
-                          flash.rot_decel)
-            self.origin = _moved(to_world(last, self.origin), moved)
-            self.odometry_origin = _moved(to_world(last, self.odometry_origin), moved)
+            moved, _ = coast(last.v_mm_s, last.w_deg_s, drive_s, flash.trans_decel,
+                             flash.rot_decel, gap_s)
+            self.origin = compose(to_world(last, self.origin), moved)
+            self.odometry_origin = compose(to_world(last, self.odometry_origin), moved)
             self._st = st
             if self._feeds is not None:
                 self._feeds.odometry_restarted(self.origin, st)

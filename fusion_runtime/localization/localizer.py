@@ -38,6 +38,7 @@ from fusion_runtime.localization.sensor import (
     SensorModel,
     SonarScan,
 )
+from fusion_runtime.poses import compose
 from p2dx_bridge.params import RobotParams
 from p2dx_maps.world import World
 
@@ -70,12 +71,6 @@ class OdometryState(Protocol):
     th_unwrapped_rad: float
     last_sonar_numbers: tuple[int, ...]
     ranges_mm: FloatArray
-
-
-def compose(a: Pose, b: Pose) -> Pose:
-    """Pose ``b`` given in the frame of pose ``a``, in ``a``'s parent frame."""
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], float(wrap(a[2] + b[2]))
 
 
 def origin_for(map_pose: Pose, odom_pose: Pose) -> Pose:

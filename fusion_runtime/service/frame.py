@@ -10,43 +10,12 @@ bound is published (health ``unobserved_mm``) until something re-anchors the fra
 
 from __future__ import annotations
 
-import math
-
+from fusion_runtime.blackout import Pose, coast
 from fusion_runtime.localization import compose
 from fusion_runtime.loop import to_world
 from p2dx_bridge.robot_state import RobotState
 
-__all__ = ["SessionFrame", "coast"]
-
-Pose = tuple[float, float, float]
-
-
-def coast(v_mm_s: float, w_deg_s: float, run_s: float, decel_mm_s2: float,
-          rot_decel_deg_s2: float) -> tuple[Pose, float]:
-    """Where a robot driving at (``v_mm_s``, ``w_deg_s``) ends, in its own frame (mm, mm, rad),
-    when it keeps the command for ``run_s`` seconds and then brakes at the given decelerations
-    (mm/s², deg/s²), as the ARCOS watchdog makes it; and the path length driven (mm), the bound
-    on how far it can be from where it was."""
-    brake_s = abs(v_mm_s) / decel_mm_s2 if decel_mm_s2 > 0 else 0.0
-    rot_brake_s = abs(w_deg_s) / rot_decel_deg_s2 if rot_decel_deg_s2 > 0 else 0.0
-    dist = abs(v_mm_s) * run_s + abs(v_mm_s) * brake_s / 2.0
-    # integrate in small steps: the speeds fall linearly while braking
-    steps = 50
-    total_s = run_s + max(brake_s, rot_brake_s)
-    if total_s <= 0.0 or (v_mm_s == 0.0 and w_deg_s == 0.0):
-        return (0.0, 0.0, 0.0), 0.0
-    dt = total_s / steps
-    x = y = th = 0.0
-    for k in range(steps):
-        tm = (k + 0.5) * dt
-        v = v_mm_s if tm <= run_s else math.copysign(
-            max(0.0, abs(v_mm_s) - decel_mm_s2 * (tm - run_s)), v_mm_s)
-        w = w_deg_s if tm <= run_s else math.copysign(
-            max(0.0, abs(w_deg_s) - rot_decel_deg_s2 * (tm - run_s)), w_deg_s)
-        x += v * math.cos(th + math.radians(w) * dt / 2.0) * dt
-        y += v * math.sin(th + math.radians(w) * dt / 2.0) * dt
-        th += math.radians(w) * dt
-    return (x, y, th), dist
+__all__ = ["SessionFrame"]
 
 
 class SessionFrame:

@@ -16,27 +16,34 @@ from p2dx_benchmarks.faults import MIXES, run_one
 
 def test_a_controller_that_closed_slows_down_after_the_lag() -> None:
     # 300 mm/s for 0.2 s, then 300 mm/s at 300 mm/s^2 takes 1 s and 150 mm
-    fwd, left, turn = coast(300.0, 0.0, gap_s=1.5, drive_s=0.2, decel_mm_s2=300.0)
-    assert fwd == pytest.approx(60.0 + 150.0) and left == 0.0 and turn == 0.0
-    # the gap ends before it has stopped: 0.5 s of slowing covers 150 - 37.5 mm
-    assert coast(300.0, 0.0, 0.7, 0.2)[0] == pytest.approx(60.0 + 112.5)
+    (fwd, left, turn), bound = coast(300.0, 0.0, 0.2, 300.0, 100.0, gap_s=1.5)
+    assert fwd == pytest.approx(60.0 + 150.0, rel=1e-2) and left == 0.0 and turn == 0.0
+    assert bound == pytest.approx(210.0)
+    # the link back before it has stopped: 0.5 s of slowing covers 150 - 37.5 mm
+    assert coast(300.0, 0.0, 0.2, 300.0, 100.0, gap_s=0.7)[0][0] == pytest.approx(60.0 + 112.5,
+                                                                          rel=1e-2)
     # backwards is the mirror image
-    assert coast(-300.0, 0.0, 1.5, 0.2)[0] == pytest.approx(-210.0)
-    assert coast(300.0, 30.0, 0.0, 0.2) == (0.0, 0.0, 0.0)
+    assert coast(-300.0, 0.0, 0.2, 300.0, 100.0, gap_s=1.5)[0][0] == pytest.approx(-210.0, rel=1e-2)
+    assert coast(300.0, 30.0, 0.2, 300.0, 100.0, gap_s=0.0) == ((0.0, 0.0, 0.0), 0.0)
 
 
 def test_a_controller_found_open_drives_until_its_watchdog() -> None:
     # 2 s at 200 mm/s, then 200 mm/s at 300 mm/s^2: 400 + 66.7 mm
-    fwd, _, _ = coast(200.0, 0.0, gap_s=5.0, drive_s=2.0)
-    assert fwd == pytest.approx(400.0 + 200.0 ** 2 / 600.0)
+    (fwd, _, _), bound = coast(200.0, 0.0, 2.0, 300.0, 100.0, gap_s=5.0)
+    # the integrator (50 steps) against the closed form, and the bound itself exact
+    assert fwd == pytest.approx(400.0 + 200.0 ** 2 / 600.0, rel=1e-2)
+    assert bound == pytest.approx(400.0 + 200.0 ** 2 / 600.0)
 
 
-def test_a_turning_robot_ends_on_the_arc() -> None:
+def test_a_turning_robot_ends_on_the_arc_and_turn_and_travel_stop_each_in_its_time() -> None:
     # 90 deg/s for 1 s at 300 mm/s with no slowing left: a quarter circle of radius 191 mm
-    fwd, left, turn = coast(300.0, 90.0, gap_s=1.0, drive_s=1.0)
+    (fwd, left, turn), _ = coast(300.0, 90.0, 1.0, 300.0, 100.0, gap_s=1.0)
     r = 300.0 / math.radians(90.0)
     assert turn == pytest.approx(math.pi / 2.0)
-    assert fwd == pytest.approx(r) and left == pytest.approx(r)
+    assert fwd == pytest.approx(r, rel=1e-3) and left == pytest.approx(r, rel=1e-3)
+    # stopping at once from 30 deg/s at 100 deg/s^2 turns 4.5 deg, whatever the travel does
+    (_, _, turn), _ = coast(300.0, 30.0, 0.0, 300.0, 100.0)
+    assert math.degrees(turn) == pytest.approx(4.5, rel=1e-3)
 
 
 def _pose_error_after_reconnect(run: Path) -> tuple[float, float]:

@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 from scipy import ndimage
 
 from fusion_runtime.config import Config
-from fusion_runtime.mapping.anchor import Anchor, match_to_grid
+from fusion_runtime.mapping.anchor import match_to_grid
 from fusion_runtime.mapping.grid import SonarGrid
 from fusion_runtime.records import GridSample
 from p2dx_maps.route import NoRouteError, RoutePlanner
@@ -91,7 +91,6 @@ class GridReplanner:
         self.squeeze = base is not None  # see plan()
         self.plans = 0
         self._held: list[tuple[float, float]] | None = None  # echo ends kept aside, see hold()
-        self.last_anchor: Anchor | None = None  # the last match anchor() made
 
     def observe(self, st: Any, x_mm: float, y_mm: float, th_rad: float) -> None:
         """This SIP's new readings (``st.last_sonar_numbers``, ``st.ranges_mm``: mm, inf for
@@ -130,7 +129,7 @@ class GridReplanner:
         if not held:
             return None
         g = self.grid
-        self.last_anchor = a = match_to_grid(
+        a = match_to_grid(
             g.occupied(self.occupied_log_odds), (g.x0, g.y0), g.resolution_mm, np.array(held),
             pivot_xy, reach_mm=reach_mm, reach_rad=reach_rad)
         if a is None or a.gain < _ANCHOR_GAIN or (

@@ -212,7 +212,10 @@ class RouteConfig(Section):
     A waypoint is reached within waypoint_reach_mm, or passed within 3 x that. A waypoint more
     than turn_in_place_deg off the heading is faced first by turning on the spot (at up to
     turn_w_deg_s, until within 20 degrees). The expected
-    odometry error of a mission is odometry_error_ratio x the route length.
+    odometry error of a mission is odometry_error_ratio x the route length. Each fused command
+    of a map mission is checked against the map: its path until the robot could stop must keep
+    the body envelope_margin_mm from every solid (or no nearer than it is), else the nearest
+    command that does goes out (docs/missions.md; 0 = off).
     """
 
     robot_radius_mm: float = Field(215.0, gt=0)
@@ -223,6 +226,7 @@ class RouteConfig(Section):
     turn_in_place_deg: float = Field(100.0, ge=20, le=180)
     turn_w_deg_s: float = Field(45.0, gt=0)
     odometry_error_ratio: float = Field(0.02, ge=0, le=1)
+    envelope_margin_mm: float = Field(100.0, ge=0)
 
 
 class LocalizationConfig(Section):

@@ -18,6 +18,7 @@ import numpy as np
 from fusion_runtime.blackout import coast
 from fusion_runtime.config import Config
 from fusion_runtime.echo_memory import EchoMemory
+from fusion_runtime.envelope import Dynamics, MapEnvelope
 from fusion_runtime.fusion.core import FusionCore
 from fusion_runtime.gc_pacer import CollectorPacer
 from fusion_runtime.poses import compose
@@ -177,10 +178,13 @@ class ControlLoop:
         localizer: PoseCorrector | None = None,
         feed_localizer: bool = True,
         replanner: Replanner | None = None,
+        envelope: MapEnvelope | None = None,
     ) -> None:
         self.origin = origin
         # fed after each cycle's command; asked for a route when there is no progress
         self.replanner = replanner
+        # bounds the fused commands by the body's clearance from the map (map missions)
+        self.envelope = envelope
         # fed after each cycle's command (unless its owner feeds it, as a service does across
         # its goals); its corrections move ``origin`` (the map pose of the odometry origin)
         self.localizer = localizer
@@ -565,13 +569,23 @@ class ControlLoop:
             vel, rvel = 0.0, 0.0
             self._stale += 1
             notes += ("stale sonar: holding",)
-        elif guard_on and is_tight_turn(vel, rvel):
-            vel, rvel, guarded = guard_turn(self._guard_points(st, t_robot, ranges), vel, rvel,
-                                            st.w_deg_s, self._guard_body(st, t_robot),
-                                            st.params.rot_accel_deg_s2)
-            if guarded is not None:
-                safety.report.turn_guards += 1
-                notes += (guarded,)
+        else:
+            if guard_on and is_tight_turn(vel, rvel):
+                vel, rvel, guarded = guard_turn(self._guard_points(st, t_robot, ranges), vel,
+                                                rvel, st.w_deg_s, self._guard_body(st, t_robot),
+                                                st.params.rot_accel_deg_s2)
+                if guarded is not None:
+                    safety.report.turn_guards += 1
+                    notes += (guarded,)
+            if self.envelope is not None:
+                flash = self.driver.config or ConfigPacket()
+                vel, rvel, bounded = self.envelope.limit(
+                    x, y, th, vel, rvel, self._body(st), (st.v_mm_s, st.w_deg_s),
+                    Dynamics(flash.trans_accel, flash.trans_decel, flash.rot_accel,
+                             flash.rot_decel), t_robot)
+                if bounded is not None:
+                    safety.report.envelope_limits += 1
+                    notes += (bounded,)
         if full and self._standoff.record(t_robot, safety.report.turn_guards > guards_before):
             notes += ("turn guard: standing aside",)
         vel_i, rvel_i = int(round(vel)), int(round(rvel))
@@ -627,10 +641,16 @@ class ControlLoop:
         bearing = math.remainder(math.atan2(ty - y, tx - x) - th, math.tau)
         points = self._guard_points(st, t_robot)
         body = self._guard_body(st, t_robot)
-        if sweep_is_clear(points, math.copysign(abs(bearing), rate), body):
+        env = self.envelope
+        turn = math.copysign(abs(bearing), rate)
+        if sweep_is_clear(points, turn, body) and (env is None
+                                                   or env.turn_keeps(x, y, th, turn, body)):
             return rate
         safety.report.turn_guards += 1
         planned = plan_turn(points, bearing, body)
+        if planned is not None and env is not None and not env.turn_keeps(x, y, th, planned,
+                                                                           body):
+            planned = None
         if planned is None:
             return None
         self._recovery = RecoveryTurn(st.th_unwrapped_rad, planned, self.cfg.route.turn_w_deg_s,

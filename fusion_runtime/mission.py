@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from fusion_runtime.config import Config, LinkConfig, config_to_dict
+from fusion_runtime.envelope import map_envelope
 from fusion_runtime.fusion.core import FusionCore
 from fusion_runtime.loop import ControlLoop, LoopListener, RunResult
 from fusion_runtime.mapping import replanner_for
@@ -177,6 +178,7 @@ def run_mission(opts: MissionOptions) -> MissionOutcome:
             reconnect=reconnect, progress=opts.progress, origin=opts.origin, route=opts.route,
             frame="map" if opts.run_info.get("frame") == "map" else "odometry",
             localizer=localizer, replanner=replanner,
+            envelope=map_envelope(cfg, opts.map_world if opts.route is not None else None),
         )
         result = loop.run(opts.goal_mm)
     finally:

@@ -84,6 +84,7 @@ class SafetyReport:
     backoff_s: float = 0.0
     recoveries: int = 0  # no-progress windows answered with a recovery turn
     turn_guards: int = 0  # commands the loop's turn guard changed (fused or route turns)
+    envelope_limits: int = 0  # fused commands the map envelope eased (map missions)
     replans: int = 0  # no-progress windows answered with a route on the sonar grid
     reanchors: int = 0  # reconnects after which the echoes moved the pose (docs/mapping.md)
     timeout_s: float = 0.0
@@ -98,7 +99,8 @@ class SafetyReport:
             "motors_wait_s": round(self.motors_wait_s, 3), "enables_sent": self.enables_sent,
             "stalls": self.stalls, "backoffs": self.backoffs,
             "backoff_s": round(self.backoff_s, 3), "recoveries": self.recoveries,
-            "turn_guards": self.turn_guards, "replans": self.replans,
+            "turn_guards": self.turn_guards, "envelope_limits": self.envelope_limits,
+            "replans": self.replans,
             "reanchors": self.reanchors,
             "timeout_s": round(self.timeout_s, 3),
             "progress_best_mm": None if not math.isfinite(best) else round(best, 1),

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from fusion_runtime.config import Config, config_to_dict
+from fusion_runtime.envelope import map_envelope
 from fusion_runtime.fusion.core import FusionCore
 from fusion_runtime.gc_pacer import CollectorPacer
 from fusion_runtime.loop import ControlLoop, RunResult, state_sample, to_world
@@ -617,7 +618,9 @@ class RobotService:
                                   mission.world if mission is not None else None)
         loop = ControlLoop(self.driver, core, cfg, listeners, route=follower, origin=origin,
                            collector=self._collector, stamp_offset_s=t, frame=self.frame.name,
-                           localizer=self.localizer, feed_localizer=False, replanner=replanner)
+                           localizer=self.localizer, feed_localizer=False, replanner=replanner,
+                           envelope=map_envelope(cfg, mission.world if mission is not None
+                                                 else None))
         loop.odometry_origin = self.odometry_origin
         loop.begin(goal_xy)
         st = self.driver.state

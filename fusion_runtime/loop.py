@@ -570,13 +570,7 @@ class ControlLoop:
             self._stale += 1
             notes += ("stale sonar: holding",)
         else:
-            if guard_on and is_tight_turn(vel, rvel):
-                vel, rvel, guarded = guard_turn(self._guard_points(st, t_robot, ranges), vel,
-                                                rvel, st.w_deg_s, self._guard_body(st, t_robot),
-                                                st.params.rot_accel_deg_s2)
-                if guarded is not None:
-                    safety.report.turn_guards += 1
-                    notes += (guarded,)
+            vel, rvel, notes = self._guarded(st, t_robot, ranges, vel, rvel, notes, safety)
             if self.envelope is not None:
                 flash = self.driver.config or ConfigPacket()
                 vel, rvel, bounded = self.envelope.limit(
@@ -586,6 +580,9 @@ class ControlLoop:
                 if bounded is not None:
                     safety.report.envelope_limits += 1
                     notes += (bounded,)
+                    # the map has no word on what it lacks: the echoes check the new turn too
+                    vel, rvel, notes = self._guarded(st, t_robot, ranges, vel, rvel, notes,
+                                                     safety)
         if full and self._standoff.record(t_robot, safety.report.turn_guards > guards_before):
             notes += ("turn guard: standing aside",)
         vel_i, rvel_i = int(round(vel)), int(round(rvel))
@@ -609,6 +606,21 @@ class ControlLoop:
         if self.progress is not None:
             self.progress(record, left)
         return None
+
+    def _guarded(self, st: RobotState, t_robot: float, ranges: FloatArray, vel: float,
+                 rvel: float, notes: tuple[str, ...],
+                 safety: Safety) -> tuple[float, float, tuple[str, ...]]:
+        """The command (mm/s, deg/s) after the turn guard (when on) and the notes with its
+        own, for a command (``vel``, ``rvel``) about to go out."""
+        if not (self.cfg.loop.turn_guard and is_tight_turn(vel, rvel)):
+            return vel, rvel, notes
+        vel, rvel, guarded = guard_turn(self._guard_points(st, t_robot, ranges), vel, rvel,
+                                        st.w_deg_s, self._guard_body(st, t_robot),
+                                        st.params.rot_accel_deg_s2)
+        if guarded is None:
+            return vel, rvel, notes
+        safety.report.turn_guards += 1
+        return vel, rvel, notes + (guarded,)
 
     def _remember_echoes(self, st: RobotState, t_robot: float) -> None:
         """Keep this SIP's new sonar echoes for the turn guard (after the command)."""

@@ -6,6 +6,7 @@ fails.
     python -m p2dx_benchmarks.map_missions --map AMROffice.map --seeds 10
     python -m p2dx_benchmarks.map_missions --map AMROffice.map --goals room1,Outside --seeds 20 \\
         --compare turn_guard                 # the same runs with loop.turn_guard = false
+    python -m p2dx_benchmarks.map_missions --seeds 10 --localization mcl  # as `p2dx run --map`
 
 Seed 0 is the emulator as `p2dx sim` starts it (exact odometry, no sonar noise); seed k > 0
 adds 20 mm of sonar noise and 1 % of odometry error, drawn from k. Without ``--map`` the map
@@ -168,17 +169,19 @@ def run_map_mission(map_path: Path, goal: str, seed: int, loop: dict[str, Any] |
 def run_map_suite(map_path: Path, goals: Sequence[str], seeds: Sequence[int],
                   loop: dict[str, Any] | None = None,
                   report: Callable[[MapRun], None] | None = None,
-                  keep: Path | None = None) -> dict[str, Any]:
+                  keep: Path | None = None, localization: str = "off") -> dict[str, Any]:
     """Every goal for every seed; one summary (n, goal, goal without collision, runs with
     collisions and their total, outcomes, elapsed median and range) and the runs. ``keep``:
     the run folder of every run that did not reach the goal without a collision goes there
-    (``<goal>-<seed>``; a run is the same when run again)."""
+    (``<goal>-<seed>``; a run is the same when run again). ``localization``: "off" (dead
+    reckoning) or "mcl", as for :func:`run_map_mission`."""
     runs: list[MapRun] = []
     for goal in goals:
         for seed in seeds:
-            r = run_map_mission(map_path, goal, seed, loop)
+            r = run_map_mission(map_path, goal, seed, loop, localization=localization)
             if keep is not None and (r.outcome != "goal" or r.collisions):
-                run_map_mission(map_path, goal, seed, loop, out_dir=keep / f"{goal}-{seed}")
+                run_map_mission(map_path, goal, seed, loop, out_dir=keep / f"{goal}-{seed}",
+                                localization=localization)
             runs.append(r)
             if report is not None:
                 report(r)
@@ -244,6 +247,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                         "(repeatable)")
     p.add_argument("--keep", metavar="DIR", help="keep the run folders of runs that did not "
                                                  "reach the goal without a collision")
+    p.add_argument("--localization", choices=("off", "mcl"), default="off",
+                   help="dead reckoning (default) or sonar localization on the map, as "
+                        "`p2dx run --map` does by default")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     args = p.parse_args(argv)
     map_path = Path(args.map) if args.map else amroffice_map()
@@ -277,12 +283,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     rows = []
     for name, loop in configs:
         keep = Path(args.keep) / name.replace(" = ", "-") if args.keep else None
-        rows.append((name, run_map_suite(map_path, goals, seeds, loop, say, keep)))
+        rows.append((name, run_map_suite(map_path, goals, seeds, loop, say, keep,
+                                         args.localization)))
     if args.json:
         print(json.dumps({"map": str(map_path), "goals": goals, "seeds": seeds,
                           "configurations": {name: s for name, s in rows}}, indent=2))
     else:
-        print(f"{map_path.name}: goals {', '.join(goals)}; seeds {seeds[0]}..{seeds[-1]}")
+        print(f"{map_path.name}: goals {', '.join(goals)}; seeds {seeds[0]}..{seeds[-1]}; "
+              f"localization {args.localization}")
         print(format_map_suite(rows))
     return 0
 

@@ -1,18 +1,21 @@
 """The map envelope: a fused command checked against the map's solids before it goes out.
 
 On a map mission the fusion steers by the sonar and the route, but the map knows every wall
-to the millimetre. Each cycle :meth:`MapEnvelope.limit` follows the command's arc for the next
-``horizon_s`` seconds (constant VEL and RVEL) and takes the body's rectangle's least distance
-to the map's solids along it (``World.box_clearance``). A command whose arc keeps
-``margin_mm``, or that does not bring the body nearer than it is now where it is already
-nearer than that, goes out as it is. Otherwise the command is scaled down, its turn first and
-then its speed, to the first of a fixed ladder of commands that keeps that clearance; the last
-rung (stop) always does. The paper's law is not touched: the envelope only bounds what leaves
-the loop, as Nav2's collision monitor bounds a controller's output.
+to the millimetre. Each cycle :meth:`MapEnvelope.limit` follows the body's rectangle from the
+pose and speeds of the SIP along the way the command would take it: the command kept for
+``commit_s`` and then a stop, the speeds ramped at the controller's rates
+(:func:`brake_path`), and takes its least distance to the map's solids on the way
+(``World.box_clearance``). A command whose way keeps ``margin_mm``, or that does not bring the
+body nearer than it is now where it is already nearer than that, goes out as it is. Otherwise
+the nearest command that does goes out (:func:`_candidates`: the speed scaled down, the turn
+eased or another, then turns on the spot), or a stop. A standstill it keeps up for a second is
+released for two, so that it never holds the fusion for good. The paper's law is not touched:
+the envelope only bounds what leaves the loop, as Nav2's collision monitor bounds a
+controller's output.
 
 The check is in the map frame, so it is as good as the pose: dead reckoning's drift eats into
-the margin. Echoes of what the map lacks are the turn guard's (recovery.py) and the sonar
-grid's (mapping/).
+the margin. Echoes of what the map lacks are the turn guard's (recovery.py), which the loop
+asks again about a command the envelope changed, and the sonar grid's (mapping/).
 """
 
 from __future__ import annotations
@@ -23,17 +26,16 @@ from typing import Any, Protocol
 
 __all__ = ["BodyBox", "Dynamics", "MapEnvelope", "arc_pose", "brake_path", "map_envelope"]
 
-#: speed scales and turn offsets (deg/s) of the commands tried when the fused one comes too
-#: near, cheapest first by :func:`_cost`; turning on the spot and stopping come last
+#: the speed scales and the turns (deg/s) of the commands tried when the fused one comes too
+#: near, nearest first (:func:`_candidates`); turning on the spot and stopping come last
 _SPEEDS = (1.0, 0.6, 0.3)
+_TURNS = tuple(float(w) for w in range(-90, 91, 15))
 #: rad: the step at which a turn on the spot is checked (the rear corner moves 32 mm)
 _TURN_STEP_RAD = math.radians(5.0)
 #: mm: the margin while a standstill is released (only contact is refused)
 _RELEASED_MM = 1.0
 #: mm/s: a bounded command slower than this holds the robot where it is
 _MOVING_MM_S = 30.0
-
-_TURNS = tuple(float(w) for w in range(-90, 91, 15))
 
 
 class Solids(Protocol):

@@ -121,7 +121,7 @@ class MapEnvelope:
     bring a body already inside the margin.
     """
 
-    __slots__ = ("solids", "margin_mm", "commit_s", "step_s", "tolerance_mm", "limited",
+    __slots__ = ("solids", "margin_mm", "commit_s", "step_s", "tolerance_mm",
                  "hold_s", "yield_s", "_held_since", "_yield_until")
 
     def __init__(self, solids: Solids, margin_mm: float, commit_s: float = 0.8,
@@ -133,7 +133,6 @@ class MapEnvelope:
         self.commit_s = float(commit_s)
         self.step_s = float(step_s)
         self.tolerance_mm = float(tolerance_mm)
-        self.limited = 0  # commands changed so far
         # a standstill the envelope keeps up: after hold_s of it, for yield_s (robot s), it
         # refuses only a way into contact, and lets through a fused command that even that
         # would hold, so that it never traps the fusion where it stands
@@ -214,15 +213,14 @@ class MapEnvelope:
             return v_mm_s, w_deg_s, None
         for v, w in _candidates(v_mm_s, w_deg_s):
             if keeps(v, w):
-                self.limited += 1
                 return v, w, f"envelope: {v:.0f} mm/s, {w:.0f} deg/s"
-        self.limited += 1
         return 0.0, 0.0, "envelope: stop"
 
 
 def _candidates(v_mm_s: float, w_deg_s: float) -> list[tuple[float, float]]:
-    """The commands near (``v_mm_s``, ``w_deg_s``) to try, nearest first: the speed scaled
-    down, the turn eased, turned the other way or offset, then turns on the spot."""
+    """The commands near (``v_mm_s``, ``w_deg_s``) to try, nearest first: the speed as fused
+    or scaled down (``_SPEEDS``) with the turn as fused, halved or one of ``_TURNS``, then
+    those turns on the spot."""
     turns = {w_deg_s, 0.5 * w_deg_s, *_TURNS}
     moving = [(v_mm_s * sv, w) for sv in _SPEEDS for w in turns] if v_mm_s > 0.0 else []
     spots = [(0.0, w) for w in turns if w != 0.0]

@@ -185,6 +185,7 @@ class ControlLoop:
         self.replanner = replanner
         # bounds the fused commands by the body's clearance from the map (map missions)
         self.envelope = envelope
+        self._dynamics: tuple[ConfigPacket | None, Dynamics] | None = None  # see _rates
         # fed after each cycle's command (unless its owner feeds it, as a service does across
         # its goals); its corrections move ``origin`` (the map pose of the odometry origin)
         self.localizer = localizer
@@ -572,11 +573,9 @@ class ControlLoop:
         else:
             vel, rvel, notes = self._guarded(st, t_robot, ranges, vel, rvel, notes, safety)
             if self.envelope is not None:
-                flash = self.driver.config or ConfigPacket()
                 vel, rvel, bounded = self.envelope.limit(
                     x, y, th, vel, rvel, self._body(st), (st.v_mm_s, st.w_deg_s),
-                    Dynamics(flash.trans_accel, flash.trans_decel, flash.rot_accel,
-                             flash.rot_decel), t_robot)
+                    self._rates(), t_robot)
                 if bounded is not None:
                     safety.report.envelope_limits += 1
                     notes += (bounded,)
@@ -606,6 +605,15 @@ class ControlLoop:
         if self.progress is not None:
             self.progress(record, left)
         return None
+
+    def _rates(self) -> Dynamics:
+        """The controller's CONFIG accelerations, built again only when a new CONFIG came."""
+        flash = self.driver.config
+        if self._dynamics is None or self._dynamics[0] is not flash:
+            f = flash or ConfigPacket()
+            self._dynamics = (flash, Dynamics(f.trans_accel, f.trans_decel, f.rot_accel,
+                                              f.rot_decel))
+        return self._dynamics[1]
 
     def _guarded(self, st: RobotState, t_robot: float, ranges: FloatArray, vel: float,
                  rvel: float, notes: tuple[str, ...],

@@ -10,7 +10,7 @@ from p2dx_bridge.driver import Driver, DriverSettings
 from p2dx_bridge.framing import encode_frame
 from sim_device.emulator import Emulator, EmulatorSettings
 from sim_device.serve import ServeOptions
-from tests.support.emulated import running_emulator
+from tests.support.emulated import running_emulator, settle
 from tests.support.rawclient import ENABLE_1, OPEN_INT1, PULSE, RawClient
 
 
@@ -81,6 +81,7 @@ def test_p3dx_model_announces_and_encodes_its_factors() -> None:
             while time.monotonic() - t0 < 1.5:
                 drv.drive(200, 0)
                 drv.wait_sip()
+            settle(drv)
             st = drv.state
             assert st is not None
             true_x = srv.emu.robot.true_pose[0]

@@ -14,7 +14,7 @@ import pytest
 from p2dx_bridge.driver import Driver
 from sim_device.emulator import Emulator, EmulatorSettings
 from sim_device.serve import ServeOptions
-from tests.support.emulated import running_emulator
+from tests.support.emulated import running_emulator, settle
 
 LOCKSTEP = ServeOptions(lockstep=True, lockstep_timeout_s=0.5)
 P2DX = [sys.executable, "-m", "fusion_runtime.cli.main"]
@@ -37,6 +37,7 @@ def test_a_longer_left_wheel_reads_as_a_turn_the_body_never_made() -> None:
         with Driver(srv.pty_path) as drv:
             drv.connect()
             _drive(drv, srv, 3.0, 300, 0)
+            settle(drv)
             st = drv.state
             assert st is not None
             x0, y0, th0 = srv.emu.robot.true_pose
@@ -54,6 +55,7 @@ def test_the_track_factor_scales_every_turn_the_odometry_sees() -> None:
         with Driver(srv.pty_path) as drv:
             drv.connect()
             _drive(drv, srv, 2.0, 0, 30)
+            settle(drv)
             st = drv.state
             assert st is not None
             true_turn = srv.emu.robot.true_pose[2] - srv.emu.world.start[2]

@@ -9,6 +9,7 @@ import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
+from p2dx_bridge.driver import Driver
 from sim_device.emulator import Emulator, EmulatorSettings
 from sim_device.serve import ServeOptions, Server
 
@@ -55,3 +56,24 @@ def wait_until(pred: Callable[[], bool], timeout_s: float = 5.0, step_s: float =
 def wait_for(cond: Callable[[], bool], timeout: float = 5.0, step: float = 0.02) -> bool:
     """:func:`wait_until` with the keyword names the telemetry tests use."""
     return wait_until(cond, timeout, step)
+
+
+def settle(drv: Driver) -> None:
+    """Command a stop until two SIPs in a row report the same pose, so the body is at rest.
+
+    While the body moves, the emulator's truth runs ahead of the last SIP (in lockstep it
+    steps on as soon as a cycle's command arrives; in real time it steps between SIPs), by up
+    to one cycle's travel. At rest the two agree.
+    """
+    last: tuple[float, float, float] | None = None
+    for _ in range(100):
+        sip = drv.wait_sip(1.0)
+        assert sip is not None
+        drv.drive(0, 0)
+        st = drv.state
+        assert st is not None
+        pose = (st.x_mm, st.y_mm, st.heading_rad)
+        if pose == last:
+            return
+        last = pose
+    raise AssertionError("the body never came to rest")

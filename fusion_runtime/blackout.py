@@ -21,7 +21,7 @@ import math
 
 from fusion_runtime.poses import Pose
 
-__all__ = ["coast", "Pose"]
+__all__ = ["coast", "unseen_motion", "Pose"]
 
 _STEPS = 50  # the motion is integrated in this many steps: the speeds fall linearly
 
@@ -52,3 +52,22 @@ def coast(v_mm_s: float, w_deg_s: float, run_s: float, decel_mm_s2: float,
         y += v * math.sin(th + math.radians(w) * dt / 2.0) * dt
         th += math.radians(w) * dt
     return (x, y, th), dist
+
+
+def unseen_motion(v_mm_s: float, w_deg_s: float, found_open: bool, gap_s: float,
+                  watchdog_s: float, stop_lag_s: float, open_decel: tuple[float, float],
+                  closed_decel: tuple[float, float]) -> Pose:
+    """What the robot is taken to have driven, in its own frame (forward mm, left mm, turn
+    rad), between the last SIP a host got, at (``v_mm_s``, ``w_deg_s``), and the first SIP of
+    a link opened ``gap_s`` seconds later.
+
+    A controller found still open (``found_open``) drove on until its watchdog
+    (``watchdog_s``; 0: no watchdog, the whole gap) and then slowed at ``open_decel``, the
+    rates in force (mm/s², deg/s²). One that closed kept its speeds for ``stop_lag_s`` after
+    that last SIP and slowed at ``closed_decel``, the rates it has after a close or reset."""
+    if found_open:
+        run_s, decel = (watchdog_s if watchdog_s > 0.0 else gap_s), open_decel
+    else:
+        run_s, decel = stop_lag_s, closed_decel
+    moved, _ = coast(v_mm_s, w_deg_s, run_s, decel[0], decel[1], gap_s)
+    return moved

@@ -15,7 +15,7 @@ from typing import Protocol
 
 import numpy as np
 
-from fusion_runtime.blackout import coast
+from fusion_runtime.blackout import unseen_motion
 from fusion_runtime.config import Config
 from fusion_runtime.echo_memory import EchoMemory
 from fusion_runtime.envelope import Dynamics, MapEnvelope
@@ -433,11 +433,12 @@ class ControlLoop:
             flash = self.driver.config or ConfigPacket()
             info = self.driver.info
             gap_s = self.driver.robot_clock.sip_s - (self._t_start + self._t)
-            drive_s = (flash.watchdog / 1000.0 if flash.watchdog else gap_s) \
-                if info is not None and info.found_open else self.cfg.loop.stop_lag_s
             last = self._st
-            moved, _ = coast(last.v_mm_s, last.w_deg_s, drive_s, flash.trans_decel,
-                             flash.rot_decel, gap_s)
+            rates = (float(flash.trans_decel), float(flash.rot_decel))
+            moved = unseen_motion(last.v_mm_s, last.w_deg_s,
+                                  info is not None and info.found_open, gap_s,
+                                  flash.watchdog / 1000.0, self.cfg.loop.stop_lag_s, rates,
+                                  rates)
             self.origin = compose(to_world(last, self.origin), moved)
             self.odometry_origin = compose(to_world(last, self.odometry_origin), moved)
             self._st = st

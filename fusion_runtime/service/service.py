@@ -38,6 +38,7 @@ from fusion_runtime.loop import ControlLoop, RunResult, state_sample, to_world
 from fusion_runtime.map_mission import MapMissionError, place_goal, plan_route, route_planner
 from fusion_runtime.mapping import replanner_for
 from fusion_runtime.mission import driver_settings, fusion_cycle_info
+from fusion_runtime.poses import compose
 from fusion_runtime.records import (
     CancelRequest,
     CmdVelRequest,
@@ -312,20 +313,23 @@ class RobotService:
 
     def _on_connected(self) -> None:
         first = self.frame.connects == 0
-        self.frame.connected()
+        info = self.driver.info
+        # No stop lag: on a link in real time a controller's close comes right after the
+        # last SIP it sent (loop.stop_lag_s is what the batch link loses: a SIP and a cycle)
+        self.frame.connected(info is not None and info.found_open,
+                             self.driver.robot_clock.sip_s, 0.0)
         st = self.driver.state
         if self.localizer is None and self._make_localizer is not None and self.driver.info:
             self.localizer = self._make_localizer(self.driver.info.params)
         elif self.localizer is not None and st is not None:
             self.localizer.odometry_restarted(self.frame.origin, st, self.frame.unobserved_mm)
         if self._odometry_pose_lost is not None:
-            self.odometry_origin = self._odometry_pose_lost
+            self.odometry_origin = compose(self._odometry_pose_lost, self.frame.estimated_gap)
             self._odometry_pose_lost = None
         if self._t0 is None:
             self._t0 = self.driver.robot_clock.sip_s
         if not first:
             self.reconnects += 1
-        info = self.driver.info
         self._poses = [(p.x_mm, p.y_mm, p.th_deg) for p in info.params.sonar_poses] if info else []
         self._connected_at = self.clock()
         self._delay = self.cfg.service.reconnect_min_s
@@ -358,9 +362,10 @@ class RobotService:
         cfg = self.driver.config
         watchdog_s = (cfg.watchdog if cfg is not None else 2000) / 1000.0
         sc = self.cfg.service
-        self.frame.lost(st, watchdog_s, (sc.lost_decel_mm_s2, sc.lost_rot_decel_deg_s2),
-                        (min(sc.lost_decel_mm_s2, self._decel()),
-                         min(sc.lost_rot_decel_deg_s2, self._rot_decel())))
+        closed = (sc.lost_decel_mm_s2, sc.lost_rot_decel_deg_s2)
+        rates = (self._decel(), self._rot_decel())
+        self.frame.lost(st, self.driver.robot_clock.sip_s, watchdog_s, rates, closed,
+                        (min(closed[0], rates[0]), min(closed[1], rates[1])))
         self.last_error = str(exc)
         self._emit("on_disconnected", None)
         self.driver.close()

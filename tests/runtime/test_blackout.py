@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from fusion_runtime.blackout import coast
+from fusion_runtime.blackout import coast, unseen_motion
 from p2dx_benchmarks.faults import MIXES, run_one
 
 
@@ -33,6 +33,21 @@ def test_a_controller_found_open_drives_until_its_watchdog() -> None:
     # the integrator (50 steps) against the closed form, and the bound itself exact
     assert fwd == pytest.approx(400.0 + 200.0 ** 2 / 600.0, rel=1e-2)
     assert bound == pytest.approx(400.0 + 200.0 ** 2 / 600.0)
+
+
+def test_the_gap_model_tells_a_closed_controller_from_one_found_open() -> None:
+    # the last SIP at 300 mm/s, the next link's first SIP 5 s later; the host had set a
+    # 600 mm/s^2 stop, the controller's default after a close is 300 mm/s^2
+    rates, closed = (600.0, 200.0), (300.0, 100.0)
+    # closed: 0.2 s on (60 mm), then its default stop (150 mm)
+    fwd = unseen_motion(300.0, 0.0, False, 5.0, 2.0, 0.2, rates, closed)[0]
+    assert fwd == pytest.approx(60.0 + 150.0, rel=1e-2)
+    # found open: on until the 2 s watchdog (600 mm), then the stop in force (75 mm)
+    fwd = unseen_motion(300.0, 0.0, True, 5.0, 2.0, 0.2, rates, closed)[0]
+    assert fwd == pytest.approx(600.0 + 75.0, rel=1e-2)
+    # found open with no watchdog, back after 1 s: it drove the whole gap
+    fwd = unseen_motion(300.0, 0.0, True, 1.0, 0.0, 0.2, rates, closed)[0]
+    assert fwd == pytest.approx(300.0, rel=1e-2)
 
 
 def test_a_turning_robot_ends_on_the_arc_and_turn_and_travel_stop_each_in_its_time() -> None:

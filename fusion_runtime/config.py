@@ -143,6 +143,12 @@ class LoopConfig(Section):
     # then the fusion starts afresh and the window again (fusion_runtime/recovery.py); none
     # after stall bits in the window. 0: end at once.
     progress_recoveries: int = Field(1, ge=0, le=5)
+    # A recovery with no turn clear and no straight lane behind backs out along the last
+    # retrace_mm of the path the robot drove forward (fusion_runtime/retrace.py); 0: never.
+    retrace_mm: float = Field(1000.0, ge=0, le=3000)
+    # The same when the robot stayed within 100 mm of one spot for retrace_after_s (robot s)
+    # of cycles meant to move it; 0: only at a no-progress window.
+    retrace_after_s: float = Field(10.0, ge=0)
     # Without a map, a no-progress window is first answered with a route to the goal on the
     # sonar grid (unseen cells free), up to this many times a mission, before any recovery
     # turn (fusion_runtime/mapping); 0: never. On a map, every replan_check_s of robot time

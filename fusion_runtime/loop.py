@@ -45,6 +45,7 @@ from fusion_runtime.recovery import (
     plan_turn,
     sweep_is_clear,
 )
+from fusion_runtime.retrace import Retrace, StuckWatch, Trail
 from fusion_runtime.safety import Safety, Verdict, mission_timeout_s
 from fusion_runtime.waypoints import WaypointFollower
 from p2dx_bridge.commands import Command
@@ -58,6 +59,9 @@ __all__ = ["LoopListener", "ControlLoop", "RunResult", "GoalRequest", "StopReque
 # Echoes farther than this (mm) cannot touch the body in a turn on the spot or a tight arc
 # (the recovery turn, the turn guard).
 _BODY_SIGHT_MM = 1500.0
+# mm: a retrace needs this much trail, and stops for an echo this near behind the rear
+_RETRACE_MIN_MM = 200.0
+_RETRACE_STOP_MM = 50.0
 
 
 class LoopListener(Protocol):
@@ -213,6 +217,9 @@ class ControlLoop:
         self._recovery: RecoveryTurn | None = None  # a no-progress recovery turn under way
         self._replans = 0  # routes taken from the replanner this mission
         self._turn_after_backoff = False  # a recovery backing out of a wedge, turn to follow
+        self._trail = Trail()  # the axle's path of the last forward driving (odometry frame)
+        self._retrace: Retrace | None = None  # a recovery backing out along that path
+        self._stuck = StuckWatch(cfg.loop.retrace_after_s)  # held where it stands: retrace
         self._echo_memory = EchoMemory()  # the last seconds' echoes, for the turn guard
         self._standoff = GuardStandoff()  # thins the turn guard's margin in a standoff
         self.clock = clock
@@ -394,6 +401,8 @@ class ControlLoop:
         finally:
             # after this cycle's command, never before it
             self._remember_echoes(st, t_robot)
+            if self.cfg.loop.retrace_mm > 0.0:
+                self._trail.add(st.x_mm, st.y_mm, st.v_mm_s)
             if self.replanner is not None and self._map_from_pose():
                 self.replanner.observe(st, x, y, th)
                 # a route on a map is checked against what the sonar found; one on the
@@ -506,6 +515,7 @@ class ControlLoop:
         verdict = safety.check(t, x, y, left, bool(st.motors_enabled),
                                bool(st.stall_left or st.stall_right), self._last_vel)
         if verdict.action == "recover":
+            self._retrace = None  # a window's answer replaces a retrace under way
             if self._replan(t, x, y, goal, safety):
                 if self._unreachable is not None:
                     verdict = Verdict("end", "unreachable", self._unreachable)
@@ -521,6 +531,7 @@ class ControlLoop:
         if verdict.action in ("hold", "backoff"):
             # No fusion step: zero commands while the motors are off, a straight
             # reverse while backing off. Still one command per SIP (watchdog, lockstep).
+            self._stuck.reset()
             vel_i = int(round(verdict.vel_mm_s))
             self.driver.drive(vel_i, 0)
             self._last_vel = float(vel_i)
@@ -534,6 +545,22 @@ class ControlLoop:
                 # backed out of a wedge: the recovery turn it had no room for, if there is now
                 self._turn_after_backoff = False
                 self._plan_recovery_turn(st, t, t_robot, x, y, th, target)
+        if self._retrace is None and cfg.retrace_after_s > 0.0 and self._recovery is None:
+            ox, oy, _ = _odometry_pose(st)
+            if self._stuck.stuck(t, ox, oy):
+                self._start_retrace(t, safety, "held where it stands")
+        if self._retrace is not None:
+            self._stuck.reset()
+            backing = self._retrace_command(st, t, t_robot, x, y, th, target)
+            if backing is not None:
+                vel_i, rvel_i = int(round(backing[0])), int(round(backing[1]))
+                self.driver.drive(vel_i, rvel_i)
+                self._last_vel = float(vel_i)
+                self._emit_state(st, t)
+                self._emit("on_command", CommandSample(t=t + self.stamp_offset_s,
+                                                       cycle=self.cycles, vel_mm_s=vel_i,
+                                                       rvel_deg_s=rvel_i))
+                return None
         turn = self._recovery_rate(st, t, t_robot, goal) if self._recovery is not None else None
         notes: tuple[str, ...] = ()
         guard_on = cfg.turn_guard
@@ -570,6 +597,7 @@ class ControlLoop:
             # No fresh sonar at all (stalled stream): do not act on stale data.
             vel, rvel = 0.0, 0.0
             self._stale += 1
+            self._stuck.reset()
             notes += ("stale sonar: holding",)
         else:
             vel, rvel, notes = self._guarded(st, t_robot, ranges, vel, rvel, notes, safety)
@@ -799,9 +827,44 @@ class ControlLoop:
                         self.cfg.loop.backoff_distance_mm):
             self._turn_after_backoff = True
             return safety.back_off(t, x, y, "no progress, no turn clear: backing off")
+        if self._start_retrace(t, safety, "no progress, no turn clear"):
+            return Verdict("drive", note="no progress, no turn clear: retracing the way in")
         return Verdict("end", "no_progress",
                        "no progress toward the goal, and neither a turn to face it nor the way "
                        "back is clear of the sonar echoes")
+
+    def _start_retrace(self, t: float, safety: Safety, why: str) -> bool:
+        """Back out along the way in (``loop.retrace_mm`` of the trail) from mission time
+        ``t`` (s), if retracing is on and the trail is long enough; whether it started."""
+        lp = self.cfg.loop
+        if lp.retrace_mm <= 0.0 or self._trail.length_mm < _RETRACE_MIN_MM:
+            return False
+        self._retrace = Retrace(self._trail.back(lp.retrace_mm), lp.backoff_speed_mm_s, t)
+        self._recovery = None
+        safety.report.retraces += 1
+        safety.report.events.append({"t": round(t, 3), "event": "retrace", "why": why,
+                                     "path_mm": round(self._retrace.length_mm, 1)})
+        return True
+
+    def _retrace_command(self, st: RobotState, t: float, t_robot: float, x: float, y: float,
+                         th: float, target: tuple[float, float]) -> tuple[float, float] | None:
+        """The retrace's command now (mm/s, deg/s), or None once it is over (the far end of
+        the trail, out of time, or an echo just behind the rear): the fusion then starts
+        afresh, after the recovery turn toward ``target`` if one is clear now."""
+        rec = self._retrace
+        assert rec is not None
+        ox, oy, oth = _odometry_pose(st)
+        cmd = rec.command(ox, oy, oth, t, (st.v_mm_s, st.w_deg_s))
+        body = self._body(st, 0.0)
+        if cmd is not None and not clear_behind(self._echoes(st, t_robot), body,
+                                                _RETRACE_STOP_MM, 0.0):
+            cmd = None
+        if cmd is None:
+            self._retrace = None
+            self._trail.clear()
+            self._restart_fusion(self._goal)
+            self._plan_recovery_turn(st, t, t_robot, x, y, th, target)
+        return cmd
 
     def _plan_recovery_turn(self, st: RobotState, t: float, t_robot: float, x: float, y: float,
                             th: float, target: tuple[float, float]) -> bool:

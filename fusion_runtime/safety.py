@@ -83,6 +83,7 @@ class SafetyReport:
     backoffs: int = 0
     backoff_s: float = 0.0
     recoveries: int = 0  # no-progress windows answered with a recovery turn
+    retraces: int = 0  # times the robot backed out along the way it came (retrace.py)
     turn_guards: int = 0  # commands the loop's turn guard changed (fused or route turns)
     envelope_limits: int = 0  # fused commands the map envelope eased (map missions)
     replans: int = 0  # no-progress windows answered with a route on the sonar grid
@@ -99,6 +100,7 @@ class SafetyReport:
             "motors_wait_s": round(self.motors_wait_s, 3), "enables_sent": self.enables_sent,
             "stalls": self.stalls, "backoffs": self.backoffs,
             "backoff_s": round(self.backoff_s, 3), "recoveries": self.recoveries,
+            "retraces": self.retraces,
             "turn_guards": self.turn_guards, "envelope_limits": self.envelope_limits,
             "replans": self.replans,
             "reanchors": self.reanchors,

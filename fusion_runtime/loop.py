@@ -548,7 +548,7 @@ class ControlLoop:
         if self._retrace is None and cfg.retrace_after_s > 0.0 and self._recovery is None:
             ox, oy, _ = _odometry_pose(st)
             if self._stuck.stuck(t, ox, oy):
-                self._start_retrace(t, safety, "held where it stands")
+                self._start_retrace(st, t, safety, "held where it stands")
         if self._retrace is not None:
             self._stuck.reset()
             backing = self._retrace_command(st, t, t_robot, x, y, th, target)
@@ -827,19 +827,23 @@ class ControlLoop:
                         self.cfg.loop.backoff_distance_mm):
             self._turn_after_backoff = True
             return safety.back_off(t, x, y, "no progress, no turn clear: backing off")
-        if self._start_retrace(t, safety, "no progress, no turn clear"):
+        if self._start_retrace(st, t, safety, "no progress, no turn clear"):
             return Verdict("drive", note="no progress, no turn clear: retracing the way in")
         return Verdict("end", "no_progress",
                        "no progress toward the goal, and neither a turn to face it nor the way "
                        "back is clear of the sonar echoes")
 
-    def _start_retrace(self, t: float, safety: Safety, why: str) -> bool:
+    def _start_retrace(self, st: RobotState, t: float, safety: Safety, why: str) -> bool:
         """Back out along the way in (``loop.retrace_mm`` of the trail) from mission time
-        ``t`` (s), if retracing is on and the trail is long enough; whether it started."""
+        ``t`` (s), if retracing is on, the trail is long enough and it lies behind the robot;
+        whether it started."""
         lp = self.cfg.loop
         if lp.retrace_mm <= 0.0 or self._trail.length_mm < _RETRACE_MIN_MM:
             return False
-        self._retrace = Retrace(self._trail.back(lp.retrace_mm), lp.backoff_speed_mm_s, t)
+        retrace = Retrace(self._trail.back(lp.retrace_mm), lp.backoff_speed_mm_s, t)
+        if not retrace.starts(*_odometry_pose(st)):
+            return False
+        self._retrace = retrace
         self._recovery = None
         safety.report.retraces += 1
         safety.report.events.append({"t": round(t, 3), "event": "retrace", "why": why,

@@ -32,6 +32,11 @@ _DONE_MM = 40.0
 _MAX_TURN_DEG_S = 25.0
 #: mm: an axle this far from every trail point has left the way in: the retrace ends
 _LOST_MM = 120.0
+#: rad: the point steered for must lie within this of straight behind to start backing out,
+#: and within the second to go on (a robot that has turned since it drove in would swing its
+#: rear round to follow the trail)
+_START_OFF_RAD = math.radians(20.0)
+_KEEP_OFF_RAD = math.radians(45.0)
 #: mm/s, deg/s: the robot is brought to rest before it backs out
 _REST_MM_S = 10.0
 _REST_DEG_S = 5.0
@@ -120,35 +125,33 @@ class Retrace:
         self._next = 1  # the first path point not yet passed
         self._backing = False  # the robot was at rest and backing out has begun
 
+    def starts(self, x_mm: float, y_mm: float, th_rad: float) -> bool:
+        """Whether the trail lies behind the robot at odometry pose (x, y, th): within
+        ``_START_OFF_RAD`` of straight behind, so that backing out does not swing the rear."""
+        dx, dy = self._target(x_mm, y_mm, th_rad)
+        return dx * dx + dy * dy > 0.0 and abs(math.atan2(dy, -dx)) <= _START_OFF_RAD
+
     def command(self, x_mm: float, y_mm: float, th_rad: float, t_s: float,
                 now: tuple[float, float] = (0.0, 0.0)) -> tuple[float, float] | None:
         """(vel mm/s, rvel deg/s) for the odometry pose (x, y, th) at robot time ``t_s``
         while the robot moves at ``now`` (mm/s, deg/s), or None when the far end is reached,
-        the time is up or the axle has left the trail. A robot still moving forward or
-        turning is first brought to rest (0, 0)."""
+        the time is up, the axle has left the trail or the trail no longer lies behind it.
+        A robot still moving forward or turning is first brought to rest (0, 0)."""
         path = self.path
         end = path[-1]
         if (math.hypot(end[0] - x_mm, end[1] - y_mm) <= _DONE_MM
                 or t_s - self.started_s > self.limit_s
                 or min(math.hypot(px - x_mm, py - y_mm) for px, py in path) > _LOST_MM):
             return None
+        dx, dy = self._target(x_mm, y_mm, th_rad)
+        d2 = dx * dx + dy * dy
+        off = abs(math.atan2(dy, -dx))  # how far from straight behind
+        if d2 <= 0.0 or off > (_KEEP_OFF_RAD if self._backing else _START_OFF_RAD):
+            return None  # the trail does not lie behind the robot: not a way back
         if not self._backing:
             if now[0] > _REST_MM_S or abs(now[1]) > _REST_DEG_S:
                 return 0.0, 0.0
             self._backing = True
-        # points within the lookahead are passed; the target is the first one beyond it
-        k = self._next
-        while k < len(path) - 1 and math.hypot(path[k][0] - x_mm,
-                                               path[k][1] - y_mm) < _LOOKAHEAD_MM:
-            k += 1
-        self._next = k
-        tx, ty = path[k]
-        c, s = math.cos(th_rad), math.sin(th_rad)
-        dx = c * (tx - x_mm) + s * (ty - y_mm)  # ahead of the axle (behind is negative)
-        dy = -s * (tx - x_mm) + c * (ty - y_mm)  # left of it
-        d2 = dx * dx + dy * dy
-        if dx >= 0.0 or d2 <= 0.0:
-            return None  # the trail leads somewhere not behind the robot: not a way back
         v = -self.speed_mm_s
         # the arc through the origin tangent to the heading and through the target
         w = math.degrees(v * 2.0 * dy / d2)
@@ -156,6 +159,19 @@ class Retrace:
             v *= _MAX_TURN_DEG_S / abs(w)
             w = math.copysign(_MAX_TURN_DEG_S, w)
         return v, w
+
+    def _target(self, x_mm: float, y_mm: float, th_rad: float) -> tuple[float, float]:
+        """The point steered for in the robot frame (ahead mm, left mm): the first trail
+        point beyond the lookahead (the nearer ones count as passed)."""
+        path = self.path
+        k = self._next
+        while k < len(path) - 1 and math.hypot(path[k][0] - x_mm,
+                                               path[k][1] - y_mm) < _LOOKAHEAD_MM:
+            k += 1
+        self._next = k
+        tx, ty = path[k]
+        c, s = math.cos(th_rad), math.sin(th_rad)
+        return c * (tx - x_mm) + s * (ty - y_mm), -s * (tx - x_mm) + c * (ty - y_mm)
 
 
 class StuckWatch:

@@ -92,6 +92,11 @@ def test_a_robot_still_moving_is_stopped_first_and_a_way_ahead_is_no_way_back() 
     assert v == -150.0 and w == pytest.approx(0.0)
     # facing the other way the trail lies ahead: that is not backing out
     assert Retrace(path, 150.0, 0.0).command(1000.0, 0.0, math.pi, 0.0) is None
+    # turned 45 deg on the spot since it drove in: backing out would swing the rear round
+    turned = Retrace(path, 150.0, 0.0)
+    assert not turned.starts(1000.0, 0.0, math.radians(45.0))
+    assert turned.command(1000.0, 0.0, math.radians(45.0), 0.0) is None
+    assert Retrace(path, 150.0, 0.0).starts(1000.0, 0.0, math.radians(10.0))
     # 200 mm beside the trail: lost
     assert Retrace(path, 150.0, 0.0).command(500.0, 200.0, 0.0, 0.0) is None
 

@@ -62,6 +62,8 @@ _BODY_SIGHT_MM = 1500.0
 # mm: a retrace needs this much trail, and stops for an echo this near behind the rear
 _RETRACE_MIN_MM = 200.0
 _RETRACE_STOP_MM = 50.0
+# mm: the margin a retrace's turn back on the spot keeps from the echoes
+_RETRACE_ALIGN_MARGIN_MM = 10.0
 
 
 class LoopListener(Protocol):
@@ -548,7 +550,7 @@ class ControlLoop:
         if self._retrace is None and cfg.retrace_after_s > 0.0 and self._recovery is None:
             ox, oy, _ = _odometry_pose(st)
             if self._stuck.stuck(t, ox, oy):
-                self._start_retrace(st, t, safety, "held where it stands")
+                self._start_retrace(st, t, t_robot, safety, "held where it stands")
         if self._retrace is not None:
             self._stuck.reset()
             backing = self._retrace_command(st, t, t_robot, x, y, th, target)
@@ -827,13 +829,14 @@ class ControlLoop:
                         self.cfg.loop.backoff_distance_mm):
             self._turn_after_backoff = True
             return safety.back_off(t, x, y, "no progress, no turn clear: backing off")
-        if self._start_retrace(st, t, safety, "no progress, no turn clear"):
+        if self._start_retrace(st, t, t_robot, safety, "no progress, no turn clear"):
             return Verdict("drive", note="no progress, no turn clear: retracing the way in")
         return Verdict("end", "no_progress",
                        "no progress toward the goal, and neither a turn to face it nor the way "
                        "back is clear of the sonar echoes")
 
-    def _start_retrace(self, st: RobotState, t: float, safety: Safety, why: str) -> bool:
+    def _start_retrace(self, st: RobotState, t: float, t_robot: float, safety: Safety,
+                       why: str) -> bool:
         """Back out along the way in (``loop.retrace_mm`` of the trail) from mission time
         ``t`` (s), if retracing is on, the trail is long enough and it lies behind the robot;
         whether it started."""
@@ -841,8 +844,14 @@ class ControlLoop:
         if lp.retrace_mm <= 0.0 or self._trail.length_mm < _RETRACE_MIN_MM:
             return False
         retrace = Retrace(self._trail.back(lp.retrace_mm), lp.backoff_speed_mm_s, t)
-        if not retrace.starts(*_odometry_pose(st)):
-            return False
+        pose = _odometry_pose(st)
+        if not retrace.starts(*pose):
+            # turned since it drove in: the turn back first, if its sweep is clear of the
+            # echoes by the thin margin of a standoff (it sweeps what the turn there swept)
+            if not sweep_is_clear(self._guard_points(st, t_robot), retrace.align_rad(*pose),
+                                  self._body(st, _RETRACE_ALIGN_MARGIN_MM)):
+                return False
+            retrace.align()
         self._retrace = retrace
         self._recovery = None
         safety.report.retraces += 1

@@ -34,9 +34,14 @@ _MAX_TURN_DEG_S = 25.0
 _LOST_MM = 120.0
 #: rad: the point steered for must lie within this of straight behind to start backing out,
 #: and within the second to go on (a robot that has turned since it drove in would swing its
-#: rear round to follow the trail)
+#: rear round to follow the trail); a robot turned farther turns back on the spot first, to
+#: within the third
 _START_OFF_RAD = math.radians(20.0)
 _KEEP_OFF_RAD = math.radians(45.0)
+_ALIGNED_RAD = math.radians(8.0)
+#: deg/s: the turn back on the spot, at most and at least
+_ALIGN_DEG_S = 20.0
+_ALIGN_MIN_DEG_S = 6.0
 #: mm/s, deg/s: the robot is brought to rest before it backs out
 _REST_MM_S = 10.0
 _REST_DEG_S = 5.0
@@ -124,12 +129,23 @@ class Retrace:
         self.limit_s = 2.0 * length / speed_mm_s + 3.0
         self._next = 1  # the first path point not yet passed
         self._backing = False  # the robot was at rest and backing out has begun
+        self._aligning = False  # turning back on the spot until the trail lies behind
 
     def starts(self, x_mm: float, y_mm: float, th_rad: float) -> bool:
         """Whether the trail lies behind the robot at odometry pose (x, y, th): within
         ``_START_OFF_RAD`` of straight behind, so that backing out does not swing the rear."""
+        return abs(self.align_rad(x_mm, y_mm, th_rad)) <= _START_OFF_RAD
+
+    def align_rad(self, x_mm: float, y_mm: float, th_rad: float) -> float:
+        """The turn on the spot (rad, CCW positive) that puts the trail straight behind the
+        robot at odometry pose (x, y, th): the turn back of one made since it drove in."""
         dx, dy = self._target(x_mm, y_mm, th_rad)
-        return dx * dx + dy * dy > 0.0 and abs(math.atan2(dy, -dx)) <= _START_OFF_RAD
+        return math.remainder(math.atan2(dy, dx) - math.pi, math.tau)
+
+    def align(self) -> None:
+        """Turn back on the spot first, until the trail lies behind (see :meth:`command`)."""
+        self._aligning = True
+        self.limit_s += 180.0 / _ALIGN_DEG_S  # the time of a half turn more
 
     def command(self, x_mm: float, y_mm: float, th_rad: float, t_s: float,
                 now: tuple[float, float] = (0.0, 0.0)) -> tuple[float, float] | None:
@@ -143,6 +159,12 @@ class Retrace:
                 or t_s - self.started_s > self.limit_s
                 or min(math.hypot(px - x_mm, py - y_mm) for px, py in path) > _LOST_MM):
             return None
+        if self._aligning:
+            turn = self.align_rad(x_mm, y_mm, th_rad)
+            if abs(turn) > _ALIGNED_RAD:
+                rate = min(_ALIGN_DEG_S, max(_ALIGN_MIN_DEG_S, 2.0 * math.degrees(abs(turn))))
+                return 0.0, math.copysign(rate, turn)
+            self._aligning = False
         dx, dy = self._target(x_mm, y_mm, th_rad)
         d2 = dx * dx + dy * dy
         off = abs(math.atan2(dy, -dx))  # how far from straight behind

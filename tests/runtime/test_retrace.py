@@ -97,6 +97,14 @@ def test_a_robot_still_moving_is_stopped_first_and_a_way_ahead_is_no_way_back() 
     assert not turned.starts(1000.0, 0.0, math.radians(45.0))
     assert turned.command(1000.0, 0.0, math.radians(45.0), 0.0) is None
     assert Retrace(path, 150.0, 0.0).starts(1000.0, 0.0, math.radians(10.0))
+    # told to align, it turns back on the spot first (clockwise here), then backs out
+    turned.align()
+    assert turned.align_rad(1000.0, 0.0, math.radians(45.0)) == pytest.approx(
+        math.radians(-45.0), abs=1e-9)
+    v, w = turned.command(1000.0, 0.0, math.radians(45.0), 0.0) or (1.0, 0.0)
+    assert v == 0.0 and w == -20.0
+    v, w = turned.command(1000.0, 0.0, math.radians(5.0), 0.5) or (0.0, 0.0)
+    assert v < 0.0
     # 200 mm beside the trail: lost
     assert Retrace(path, 150.0, 0.0).command(500.0, 200.0, 0.0, 0.0) is None
 

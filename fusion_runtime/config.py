@@ -146,7 +146,7 @@ class LoopConfig(Section):
     # A recovery with no turn clear and no straight lane behind backs out along the last
     # retrace_mm of the path the robot drove forward (fusion_runtime/retrace.py); 0: never.
     retrace_mm: float = Field(1000.0, ge=0, le=3000)
-    # The same when the robot stayed within 100 mm of one spot for retrace_after_s (robot s)
+    # The same when the robot stayed within 200 mm of one spot for retrace_after_s (robot s)
     # of cycles meant to move it; 0: only at a no-progress window.
     retrace_after_s: float = Field(10.0, ge=0)
     # Without a map, a no-progress window is first answered with a route to the goal on the

@@ -62,8 +62,6 @@ _BODY_SIGHT_MM = 1500.0
 # mm: a retrace needs this much trail, and stops for an echo this near behind the rear
 _RETRACE_MIN_MM = 200.0
 _RETRACE_STOP_MM = 50.0
-# mm: the margin a retrace's turn back on the spot keeps from the echoes
-_RETRACE_ALIGN_MARGIN_MM = 10.0
 
 
 class LoopListener(Protocol):
@@ -846,10 +844,14 @@ class ControlLoop:
         retrace = Retrace(self._trail.back(lp.retrace_mm), lp.backoff_speed_mm_s, t)
         pose = _odometry_pose(st)
         if not retrace.starts(*pose):
-            # turned since it drove in: the turn back first, if its sweep is clear of the
-            # echoes by the thin margin of a standoff (it sweeps what the turn there swept)
-            if not sweep_is_clear(self._guard_points(st, t_robot), retrace.align_rad(*pose),
-                                  self._body(st, _RETRACE_ALIGN_MARGIN_MM)):
+            # turned since it drove in: the turn back first, if its sweep is clear as a
+            # route's turn on the spot must be (the echoes, and on a map the envelope)
+            turn = retrace.align_rad(*pose)
+            body = self._body(st)
+            x, y, th = to_world(st, self.origin)
+            env = self.envelope
+            if not (sweep_is_clear(self._guard_points(st, t_robot), turn, body)
+                    and (env is None or env.turn_keeps(x, y, th, turn, body))):
                 return False
             retrace.align()
         self._retrace = retrace

@@ -548,7 +548,7 @@ class ControlLoop:
         if self._retrace is None and cfg.retrace_after_s > 0.0 and self._recovery is None:
             ox, oy, _ = _odometry_pose(st)
             if self._stuck.stuck(t, ox, oy):
-                self._start_retrace(st, t, t_robot, safety, "held where it stands")
+                self._start_retrace(st, t, t_robot, (x, y, th), safety, "held where it stands")
         if self._retrace is not None:
             self._stuck.reset()
             backing = self._retrace_command(st, t, t_robot, x, y, th, target)
@@ -827,17 +827,19 @@ class ControlLoop:
                         self.cfg.loop.backoff_distance_mm):
             self._turn_after_backoff = True
             return safety.back_off(t, x, y, "no progress, no turn clear: backing off")
-        if self._start_retrace(st, t, t_robot, safety, "no progress, no turn clear"):
+        if self._start_retrace(st, t, t_robot, (x, y, th), safety,
+                               "no progress, no turn clear"):
             return Verdict("drive", note="no progress, no turn clear: retracing the way in")
         return Verdict("end", "no_progress",
                        "no progress toward the goal, and neither a turn to face it nor the way "
                        "back is clear of the sonar echoes")
 
-    def _start_retrace(self, st: RobotState, t: float, t_robot: float, safety: Safety,
-                       why: str) -> bool:
+    def _start_retrace(self, st: RobotState, t: float, t_robot: float,
+                       at: tuple[float, float, float], safety: Safety, why: str) -> bool:
         """Back out along the way in (``loop.retrace_mm`` of the trail) from mission time
-        ``t`` (s), if retracing is on, the trail is long enough and it lies behind the robot;
-        whether it started."""
+        ``t`` (s) and map pose ``at`` (mm, mm, rad), if retracing is on, the trail is long
+        enough, and it lies behind the robot or the turn back to it is clear; whether it
+        started."""
         lp = self.cfg.loop
         if lp.retrace_mm <= 0.0 or self._trail.length_mm < _RETRACE_MIN_MM:
             return False
@@ -848,10 +850,9 @@ class ControlLoop:
             # route's turn on the spot must be (the echoes, and on a map the envelope)
             turn = retrace.align_rad(*pose)
             body = self._body(st)
-            x, y, th = to_world(st, self.origin)
             env = self.envelope
             if not (sweep_is_clear(self._guard_points(st, t_robot), turn, body)
-                    and (env is None or env.turn_keeps(x, y, th, turn, body))):
+                    and (env is None or env.turn_keeps(*at, turn, body))):
                 return False
             retrace.align()
         self._retrace = retrace
@@ -864,8 +865,9 @@ class ControlLoop:
     def _retrace_command(self, st: RobotState, t: float, t_robot: float, x: float, y: float,
                          th: float, target: tuple[float, float]) -> tuple[float, float] | None:
         """The retrace's command now (mm/s, deg/s), or None once it is over (the far end of
-        the trail, out of time, or an echo just behind the rear): the fusion then starts
-        afresh, after the recovery turn toward ``target`` if one is clear now."""
+        the trail, out of time, off the trail, the trail no longer behind, or an echo just
+        behind the rear): the fusion then starts afresh, after the recovery turn toward
+        ``target`` if one is clear now."""
         rec = self._retrace
         assert rec is not None
         ox, oy, oth = _odometry_pose(st)

@@ -5,8 +5,11 @@ known to be free is the one the body has just driven through. :class:`Trail` kee
 path of the last forward driving (odometry frame, mm), and :class:`Retrace` follows it back
 in reverse by pure pursuit: each cycle it steers for the trail point a lookahead behind, on
 the arc through it that is tangent to the robot's heading. The body then sweeps nearly the
-space it swept on the way in. It trusts the odometry for the metre it retraces, and it stops
-as soon as the echoes put something in the lane behind (a person who stepped in).
+space it swept on the way in. A robot that has turned on the spot since it drove in first
+turns back (:meth:`Retrace.align`), so that the trail lies behind it and the rear does not
+swing round. It trusts the odometry for the metre it retraces, and the loop stops it as soon
+as the echoes put something in the lane behind (a person who stepped in). :class:`StuckWatch`
+tells the loop when a robot is held where it stands.
 
 Lengths mm, angles rad, speeds mm/s and deg/s unless named otherwise.
 """

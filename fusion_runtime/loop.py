@@ -532,12 +532,7 @@ class ControlLoop:
             # No fusion step: zero commands while the motors are off, a straight
             # reverse while backing off. Still one command per SIP (watchdog, lockstep).
             self._stuck.reset()
-            vel_i = int(round(verdict.vel_mm_s))
-            self.driver.drive(vel_i, 0)
-            self._last_vel = float(vel_i)
-            self._emit_state(st, t)
-            self._emit("on_command", CommandSample(t=t + self.stamp_offset_s, cycle=self.cycles,
-                                                   vel_mm_s=vel_i, rvel_deg_s=0))
+            self._manoeuvre(st, t, verdict.vel_mm_s, 0.0)
             return None
         if verdict.note == "backoff done":
             self._restart_fusion(goal)
@@ -553,13 +548,7 @@ class ControlLoop:
             self._stuck.reset()
             backing = self._retrace_command(st, t, t_robot, x, y, th, target)
             if backing is not None:
-                vel_i, rvel_i = int(round(backing[0])), int(round(backing[1]))
-                self.driver.drive(vel_i, rvel_i)
-                self._last_vel = float(vel_i)
-                self._emit_state(st, t)
-                self._emit("on_command", CommandSample(t=t + self.stamp_offset_s,
-                                                       cycle=self.cycles, vel_mm_s=vel_i,
-                                                       rvel_deg_s=rvel_i))
+                self._manoeuvre(st, t, *backing)
                 return None
         turn = self._recovery_rate(st, t, t_robot, goal) if self._recovery is not None else None
         notes: tuple[str, ...] = ()
@@ -581,12 +570,7 @@ class ControlLoop:
             if full:
                 self._standoff.record(t_robot, safety.report.turn_guards > guards_before)
             # A recovery turn, or the active waypoint is behind: turn on the spot, no fusion.
-            rvel_i = int(round(turn))
-            self.driver.drive(0, rvel_i)
-            self._last_vel = 0.0
-            self._emit_state(st, t)
-            self._emit("on_command", CommandSample(t=t + self.stamp_offset_s, cycle=self.cycles,
-                                                   vel_mm_s=0, rvel_deg_s=rvel_i))
+            self._manoeuvre(st, t, 0.0, turn)
             return None
         ranges = st.held_ranges(t_robot, cfg.sonar_max_age_s, cfg.sonar_hold_s)
         record = self.core.step(t, x, y, th, st.v_mm_s, st.w_deg_s, ranges, target)
@@ -634,6 +618,16 @@ class ControlLoop:
         if self.progress is not None:
             self.progress(record, left)
         return None
+
+    def _manoeuvre(self, st: RobotState, t: float, vel_mm_s: float, rvel_deg_s: float) -> None:
+        """Send a command made without a fusion step (a hold, a backoff, a turn on the spot,
+        a retrace: mm/s, deg/s, rounded), and tell the listeners of the state and of it."""
+        vel_i, rvel_i = int(round(vel_mm_s)), int(round(rvel_deg_s))
+        self.driver.drive(vel_i, rvel_i)
+        self._last_vel = float(vel_i)
+        self._emit_state(st, t)
+        self._emit("on_command", CommandSample(t=t + self.stamp_offset_s, cycle=self.cycles,
+                                               vel_mm_s=vel_i, rvel_deg_s=rvel_i))
 
     def _rates(self) -> Dynamics:
         """The controller's CONFIG accelerations, built again only when a new CONFIG came."""

@@ -146,7 +146,7 @@ class LoopConfig(Section):
     # A recovery with no turn clear and no straight lane behind backs out along the last
     # retrace_mm of the path the robot drove forward (fusion_runtime/retrace.py); 0: never.
     retrace_mm: float = Field(1000.0, ge=0, le=3000)
-    # The same when the robot stayed within 200 mm of one spot for retrace_after_s (robot s)
+    # The same when the robot stayed within 350 mm of one spot for retrace_after_s (robot s)
     # of cycles meant to move it; 0: only at a no-progress window.
     retrace_after_s: float = Field(10.0, ge=0)
     # Without a map, a no-progress window is first answered with a route to the goal on the
@@ -221,7 +221,11 @@ class RouteConfig(Section):
     odometry error of a mission is odometry_error_ratio x the route length. Each fused command
     of a map mission is checked against the map: its path until the robot could stop must keep
     the body envelope_margin_mm from every solid (or no nearer than it is), else the nearest
-    command that does goes out (docs/missions.md; 0 = off).
+    command that does goes out (docs/missions.md; 0 = off). Where the route itself leaves the
+    body less than that, the envelope keeps what the route keeps. The body is the rectangle
+    body_front_mm ahead of the axle, body_rear_mm behind it and robot_radius_mm to each side;
+    a waypoint where it would come within 150 mm on the route is moved up to body_fit_mm to
+    where it keeps more (0 = off).
     """
 
     robot_radius_mm: float = Field(215.0, gt=0)
@@ -232,7 +236,10 @@ class RouteConfig(Section):
     turn_in_place_deg: float = Field(100.0, ge=20, le=180)
     turn_w_deg_s: float = Field(45.0, gt=0)
     odometry_error_ratio: float = Field(0.02, ge=0, le=1)
-    envelope_margin_mm: float = Field(100.0, ge=0)
+    envelope_margin_mm: float = Field(150.0, ge=0)
+    body_front_mm: float = Field(210.0, gt=0)
+    body_rear_mm: float = Field(301.0, gt=0)
+    body_fit_mm: float = Field(200.0, ge=0)
 
 
 class LocalizationConfig(Section):

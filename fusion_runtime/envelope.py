@@ -9,9 +9,17 @@ pose and speeds of the SIP along the way the command would take it: the command 
 body nearer than it is now where it is already nearer than that, goes out as it is. Otherwise
 the nearest command that does goes out (:func:`_candidates`: the speed scaled down, the turn
 eased or another, then turns on the spot), or a stop. A standstill it keeps up for a second is
-released for two, so that it never holds the fusion for good. The paper's law is not touched:
-the envelope only bounds what leaves the loop, as Nav2's collision monitor bounds a
-controller's output.
+released for two, so that it never holds the fusion for good: then only a way within
+``_RELEASED_MM`` of the map is refused, and a command that even that holds is a stop. The
+paper's law is not touched: the envelope only bounds what leaves the loop, as Nav2's collision
+monitor bounds a controller's output.
+
+Where the route itself leaves the body less than the margin (a passage 740 mm wide leaves the
+425 mm body 156 mm a side at best), no command could keep it, and the envelope would hold the
+robot at the door until its release let the fusion through blind. So after :meth:`follow` the
+margin near the robot is what the route keeps within ``_ROUTE_NEAR_MM`` of it (the body placed
+along each leg on its heading, less ``_ROUTE_SLACK_MM``), never more than ``margin_mm`` and
+never less than ``_ROUTE_FLOOR_MM``.
 
 The check is in the map frame, so it is as good as the pose: dead reckoning's drift eats into
 the margin. Echoes of what the map lacks are the turn guard's (recovery.py), which the loop
@@ -21,8 +29,12 @@ asks again about a command the envelope changed, and the sonar grid's (mapping/)
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
 
 __all__ = ["BodyBox", "Dynamics", "MapEnvelope", "arc_pose", "brake_path", "map_envelope"]
 
@@ -32,10 +44,20 @@ _SPEEDS = (1.0, 0.6, 0.3)
 _TURNS = tuple(float(w) for w in range(-90, 91, 15))
 #: rad: the step at which a turn on the spot is checked (the rear corner moves 32 mm)
 _TURN_STEP_RAD = math.radians(5.0)
-#: mm: the margin while a standstill is released (only contact is refused)
-_RELEASED_MM = 1.0
+#: mm: the margin while a standstill is released: about contact, with room for the pose's
+#: error (a release that let through what came within 1 mm touched a wall with 7 mm of it)
+_RELEASED_MM = 20.0
 #: mm/s: a bounded command slower than this holds the robot where it is
 _MOVING_MM_S = 30.0
+#: mm: the route within this of the axle bounds the margin there (the body's length, and a
+#: little more, so that the margin is thinned before the body enters a narrow stretch)
+_ROUTE_NEAR_MM = 600.0
+#: mm: the margin kept below what the route keeps: the robot is never exactly on it
+_ROUTE_SLACK_MM = 15.0
+#: mm: the least margin a route can bring the envelope down to
+_ROUTE_FLOOR_MM = 60.0
+#: mm: spacing of the body's placements along the route for its profile
+_ROUTE_STEP_MM = 50.0
 
 
 class Solids(Protocol):
@@ -122,7 +144,7 @@ class MapEnvelope:
     """
 
     __slots__ = ("solids", "margin_mm", "commit_s", "step_s", "tolerance_mm",
-                 "hold_s", "yield_s", "_held_since", "_yield_until")
+                 "hold_s", "yield_s", "_held_since", "_yield_until", "_route", "_profile")
 
     def __init__(self, solids: Solids, margin_mm: float, commit_s: float = 0.8,
                  step_s: float = 0.1, tolerance_mm: float = 0.5) -> None:
@@ -140,6 +162,32 @@ class MapEnvelope:
         self.yield_s = 2.0
         self._held_since: float | None = None
         self._yield_until = -math.inf
+        self._route: Sequence[Sequence[float]] | None = None
+        self._profile: NDArray[np.float64] | None = None  # (K, 3): x, y, clearance (mm)
+
+    def follow(self, points: Sequence[Sequence[float]] | None) -> None:
+        """The route the robot follows now (waypoints in mm, start first; None: none), whose
+        own clearance bounds the margin near it (:meth:`margin_at`). The same object again
+        costs nothing."""
+        if points is not self._route:
+            self._route = points
+            self._profile = None
+
+    def margin_at(self, x: float, y: float, body: BodyBox) -> float:
+        """The margin (mm) kept at (x, y) mm: ``margin_mm``, or what the route followed keeps
+        within ``_ROUTE_NEAR_MM`` less ``_ROUTE_SLACK_MM`` where that is less (never below
+        ``_ROUTE_FLOOR_MM``)."""
+        if self._route is None or len(self._route) < 2:
+            return self.margin_mm
+        if self._profile is None:
+            self._profile = _route_profile(self._route, self.solids, body,
+                                           self.margin_mm + _ROUTE_SLACK_MM)
+        prof = self._profile
+        near = prof[np.hypot(prof[:, 0] - x, prof[:, 1] - y) < _ROUTE_NEAR_MM, 2]
+        if near.size == 0:
+            return self.margin_mm
+        keeps = float(near.min()) - _ROUTE_SLACK_MM
+        return min(self.margin_mm, max(_ROUTE_FLOOR_MM, keeps))
 
     def clearance(self, x: float, y: float, th: float, body: BodyBox) -> float:
         """The body's least distance (mm) to the solids at pose (x, y mm, th rad); ``inf``
@@ -163,7 +211,7 @@ class MapEnvelope:
     def turn_keeps(self, x: float, y: float, th: float, turn_rad: float, body: BodyBox) -> bool:
         """Whether turning on the spot from pose (x, y mm, th rad) through ``turn_rad`` (CCW
         positive) keeps the body the margin from the solids, or no nearer than it is now."""
-        need = min(self.margin_mm, self.clearance(x, y, th, body) - self.tolerance_mm)
+        need = min(self.margin_at(x, y, body), self.clearance(x, y, th, body) - self.tolerance_mm)
         n = max(1, math.ceil(abs(turn_rad) / _TURN_STEP_RAD))
         return all(self.clearance(x, y, th + turn_rad * k / n, body) >= need
                    for k in range(1, n + 1))
@@ -179,7 +227,7 @@ class MapEnvelope:
             return v_mm_s, w_deg_s, None
         if t_s >= self._yield_until:
             v, w, note = self._bounded(x, y, th, v_mm_s, w_deg_s, body, now, rates,
-                                       self.margin_mm)
+                                       self.margin_at(x, y, body))
             if note is None or abs(v) >= _MOVING_MM_S:
                 self._held_since = None
                 return v, w, note
@@ -189,13 +237,10 @@ class MapEnvelope:
                 return v, w, note
             self._held_since = None
             self._yield_until = t_s + self.yield_s
-        # released: only contact is refused, and the fused command goes through if even
-        # that holds
+        # released: only a way into (near) contact is refused; what even that holds stops
         v, w, note = self._bounded(x, y, th, v_mm_s, w_deg_s, body, now, rates,
                                    _RELEASED_MM)
-        if abs(v) >= _MOVING_MM_S:
-            return v, w, note if note is None else note + " (released)"
-        return v_mm_s, w_deg_s, "envelope: released"
+        return v, w, note if note is None else note + " (released)"
 
     def _bounded(self, x: float, y: float, th: float, v_mm_s: float, w_deg_s: float,
                  body: BodyBox, now: tuple[float, float], rates: Dynamics,
@@ -215,6 +260,23 @@ class MapEnvelope:
             if keeps(v, w):
                 return v, w, f"envelope: {v:.0f} mm/s, {w:.0f} deg/s"
         return 0.0, 0.0, "envelope: stop"
+
+
+def _route_profile(points: Sequence[Sequence[float]], solids: Solids, body: BodyBox,
+                   cap_mm: float) -> NDArray[np.float64]:
+    """(K, 3): x, y (mm) every ``_ROUTE_STEP_MM`` along the route and the body's clearance
+    there on the leg's heading (mm, at most ``cap_mm``): what following it exactly keeps."""
+    rows: list[tuple[float, float, float]] = []
+    for (ax, ay), (bx, by) in zip(points[:-1], points[1:], strict=True):
+        length = math.hypot(bx - ax, by - ay)
+        heading = math.atan2(by - ay, bx - ax)
+        n = max(1, math.ceil(length / _ROUTE_STEP_MM))
+        for k in range(n + 1):
+            px, py = ax + (bx - ax) * k / n, ay + (by - ay) * k / n
+            c = solids.box_clearance(px, py, heading, body.front_mm, body.rear_mm,
+                                     body.half_width_mm, cap_mm)
+            rows.append((px, py, min(c, cap_mm)))
+    return np.array(rows, dtype=np.float64).reshape(-1, 3)
 
 
 def _candidates(v_mm_s: float, w_deg_s: float) -> list[tuple[float, float]]:

@@ -586,6 +586,7 @@ class ControlLoop:
         else:
             vel, rvel, notes = self._guarded(st, t_robot, ranges, vel, rvel, notes, safety)
             if self.envelope is not None:
+                self.envelope.follow(self.route.points if self.route is not None else None)
                 vel, rvel, bounded = self.envelope.limit(
                     x, y, th, vel, rvel, self._body(st), (st.v_mm_s, st.w_deg_s),
                     self._rates(), t_robot)

@@ -19,6 +19,7 @@ from fusion_runtime.report.metrics import ideal_metrics
 from fusion_runtime.waypoints import WaypointFollower
 from p2dx_maps.map_format import MapFormatError
 from p2dx_maps.route import NoRouteError, Route, RoutePlanner, route_smoothness_deg
+from p2dx_maps.route_fit import BodyRect
 from p2dx_maps.world import Place, World
 from p2dx_maps.worlds import UnknownWorldError, load_world
 
@@ -180,7 +181,14 @@ def route_planner(world: World, cfg: Config) -> RoutePlanner:
     here: a service that plans goal after goal builds it once)."""
     rc = cfg.route
     return RoutePlanner(world, rc.robot_radius_mm, rc.margin_mm, comfort_mm=rc.comfort_mm,
-                        resolution_mm=rc.resolution_mm, extra_solids=world.forbidden)
+                        resolution_mm=rc.resolution_mm, extra_solids=world.forbidden,
+                        body=route_body(cfg), body_fit_mm=rc.body_fit_mm)
+
+
+def route_body(cfg: Config) -> BodyRect:
+    """The body's rectangle about its axle (mm) that map routes are fitted to."""
+    rc = cfg.route
+    return BodyRect(rc.body_front_mm, rc.body_rear_mm, rc.robot_radius_mm)
 
 
 def plan_route(world: World, map_path: Path, start_pose: tuple[float, float, float],

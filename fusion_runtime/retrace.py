@@ -204,7 +204,7 @@ class StuckWatch:
     of cycles in which it was to move: held where it stands, by the guard, the envelope or
     controllers that ask for what neither lets through."""
 
-    def __init__(self, after_s: float, reach_mm: float = 200.0) -> None:
+    def __init__(self, after_s: float, reach_mm: float = 350.0) -> None:
         self.after_s = after_s
         self.reach_mm = reach_mm
         self._since: float | None = None

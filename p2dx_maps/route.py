@@ -15,6 +15,7 @@ from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from p2dx_maps.route_fit import BodyRect, fit_body
 from p2dx_maps.world import FloatArray, World, segment_samples
 
 __all__ = ["Route", "NoRouteError", "RoutePlanner", "ideal_route", "route_time_s",
@@ -266,20 +267,27 @@ class RoutePlanner:
     clearance is below required + ``comfort_mm`` each mm costs up to 1 + 2 mm, so routes
     keep to the middle of doorways and narrow corridors when that costs little; comfort_mm = 0
     gives the plain shortest route. ``extra_solids`` (N, 4) mm are planned around too (e.g. a
-    map's forbidden lines) without being part of the world. Raises ValueError for bad sizes.
+    map's forbidden lines) without being part of the world. With a ``body`` and
+    ``body_fit_mm`` > 0, each route's waypoints are then moved up to that far where the
+    body's rectangle would come near (route_fit.py). Raises ValueError for bad sizes.
     """
 
     def __init__(self, world: World, robot_radius_mm: float, margin_mm: float = 150.0, *,
                  comfort_mm: float = 300.0, resolution_mm: float = 50.0,
-                 include_obstacles: bool = True, extra_solids: FloatArray | None = None) -> None:
-        if robot_radius_mm <= 0 or margin_mm < 0 or comfort_mm < 0 or resolution_mm <= 0:
-            raise ValueError("robot_radius_mm and resolution_mm must be > 0, margin_mm and "
-                             "comfort_mm >= 0")
+                 include_obstacles: bool = True, extra_solids: FloatArray | None = None,
+                 body: BodyRect | None = None, body_fit_mm: float = 0.0) -> None:
+        if (robot_radius_mm <= 0 or margin_mm < 0 or comfort_mm < 0 or resolution_mm <= 0
+                or body_fit_mm < 0):
+            raise ValueError("robot_radius_mm and resolution_mm must be > 0, margin_mm, "
+                             "comfort_mm and body_fit_mm >= 0")
         solid = world.with_obstacles(include_obstacles)
         if extra_solids is not None and len(extra_solids):
             solid = World(world.name, np.concatenate([solid.walls, extra_solids]),
                           solid.obstacles, world.start, world.goal)
         self.world = world
+        self._solid = solid
+        self.body = body
+        self.body_fit_mm = body_fit_mm if body is not None else 0.0
         self.robot_radius_mm = robot_radius_mm
         self.clearance_mm = robot_radius_mm + margin_mm
         self.comfort_mm = comfort_mm
@@ -384,6 +392,8 @@ class RoutePlanner:
         if len(pulled) > 1 and float(np.hypot(*(pulled[-1] - pts[-1]))) > self.resolution_mm:
             pts.insert(len(pts) - 1, pulled[-1])
         points = np.array(pts)
+        if self.body is not None and self.body_fit_mm > 0.0:
+            points = fit_body(points, self._solid, self.body, reach_mm=self.body_fit_mm)
         dense = resample_route(points, self.resolution_mm / 2.0)
         gap = float(np.min(self.clearance_at(dense))) - self.robot_radius_mm
         return Route(points=points, length_mm=_polyline_length(points), min_clearance_mm=gap)

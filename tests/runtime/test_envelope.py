@@ -92,17 +92,15 @@ def test_a_standstill_the_envelope_keeps_up_is_released(envelope: MapEnvelope) -
     x, y, th = 19000.0 - 210.0 - 90.0, 0.0, 0.0
     first = env.limit(x, y, th, 100.0, 0.0, PIONEER, (0.0, 0.0), t_s=10.0)
     assert abs(first[0]) < 30.0 and first[2] is not None
-    # ...and after a second of that, for two seconds, only a way into the wall is refused,
-    # and a fused command that even that would hold goes through
-    assert env.limit(x, y, th, 100.0, 0.0, PIONEER, (0.0, 0.0), t_s=11.0) == (
-        100.0, 0.0, None)
-    near = (19000.0 - 210.0 - 50.0, 0.0, 0.0)  # 50 mm short: on at 100 mm/s would touch
-    v, w, note = env.limit(*near, 100.0, 0.0, PIONEER, (0.0, 0.0), t_s=12.0)
+    # ...and after a second of that, for two seconds, only a way within 20 mm of the wall is
+    # refused: at 60 mm/s the way to a stop covers 48 mm and ends 42 mm short of it
+    v, w, note = env.limit(x, y, th, 100.0, 0.0, PIONEER, (0.0, 0.0), t_s=11.0)
     assert 30.0 <= v < 100.0 and w == 0.0 and note is not None and note.endswith("(released)")
-    # 5 mm short, every way on touches (a turn swings a front corner forward)
-    touching = (19000.0 - 210.0 - 5.0, 0.0, 0.0)
+    # 15 mm short, every way on comes within 20 mm (a turn swings a front corner forward):
+    # a stop, never the fused command as it is
+    touching = (19000.0 - 210.0 - 15.0, 0.0, 0.0)
     assert env.limit(*touching, 100.0, 0.0, PIONEER, (0.0, 0.0), t_s=12.5) == (
-        100.0, 0.0, "envelope: released")
+        0.0, 0.0, "envelope: stop (released)")
     # then the margin is back
     assert env.limit(x, y, th, 100.0, 0.0, PIONEER, (0.0, 0.0), t_s=13.5)[0] < 30.0
 
@@ -124,3 +122,23 @@ def test_on_map_missions_the_true_body_keeps_more_room() -> None:
         least[margin] = sorted(r.clearance_min_mm for r in runs)
     assert least[0][0] < 20.0 and least[100][0] > least[0][0] + 30.0
     assert sum(c < 100.0 for c in least[100]) < sum(c < 100.0 for c in least[0])
+
+
+def test_the_margin_is_what_the_route_keeps_where_that_is_less(envelope: MapEnvelope) -> None:
+    # no route: the configured margin everywhere
+    assert envelope.margin_at(2000.0, 700.0, PIONEER) == 100.0
+    # a route 700 mm up the corridor: the body on it keeps 1000 - 700 - 212.5 = 87.5 mm, so
+    # within 600 mm of it the margin is that less 15 mm; away from it, the margin as set
+    route = ((0.0, 700.0), (6000.0, 700.0))
+    envelope.follow(route)
+    try:
+        assert envelope.margin_at(2000.0, 600.0, PIONEER) == pytest.approx(72.5, abs=0.5)
+        assert envelope.margin_at(2000.0, -500.0, PIONEER) == 100.0
+        # a route along the wall: never below the floor of 60 mm
+        envelope.follow(((0.0, 780.0), (6000.0, 780.0)))
+        assert envelope.margin_at(2000.0, 780.0, PIONEER) == 60.0
+        # the middle of the corridor keeps 787.5 mm: the margin as set
+        envelope.follow(((0.0, 0.0), (6000.0, 0.0)))
+        assert envelope.margin_at(2000.0, 0.0, PIONEER) == 100.0
+    finally:
+        envelope.follow(None)

@@ -20,11 +20,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Protocol
 
 import numpy as np
 
-from p2dx_maps.world import FloatArray
+from p2dx_maps.world import FloatArray, World
 
 __all__ = ["BodyRect", "fit_body"]
 
@@ -36,14 +35,6 @@ _LEG_STEP_MM = 40.0
 _GAIN_MM = 10.0
 
 
-class BoxSolids(Protocol):
-    """What the fit needs of a map: the rectangle's least distance to its solids (mm)."""
-
-    def box_clearance(self, x: float, y: float, theta: float, front: float, rear: float,
-                      half_width: float, radius: float = 2000.0,
-                      guess_mm: float | None = None) -> float: ...
-
-
 @dataclass(frozen=True, slots=True)
 class BodyRect:
     """The body's rectangle about its axle (mm): ahead of it, behind it, half the width."""
@@ -53,7 +44,7 @@ class BodyRect:
     half_width_mm: float
 
 
-def _leg(solids: BoxSolids, body: BodyRect, a: tuple[float, float], b: tuple[float, float],
+def _leg(solids: World, body: BodyRect, a: tuple[float, float], b: tuple[float, float],
          cap: float, skip_a: float = 0.0, skip_b: float = 0.0) -> float:
     """Least clearance (mm, at most ``cap``) of the body placed along a->b on its heading,
     leaving out the first ``skip_a`` and the last ``skip_b`` mm."""
@@ -74,7 +65,7 @@ def _leg(solids: BoxSolids, body: BodyRect, a: tuple[float, float], b: tuple[flo
     return least
 
 
-def _turn(solids: BoxSolids, body: BodyRect, p: tuple[float, float], h0: float, h1: float,
+def _turn(solids: World, body: BodyRect, p: tuple[float, float], h0: float, h1: float,
           cap: float) -> float:
     """Least clearance (mm, at most ``cap``) of the body turning on the spot at ``p`` from
     heading h0 to h1 (rad), the short way."""
@@ -85,7 +76,7 @@ def _turn(solids: BoxSolids, body: BodyRect, p: tuple[float, float], h0: float, 
                for k in range(n + 1))
 
 
-def _score(solids: BoxSolids, body: BodyRect, pts: list[tuple[float, float]], i: int,
+def _score(solids: World, body: BodyRect, pts: list[tuple[float, float]], i: int,
            p: tuple[float, float], cap: float, ends_mm: float) -> float:
     """The body score (mm) of waypoint ``i`` placed at ``p``: legs in and out, and the turn."""
     a, b = pts[i - 1], pts[i + 1]
@@ -98,7 +89,7 @@ def _score(solids: BoxSolids, body: BodyRect, pts: list[tuple[float, float]], i:
     return min(leg_in, leg_out, _turn(solids, body, p, h_in, h_out, cap))
 
 
-def fit_body(points: FloatArray, solids: BoxSolids, body: BodyRect, *, reach_mm: float = 200.0,
+def fit_body(points: FloatArray, solids: World, body: BodyRect, *, reach_mm: float = 200.0,
              trigger_mm: float = 150.0, cap_mm: float = 200.0, ends_mm: float = 300.0,
              passes: int = 2) -> FloatArray:
     """``points`` (P, 2) mm with the interior waypoints moved so that the body keeps more

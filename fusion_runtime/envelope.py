@@ -31,10 +31,12 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from p2dx_maps.route_fit import BodyBox, Solids, body_along
 
 __all__ = ["BodyBox", "Dynamics", "MapEnvelope", "arc_pose", "brake_path", "map_envelope"]
 
@@ -58,27 +60,6 @@ _ROUTE_SLACK_MM = 15.0
 _ROUTE_FLOOR_MM = 60.0
 #: mm: spacing of the body's placements along the route for its profile
 _ROUTE_STEP_MM = 50.0
-
-
-class Solids(Protocol):
-    """What the envelope needs of a map: the body's least distance to its solids (mm)."""
-
-    def box_clearance(self, x: float, y: float, theta: float, front: float, rear: float,
-                      half_width: float, radius: float = 2000.0,
-                      guess_mm: float | None = None) -> float: ...
-
-
-class BodyBox(Protocol):
-    """The body's rectangle about its axle (mm)."""
-
-    @property
-    def front_mm(self) -> float: ...
-
-    @property
-    def rear_mm(self) -> float: ...
-
-    @property
-    def half_width_mm(self) -> float: ...
 
 
 @dataclass(frozen=True, slots=True)
@@ -163,7 +144,7 @@ class MapEnvelope:
         self._held_since: float | None = None
         self._yield_until = -math.inf
         self._route: Sequence[Sequence[float]] | None = None
-        self._profile: NDArray[np.float64] | None = None  # (K, 3): x, y, clearance (mm)
+        self._profile: NDArray[np.float64] | None = None  # body_along's (K, 4)
 
     def follow(self, points: Sequence[Sequence[float]] | None) -> None:
         """The route the robot follows now (waypoints in mm, start first; None: none), whose
@@ -180,8 +161,8 @@ class MapEnvelope:
         if self._route is None or len(self._route) < 2:
             return self.margin_mm
         if self._profile is None:
-            self._profile = _route_profile(self._route, self.solids, body,
-                                           self.margin_mm + _ROUTE_SLACK_MM)
+            self._profile = body_along(self._route, self.solids, body, _ROUTE_STEP_MM,
+                                       self.margin_mm + _ROUTE_SLACK_MM)
         prof = self._profile
         near = prof[np.hypot(prof[:, 0] - x, prof[:, 1] - y) < _ROUTE_NEAR_MM, 2]
         if near.size == 0:
@@ -260,23 +241,6 @@ class MapEnvelope:
             if keeps(v, w):
                 return v, w, f"envelope: {v:.0f} mm/s, {w:.0f} deg/s"
         return 0.0, 0.0, "envelope: stop"
-
-
-def _route_profile(points: Sequence[Sequence[float]], solids: Solids, body: BodyBox,
-                   cap_mm: float) -> NDArray[np.float64]:
-    """(K, 3): x, y (mm) every ``_ROUTE_STEP_MM`` along the route and the body's clearance
-    there on the leg's heading (mm, at most ``cap_mm``): what following it exactly keeps."""
-    rows: list[tuple[float, float, float]] = []
-    for (ax, ay), (bx, by) in zip(points[:-1], points[1:], strict=True):
-        length = math.hypot(bx - ax, by - ay)
-        heading = math.atan2(by - ay, bx - ax)
-        n = max(1, math.ceil(length / _ROUTE_STEP_MM))
-        for k in range(n + 1):
-            px, py = ax + (bx - ax) * k / n, ay + (by - ay) * k / n
-            c = solids.box_clearance(px, py, heading, body.front_mm, body.rear_mm,
-                                     body.half_width_mm, cap_mm)
-            rows.append((px, py, min(c, cap_mm)))
-    return np.array(rows, dtype=np.float64).reshape(-1, 3)
 
 
 def _candidates(v_mm_s: float, w_deg_s: float) -> list[tuple[float, float]]:

@@ -19,13 +19,15 @@ score: a dock or a goal beside a wall is where it is. Units: mm, rad.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
-from p2dx_maps.world import FloatArray, World
+from p2dx_maps.world import FloatArray
 
-__all__ = ["BodyRect", "fit_body"]
+__all__ = ["BodyBox", "BodyRect", "Solids", "body_along", "fit_body"]
 
 #: rad: the step at which a turn on the spot is checked (the rear corner moves 32 mm)
 _TURN_STEP_RAD = math.radians(5.0)
@@ -33,6 +35,28 @@ _TURN_STEP_RAD = math.radians(5.0)
 _LEG_STEP_MM = 40.0
 #: mm: a move must raise the score by more than this to be taken
 _GAIN_MM = 10.0
+
+
+class Solids(Protocol):
+    """What the body's clearance needs of a map (a World): the rectangle's least distance to
+    its solids (mm)."""
+
+    def box_clearance(self, x: float, y: float, theta: float, front: float, rear: float,
+                      half_width: float, radius: float = 2000.0,
+                      guess_mm: float | None = None) -> float: ...
+
+
+class BodyBox(Protocol):
+    """The body's rectangle about its axle (mm)."""
+
+    @property
+    def front_mm(self) -> float: ...
+
+    @property
+    def rear_mm(self) -> float: ...
+
+    @property
+    def half_width_mm(self) -> float: ...
 
 
 @dataclass(frozen=True, slots=True)
@@ -44,28 +68,40 @@ class BodyRect:
     half_width_mm: float
 
 
-def _leg(solids: World, body: BodyRect, a: tuple[float, float], b: tuple[float, float],
+def body_along(points: Sequence[Sequence[float]], solids: Solids, body: BodyBox,
+               step_mm: float, cap_mm: float) -> FloatArray:
+    """(K, 4): the body placed along each leg of ``points`` (mm) on the leg's heading, at
+    most ``step_mm`` apart and at both ends of every leg: x, y (mm), its clearance there (mm,
+    at most ``cap_mm``) and how far along the route that is (mm). What following the route
+    exactly keeps."""
+    rows: list[tuple[float, float, float, float]] = []
+    done = 0.0
+    for (ax, ay), (bx, by) in zip(points[:-1], points[1:], strict=True):
+        length = math.hypot(bx - ax, by - ay)
+        heading = math.atan2(by - ay, bx - ax)
+        n = max(1, math.ceil(length / step_mm))
+        for k in range(n + 1):
+            px, py = ax + (bx - ax) * k / n, ay + (by - ay) * k / n
+            c = solids.box_clearance(px, py, heading, body.front_mm, body.rear_mm,
+                                     body.half_width_mm, cap_mm)
+            rows.append((px, py, min(c, cap_mm), done + length * k / n))
+        done += length
+    return np.array(rows, dtype=np.float64).reshape(-1, 4)
+
+
+def _leg(solids: Solids, body: BodyBox, a: tuple[float, float], b: tuple[float, float],
          cap: float, skip_a: float = 0.0, skip_b: float = 0.0) -> float:
     """Least clearance (mm, at most ``cap``) of the body placed along a->b on its heading,
     leaving out the first ``skip_a`` and the last ``skip_b`` mm."""
     length = math.hypot(b[0] - a[0], b[1] - a[1])
     if length < 1e-6:
         return cap
-    heading = math.atan2(b[1] - a[1], b[0] - a[0])
-    n = max(1, math.ceil(length / _LEG_STEP_MM))
-    least = cap
-    for k in range(n + 1):
-        s = length * k / n
-        if s < skip_a or s > length - skip_b:
-            continue
-        f = k / n
-        c = solids.box_clearance(a[0] + (b[0] - a[0]) * f, a[1] + (b[1] - a[1]) * f, heading,
-                                 body.front_mm, body.rear_mm, body.half_width_mm, cap)
-        least = min(least, c)
-    return least
+    along = body_along((a, b), solids, body, _LEG_STEP_MM, cap)
+    kept = along[(along[:, 3] >= skip_a) & (along[:, 3] <= length - skip_b), 2]
+    return float(kept.min()) if kept.size else cap
 
 
-def _turn(solids: World, body: BodyRect, p: tuple[float, float], h0: float, h1: float,
+def _turn(solids: Solids, body: BodyBox, p: tuple[float, float], h0: float, h1: float,
           cap: float) -> float:
     """Least clearance (mm, at most ``cap``) of the body turning on the spot at ``p`` from
     heading h0 to h1 (rad), the short way."""
@@ -76,7 +112,7 @@ def _turn(solids: World, body: BodyRect, p: tuple[float, float], h0: float, h1: 
                for k in range(n + 1))
 
 
-def _score(solids: World, body: BodyRect, pts: list[tuple[float, float]], i: int,
+def _score(solids: Solids, body: BodyBox, pts: list[tuple[float, float]], i: int,
            p: tuple[float, float], cap: float, ends_mm: float) -> float:
     """The body score (mm) of waypoint ``i`` placed at ``p``: legs in and out, and the turn."""
     a, b = pts[i - 1], pts[i + 1]
@@ -89,7 +125,7 @@ def _score(solids: World, body: BodyRect, pts: list[tuple[float, float]], i: int
     return min(leg_in, leg_out, _turn(solids, body, p, h_in, h_out, cap))
 
 
-def fit_body(points: FloatArray, solids: World, body: BodyRect, *, reach_mm: float = 200.0,
+def fit_body(points: FloatArray, solids: Solids, body: BodyBox, *, reach_mm: float = 200.0,
              trigger_mm: float = 150.0, cap_mm: float = 200.0, ends_mm: float = 300.0,
              passes: int = 2) -> FloatArray:
     """``points`` (P, 2) mm with the interior waypoints moved so that the body keeps more

@@ -23,7 +23,7 @@ ALLOWED: dict[str, frozenset[str]] = {
     "gc_pacer": frozenset(),
     "recovery": frozenset(),
     "echo_memory": frozenset(),
-    "envelope": frozenset(),
+    "envelope": frozenset({"p2dx_maps"}),
     "retrace": frozenset(),
     "poses": frozenset(),
     "blackout": frozenset({"poses"}),

@@ -62,6 +62,13 @@ _BODY_SIGHT_MM = 1500.0
 # mm: a retrace needs this much trail, and stops for an echo this near behind the rear
 _RETRACE_MIN_MM = 200.0
 _RETRACE_STOP_MM = 50.0
+# mm: the way a grid route leaves the robot is read at its first point this far away
+_DEAD_END_LEAD_MM = 1000.0
+# Before the window ends, a route is planned only round cells found above this log odds (two
+# echo arcs more than the misses), as a map mission's are: one arc of a box's echo at 3 m is
+# drawn across a 2 m corridor, and a route round that phantom wall turns back into rooms
+# the robot has not seen.
+_EARLY_OCCUPIED = 1.5
 
 
 class LoopListener(Protocol):
@@ -95,6 +102,19 @@ class RunResult:
     reconnects: int = 0
     elapsed_s: float = 0.0  # mission time on the loop's clock (simulated s in lockstep)
     safety: dict[str, object] = field(default_factory=dict)  # SafetyReport.as_dict()
+
+
+def _turns_back(points: list[tuple[float, float]], at: tuple[float, float],
+                goal: tuple[float, float]) -> bool:
+    """Whether a route from ``at`` (mm) leaves it more than a right angle away from the
+    goal's bearing, read at its first point ``_DEAD_END_LEAD_MM`` away (or its end): the
+    way to the goal lies behind what the sonar has seen, where the paper's law, which steers
+    at the goal, would not go."""
+    x, y = at
+    lead = next((p for p in points[1:] if math.hypot(p[0] - x, p[1] - y) >= _DEAD_END_LEAD_MM),
+                points[-1])
+    off = math.atan2(lead[1] - y, lead[0] - x) - math.atan2(goal[1] - y, goal[0] - x)
+    return abs(math.remainder(off, math.tau)) > math.pi / 2
 
 
 def to_world(st: RobotState, origin: tuple[float, float, float]) -> tuple[float, float, float]:
@@ -216,6 +236,8 @@ class ControlLoop:
         self._collector = collector if collector is not None else CollectorPacer()
         self._recovery: RecoveryTurn | None = None  # a no-progress recovery turn under way
         self._replans = 0  # routes taken from the replanner this mission
+        self._early_replan_from = -1.0  # the window start (mission s) last asked early about
+        self._grid_route = False  # the route being followed came from the replanner
         self._turn_after_backoff = False  # a recovery backing out of a wedge, turn to follow
         self._trail = Trail()  # the axle's path of the last forward driving (odometry frame)
         self._retrace: Retrace | None = None  # a recovery backing out along that path
@@ -302,6 +324,7 @@ class ControlLoop:
                 goal[0], goal[1] = req.x_mm, req.y_mm
                 self.core.set_goal((req.x_mm, req.y_mm))
                 self.route = None  # a new goal from outside: straight to it, as without a map
+                self._grid_route = False
             elif isinstance(req, StopRequest):
                 self._stop_requested = req.reason or "stop input"
 
@@ -514,15 +537,16 @@ class ControlLoop:
         target, left = self._follow(x, y, goal, err)
         verdict = safety.check(t, x, y, left, bool(st.motors_enabled),
                                bool(st.stall_left or st.stall_right), self._last_vel)
-        if verdict.action == "recover":
+        early = verdict.action == "drive" and self._early_replan_due(t, safety)
+        if verdict.action == "recover" or early:
             self._retrace = None  # a window's answer replaces a retrace under way
-            if self._replan(t, x, y, goal, safety):
+            if self._replan(t, x, y, goal, safety, early):
                 if self._unreachable is not None:
                     verdict = Verdict("end", "unreachable", self._unreachable)
                 else:
                     target, _ = self._follow(x, y, goal, err)
                     verdict = Verdict("drive", note="no progress: replanned")
-            else:
+            elif not early:
                 verdict = self._start_recovery(st, t, t_robot, x, y, th, target)
         if verdict.action == "end":
             self.driver.drive(0, 0)
@@ -755,30 +779,56 @@ class ControlLoop:
         self._mapping_sure = sure
         return sure
 
-    def _replan(self, t: float, x: float, y: float, goal: list[float], safety: Safety) -> bool:
+    def _early_replan_due(self, t: float, safety: Safety) -> bool:
+        """Without a map: whether the robot has gone ``loop.replan_after_s`` without
+        progress (mission s ``t``), and the grid has not been asked since the window last
+        started. Asked once per window start; a retrace or a recovery turn under way is let
+        finish."""
+        after = self.cfg.loop.replan_after_s
+        rp = self.replanner
+        if (after <= 0.0 or rp is None or rp.base is not None or self._retrace is not None
+                or self._recovery is not None):
+            return False
+        since = safety.progress_since_s
+        if since == self._early_replan_from or t - since < after:
+            return False
+        self._early_replan_from = since
+        return True
+
+    def _replan(self, t: float, x: float, y: float, goal: list[float], safety: Safety,
+                early: bool = False) -> bool:
         """No progress: a route to the goal round what the sonar has seen (and the map, when
         the grid has one), if the replanner has one that turns somewhere (a straight line is
         what failed), and this mission has replans left. Whether it took one; when the grid
-        leaves no route at all, the mission ends ``unreachable`` in this cycle."""
+        leaves no route at all, the mission ends ``unreachable`` in this cycle. ``early``:
+        asked before the window ends; such a route is not counted, and the window runs on."""
         rp = self.replanner
         if rp is None or not self.cfg.loop.replans or not self._mapping_sure or (
-                self.route is not None and not self._replans and rp.base is None):
+                self.route is not None and not self._grid_route and rp.base is None):
             return False  # a route given from outside on no map, or a pose not to map from
-        points = rp.plan((x, y), (goal[0], goal[1]))
+        points = rp.plan((x, y), (goal[0], goal[1]), _EARLY_OCCUPIED if early else None)
         if points is None:
+            if early:
+                return False  # the window asks again, on the grid's own threshold
             self._unreachable = _UNREACHABLE
             return True
-        if len(points) < 3 or self._replans >= self.cfg.loop.replans:  # [] too: none to take
+        if len(points) < 3:  # [] too: none to take
             return False
-        self._replans += 1
-        self._take_route(t, x, y, points, safety)
+        if early and not _turns_back(points, (x, y), (goal[0], goal[1])):
+            return False
+        if not early:
+            if self._replans >= self.cfg.loop.replans:
+                return False
+            self._replans += 1
+        self._take_route(t, x, y, points, safety, rerouted=early)
+        self._grid_route = True
         return True
 
     def _take_route(self, t: float, x: float, y: float, points: list[tuple[float, float]],
                     safety: Safety, rerouted: bool = False) -> None:
         """Follow ``points`` (mm, from the robot's position to the goal) from now on; the
         watchdog told of a replan (a new window) or, ``rerouted``, of a route that only
-        replaces a blocked one (the same window)."""
+        replaces one that failed (the same window)."""
         self.route = WaypointFollower.configured(points, self.cfg.route,
                                                  self.cfg.controllers.w_max_deg_s)
         self.core.start_leg(0)

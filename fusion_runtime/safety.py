@@ -252,6 +252,12 @@ class Safety:
         return Verdict("backoff", vel_mm_s=-self.loop.backoff_speed_mm_s, note=why)
 
     # ---------------------------------------------------------------- progress
+    @property
+    def progress_since_s(self) -> float:
+        """Mission time (s) the progress window runs from: when the distance to the goal last
+        fell by ``loop.progress_min_mm``, or a window or a new route last started it."""
+        return self._anchor_t
+
     def replanned(self, t: float, err_mm: float) -> None:
         """The loop answered the last recovery with a new route: the progress window starts
         again from the route's length ``err_mm`` (mm), and the recovery is given back, so the

@@ -157,9 +157,11 @@ class GridReplanner:
                       for a in (axis_rad - half, axis_rad, axis_rad + half))
         return nearest <= reach
 
-    def found(self) -> NDArray[np.bool_]:
-        """The cells the sonar found occupied that the base map does not explain."""
-        return self.grid.occupied(self.occupied_log_odds) & ~self._known  # type: ignore[no-any-return]
+    def found(self, occupied_log_odds: float | None = None) -> NDArray[np.bool_]:
+        """The cells the sonar found occupied (log odds above ``occupied_log_odds``, the
+        grid's own threshold when None) that the base map does not explain."""
+        level = self.occupied_log_odds if occupied_log_odds is None else occupied_log_odds
+        return self.grid.occupied(level) & ~self._known  # type: ignore[no-any-return]
 
     def sample(self, t: float, frame: str) -> GridSample:
         """The grid as it stands at mission time ``t`` (s), in ``frame``: with a map all of
@@ -174,10 +176,11 @@ class GridReplanner:
                           g.y0 + rows.start * g.resolution_mm, int(cells.shape[1]),
                           int(cells.shape[0]), cells.tobytes(), int(np.count_nonzero(self.found())))
 
-    def solids(self) -> World:
-        """The found cells as a world of small solid squares (one per cell)."""
+    def solids(self, occupied_log_odds: float | None = None) -> World:
+        """The found cells (see :meth:`found`) as a world of small solid squares (one per
+        cell)."""
         g = self.grid
-        rows, cols = np.nonzero(self.found())
+        rows, cols = np.nonzero(self.found(occupied_log_odds))
         res = g.resolution_mm
         xs = g.x0 + (cols + 0.5) * res
         ys = g.y0 + (rows + 0.5) * res
@@ -186,8 +189,8 @@ class GridReplanner:
         walls = np.concatenate(squares) if squares else np.zeros((0, 4))
         return World("sonar grid", walls, np.zeros((0, 4)))
 
-    def plan(self, start_xy: tuple[float, float],
-             goal_xy: tuple[float, float]) -> list[tuple[float, float]] | None:
+    def plan(self, start_xy: tuple[float, float], goal_xy: tuple[float, float],
+             occupied_log_odds: float | None = None) -> list[tuple[float, float]] | None:
         """A route from start to goal (mm) around what the sonar has found (and the base map),
         start first and goal last (without a map, the straight line while it has found
         nothing); an empty list when a way is left that is not one to follow; None when the
@@ -197,9 +200,10 @@ class GridReplanner:
         a corridor, drawn a cell larger than it is), it is planned again for the body alone:
         with a map (``squeeze``), that route is the answer; without one, whose cells may be
         a cell off the walls, it is not followed, and only says that a way is left. Only
-        when that fails too is there no way."""
+        when that fails too is there no way. ``occupied_log_odds``: plan round the cells
+        found above this instead of the grid's own threshold."""
         self.plans += 1
-        solid = self.solids()
+        solid = self.solids(occupied_log_odds)
         if self.base is None and len(solid.segments) == 0:
             return [start_xy, goal_xy]
         for margin in dict.fromkeys((self.margin_mm, 0.0)):

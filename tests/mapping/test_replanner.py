@@ -64,7 +64,7 @@ def test_a_goal_walled_in_on_the_grid_has_no_route() -> None:
     assert rp.plan((1000.0, 0.0), (5000.0, 0.0)) is None
 
 
-def _office_mission(seed: int, replans: int) -> dict[str, object]:
+def _office_mission(seed: int, replans: int, **loop: float) -> dict[str, object]:
     from fusion_runtime.experiments.office import DemoOptions, run_office_mission
     from p2dx_benchmarks.suite_mission import budget_s, mission_config, random_office_map
 
@@ -72,7 +72,8 @@ def _office_mission(seed: int, replans: int) -> dict[str, object]:
         path = Path(tmp) / f"random_office_{seed}.map"
         path.write_text(random_office_map(seed), encoding="utf-8")
         cfg = mission_config("dif", budget_s(str(path)))
-        cfg = cfg.model_copy(update={"loop": cfg.loop.model_copy(update={"replans": replans})})
+        cfg = cfg.model_copy(update={"loop": cfg.loop.model_copy(update={"replans": replans,
+                                                                         **loop})})
         res = run_office_mission(DemoOptions(world=str(path), goal=None, cfg=cfg,
                                              out_dir=Path(tmp) / "out", quiet=True, seed=seed,
                                              link="batch", files=False, truth=False))
@@ -87,6 +88,22 @@ def test_an_office_where_the_controllers_get_stuck_is_finished_on_a_replanned_ro
     done = _office_mission(59, replans=Config().loop.replans)
     assert done["outcome"] == "goal" and done["collisions"] == 0
     assert done["safety"]["replans"] >= 1  # type: ignore[index]
+
+
+@pytest.mark.timeout(120)
+def test_a_dead_end_is_left_on_a_grid_route_before_the_window_ends() -> None:
+    # random office 149: the goal lies south-east, past the end of a corridor; the paper's law
+    # steers into a dead end south of it. Waiting for the window's replan runs out the
+    # suite's budget (2 x the ideal time); asking the grid after 10 s without progress
+    # takes a route back out, and the window is not started again by it.
+    late = _office_mission(149, replans=Config().loop.replans, replan_after_s=0.0)
+    assert late["outcome"] == "timeout"
+    early = _office_mission(149, replans=Config().loop.replans)
+    assert early["outcome"] == "goal" and early["collisions"] == 0
+    events = [e["event"] for e in early["safety"]["events"]]  # type: ignore[index]
+    assert "rerouted" in events
+    assert events.index("rerouted") < (events.index("replanned") if "replanned" in events
+                                       else len(events))
 
 
 # a 9 m x 4 m room, the map of the tests below

@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from p2dx_maps.route_fit import BodyBox, Solids, body_along
+from p2dx_maps.route_fit import BodyBox, Solids, body_along, turn_clearance
 
 __all__ = ["BodyBox", "Dynamics", "MapEnvelope", "arc_pose", "brake_path", "map_envelope"]
 
@@ -44,8 +44,6 @@ __all__ = ["BodyBox", "Dynamics", "MapEnvelope", "arc_pose", "brake_path", "map_
 #: near, nearest first (:func:`_candidates`); turning on the spot and stopping come last
 _SPEEDS = (1.0, 0.6, 0.3)
 _TURNS = tuple(float(w) for w in range(-90, 91, 15))
-#: rad: the step at which a turn on the spot is checked (the rear corner moves 32 mm)
-_TURN_STEP_RAD = math.radians(5.0)
 #: mm: the margin while a standstill is released: about contact, with room for the pose's
 #: error (a release that let through what came within 1 mm touched a wall with 7 mm of it)
 _RELEASED_MM = 20.0
@@ -193,9 +191,8 @@ class MapEnvelope:
         """Whether turning on the spot from pose (x, y mm, th rad) through ``turn_rad`` (CCW
         positive) keeps the body the margin from the solids, or no nearer than it is now."""
         need = min(self.margin_at(x, y, body), self.clearance(x, y, th, body) - self.tolerance_mm)
-        n = max(1, math.ceil(abs(turn_rad) / _TURN_STEP_RAD))
-        return all(self.clearance(x, y, th + turn_rad * k / n, body) >= need
-                   for k in range(1, n + 1))
+        return turn_clearance(self.solids, body, x, y, th, turn_rad, 2.0 * self.margin_mm,
+                              floor_mm=need) >= need
 
     def limit(self, x: float, y: float, th: float, v_mm_s: float, w_deg_s: float,
               body: BodyBox, now: tuple[float, float] = (0.0, 0.0),

@@ -27,7 +27,7 @@ import numpy as np
 
 from p2dx_maps.world import FloatArray
 
-__all__ = ["BodyBox", "BodyRect", "Solids", "body_along", "fit_body"]
+__all__ = ["BodyBox", "BodyRect", "Solids", "body_along", "fit_body", "turn_clearance"]
 
 #: rad: the step at which a turn on the spot is checked (the rear corner moves 32 mm)
 _TURN_STEP_RAD = math.radians(5.0)
@@ -89,6 +89,21 @@ def body_along(points: Sequence[Sequence[float]], solids: Solids, body: BodyBox,
     return np.array(rows, dtype=np.float64).reshape(-1, 4)
 
 
+def turn_clearance(solids: Solids, body: BodyBox, x: float, y: float, th: float,
+                   turn_rad: float, cap_mm: float, floor_mm: float = -math.inf) -> float:
+    """Least clearance (mm, at most ``cap_mm``) of the body turning on the spot at (x, y) mm
+    from heading ``th`` through ``turn_rad`` (rad, CCW positive), checked every
+    ``_TURN_STEP_RAD`` after the start; it stops as soon as a step comes below ``floor_mm``."""
+    n = max(1, math.ceil(abs(turn_rad) / _TURN_STEP_RAD))
+    least = cap_mm
+    for k in range(1, n + 1):
+        least = min(least, solids.box_clearance(x, y, th + turn_rad * k / n, body.front_mm,
+                                                body.rear_mm, body.half_width_mm, cap_mm))
+        if least < floor_mm:
+            break
+    return least
+
+
 def _leg(solids: Solids, body: BodyBox, a: tuple[float, float], b: tuple[float, float],
          cap: float, skip_a: float = 0.0, skip_b: float = 0.0) -> float:
     """Least clearance (mm, at most ``cap``) of the body placed along a->b on its heading,
@@ -104,12 +119,11 @@ def _leg(solids: Solids, body: BodyBox, a: tuple[float, float], b: tuple[float, 
 def _turn(solids: Solids, body: BodyBox, p: tuple[float, float], h0: float, h1: float,
           cap: float) -> float:
     """Least clearance (mm, at most ``cap``) of the body turning on the spot at ``p`` from
-    heading h0 to h1 (rad), the short way."""
+    heading h0 to h1 (rad), the short way, its start included."""
     d = (h1 - h0 + math.pi) % (2.0 * math.pi) - math.pi
-    n = max(1, math.ceil(abs(d) / _TURN_STEP_RAD))
-    return min(min(cap, solids.box_clearance(p[0], p[1], h0 + d * k / n, body.front_mm,
-                                             body.rear_mm, body.half_width_mm, cap))
-               for k in range(n + 1))
+    start = solids.box_clearance(p[0], p[1], h0, body.front_mm, body.rear_mm,
+                                 body.half_width_mm, cap)
+    return min(start, turn_clearance(solids, body, p[0], p[1], h0, d, cap))
 
 
 def _score(solids: Solids, body: BodyBox, pts: list[tuple[float, float]], i: int,

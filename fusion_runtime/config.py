@@ -184,6 +184,11 @@ class LoopConfig(Section):
     # drive; in a standoff the margin is 10 mm for 2 s (fusion_runtime/recovery.py).
     # false: as fused and as routed.
     turn_guard: bool = True
+    # A forward fused command on a wider arc, or straight, whose next half second and stop
+    # would bring the body nearer than 50 mm to a sonar echo (or nearer than it is): the
+    # nearest rotation rate within 30 deg/s that keeps it, then the same at half the speed,
+    # else as fused (fusion_runtime/side_guard.py). Only with turn_guard on.
+    side_guard: bool = True
 
     @model_validator(mode="after")
     def _backoff_order(self) -> LoopConfig:

@@ -47,6 +47,7 @@ from fusion_runtime.recovery import (
 )
 from fusion_runtime.retrace import Retrace, StuckWatch, Trail
 from fusion_runtime.safety import Safety, Verdict, mission_timeout_s
+from fusion_runtime.side_guard import guard_arc
 from fusion_runtime.waypoints import WaypointFollower
 from p2dx_bridge.commands import Command
 from p2dx_bridge.config_packet import ConfigPacket
@@ -666,13 +667,22 @@ class ControlLoop:
     def _guarded(self, st: RobotState, t_robot: float, ranges: FloatArray, vel: float,
                  rvel: float, notes: tuple[str, ...],
                  safety: Safety) -> tuple[float, float, tuple[str, ...]]:
-        """The command (mm/s, deg/s) after the turn guard (when on) and the notes with its
-        own, for a command (``vel``, ``rvel``) about to go out."""
-        if not (self.cfg.loop.turn_guard and is_tight_turn(vel, rvel)):
+        """The command (mm/s, deg/s) after the turn guard (when on: a tight turn) or the side
+        guard (a forward arc or a straight drive), and the notes with theirs, for a command
+        (``vel``, ``rvel``) about to go out."""
+        lp = self.cfg.loop
+        if not lp.turn_guard:
             return vel, rvel, notes
-        vel, rvel, guarded = guard_turn(self._guard_points(st, t_robot, ranges), vel, rvel,
-                                        st.w_deg_s, self._guard_body(st, t_robot),
-                                        st.params.rot_accel_deg_s2)
+        if is_tight_turn(vel, rvel):
+            vel, rvel, guarded = guard_turn(self._guard_points(st, t_robot, ranges), vel, rvel,
+                                            st.w_deg_s, self._guard_body(st, t_robot),
+                                            st.params.rot_accel_deg_s2)
+        elif lp.side_guard and vel > 0.0:
+            vel, rvel, guarded = guard_arc(self._guard_points(st, t_robot, ranges), vel, rvel,
+                                           self._guard_body(st, t_robot),
+                                           self._rates().decel_mm_s2)
+        else:
+            return vel, rvel, notes
         if guarded is None:
             return vel, rvel, notes
         safety.report.turn_guards += 1

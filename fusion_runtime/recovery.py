@@ -43,7 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["Body", "sweep_is_clear", "open_ahead", "plan_turn", "RecoveryTurn", "guard_turn",
+__all__ = ["Body", "sweep_is_clear", "clear_along", "open_ahead", "plan_turn", "RecoveryTurn", "guard_turn",
            "is_tight_turn", "GuardStandoff", "BODY_MARGIN_MM", "GUARD_RADIUS_MM"]
 
 FloatArray = npt.NDArray[np.float64]
@@ -103,19 +103,25 @@ def sweep_is_clear(points: FloatArray, turn_rad: float, body: Body,
     near = points[np.einsum("ij,ij->i", points, points) <= far * far]
     if near.size == 0:
         return True
-    points = near
     steps = max(1, math.ceil(abs(turn_rad) / _STEP_RAD))
-    phi = np.linspace(0.0, turn_rad, steps + 1)[:, None]
-    c, s = np.cos(phi), np.sin(phi)
-    px, py = points[:, 0][None, :], points[:, 1][None, :]
-    if radius_mm != 0.0:
-        # the axle's position after turning phi along the arc
-        px = px - radius_mm * s
-        py = py - radius_mm * (1.0 - c)
+    phi = np.linspace(0.0, turn_rad, steps + 1)
+    # the axle's position after turning phi along the arc
+    return clear_along(near, radius_mm * np.sin(phi), radius_mm * (1.0 - np.cos(phi)), phi, body)
+
+
+def clear_along(points: FloatArray, ax_mm: FloatArray, ay_mm: FloatArray, phi_rad: FloatArray,
+                body: Body) -> bool:
+    """True if the body, moved through the poses (``ax_mm``, ``ay_mm``, ``phi_rad``; the
+    first the present pose, robot frame), brings no echo point (``points``: shape (n, 2),
+    robot frame) nearer than ``body.margin_mm`` to its outline, or, for a point already
+    nearer than that, nearer than it is now; and no point inside it after the first pose."""
+    c, s = np.cos(phi_rad)[:, None], np.sin(phi_rad)[:, None]
+    px = points[:, 0][None, :] - ax_mm[:, None]
+    py = points[:, 1][None, :] - ay_mm[:, None]
     # Turning the robot by phi is turning the points by -phi in its frame.
     x = c * px + s * py
     y = -s * px + c * py
-    # distance from each point to the rectangle (0 inside it), at each step of the turn
+    # distance from each point to the rectangle (0 inside it), at each pose
     dx = np.maximum(np.maximum(-body.rear_mm - x, x - body.front_mm), 0.0)
     dy = np.maximum(np.abs(y) - body.half_width_mm, 0.0)
     dist = np.hypot(dx, dy)

@@ -112,16 +112,21 @@ def test_bad_settings_are_refused() -> None:
 
 def test_on_map_missions_the_true_body_keeps_more_room() -> None:
     # two goals x six seeds, by the emulator's truth (the least distance from the body's
-    # rectangle to a wall over each run); without the envelope 6 of 12 runs come within
-    # 100 mm, the nearest 10 mm
+    # rectangle to a wall over each run); without the envelope and the side guard 6 of 12
+    # runs come within 100 mm, the nearest 10 mm; the side guard alone keeps the nearest
+    # beyond 20 mm, from the echoes
     least = {}
-    for margin in (0, 100):
-        runs = [run_map_mission(TWO_ROOMS, goal, seed, {"route.envelope_margin_mm": margin})
+    cases = {"neither": {"route.envelope_margin_mm": 0, "loop.side_guard": False},
+             "side guard": {"route.envelope_margin_mm": 0},
+             "envelope": {"route.envelope_margin_mm": 100, "loop.side_guard": False}}
+    for name, settings in cases.items():
+        runs = [run_map_mission(TWO_ROOMS, goal, seed, settings)
                 for goal in ("window", "desk") for seed in range(6)]
         assert all(r.outcome == "goal" and r.collisions == 0 for r in runs)
-        least[margin] = sorted(r.clearance_min_mm for r in runs)
-    assert least[0][0] < 20.0 and least[100][0] > least[0][0] + 30.0
-    assert sum(c < 100.0 for c in least[100]) < sum(c < 100.0 for c in least[0])
+        least[name] = sorted(r.clearance_min_mm for r in runs)
+    assert least["neither"][0] < 20.0 < least["side guard"][0]
+    assert least["envelope"][0] > least["neither"][0] + 30.0
+    assert sum(c < 100.0 for c in least["envelope"]) < sum(c < 100.0 for c in least["neither"])
 
 
 def test_the_margin_is_what_the_route_keeps_where_that_is_less(envelope: MapEnvelope) -> None:

@@ -151,9 +151,10 @@ class LoopConfig(Section):
     retrace_after_s: float = Field(10.0, ge=0)
     # Without a map, a no-progress window is first answered with a route to the goal on the
     # sonar grid (unseen cells free), up to this many times a mission, before any recovery
-    # turn (fusion_runtime/mapping); 0: never. On a map, every replan_check_s of robot time
-    # (after the command) the route is checked against the grid and planned again when the
-    # sonar has found something on it that the map lacks. When the grid leaves no route for
+    # turn (fusion_runtime/mapping); 0: never. On a map, and without one on a route the grid
+    # gave, every replan_check_s of robot time (after the command) the route is checked
+    # against the grid and planned again when the sonar has found something on it that the
+    # map lacks (without a map: cells above log odds 1.5). When the grid leaves no route for
     # the body at all, the mission ends unreachable, the robot stopped: at once after a
     # no-progress window, else once the robot is within unreachable_sight_mm of where its
     # route is blocked.
@@ -164,7 +165,7 @@ class LoopConfig(Section):
     # from the goal's bearing: a dead end); it is not counted among the replans and the
     # window runs on, its recovery turn left for later. 0: only at a window.
     replan_after_s: float = Field(10.0, ge=0)
-    replan_check_s: float = Field(1.0, gt=0)
+    replan_check_s: float = Field(1.0, ge=0)  # 0: routes are never checked
     unreachable_sight_mm: float = Field(1500.0, gt=0)
     # After a reconnect without a localizer: the echoes of reanchor_s (robot s) are matched
     # to the sonar grid, and the pose moved by at most reanchor_reach_mm / _deg each way

@@ -65,11 +65,12 @@ _RETRACE_MIN_MM = 200.0
 _RETRACE_STOP_MM = 50.0
 # mm: the way a grid route leaves the robot is read at its first point this far away
 _DEAD_END_LEAD_MM = 1000.0
-# Before the window ends, a route is planned only round cells found above this log odds (two
-# echo arcs more than the misses), as a map mission's are: one arc of a box's echo at 3 m is
-# drawn across a 2 m corridor, and a route round that phantom wall turns back into rooms
-# the robot has not seen.
-_EARLY_OCCUPIED = 1.5
+# Without a map, a route asked for before the window ends, and the check of a grid route
+# against what the sonar found since, count only cells above this log odds (two echo arcs
+# more than the misses), as a map mission's do: one arc of a box's echo at 3 m is drawn
+# across a 2 m corridor, and a route round that phantom wall turns back into rooms the
+# robot has not seen.
+_SURE_OCCUPIED = 1.5
 
 
 class LoopListener(Protocol):
@@ -429,9 +430,10 @@ class ControlLoop:
                 self._trail.add(st.x_mm, st.y_mm, st.v_mm_s)
             if self.replanner is not None and self._map_from_pose():
                 self.replanner.observe(st, x, y, th)
-                # a route on a map is checked against what the sonar found; one on the
-                # sonar grid alone is not (docs/mapping.md: rerouting there touched walls)
-                if (self.replanner.base is not None and self.route is not None
+                # a route on a map, or one the grid gave without a map, is checked against
+                # what the sonar found since; a route given from outside on no map is not
+                if ((self.replanner.base is not None or self._grid_route)
+                        and self.route is not None and self.cfg.loop.replan_check_s > 0.0
                         and t_robot >= self._next_route_check):
                     self._next_route_check = t_robot + self.cfg.loop.replan_check_s
                     self._check_route(t, x, y, safety)
@@ -816,7 +818,7 @@ class ControlLoop:
         if rp is None or not self.cfg.loop.replans or not self._mapping_sure or (
                 self.route is not None and not self._grid_route and rp.base is None):
             return False  # a route given from outside on no map, or a pose not to map from
-        points = rp.plan((x, y), (goal[0], goal[1]), _EARLY_OCCUPIED if early else None)
+        points = rp.plan((x, y), (goal[0], goal[1]), _SURE_OCCUPIED if early else None)
         if points is None:
             if early:
                 return False  # the window asks again, on the grid's own threshold
@@ -846,9 +848,10 @@ class ControlLoop:
         (safety.rerouted if rerouted else safety.replanned)(t, left)
 
     def _check_route(self, t: float, x: float, y: float, safety: Safety) -> None:
-        """A map's route that runs into what the sonar has found since: plan again from
-        (x, y) mm and take the new route (no replan is counted: the way is still being
-        found). No route at all ends the mission ``unreachable`` at the next cycle, once the
+        """A route (a map's, or without a map the grid's) that runs into what the sonar has
+        found since: plan again from (x, y) mm and take the new route (no replan is counted:
+        the way is still being found). Without a map only cells above ``_SURE_OCCUPIED``
+        count. No route at all ends the mission ``unreachable`` at the next cycle, once the
         robot is within ``loop.unreachable_sight_mm`` of where its route is blocked: an echo
         seen from afar is drawn across half a metre of cells, and a doorway may look closed
         until the robot sees it from near."""
@@ -856,11 +859,12 @@ class ControlLoop:
         if rp is None or route is None:
             return
         rc = self.cfg.route
+        level = None if rp.base is not None else _SURE_OCCUPIED
         block = rp.blocking([(x, y), *route.points[route.index + 1:]],
-                            rc.robot_radius_mm + rc.margin_mm)
+                            rc.robot_radius_mm + rc.margin_mm, level)
         if block is None:
             return
-        points = rp.plan((x, y), (self._goal[0], self._goal[1]))
+        points = rp.plan((x, y), (self._goal[0], self._goal[1]), level)
         if points:
             self._take_route(t, x, y, points, safety, rerouted=True)
         elif points == []:

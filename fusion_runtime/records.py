@@ -360,7 +360,8 @@ class Replanner(Protocol):
     and says how to move the pose (dx mm, dy mm, dth rad, and its gain in nats), if it
     should.
     ``base``: the map the grid started from, if any (its routes are the grid's to check and
-    replace)."""
+    replace). ``occupied_log_odds``: the level above which a cell counts as found, the
+    grid's own when None."""
 
     base: Any
 
@@ -368,8 +369,8 @@ class Replanner(Protocol):
 
     def forget(self) -> None: ...
 
-    def blocking(self, points: Sequence[tuple[float, float]],
-                 beyond_mm: float = 0.0) -> tuple[float, float] | None: ...
+    def blocking(self, points: Sequence[tuple[float, float]], beyond_mm: float = 0.0,
+                 occupied_log_odds: float | None = None) -> tuple[float, float] | None: ...
 
     def plan(self, start_xy: tuple[float, float], goal_xy: tuple[float, float],
              occupied_log_odds: float | None = None) -> list[tuple[float, float]] | None: ...

@@ -235,17 +235,18 @@ class GridReplanner:
         return RoutePlanner(world, self.robot_radius_mm, margin_mm, comfort_mm=self.comfort_mm,
                             resolution_mm=self.plan_resolution_mm, include_obstacles=False)
 
-    def blocking(self, points: Sequence[tuple[float, float]],
-                 beyond_mm: float = 0.0) -> tuple[float, float] | None:
+    def blocking(self, points: Sequence[tuple[float, float]], beyond_mm: float = 0.0,
+                 occupied_log_odds: float | None = None) -> tuple[float, float] | None:
         """The first place (mm) along the polyline ``points``, ``beyond_mm`` or more from its
-        first point, where a found cell (see :meth:`found`) lies within the body's radius
-        of it, or None: where the route planned earlier runs into something seen since.
+        first point, where a found cell (see :meth:`found`, above ``occupied_log_odds``)
+        lies within the body's radius of it, or None: where the route planned earlier runs
+        into something seen since.
         (What lies nearer the robot than ``beyond_mm`` is for the reactive layer: the route
         from the robot is planned from the nearest free cell all the same.)"""
         if len(points) < 2:
             return None
         g = self.grid
-        occ = self.found()
+        occ = self.found(occupied_log_odds)
         pts = np.asarray(points, dtype=np.float64)
         # the route's cells in order along it, each with the disc of cells round it
         rows, cols = g.segment_cells(np.hstack((pts[:-1], pts[1:])))

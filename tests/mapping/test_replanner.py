@@ -80,6 +80,16 @@ def _office_mission(seed: int, replans: int, **loop: float) -> dict[str, object]
     return dict(res.metrics)
 
 
+def _timeout_without(seed: int, **off: float) -> list[str]:
+    """Random office ``seed`` runs out of its time with the ``off`` [loop] settings and
+    reaches its goal without a collision with the defaults; the events of that run."""
+    replans = Config().loop.replans
+    assert _office_mission(seed, replans=replans, **off)["outcome"] == "timeout"
+    done = _office_mission(seed, replans=replans)
+    assert done["outcome"] == "goal" and done["collisions"] == 0
+    return [e["event"] for e in done["safety"]["events"]]  # type: ignore[index]
+
+
 @pytest.mark.timeout(120)
 def test_an_office_where_the_controllers_get_stuck_is_finished_on_a_replanned_route() -> None:
     # random office 59: the fused controllers alone stop making progress in a dead end
@@ -96,14 +106,20 @@ def test_a_dead_end_is_left_on_a_grid_route_before_the_window_ends() -> None:
     # steers into a dead end south of it. Waiting for the window's replan runs out the
     # suite's budget (2 x the ideal time); asking the grid after 10 s without progress
     # takes a route back out, and the window is not started again by it.
-    late = _office_mission(149, replans=Config().loop.replans, replan_after_s=0.0)
-    assert late["outcome"] == "timeout"
-    early = _office_mission(149, replans=Config().loop.replans)
-    assert early["outcome"] == "goal" and early["collisions"] == 0
-    events = [e["event"] for e in early["safety"]["events"]]  # type: ignore[index]
+    events = _timeout_without(149, replan_after_s=0.0)
     assert "rerouted" in events
     assert events.index("rerouted") < (events.index("replanned") if "replanned" in events
                                        else len(events))
+
+
+@pytest.mark.timeout(120)
+def test_without_a_map_a_grid_route_that_runs_into_a_wall_found_since_is_planned_again() -> None:
+    # random office 444: the early route out of a dead end, planned through cells not seen
+    # yet, runs into a wall the sonar finds on the way; checked once a second it is planned
+    # again round that wall, and the goal is reached within the suite's budget. Never
+    # checked, the robot follows it to the wall and runs out of time.
+    events = _timeout_without(444, replan_check_s=0.0)
+    assert events.count("rerouted") >= 2  # the early route, then the one round the wall
 
 
 # a 9 m x 4 m room, the map of the tests below

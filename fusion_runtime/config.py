@@ -161,9 +161,10 @@ class LoopConfig(Section):
     replans: int = Field(2, ge=0, le=10)
     # Without a map the grid is asked for such a route sooner, once replan_after_s (robot s)
     # have passed without progress, as Nav2's progress checker (0.5 m in 10 s) hands over to
-    # its planner. That route is taken only when it turns the robot back (more than 90 deg
-    # from the goal's bearing: a dead end); it is not counted among the replans and the
-    # window runs on, its recovery turn left for later. 0: only at a window.
+    # its planner, and again every replan_after_s while no progress comes. That route is
+    # taken only when it turns the robot back (more than 90 deg from the goal's bearing: a
+    # dead end); it is not counted among the replans and the window runs on, its recovery
+    # turn left for later. 0: only at a window.
     replan_after_s: float = Field(10.0, ge=0)
     replan_check_s: float = Field(1.0, ge=0)  # 0: routes are never checked
     unreachable_sight_mm: float = Field(1500.0, gt=0)

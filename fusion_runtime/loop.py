@@ -239,6 +239,7 @@ class ControlLoop:
         self._recovery: RecoveryTurn | None = None  # a no-progress recovery turn under way
         self._replans = 0  # routes taken from the replanner this mission
         self._early_replan_from = -1.0  # the window start (mission s) last asked early about
+        self._early_asked_s = -1.0  # when (mission s)
         self._grid_route = False  # the route being followed came from the replanner
         self._turn_after_backoff = False  # a recovery backing out of a wedge, turn to follow
         self._trail = Trail()  # the axle's path of the last forward driving (odometry frame)
@@ -793,18 +794,21 @@ class ControlLoop:
 
     def _early_replan_due(self, t: float, safety: Safety) -> bool:
         """Without a map: whether the robot has gone ``loop.replan_after_s`` without
-        progress (mission s ``t``), and the grid has not been asked since the window last
-        started. Asked once per window start; a retrace or a recovery turn under way is let
-        finish."""
+        progress (mission s ``t``), and the grid has not been asked in the last
+        ``replan_after_s``: asked after 10 s without progress, and every 10 s after while none
+        comes (the sonar has seen more of the dead end by then). A retrace or a recovery turn
+        under way is let finish."""
         after = self.cfg.loop.replan_after_s
         rp = self.replanner
         if (after <= 0.0 or rp is None or rp.base is not None or self._retrace is not None
                 or self._recovery is not None):
             return False
         since = safety.progress_since_s
-        if since == self._early_replan_from or t - since < after:
+        if t - since < after or (since == self._early_replan_from
+                                 and t - self._early_asked_s < after):
             return False
         self._early_replan_from = since
+        self._early_asked_s = t
         return True
 
     def _replan(self, t: float, x: float, y: float, goal: list[float], safety: Safety,

@@ -113,6 +113,18 @@ def test_a_dead_end_is_left_on_a_grid_route_before_the_window_ends() -> None:
 
 
 @pytest.mark.timeout(120)
+def test_the_grid_is_asked_again_while_no_progress_comes() -> None:
+    # random office 267: the robot circles in a dead end south of the start; the first early
+    # ask's route leads on through cells not seen yet and is not taken. Asked again 10 s
+    # later, the grid gives the way back out before the window or a retrace; asked once, the
+    # robot waited for the window and ran out of time.
+    done = _office_mission(267, replans=Config().loop.replans)
+    assert done["outcome"] == "goal" and done["collisions"] == 0
+    events = done["safety"]["events"]  # type: ignore[index]
+    assert events[0]["event"] == "rerouted"  # type: ignore[index]
+
+
+@pytest.mark.timeout(120)
 def test_without_a_map_a_grid_route_that_runs_into_a_wall_found_since_is_planned_again() -> None:
     # random office 444: the early route out of a dead end, planned through cells not seen
     # yet, runs into a wall the sonar finds on the way; checked once a second it is planned

@@ -239,7 +239,7 @@ class ControlLoop:
         self._recovery: RecoveryTurn | None = None  # a no-progress recovery turn under way
         self._replans = 0  # routes taken from the replanner this mission
         self._early_replan_from = -1.0  # the window start (mission s) last asked early about
-        self._early_asked_s = -1.0  # when (mission s)
+        self._early_asked_s = -1.0  # when the grid was last asked early (mission s)
         self._grid_route = False  # the route being followed came from the replanner
         self._turn_after_backoff = False  # a recovery backing out of a wedge, turn to follow
         self._trail = Trail()  # the axle's path of the last forward driving (odometry frame)

@@ -43,8 +43,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["Body", "sweep_is_clear", "clear_along", "open_ahead", "plan_turn", "RecoveryTurn", "guard_turn",
-           "is_tight_turn", "GuardStandoff", "BODY_MARGIN_MM", "GUARD_RADIUS_MM"]
+__all__ = ["Body", "sweep_is_clear", "clear_along", "open_ahead", "plan_turn", "RecoveryTurn",
+           "guard_turn", "is_tight_turn", "GuardStandoff", "BODY_MARGIN_MM", "GUARD_RADIUS_MM"]
 
 FloatArray = npt.NDArray[np.float64]
 

@@ -179,17 +179,19 @@ class LoopConfig(Section):
     reanchor_reach_mm: float = Field(600.0, gt=0)
     reanchor_reach_deg: float = Field(25.0, gt=0, le=90)
     # A tight fused turn (arc radius under 400 mm) that would sweep the body nearer than
-    # 50 mm to a sonar echo of the last 3 s, over its next half second and its stop, turns
+    # 50 mm to a sonar echo of the last 3 s, over its next half second (plus the longest of
+    # the last SIP gaps beyond the cycle, recovery.guard_horizon_s) and its stop, turns
     # the other way when that is clear, else goes on straight while the lane ahead is open,
     # else backs straight away while the lane behind is open, else stops; a map route's turn
     # on the spot that would not sweep clear goes the long way round or lets the fusion
     # drive; in a standoff the margin is 10 mm for 2 s (fusion_runtime/recovery.py).
     # false: as fused and as routed.
     turn_guard: bool = True
-    # A forward fused command on a wider arc, or straight, whose next half second and stop
-    # would bring the body nearer than 50 mm to a sonar echo (or nearer than it is): the
-    # nearest rotation rate within 30 deg/s that keeps it, then the same at half the speed,
-    # else as fused (fusion_runtime/side_guard.py). Only with turn_guard on.
+    # A forward fused command on a wider arc, or straight, whose next half second (longer
+    # on a lossy link, as for the turn guard) and stop would bring the body nearer than
+    # 50 mm to a sonar echo (or nearer than it is): the nearest rotation rate within
+    # 30 deg/s that keeps it, then the same at half the speed, else as fused
+    # (fusion_runtime/side_guard.py). Only with turn_guard on.
     side_guard: bool = True
 
     @model_validator(mode="after")

@@ -40,6 +40,7 @@ from fusion_runtime.recovery import (
     GuardStandoff,
     RecoveryTurn,
     clear_behind,
+    guard_horizon_s,
     guard_turn,
     is_tight_turn,
     plan_turn,
@@ -483,6 +484,7 @@ class ControlLoop:
             self.core.reset()
             self.core.set_goal((self._goal[0], self._goal[1]))
             self._echo_memory.clear()
+            self._sip_times.clear()  # the outage is not a gap of this link's SIP stream
             if (self.replanner is not None and self.localizer is None
                     and self.cfg.loop.reanchor_s > 0.0):
                 # what the robot drove while the link was down is lost: the next echoes
@@ -679,11 +681,11 @@ class ControlLoop:
         if is_tight_turn(vel, rvel):
             vel, rvel, guarded = guard_turn(self._guard_points(st, t_robot, ranges), vel, rvel,
                                             st.w_deg_s, self._guard_body(st, t_robot),
-                                            st.params.rot_accel_deg_s2)
+                                            st.params.rot_accel_deg_s2, guard_horizon_s(self._sip_times))
         elif lp.side_guard and vel > 0.0:
             vel, rvel, guarded = guard_arc(self._guard_points(st, t_robot, ranges), vel, rvel,
                                            self._guard_body(st, t_robot),
-                                           self._rates().decel_mm_s2)
+                                           self._rates().decel_mm_s2, guard_horizon_s(self._sip_times))
         else:
             return vel, rvel, notes
         if guarded is None:

@@ -38,13 +38,15 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 
 __all__ = ["Body", "sweep_is_clear", "clear_along", "open_ahead", "plan_turn", "RecoveryTurn",
-           "guard_turn", "is_tight_turn", "GuardStandoff", "BODY_MARGIN_MM", "GUARD_RADIUS_MM"]
+           "guard_turn", "guard_horizon_s", "is_tight_turn", "GuardStandoff", "BODY_MARGIN_MM",
+           "GUARD_RADIUS_MM", "GUARD_HORIZON_S"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -60,7 +62,9 @@ REVERSE_SIDE_MM = 20.0  # a straight reverse: how much wider than the body its l
 # A fused command whose arc is tighter than this radius (mm) is a turn for the guard: its
 # corners sweep more than its axle moves (the rear corners reach 368 mm on a P2DX).
 GUARD_RADIUS_MM = 400.0
-_GUARD_HORIZON_S = 0.5  # the guard checks this much of the turn ahead (s), plus its stop ...
+# The guards check this much of a command ahead (s), plus its stop, on a link that loses no
+# SIP (guard_horizon_s: more on one that does) ...
+GUARD_HORIZON_S = 0.5
 _GUARD_MIN_DEG = 10.0  # ... and never less than this angle (deg)
 # With neither sense clear, the robot backs away straight at this speed (mm/s) while the lane
 # behind it is open this far (mm) past its rear, which gives the next turn room.
@@ -212,13 +216,28 @@ def is_tight_turn(vel_mm_s: float, rvel_deg_s: float) -> bool:
     return rvel_deg_s != 0.0 and abs(vel_mm_s) < GUARD_RADIUS_MM * math.radians(abs(rvel_deg_s))
 
 
+def guard_horizon_s(sip_times_s: Sequence[float]) -> float:
+    """How far ahead the guards check a command (s): ``GUARD_HORIZON_S``, plus how much the
+    longest gap between the SIPs received at ``sip_times_s`` (s, oldest first; the last
+    dozens) exceeds the shortest, the SIP cycle. A command stays in force until the next
+    one, and the next one goes out only with the next SIP that gets through: on a link that
+    drops or garbles SIPs the robot may drive on one command for a second. (A gap longer than
+    ``link.sip_timeout_s`` is a lost link, and a reconnect starts the times afresh.)"""
+    if len(sip_times_s) < 3:
+        return GUARD_HORIZON_S
+    gaps = np.diff(np.asarray(sip_times_s, dtype=np.float64))
+    return GUARD_HORIZON_S + max(0.0, float(gaps.max() - gaps.min()))
+
+
 def guard_turn(points: FloatArray, vel_mm_s: float, rvel_deg_s: float, w_now_deg_s: float,
-               body: Body, rot_accel_deg_s2: float) -> tuple[float, float, str | None]:
+               body: Body, rot_accel_deg_s2: float,
+               horizon_s: float = GUARD_HORIZON_S) -> tuple[float, float, str | None]:
     """The command (mm/s, deg/s) to send for the fused (``vel_mm_s``, ``rvel_deg_s``), and a
     note when the guard changed it.
 
     Only tight turns are checked, those whose arc's radius is under ``GUARD_RADIUS_MM``: the
-    next half second of the turn and the angle it then needs to stop at
+    next ``horizon_s`` of the turn (:func:`guard_horizon_s`) and the angle it then needs to
+    stop at
     ``rot_accel_deg_s2`` (at least 10 deg) must sweep clear of the echo points (robot
     frame, mm; :func:`sweep_is_clear`). If it does not, the same command turning the other
     way is taken when its sweep is clear and the robot, turning at ``w_now_deg_s``, can
@@ -228,7 +247,7 @@ def guard_turn(points: FloatArray, vel_mm_s: float, rvel_deg_s: float, w_now_deg
     if not is_tight_turn(vel_mm_s, rvel_deg_s):
         return vel_mm_s, rvel_deg_s, None
     radius = vel_mm_s / math.radians(rvel_deg_s)
-    ahead_deg = max(abs(rvel_deg_s) * _GUARD_HORIZON_S
+    ahead_deg = max(abs(rvel_deg_s) * horizon_s
                     + rvel_deg_s * rvel_deg_s / (2.0 * rot_accel_deg_s2), _GUARD_MIN_DEG)
     ahead = math.copysign(math.radians(ahead_deg), rvel_deg_s)
     if sweep_is_clear(points, ahead, body, radius):

@@ -8,7 +8,8 @@ can close on a door frame's corner at a few millimetres a cycle while the front 
 nearly 2 m.
 
 So a forward command that is not a tight turn is checked too: the body driven along the
-command's arc for ``HORIZON_S`` and its stop at the controller's deceleration must keep the
+command's arc for the guards' horizon (:func:`fusion_runtime.recovery.guard_horizon_s`: half a
+second on a link that loses no SIP) and its stop at the controller's deceleration must keep the
 echoes (the held ones and those remembered from the last seconds) beyond the margin, or, for
 an echo already nearer, no nearer than it is now (:func:`fusion_runtime.recovery.clear_along`).
 Passing an echo straight alongside keeps its distance, so a straight lane between two door
@@ -27,13 +28,12 @@ import math
 import numpy as np
 import numpy.typing as npt
 
-from fusion_runtime.recovery import Body, clear_along, is_tight_turn
+from fusion_runtime.recovery import GUARD_HORIZON_S, Body, clear_along, is_tight_turn
 
-__all__ = ["path_is_clear", "guard_arc", "HORIZON_S", "STEER_STEP_DEG_S", "STEER_MAX_DEG_S"]
+__all__ = ["path_is_clear", "guard_arc", "STEER_STEP_DEG_S", "STEER_MAX_DEG_S"]
 
 FloatArray = npt.NDArray[np.float64]
 
-HORIZON_S = 0.5  # how much of the command is checked (s), before its stop
 STEER_STEP_DEG_S = 5.0  # the rates tried instead, outward from the command's (deg/s) ...
 STEER_MAX_DEG_S = 30.0  # ... as far as this either way
 _STEP_MM = 20.0  # the body is placed every this much along the arc ...
@@ -63,30 +63,31 @@ def path_is_clear(points: FloatArray, travel_mm: float, turn_rad: float, body: B
 
 
 def _clear(points: FloatArray, vel_mm_s: float, rvel_deg_s: float, body: Body,
-           decel_mm_s2: float) -> bool:
-    """True if the forward command's next ``HORIZON_S`` and its stop keep the echoes clear."""
-    travel = vel_mm_s * HORIZON_S + vel_mm_s * vel_mm_s / (2.0 * decel_mm_s2)
+           decel_mm_s2: float, horizon_s: float) -> bool:
+    """True if the forward command's next ``horizon_s`` and its stop keep the echoes clear."""
+    travel = vel_mm_s * horizon_s + vel_mm_s * vel_mm_s / (2.0 * decel_mm_s2)
     # a stop along the same arc: the curvature stays, so the turn grows with the distance
     turn = math.radians(rvel_deg_s) * travel / vel_mm_s
     return path_is_clear(points, travel, turn, body)
 
 
 def guard_arc(points: FloatArray, vel_mm_s: float, rvel_deg_s: float, body: Body,
-              decel_mm_s2: float) -> tuple[float, float, str | None]:
+              decel_mm_s2: float,
+              horizon_s: float = GUARD_HORIZON_S) -> tuple[float, float, str | None]:
     """The command (mm/s, deg/s) to send for the fused (``vel_mm_s``, ``rvel_deg_s``), and a
     note when the guard changed it (see the module). Backing, standing and tight turns go
     out unchanged: they are the turn guard's."""
     if vel_mm_s <= 0.0 or is_tight_turn(vel_mm_s, rvel_deg_s):
         return vel_mm_s, rvel_deg_s, None
-    if _clear(points, vel_mm_s, rvel_deg_s, body, decel_mm_s2):
+    if _clear(points, vel_mm_s, rvel_deg_s, body, decel_mm_s2, horizon_s):
         return vel_mm_s, rvel_deg_s, None
     for vel, note in ((vel_mm_s, "side guard: steered"), (vel_mm_s / 2.0, "side guard: slowed")):
-        if note.endswith("slowed") and _clear(points, vel, rvel_deg_s, body, decel_mm_s2):
+        if note.endswith("slowed") and _clear(points, vel, rvel_deg_s, body, decel_mm_s2, horizon_s):
             return vel, rvel_deg_s, note
         for k in range(1, int(STEER_MAX_DEG_S / STEER_STEP_DEG_S) + 1):
             for side in (1.0, -1.0):
                 rvel = rvel_deg_s + side * k * STEER_STEP_DEG_S
                 if not is_tight_turn(vel, rvel) and _clear(points, vel, rvel, body,
-                                                           decel_mm_s2):
+                                                           decel_mm_s2, horizon_s):
                     return vel, rvel, note
     return vel_mm_s, rvel_deg_s, None

@@ -7,8 +7,15 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
-from fusion_runtime.recovery import Body, is_tight_turn
+from fusion_runtime.recovery import (
+    GUARD_HORIZON_S,
+    Body,
+    guard_horizon_s,
+    guard_turn,
+    is_tight_turn,
+)
 from fusion_runtime.side_guard import guard_arc, path_is_clear
 
 P2DX = Body(front_mm=210.0, rear_mm=301.0, half_width_mm=212.5)
@@ -77,3 +84,26 @@ def test_slowing_is_tried_when_no_rate_at_full_speed_keeps_the_margin() -> None:
     ys = np.arange(-800.0, 801.0, 50.0)
     wall = np.column_stack((np.full_like(ys, 450.0), ys))
     assert guard_arc(wall, 300.0, 0.0, P2DX, DECEL) == (150.0, 0.0, "side guard: slowed")
+
+
+def test_on_a_link_that_loses_sips_the_guards_look_further_ahead() -> None:
+    # SIPs every 100 ms: the half second. A gap of 800 ms among them: 700 ms more, since the
+    # command sent before it stayed in force until the next SIP got through.
+    every = [k * 0.1 for k in range(11)]
+    assert guard_horizon_s(every) == pytest.approx(GUARD_HORIZON_S)
+    assert guard_horizon_s(every + [1.8, 1.9]) == pytest.approx(GUARD_HORIZON_S + 0.7)
+    assert guard_horizon_s([0.0, 0.1]) == GUARD_HORIZON_S  # too few to tell a gap
+    # straight at 300 mm/s: 300 mm in half a second and its stop leave a point 400 mm past
+    # the front, 30 mm off the right side's line, beyond the margin; 1.2 s bring the side
+    # past it within 30 mm
+    ahead = _points((610.0, -242.5))
+    assert guard_arc(ahead, 300.0, 0.0, P2DX, DECEL) == (300.0, 0.0, None)
+    vel, rvel, note = guard_arc(ahead, 300.0, 0.0, P2DX, DECEL, horizon_s=1.2)
+    assert note == "side guard: steered" and vel == 300.0 and rvel > 0.0
+    # a turn on the spot at 40 deg/s toward a point the front-left corner reaches after 60
+    # deg: the half second and the stop (28 deg) pass, 1.2 s (56 deg, and the margin) do not
+    r = math.hypot(P2DX.front_mm, P2DX.half_width_mm)
+    a = math.atan2(P2DX.half_width_mm, P2DX.front_mm) + math.radians(60.0)
+    corner = _points((r * math.cos(a), r * math.sin(a)))
+    assert guard_turn(corner, 0.0, 40.0, 0.0, P2DX, 100.0) == (0.0, 40.0, None)
+    assert guard_turn(corner, 0.0, 40.0, 0.0, P2DX, 100.0, horizon_s=1.2)[2] is not None

@@ -103,6 +103,10 @@ class LoopConfig(Section):
 
     goal_tolerance_mm: float = Field(100.0, gt=0)
     stale_after_s: float = Field(0.35, gt=0)  # no SIP for this long (wall s): hold still
+    # While a SIP went missing among the last 20, each cycle's VEL and RVEL go out this many
+    # times in one write: a command lost on the way leaves the robot on the one before, for
+    # another cycle or more (docs/reliability.md, "Commands twice on a lossy link"). 1: once.
+    command_copies_on_loss: int = Field(2, ge=1, le=4)
     # A sonar reading at most this old on the robot clock is used as read. The 16-disc ring
     # refreshes a disc about every 0.3 s: 1 s rides out a few lost SIPs (docs/clock.md).
     sonar_max_age_s: float = Field(1.0, gt=0)

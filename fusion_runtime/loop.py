@@ -6,6 +6,7 @@ listeners (telemetry, recorder, metrics, tests) and never imports Zenoh.
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from collections import deque
@@ -105,6 +106,15 @@ class RunResult:
     reconnects: int = 0
     elapsed_s: float = 0.0  # mission time on the loop's clock (simulated s in lockstep)
     safety: dict[str, object] = field(default_factory=dict)  # SafetyReport.as_dict()
+
+
+def _sips_lost(sip_times_s: deque[float]) -> bool:
+    """Whether a SIP went missing among those received at ``sip_times_s`` (s): a gap half as
+    long again as the shortest, the SIP cycle."""
+    if len(sip_times_s) < 3:
+        return False
+    gaps = [b - a for a, b in itertools.pairwise(sip_times_s)]
+    return max(gaps) > 1.5 * min(gaps)
 
 
 def _turns_back(points: list[tuple[float, float]], at: tuple[float, float],
@@ -629,7 +639,7 @@ class ControlLoop:
         if full and self._standoff.record(t_robot, safety.report.turn_guards > guards_before):
             notes += ("turn guard: standing aside",)
         vel_i, rvel_i = int(round(vel)), int(round(rvel))
-        self.driver.drive(vel_i, rvel_i)
+        self._drive(vel_i, rvel_i)
         self._last_vel = float(vel_i)
         compute = self.clock() - t_sip
         self.last_compute_s = compute
@@ -654,11 +664,17 @@ class ControlLoop:
         """Send a command made without a fusion step (a hold, a backoff, a turn on the spot,
         a retrace: mm/s, deg/s, rounded), and tell the listeners of the state and of it."""
         vel_i, rvel_i = int(round(vel_mm_s)), int(round(rvel_deg_s))
-        self.driver.drive(vel_i, rvel_i)
+        self._drive(vel_i, rvel_i)
         self._last_vel = float(vel_i)
         self._emit_state(st, t)
         self._emit("on_command", CommandSample(t=t + self.stamp_offset_s, cycle=self.cycles,
                                                vel_mm_s=vel_i, rvel_deg_s=rvel_i))
+
+    def _drive(self, vel_mm_s: int, rvel_deg_s: int) -> None:
+        """Send a cycle's command (mm/s, deg/s): ``loop.command_copies_on_loss`` times in one
+        write while the link has lost a SIP among the last 20, else once."""
+        copies = self.cfg.loop.command_copies_on_loss if _sips_lost(self._sip_times) else 1
+        self.driver.drive(vel_mm_s, rvel_deg_s, copies)
 
     def _rates(self) -> Dynamics:
         """The controller's CONFIG accelerations, built again only when a new CONFIG came."""

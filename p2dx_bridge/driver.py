@@ -589,11 +589,13 @@ class Driver:
             if now >= deadline:
                 return None
 
-    def drive(self, vel_mm_s: int, rvel_deg_s: int) -> None:
-        """Send VEL and RVEL together in one write (one cycle's command)."""
+    def drive(self, vel_mm_s: int, rvel_deg_s: int, copies: int = 1) -> None:
+        """Send VEL and RVEL together in one write (one cycle's command), ``copies`` times
+        over in that write: on a link that garbles bytes each copy is a fresh chance to
+        arrive, and a second one that does sets the same speeds."""
         data = encode_command(Command.VEL, int(vel_mm_s))
         data += encode_command(Command.RVEL, int(rvel_deg_s))
-        self._write(data)
+        self._write(data * max(1, copies))
 
     def close(self) -> None:
         """Stop and release the robot: VEL 0, RVEL 0, ENABLE 0, CLOSE; never raises."""

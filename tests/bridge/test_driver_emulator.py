@@ -153,3 +153,29 @@ def test_port_that_is_not_a_pioneer() -> None:
     finally:
         os.close(master)
         os.close(slave)
+
+
+def test_a_command_sent_in_copies_is_the_same_packets_again_in_one_write() -> None:
+    # VEL 200 and RVEL -15 as ARCOS.md spells them (checksum: high byte, then low)
+    import os
+
+    vel_200 = bytes.fromhex("FA FB 06 0B 3B C8 00 D3 3B")
+    rvel_m15 = bytes.fromhex("FA FB 06 15 1B 0F 00 24 1B")
+    master, slave = os.openpty()
+    try:
+        drv = Driver(os.ttyname(slave), DriverSettings())
+        drv.open()
+        try:
+            drv.drive(200, -15)
+            drv.drive(200, -15, copies=2)
+            want = vel_200 + rvel_m15 + (vel_200 + rvel_m15) * 2
+            got = b""
+            deadline = time.monotonic() + 2.0
+            while len(got) < len(want) and time.monotonic() < deadline:
+                got += os.read(master, 256)
+            assert got == want
+        finally:
+            drv.close()
+    finally:
+        os.close(master)
+        os.close(slave)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from p2dx_benchmarks.faults import MIXES, OPT_IN_MIXES, run_one
+from p2dx_benchmarks.faults import MIXES, OPT_IN_MIXES, Mix, run_one
 
 _MIX = {m.name: m for m in MIXES}
 
@@ -62,3 +62,17 @@ def test_without_the_turn_guard_seed_1295_sweeps_into_an_obstacle(tmp_path: Path
     mix = {m.name: m for m in OPT_IN_MIXES}["corrupt_no_guard"]
     r = run_one(mix, 1295, tmp_path, link="batch", files=False)
     assert r.outcome == "stalled" and r.collisions == 1
+
+
+def test_on_the_harsh_link_commands_sent_twice_keep_seed_67_off_the_walls(tmp_path: Path) -> None:
+    # 2 % of the bytes flipped both ways: one command in five is lost on its way, and the
+    # robot drives on with the one before. Sent once a cycle, seed 67 touches a wall and needs
+    # 138 s; sent twice while SIPs go missing (loop.command_copies_on_loss = 2), it reaches
+    # the goal without touching, in about half that.
+    harsh = {m.name: m for m in OPT_IN_MIXES}["harsh"]
+    twice = run_one(harsh, 67, tmp_path, link="batch", files=False)
+    assert twice.outcome == "goal" and twice.collisions == 0
+    once = Mix("harsh_once", harsh.faults, {"command_copies_on_loss": 1}, harsh.expect)
+    r = run_one(once, 67, tmp_path, link="batch", files=False)
+    assert r.collisions > 0
+    assert twice.elapsed_s < r.elapsed_s

@@ -65,10 +65,11 @@ def test_without_the_turn_guard_seed_1295_sweeps_into_an_obstacle(tmp_path: Path
 
 
 def test_on_the_harsh_link_commands_sent_twice_keep_seed_67_off_the_walls(tmp_path: Path) -> None:
-    # 2 % of the bytes flipped both ways: one command in five is lost on its way, and the
-    # robot drives on with the one before. Sent once a cycle, seed 67 touches a wall and needs
-    # 138 s; sent twice while SIPs go missing (loop.command_copies_on_loss = 2), it reaches
-    # the goal without touching, in about half that.
+    # 2 % of the bytes flipped both ways: about one 9-byte VEL or RVEL packet in six is lost
+    # on its way, and the robot drives on with the one before. Sent once a cycle, seed 67
+    # touches a wall and needs 138 s; sent twice while SIPs go missing
+    # (loop.command_copies_on_loss = 2), it reaches the goal without touching, in about half
+    # that.
     harsh = {m.name: m for m in OPT_IN_MIXES}["harsh"]
     twice = run_one(harsh, 67, tmp_path, link="batch", files=False)
     assert twice.outcome == "goal" and twice.collisions == 0

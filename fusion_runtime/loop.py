@@ -6,7 +6,6 @@ listeners (telemetry, recorder, metrics, tests) and never imports Zenoh.
 
 from __future__ import annotations
 
-import itertools
 import math
 import time
 from collections import deque
@@ -45,6 +44,7 @@ from fusion_runtime.recovery import (
     guard_turn,
     is_tight_turn,
     plan_turn,
+    sip_gaps_s,
     sweep_is_clear,
 )
 from fusion_runtime.retrace import Retrace, StuckWatch, Trail
@@ -111,10 +111,8 @@ class RunResult:
 def _sips_lost(sip_times_s: deque[float]) -> bool:
     """Whether a SIP went missing among those received at ``sip_times_s`` (s): a gap half as
     long again as the shortest, the SIP cycle."""
-    if len(sip_times_s) < 3:
-        return False
-    gaps = [b - a for a, b in itertools.pairwise(sip_times_s)]
-    return max(gaps) > 1.5 * min(gaps)
+    gaps = sip_gaps_s(sip_times_s)
+    return gaps is not None and gaps[1] > 1.5 * gaps[0]
 
 
 def _turns_back(points: list[tuple[float, float]], at: tuple[float, float],

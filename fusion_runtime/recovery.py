@@ -45,7 +45,7 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = ["Body", "sweep_is_clear", "clear_along", "open_ahead", "plan_turn", "RecoveryTurn",
-           "guard_turn", "guard_horizon_s", "is_tight_turn", "GuardStandoff", "BODY_MARGIN_MM",
+           "guard_turn", "guard_horizon_s", "sip_gaps_s", "is_tight_turn", "GuardStandoff", "BODY_MARGIN_MM",
            "GUARD_RADIUS_MM", "GUARD_HORIZON_S"]
 
 FloatArray = npt.NDArray[np.float64]
@@ -216,6 +216,16 @@ def is_tight_turn(vel_mm_s: float, rvel_deg_s: float) -> bool:
     return rvel_deg_s != 0.0 and abs(vel_mm_s) < GUARD_RADIUS_MM * math.radians(abs(rvel_deg_s))
 
 
+def sip_gaps_s(sip_times_s: Sequence[float]) -> tuple[float, float] | None:
+    """The shortest and the longest gap (s) between the SIPs received at ``sip_times_s``
+    (s, oldest first), or None with fewer than three: the shortest is the SIP cycle, and a
+    longer one is SIPs that went missing."""
+    if len(sip_times_s) < 3:
+        return None
+    gaps = np.diff(np.asarray(sip_times_s, dtype=np.float64))
+    return float(gaps.min()), float(gaps.max())
+
+
 def guard_horizon_s(sip_times_s: Sequence[float]) -> float:
     """How far ahead the guards check a command (s): ``GUARD_HORIZON_S``, plus how much the
     longest gap between the SIPs received at ``sip_times_s`` (s, oldest first; the last
@@ -223,10 +233,10 @@ def guard_horizon_s(sip_times_s: Sequence[float]) -> float:
     one, and the next one goes out only with the next SIP that gets through: on a link that
     drops or garbles SIPs the robot may drive on one command for a second. (A gap longer than
     ``link.sip_timeout_s`` is a lost link, and a reconnect starts the times afresh.)"""
-    if len(sip_times_s) < 3:
+    gaps = sip_gaps_s(sip_times_s)
+    if gaps is None:
         return GUARD_HORIZON_S
-    gaps = np.diff(np.asarray(sip_times_s, dtype=np.float64))
-    return GUARD_HORIZON_S + max(0.0, float(gaps.max() - gaps.min()))
+    return GUARD_HORIZON_S + max(0.0, gaps[1] - gaps[0])
 
 
 def guard_turn(points: FloatArray, vel_mm_s: float, rvel_deg_s: float, w_now_deg_s: float,
